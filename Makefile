@@ -1,0 +1,44 @@
+# The two commands of the README:
+#   make mission   the paper's mission (closed loop), creating the environment on first use
+#   make test      the test suite, creating the environment on first use
+# Everything runs inside .venv, built from requirements.lock (pinned) on first use.
+
+PYTHON ?= python3.11
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+PKGS   := auv_msgs_py auv_sim auv_planner auv_controller
+OUT    ?= out/mission
+
+export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
+export MPLBACKEND := Agg
+
+.PHONY: mission test lint bench lock venv clean
+
+mission: $(STAMP)
+	$(VENV)/bin/auv-mission --scenario paper --out $(OUT)
+
+test: $(STAMP)
+	$(PY) -m ruff check src tests benchmarks
+	$(PY) -m pytest -q tests
+
+lint: $(STAMP)
+	$(PY) -m ruff check src tests benchmarks
+
+bench: $(STAMP)
+	for b in benchmarks/*.py; do $(PY) $$b; done
+
+venv: $(STAMP)
+
+$(STAMP): requirements.lock $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/package.xml)
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.lock
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation $(foreach p,$(PKGS),-e src/$(p))
+	touch $(STAMP)
+
+# Rewrite the lock from the current venv, keeping only names that exist on PyPI.
+lock:
+	$(PY) tools/make_lock.py > requirements.lock
+
+clean:
+	rm -rf $(VENV) build install log out

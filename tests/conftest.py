@@ -1,0 +1,12 @@
+"""Test-process isolation for DDS (shared/design/TOOLCHAIN.md).
+
+Every pytest process gets its own ROS_DOMAIN_ID and localhost-only discovery, so tests that
+spin real nodes never see another run's traffic.  Subprocesses inherit both.
+"""
+
+import os
+
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+if 'AUV_SE3_TEST_DOMAIN_FIXED' not in os.environ:
+    os.environ['ROS_DOMAIN_ID'] = str(1 + os.getpid() % 100)
+os.environ.setdefault('MPLBACKEND', 'Agg')
