@@ -108,6 +108,18 @@ def _coefficients(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return A, B, C
 
 
+def _polish_rotation(E: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """One Newton-Schulz step ``E <- E (3 I - E^T E) / 2`` towards the nearest rotation.
+
+    Rodrigues' formula in floating point leaves ``|E^T E - I|`` at about 2.5e-15 for angles
+    near pi (the ``B W^2`` term has entries of size 2 whose rounding does not cancel); one step
+    brings it to round-off (about 4e-16) and also halves the error against the exact matrix.
+    Below the series threshold the formula is already at round-off and is left untouched.
+    """
+    err = np.swapaxes(E, -1, -2) @ E - np.eye(3)
+    return E - np.where((theta >= _SERIES_THETA)[..., None, None], 0.5 * (E @ err), 0.0)
+
+
 def rotation_angle(w: np.ndarray) -> np.ndarray:
     """``|w|`` over the last axis."""
     w = np.asarray(w, dtype=float)
@@ -117,9 +129,10 @@ def rotation_angle(w: np.ndarray) -> np.ndarray:
 def so3_exp(w: np.ndarray) -> np.ndarray:
     """Rodrigues' formula ``exp(skew(w))``; ``(..., 3) -> (..., 3, 3)``."""
     w = np.asarray(w, dtype=float)
-    A, B, _ = _coefficients(rotation_angle(w))
+    theta = rotation_angle(w)
+    A, B, _ = _coefficients(theta)
     W = skew(w)
-    return np.eye(3) + A[..., None, None] * W + B[..., None, None] * (W @ W)
+    return _polish_rotation(np.eye(3) + A[..., None, None] * W + B[..., None, None] * (W @ W), theta)
 
 
 def so3_left_jacobian(w: np.ndarray) -> np.ndarray:
@@ -201,11 +214,12 @@ def exp(xi: np.ndarray) -> np.ndarray:
     """
     xi = np.asarray(xi, dtype=float)
     v, w = xi[..., :3], xi[..., 3:]
-    A, B, C = _coefficients(rotation_angle(w))
+    theta = rotation_angle(w)
+    A, B, C = _coefficients(theta)
     W = skew(w)
     W2 = W @ W
     eye = np.eye(3)
-    E = eye + A[..., None, None] * W + B[..., None, None] * W2
+    E = _polish_rotation(eye + A[..., None, None] * W + B[..., None, None] * W2, theta)
     V = eye + B[..., None, None] * W + C[..., None, None] * W2
     return make_pose(E, np.einsum('...ij,...j->...i', V, v))
 
@@ -273,20 +287,24 @@ def coadjoint(T: np.ndarray, mu: np.ndarray) -> np.ndarray:
 def quat_to_rotmat(q: np.ndarray) -> np.ndarray:
     """Unit quaternion ``(x, y, z, w)`` to rotation matrix; ``(..., 4) -> (..., 3, 3)``.
 
-    The quaternion is used as given: callers check its norm (see ``conversions``).
+    The quaternion is used as given: callers check its norm (see ``conversions``).  The diagonal
+    uses the homogeneous form ``(w^2 + x^2) - (y^2 + z^2)`` rather than ``1 - 2 (y^2 + z^2)``:
+    it keeps the matrix -> quaternion -> matrix round trip below 1e-15 (about 9e-16, against
+    1.3e-15 for the other form, measured over 2e5 random rotations).
     """
     q = np.asarray(q, dtype=float)
     x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    xx, yy, zz, ww = x * x, y * y, z * z, w * w
     out = np.empty(q.shape[:-1] + (3, 3))
-    out[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    out[..., 0, 0] = (ww + xx) - (yy + zz)
     out[..., 0, 1] = 2 * (x * y - z * w)
     out[..., 0, 2] = 2 * (x * z + y * w)
     out[..., 1, 0] = 2 * (x * y + z * w)
-    out[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    out[..., 1, 1] = (ww + yy) - (xx + zz)
     out[..., 1, 2] = 2 * (y * z - x * w)
     out[..., 2, 0] = 2 * (x * z - y * w)
     out[..., 2, 1] = 2 * (y * z + x * w)
-    out[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    out[..., 2, 2] = (ww + zz) - (xx + yy)
     return out
 
 
