@@ -1,0 +1,740 @@
+"""rosbag2 bags (version 9, MCAP or sqlite3) written and read with the ``rosbags`` library.
+
+A bag written here is what ``ros2 bag record`` on Jazzy writes: a directory with
+``metadata.yaml`` (version 9, topics with type, serialisation format ``cdr``, offered QoS
+profiles, type description hashes) and one storage file (``<name>.mcap`` by default, or
+``<name>.db3``).  Payloads are CDR exactly as rclpy serialises them
+(``rclpy.serialization.serialize_message``, or the raw bytes a ``raw=True`` subscription
+received).
+
+Data safety.  The writer flushes at least every ``flush_period_s`` seconds (and on
+:meth:`BagRecorder.flush`): for MCAP the pending chunk is closed (with its CRC-32) and written
+to the file, for sqlite3 the open transaction is committed; ``metadata.yaml`` is rewritten
+with the counts so far.  A recorder killed with SIGKILL therefore leaves a bag whose data up
+to the last flush can be read with ``read_bag(path, recover=True)`` (or rewritten as a closed
+bag with :func:`recover_bag` / ``auv-bag recover``).  Without ``recover=True`` an unfinished,
+truncated or corrupt bag raises :class:`BagError` with a one-line reason.
+
+Times are integer nanoseconds (the recorder's clock: receive time, or sim time).
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import shutil
+import sqlite3
+import struct
+import tempfile
+import threading
+import time
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from functools import cache, lru_cache
+from pathlib import Path
+from typing import Any
+from zlib import crc32
+
+import yaml
+
+__all__ = ['BagError', 'BagRecorder', 'BagInfo', 'TopicInfo', 'read_bag', 'read_bag_raw', 'bag_info',
+           'recover_bag', 'normalize_type', 'message_class', 'type_hash', 'qos_to_rosbags',
+           'qos_from_rosbags', 'STORAGES']
+
+STORAGES = ('mcap', 'sqlite3')
+_MCAP_MAGIC = b'\x89MCAP0\r\n'
+
+
+class BagError(RuntimeError):
+    """A bag cannot be written or read; the message is one line naming the bag and the reason."""
+
+
+# ----------------------------------------------------------------------------------------------
+# Types, hashes, QoS
+
+
+def normalize_type(msgtype: Any) -> str:
+    """``'pkg/msg/Name'`` from ``'pkg/msg/Name'``, ``'pkg/Name'`` or an rclpy message class."""
+    if isinstance(msgtype, type):
+        pkg = msgtype.__module__.split('.')[0]
+        return f'{pkg}/msg/{msgtype.__name__}'
+    if not isinstance(msgtype, str):
+        raise BagError(f'message type must be a string like "nav_msgs/msg/Odometry" or a class, got {msgtype!r}')
+    parts = msgtype.strip('/').split('/')
+    if len(parts) == 2 and all(parts):
+        return f'{parts[0]}/msg/{parts[1]}'
+    if len(parts) == 3 and all(parts) and parts[1] == 'msg':
+        return '/'.join(parts)
+    raise BagError(f'message type {msgtype!r} is not of the form "pkg/msg/Name"')
+
+
+@cache
+def message_class(msgtype: str):
+    """The rclpy message class of ``'pkg/msg/Name'``."""
+    pkg, _, name = normalize_type(msgtype).split('/')
+    try:
+        return getattr(importlib.import_module(f'{pkg}.msg'), name)
+    except (ImportError, AttributeError):
+        raise BagError(f'message type {msgtype!r} is not installed (no {pkg}.msg.{name})') from None
+
+
+@lru_cache(maxsize=1)
+def _typestore():
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _share_dirs() -> list[Path]:
+    import sys
+
+    dirs = [Path(p) / 'share' for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    dirs.append(Path(sys.prefix) / 'share')
+    return dirs
+
+
+@cache
+def _wheel_type_hash(msgtype: str) -> str | None:
+    """The RIHS01 hash the installed interface package advertises (``share/<pkg>/msg/<Name>.json``)."""
+    pkg, _, name = msgtype.split('/')
+    for share in _share_dirs():
+        path = share / pkg / 'msg' / f'{name}.json'
+        if path.is_file():
+            try:
+                hashes = json.loads(path.read_text())['type_hashes']
+            except (OSError, ValueError, KeyError):
+                return None
+            for entry in hashes:
+                if entry.get('type_name') == msgtype:
+                    return entry.get('hash_string')
+    return None
+
+
+@cache
+def type_hash(msgtype: str) -> str:
+    """RIHS01 type description hash of ``msgtype``: the installed package's, else rosbags' own."""
+    msgtype = normalize_type(msgtype)
+    found = _wheel_type_hash(msgtype)
+    if found:
+        return found
+    try:
+        return _typestore().hash_rihs01(msgtype)
+    except Exception as exc:  # rosbags raises its own TypesysError subclasses
+        raise BagError(f'no type description for {msgtype!r}: {exc}') from None
+
+
+@cache
+def _msgdef(msgtype: str) -> str:
+    try:
+        return _typestore().generate_msgdef(msgtype, ros_version=2)[0]
+    except Exception as exc:  # noqa: BLE001 - any typestore failure means "unknown type"
+        raise BagError(f'no message definition for {msgtype!r} in the Jazzy type store: {exc}') from None
+
+
+def _qos_time(duration) -> Any:
+    from rosbags.interfaces import QosTime
+
+    ns = int(getattr(duration, 'nanoseconds', 0))
+    return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def qos_to_rosbags(profile=None):
+    """rosbags ``Qos`` of an rclpy ``QoSProfile`` (``None``: reliable, volatile, keep last 10)."""
+    from rclpy.qos import QoSProfile
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
+
+    if profile is None:
+        profile = QoSProfile(depth=10)
+    if not isinstance(profile, QoSProfile):
+        raise BagError(f'qos_profile must be an rclpy QoSProfile, got {profile!r}')
+    return Qos(history=QosHistory[profile.history.name], depth=int(profile.depth),
+               reliability=QosReliability[profile.reliability.name],
+               durability=QosDurability[profile.durability.name],
+               deadline=_qos_time(profile.deadline), lifespan=_qos_time(profile.lifespan),
+               liveliness=QosLiveliness[profile.liveliness.name],
+               liveliness_lease_duration=_qos_time(profile.liveliness_lease_duration),
+               avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+def _as_qos_list(qos_profile) -> list:
+    """Offered profiles from an rclpy ``QoSProfile``, a rosbags ``Qos`` or a list of those."""
+    from rosbags.interfaces import Qos
+
+    if isinstance(qos_profile, Qos):
+        return [qos_profile]
+    if isinstance(qos_profile, (list, tuple)) and qos_profile and all(isinstance(q, Qos) for q in qos_profile):
+        return list(qos_profile)
+    return [qos_to_rosbags(qos_profile)]
+
+
+def qos_from_rosbags(qos_list) -> Any:
+    """An rclpy ``QoSProfile`` that matches the recorded offered profiles (for replay).
+
+    Several publishers may have offered different profiles: replay is reliable only if all
+    were, transient local only if all were (what ``ros2 bag play`` does).
+    """
+    from rclpy.duration import Duration
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    if not qos_list:
+        return QoSProfile(depth=10)
+    reliable = all(q.reliability.name == 'RELIABLE' for q in qos_list)
+    transient = all(q.durability.name == 'TRANSIENT_LOCAL' for q in qos_list)
+    first = qos_list[0]
+    depth = max(1, max(int(q.depth) for q in qos_list))
+    profile = QoSProfile(
+        history=HistoryPolicy.KEEP_ALL if first.history.name == 'KEEP_ALL' else HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE)
+    if first.deadline.sec or first.deadline.nsec:
+        profile.deadline = Duration(seconds=first.deadline.sec, nanoseconds=first.deadline.nsec)
+    return profile
+
+
+# ----------------------------------------------------------------------------------------------
+# Writing
+
+
+def _writer_classes():
+    """rosbags' Writer with an MCAP storage that stores chunk CRCs (rosbags writes 0 = none)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2.storage_mcap import McapWriter
+    from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
+
+    class CrcMcapWriter(McapWriter):
+        def close_chunk(self) -> None:
+            # The chunk record is <op u8><len u64><start u64><end u64><size u64><crc u32>...:
+            # patch the CRC of the uncompressed records in after rosbags wrote the chunk.
+            crc = crc32(self.chunk.bio.getvalue())
+            start = self.bio.tell()
+            super().close_chunk()
+            end = self.bio.tell()
+            self.bio.seek(start + 33)
+            self.bio.write(struct.pack('<I', crc))
+            self.bio.seek(end)
+
+    class BagWriter(Writer):
+        STORAGE_PLUGINS = {StoragePlugin.SQLITE3: Sqlite3Writer, StoragePlugin.MCAP: CrcMcapWriter}
+
+    return BagWriter, StoragePlugin
+
+
+class BagRecorder:
+    """Write a rosbag2 (version 9) bag.
+
+    Parameters
+    ----------
+    path : bag directory to create (must not exist).
+    storage : ``'mcap'`` (default) or ``'sqlite3'``.
+    flush_period_s : data older than this is on disk (chunk closed / transaction committed).
+    fsync : also ``os.fsync`` at every flush (survives an OS crash, not only a killed process).
+
+    ``add_topic(name, msgtype, qos_profile)`` then ``write(name, msg_or_bytes, t_ns)``;
+    ``close()`` (or use as a context manager).  Thread-safe.
+    """
+
+    def __init__(self, path: str | os.PathLike, storage: str = 'mcap', *, flush_period_s: float = 1.0,
+                 fsync: bool = False):
+        if storage not in STORAGES:
+            raise BagError(f'storage: {storage!r} is not one of {", ".join(STORAGES)}')
+        if not (isinstance(flush_period_s, (int, float)) and 0 < flush_period_s < float('inf')):
+            raise BagError(f'flush_period_s: must be a positive number of seconds, got {flush_period_s!r}')
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(f'{self.path}: already exists (a bag is never overwritten)')
+        self.storage = storage
+        self.flush_period_s = float(flush_period_s)
+        self.fsync = bool(fsync)
+        writer_cls, plugin = _writer_classes()
+        self._writer = writer_cls(self.path, version=9,
+                                  storage_plugin=plugin.MCAP if storage == 'mcap' else plugin.SQLITE3)
+        try:
+            self._writer.open()
+        except Exception as exc:  # noqa: BLE001 - OSError, WriterError
+            raise BagError(f'{self.path}: cannot create bag: {exc}') from None
+        self._writer.set_custom_data('writer', 'auv_msgs_py.bag')
+        self._conns: dict[str, Any] = {}
+        self._classes: dict[str, type] = {}
+        self._counts: dict[str, int] = {}
+        self._lock = threading.Lock()
+        self._closed = False
+        self._last_flush = time.monotonic()
+        self._write_metadata()
+
+    # -- topics and messages
+    def add_topic(self, name: str, msgtype: Any, qos_profile=None) -> None:
+        """Register topic ``name`` of ``msgtype`` offered with ``qos_profile`` (rclpy ``QoSProfile``)."""
+        if not isinstance(name, str) or not name:
+            raise BagError(f'topic name must be a non-empty string, got {name!r}')
+        msgtype = normalize_type(msgtype)
+        with self._lock:
+            self._check_open()
+            if name in self._conns:
+                if self._conns[name].msgtype != msgtype:
+                    raise BagError(f'topic {name}: already added with type {self._conns[name].msgtype}, '
+                                   f'not {msgtype}')
+                return
+            qos = _as_qos_list(qos_profile)
+            self._classes[name] = message_class(msgtype)
+            self._conns[name] = self._writer.add_connection(
+                name, msgtype, msgdef=_msgdef(msgtype), rihs01=type_hash(msgtype),
+                serialization_format='cdr', offered_qos_profiles=qos)
+            self._counts[name] = 0
+            self._write_metadata()
+
+    def write(self, topic: str, msg: Any, t_ns: int) -> None:
+        """Append ``msg`` (an rclpy message of the topic's type, or its CDR bytes) at ``t_ns``."""
+        conn = self._conns.get(topic)
+        if conn is None:
+            raise BagError(f'topic {topic!r} was not added to bag {self.path} '
+                           f'(known: {", ".join(self._conns) or "none"})')
+        if isinstance(msg, (bytes, bytearray, memoryview)):
+            data = bytes(msg)
+        else:
+            if type(msg) is not self._classes[topic]:
+                raise BagError(f'topic {topic}: expected a {conn.msgtype} message, got {type(msg).__name__}')
+            from rclpy.serialization import serialize_message
+            data = serialize_message(msg)
+        if isinstance(t_ns, bool) or not isinstance(t_ns, int) or t_ns < 0:
+            try:
+                t_ns = int(t_ns)
+            except (TypeError, ValueError):
+                raise BagError(f'topic {topic}: t_ns must be a non-negative integer, got {t_ns!r}') from None
+            if t_ns < 0:
+                raise BagError(f'topic {topic}: t_ns must be a non-negative integer, got {t_ns!r}')
+        with self._lock:
+            self._check_open()
+            self._writer.write(conn, t_ns, data)
+            self._counts[topic] += 1
+            if time.monotonic() - self._last_flush >= self.flush_period_s:
+                self._flush_locked()
+
+    def flush(self) -> None:
+        """Put everything written so far on disk (readable after a SIGKILL with ``recover=True``)."""
+        with self._lock:
+            if not self._closed:
+                self._flush_locked()
+
+    def close(self) -> None:
+        """Finish the bag (MCAP summary and footer, final ``metadata.yaml``).  Idempotent."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            try:
+                self._writer.close()
+            except Exception as exc:  # noqa: BLE001
+                raise BagError(f'{self.path}: cannot close bag: {exc}') from None
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written per topic."""
+        return dict(self._counts)
+
+    @property
+    def message_count(self) -> int:
+        return sum(self._counts.values())
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    @property
+    def topics(self) -> dict[str, str]:
+        """Topic name -> message type."""
+        return {k: c.msgtype for k, c in self._conns.items()}
+
+    def __enter__(self) -> BagRecorder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        # Close even on an exception: the data written so far is what the user wants to see.
+        self.close()
+
+    def __del__(self):  # pragma: no cover - best effort if a user forgets close()
+        try:
+            if not self._closed:
+                self.close()
+        except Exception:  # noqa: BLE001
+            pass
+
+    # -- internals
+    def _check_open(self) -> None:
+        if self._closed:
+            raise BagError(f'{self.path}: bag is closed')
+
+    def _flush_locked(self) -> None:
+        st = self._writer.storage
+        if self.storage == 'mcap':
+            if st.chunk.msgs:
+                st.close_chunk()
+            st.bio.flush()
+            if self.fsync:
+                os.fsync(st.bio.fileno())
+        else:
+            st.conn.commit()
+        self._write_metadata()
+        self._last_flush = time.monotonic()
+
+    def _write_metadata(self) -> None:
+        """``metadata.yaml`` as rosbags writes it at close, with the counts so far."""
+        from rosbags.rosbag2.metadata import dump_qos_v9
+
+        w = self._writer
+        count = sum(w.counts.values())
+        start = w.min_timestamp if count else 0
+        duration = max(0, w.max_timestamp - w.min_timestamp) if count else 0
+        name = w.storage.path.name
+        info = {
+            'version': 9, 'storage_identifier': self.storage, 'relative_file_paths': [name],
+            'duration': {'nanoseconds': duration}, 'starting_time': {'nanoseconds_since_epoch': start},
+            'message_count': count,
+            'topics_with_message_count': [
+                {'topic_metadata': {'name': c.topic, 'type': c.msgtype, 'serialization_format': 'cdr',
+                                    'offered_qos_profiles': dump_qos_v9(c.ext.offered_qos_profiles),
+                                    'type_description_hash': c.digest},
+                 'message_count': w.counts[c.id]} for c in w.connections],
+            'compression_format': '', 'compression_mode': '',
+            'files': [{'path': name, 'starting_time': {'nanoseconds_since_epoch': start},
+                       'duration': {'nanoseconds': duration}, 'message_count': count}],
+            'custom_data': dict(w.custom_data) or None, 'ros_distro': 'rosbags',
+        }
+        tmp = self.path / 'metadata.yaml.tmp'
+        tmp.write_text(yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False))
+        tmp.replace(self.path / 'metadata.yaml')
+
+
+# ----------------------------------------------------------------------------------------------
+# Reading
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """One topic of a bag."""
+
+    name: str
+    msgtype: str
+    count: int
+    qos: list = field(default_factory=list)  # rosbags Qos entries (offered profiles)
+    type_hash: str = ''
+
+
+@dataclass(frozen=True)
+class BagInfo:
+    """What a bag holds.  ``complete`` is False for a bag whose writer never closed it."""
+
+    path: Path
+    storage: str
+    complete: bool
+    topics: dict[str, TopicInfo]
+    message_count: int
+    start_ns: int
+    end_ns: int
+    note: str = ''
+
+    @property
+    def duration_s(self) -> float:
+        return (self.end_ns - self.start_ns) * 1e-9 if self.message_count else 0.0
+
+
+@dataclass
+class _Opened:
+    info: BagInfo
+    messages: Any  # callable(topics: set[str] | None) -> iterator of (topic, t_ns, bytes)
+
+
+def _storage_file(path: Path) -> tuple[str, Path]:
+    """(storage id, storage file) of a bag directory or a bare ``.mcap`` / ``.db3`` file."""
+    if not path.exists():
+        raise BagError(f'{path}: no such bag')
+    if path.is_file():
+        kinds = {'.mcap': 'mcap', '.db3': 'sqlite3'}
+        if path.suffix not in kinds:
+            raise BagError(f'{path}: not a bag (expected a directory, a .mcap or a .db3 file)')
+        return kinds[path.suffix], path
+    meta = path / 'metadata.yaml'
+    if meta.is_file():
+        try:
+            info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+            storage = info['storage_identifier']
+            files = [path / Path(p).name for p in info['relative_file_paths']]
+        except Exception as exc:  # noqa: BLE001 - yaml errors, wrong layout
+            raise BagError(f'{meta}: not a rosbag2 metadata file ({type(exc).__name__}: {exc})'.splitlines()[0]) \
+                from None
+        if storage not in STORAGES:
+            raise BagError(f'{path}: storage {storage!r} is not supported (only {", ".join(STORAGES)})')
+        if len(files) != 1:
+            raise BagError(f'{path}: bags split into {len(files)} files are not supported')
+        if not files[0].is_file():
+            raise BagError(f'{path}: storage file {files[0].name} is missing')
+        return storage, files[0]
+    found = sorted(path.glob('*.mcap')) + sorted(path.glob('*.db3'))
+    if len(found) != 1:
+        raise BagError(f'{path}: not a bag (no metadata.yaml and {len(found)} storage files)')
+    return ('mcap' if found[0].suffix == '.mcap' else 'sqlite3'), found[0]
+
+
+def _mcap_complete(file: Path) -> bool:
+    size = file.stat().st_size
+    if size < 8 + 37:
+        return False
+    with file.open('rb') as f:
+        f.seek(-37, 2)
+        tail = f.read(37)
+    return tail[0] == 0x02 and tail[-8:] == _MCAP_MAGIC
+
+
+def _sqlite_complete(path: Path, file: Path) -> bool:
+    """True for a closed sqlite3 bag, False for an unfinished one; BagError if it is no database."""
+    for suffix in ('-journal', '-wal'):
+        extra = file.with_name(file.name + suffix)
+        if extra.exists() and extra.stat().st_size > 0:
+            return False
+    try:
+        con = sqlite3.connect(f'file:{file}?mode=ro&immutable=1', uri=True)
+        try:
+            tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+            check = con.execute('PRAGMA quick_check').fetchone()[0]
+            if check != 'ok':
+                raise BagError(f'{path}: corrupt sqlite3 file {file.name} (quick_check: {check})')
+            if not {'topics', 'messages'} <= tables:
+                raise BagError(f'{path}: {file.name} is not a rosbag2 database (tables: {", ".join(sorted(tables))})')
+            return 'metadata' in tables and con.execute('SELECT count(*) FROM metadata').fetchone()[0] > 0
+        finally:
+            con.close()
+    except sqlite3.Error as exc:
+        raise BagError(f'{path}: corrupt sqlite3 file {file.name} ({_first_line(exc)})') from None
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f'{type(exc).__name__}: {text[0]}' if text else type(exc).__name__
+
+
+def _open_complete(path: Path, storage: str, file: Path) -> _Opened:
+    from rosbags.rosbag2 import Reader
+
+    target = path if (path.is_dir() and (path / 'metadata.yaml').is_file()) else file
+    try:
+        with Reader(target) as reader:
+            topics = {c.topic: TopicInfo(c.topic, c.msgtype, c.msgcount, list(c.ext.offered_qos_profiles),
+                                         c.digest) for c in reader.connections}
+            count, start, end = reader.message_count, reader.start_time, reader.end_time
+    except Exception as exc:  # noqa: BLE001 - rosbags ReaderError, OSError, struct/yaml errors
+        raise BagError(f'{path}: cannot read bag ({_first_line(exc)})') from None
+    info = BagInfo(path, storage, True, topics, count, start if count else 0, (end - 1) if count else 0)
+
+    def messages(wanted):
+        try:
+            with Reader(target) as reader:
+                conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
+                if not conns:
+                    return
+                for conn, t_ns, data in reader.messages(connections=conns):
+                    yield conn.topic, t_ns, data
+        except BagError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - corruption found while reading
+            raise BagError(f'{path}: corrupt bag ({_first_line(exc)})') from None
+
+    return _Opened(info, messages)
+
+
+def _recover_mcap(path: Path, file: Path) -> tuple[dict[str, TopicInfo], list, str]:
+    """Every intact message of an MCAP file, read front to back without the summary."""
+    from mcap.exceptions import EndOfFile, McapError
+    from mcap.records import Channel, Footer, Message, Schema
+    from mcap.stream_reader import StreamReader
+    from rosbags.rosbag2.metadata import parse_qos
+
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, str, list]] = {}
+    msgs: list[tuple[int, int, str, bytes]] = []
+    note = ''
+    with file.open('rb') as f:
+        reader = StreamReader(f, validate_crcs=True, record_size_limit=1 << 30)
+        seq = 0
+        try:
+            for rec in reader.records:
+                if isinstance(rec, Schema):
+                    schemas[rec.id] = rec.name
+                elif isinstance(rec, Channel):
+                    try:
+                        qos = parse_qos(rec.metadata.get('offered_qos_profiles', ''))
+                    except Exception:  # noqa: BLE001 - bad QoS text: keep the data anyway
+                        qos = []
+                    channels[rec.id] = (rec.topic, schemas.get(rec.schema_id, ''), qos)
+                elif isinstance(rec, Message):
+                    if rec.channel_id in channels:
+                        msgs.append((rec.log_time, seq, channels[rec.channel_id][0], bytes(rec.data)))
+                        seq += 1
+                elif isinstance(rec, Footer):
+                    break
+        except EndOfFile:
+            note = 'truncated: the writer stopped before closing it; read up to its last flush'
+        except (McapError, ValueError, struct.error, UnicodeDecodeError) as exc:
+            if not msgs and not channels:
+                raise BagError(f'{path}: corrupt MCAP file {file.name} ({_first_line(exc)})') from None
+            note = f'corrupt after {len(msgs)} messages ({_first_line(exc)}); read up to there'
+    msgs.sort()
+    counts: dict[str, int] = {}
+    for _, _, topic, _ in msgs:
+        counts[topic] = counts.get(topic, 0) + 1
+    topics = {name: TopicInfo(name, msgtype, counts.get(name, 0), qos, _safe_hash(msgtype))
+              for name, msgtype, qos in channels.values()}
+    return topics, [(t, topic, data) for t, _, topic, data in msgs], note
+
+
+def _safe_hash(msgtype: str) -> str:
+    try:
+        return type_hash(msgtype)
+    except BagError:
+        return ''
+
+
+def _recover_sqlite(path: Path, file: Path) -> tuple[dict[str, TopicInfo], list, str]:
+    """Every committed message of a sqlite3 bag (SQLite rolls an unfinished transaction back)."""
+    from rosbags.rosbag2.metadata import parse_qos
+
+    with tempfile.TemporaryDirectory() as tmp:
+        # Work on a copy: opening the file read-write replays its journal, and a reader must not
+        # change the bag it reads.
+        copy = Path(tmp) / file.name
+        shutil.copy2(file, copy)
+        for suffix in ('-journal', '-wal'):
+            extra = file.with_name(file.name + suffix)
+            if extra.exists():
+                shutil.copy2(extra, copy.with_name(copy.name + suffix))
+        try:
+            con = sqlite3.connect(str(copy))
+            try:
+                rows = con.execute('SELECT id, name, type, offered_qos_profiles FROM topics').fetchall()
+                msgs = con.execute('SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp, id').fetchall()
+            finally:
+                con.close()
+        except sqlite3.Error as exc:
+            raise BagError(f'{path}: corrupt sqlite3 file {file.name} ({_first_line(exc)})') from None
+    names = {}
+    topics = {}
+    for tid, name, msgtype, qos_text in rows:
+        try:
+            qos = parse_qos(qos_text)
+        except Exception:  # noqa: BLE001
+            qos = []
+        names[tid] = name
+        topics[name] = (msgtype, qos)
+    counts: dict[str, int] = {}
+    out = []
+    for tid, t_ns, data in msgs:
+        name = names.get(tid)
+        if name is None:
+            continue
+        counts[name] = counts.get(name, 0) + 1
+        out.append((t_ns, name, bytes(data)))
+    infos = {n: TopicInfo(n, mt, counts.get(n, 0), q, _safe_hash(mt)) for n, (mt, q) in topics.items()}
+    return infos, out, 'unfinished: the writer stopped before closing it; read its committed data'
+
+
+def _open(path: str | os.PathLike, recover: bool) -> _Opened:
+    path = Path(path)
+    storage, file = _storage_file(path)
+    if storage == 'mcap':
+        try:
+            with file.open('rb') as f:
+                head = f.read(8)
+        except OSError as exc:
+            raise BagError(f'{path}: cannot open {file.name}: {exc.strerror}') from None
+        if head != _MCAP_MAGIC:
+            raise BagError(f'{path}: {file.name} is not an MCAP file (bad magic {head!r})')
+        complete = _mcap_complete(file)
+    else:
+        complete = _sqlite_complete(path, file)
+    if complete:
+        try:
+            return _open_complete(path, storage, file)
+        except BagError:
+            if not recover:
+                raise
+    elif not recover:
+        what = 'has no MCAP footer' if storage == 'mcap' else 'was never closed'
+        raise BagError(f'{path}: bag is incomplete or truncated ({file.name} {what}: the recorder stopped '
+                       f'without closing it, or the file was cut); read what is intact with recover=True '
+                       f'or `auv-bag recover {path}`')
+    topics, msgs, note = (_recover_mcap if storage == 'mcap' else _recover_sqlite)(path, file)
+    count = len(msgs)
+    info = BagInfo(path, storage, False, topics, count, msgs[0][0] if msgs else 0, msgs[-1][0] if msgs else 0,
+                   note or 'recovered')
+
+    def messages(wanted):
+        for t_ns, topic, data in msgs:
+            if wanted is None or topic in wanted:
+                yield topic, t_ns, data
+
+    return _Opened(info, messages)
+
+
+def _wanted(info: BagInfo, topics: Iterable[str] | None) -> set[str] | None:
+    if topics is None:
+        return None
+    if isinstance(topics, str):
+        topics = [topics]
+    wanted = set()
+    for name in topics:
+        for candidate in (name, '/' + name.lstrip('/'), name.lstrip('/')):
+            if candidate in info.topics:
+                wanted.add(candidate)
+                break
+        else:
+            raise BagError(f'{info.path}: no topic {name!r} in the bag (topics: {", ".join(sorted(info.topics))})')
+    return wanted
+
+
+def bag_info(path: str | os.PathLike, *, recover: bool = False) -> BagInfo:
+    """Topics (type, count, QoS, hash), message count, start/end times of a bag."""
+    return _open(path, recover).info
+
+
+def read_bag_raw(path: str | os.PathLike, topics: Iterable[str] | None = None, *,
+                 recover: bool = False) -> Iterator[tuple[str, int, bytes]]:
+    """Iterate ``(topic, t_ns, cdr_bytes)`` in time order (optionally only ``topics``)."""
+    opened = _open(path, recover)
+    return opened.messages(_wanted(opened.info, topics))
+
+
+def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None, *,
+             recover: bool = False) -> Iterator[tuple[str, int, Any]]:
+    """Iterate ``(topic, t_ns, rclpy message)`` in time order (optionally only ``topics``).
+
+    ``recover=True`` also reads an unfinished (killed), truncated or partly corrupt bag up to
+    the last intact flush; otherwise such a bag raises :class:`BagError`.
+    """
+    from rclpy.serialization import deserialize_message
+
+    opened = _open(path, recover)
+    wanted = _wanted(opened.info, topics)
+    classes = {name: message_class(t.msgtype) for name, t in opened.info.topics.items()
+               if wanted is None or name in wanted}
+
+    def gen():
+        for topic, t_ns, data in opened.messages(wanted):
+            try:
+                msg = deserialize_message(data, classes[topic])
+            except Exception as exc:  # noqa: BLE001 - rclpy raises plain exceptions on bad CDR
+                raise BagError(f'{opened.info.path}: message on {topic} at t={t_ns} ns does not decode as '
+                               f'{opened.info.topics[topic].msgtype} ({_first_line(exc)})') from None
+            yield topic, t_ns, msg
+
+    return gen()
+
+
+def recover_bag(src: str | os.PathLike, dst: str | os.PathLike, storage: str | None = None) -> BagInfo:
+    """Rewrite the intact part of bag ``src`` as a closed bag ``dst``; return ``dst``'s info."""
+    opened = _open(src, True)
+    with BagRecorder(dst, storage or opened.info.storage) as out:
+        for name, t in opened.info.topics.items():
+            out.add_topic(name, t.msgtype, t.qos or None)
+        for topic, t_ns, data in opened.messages(None):
+            out.write(topic, data, t_ns)
+    return bag_info(dst)
