@@ -418,3 +418,59 @@ class SE3:
         if isinstance(other, SE3):
             return SE3(self.matrix @ other.matrix)
         return act(self.matrix, other)
+
+
+# ---------------------------------------------------------------------------------------------
+# Unbatched fast paths (appended for the simulator's integrator, helper "sim"): one twist, Python
+# floats.  On a single 3- or 6-vector numpy's per-call overhead dominates (``exp`` takes ~50 us,
+# these ~3 us); same formulas as :func:`so3_exp` / :func:`exp`, series below ``_SERIES_THETA`` and
+# the same one-step polish above it, tested equal to them to round-off (tests/test_sim_plant.py).
+
+def _coefficients_single(theta: float) -> tuple[float, float, float]:
+    if theta < _SERIES_THETA:
+        t2 = theta * theta
+        out = []
+        for coeffs in (_A_SERIES, _B_SERIES, _C_SERIES):
+            acc = coeffs[-1]
+            for c in coeffs[-2::-1]:
+                acc = acc * t2 + c
+            out.append(acc)
+        return out[0], out[1], out[2]
+    s, c = float(np.sin(theta)), float(np.cos(theta))
+    return s / theta, (1.0 - c) / (theta * theta), (theta - s) / (theta * theta * theta)
+
+
+def _so3_exp_parts(wx: float, wy: float, wz: float):
+    theta = (wx * wx + wy * wy + wz * wz) ** 0.5
+    A, B, C = _coefficients_single(theta)
+    xx, yy, zz, xy, xz, yz = wx * wx, wy * wy, wz * wz, wx * wy, wx * wz, wy * wz
+    # W^2 = w w^T - |w|^2 I
+    E = [1.0 - B * (yy + zz), -A * wz + B * xy, A * wy + B * xz,
+         A * wz + B * xy, 1.0 - B * (xx + zz), -A * wx + B * yz,
+         -A * wy + B * xz, A * wx + B * yz, 1.0 - B * (xx + yy)]
+    if theta >= _SERIES_THETA:
+        # One Newton-Schulz step, as _polish_rotation: E <- E - E (E^T E - I) / 2.
+        e = [[E[0], E[1], E[2]], [E[3], E[4], E[5]], [E[6], E[7], E[8]]]
+        err = [[sum(e[k][i] * e[k][j] for k in range(3)) - (1.0 if i == j else 0.0) for j in range(3)]
+               for i in range(3)]
+        E = [e[i][j] - 0.5 * sum(e[i][k] * err[k][j] for k in range(3)) for i in range(3) for j in range(3)]
+    return E, B, C, (xx, yy, zz, xy, xz, yz)
+
+
+def so3_exp_single(w) -> list[float]:
+    """Rodrigues' formula for one rotation vector: 9 floats, row-major (``so3_exp(w).ravel()``)."""
+    E, _, _, _ = _so3_exp_parts(float(w[0]), float(w[1]), float(w[2]))
+    return E
+
+
+def exp_single(xi) -> np.ndarray:
+    """:func:`exp` for one twist ``(v, w)`` (6 numbers) -> pose (4, 4), without numpy overhead."""
+    vx, vy, vz = float(xi[0]), float(xi[1]), float(xi[2])
+    wx, wy, wz = float(xi[3]), float(xi[4]), float(xi[5])
+    E, B, C, (xx, yy, zz, xy, xz, yz) = _so3_exp_parts(wx, wy, wz)
+    # V = I + B W + C W^2
+    tx = (1.0 - C * (yy + zz)) * vx + (-B * wz + C * xy) * vy + (B * wy + C * xz) * vz
+    ty = (B * wz + C * xy) * vx + (1.0 - C * (xx + zz)) * vy + (-B * wx + C * yz) * vz
+    tz = (-B * wy + C * xz) * vx + (B * wx + C * yz) * vy + (1.0 - C * (xx + yy)) * vz
+    return np.array([[E[0], E[1], E[2], tx], [E[3], E[4], E[5], ty], [E[6], E[7], E[8], tz],
+                     [0.0, 0.0, 0.0, 1.0]])

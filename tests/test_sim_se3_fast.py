@@ -1,0 +1,19 @@
+"""The unbatched se3 fast paths used by the simulator agree with the batched reference."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from auv_msgs_py import se3
+
+
+@pytest.mark.parametrize('scale', [0.0, 1e-9, 1e-3, 0.1, 0.45, 0.55, 1.0, 2.0, 3.1])
+def test_exp_single_matches_exp(scale):
+    rng = np.random.default_rng(int(scale * 1000))
+    for xi in rng.normal(size=(200, 6)) * scale:
+        assert np.max(np.abs(se3.exp_single(xi) - se3.exp(xi))) <= 2e-15
+        assert np.max(np.abs(se3.exp_single(xi.tolist()) - se3.exp(xi))) <= 2e-15
+        R = np.array(se3.so3_exp_single(xi[3:])).reshape(3, 3)
+        assert np.max(np.abs(R - se3.so3_exp(xi[3:]))) <= 2e-15
+        assert np.max(np.abs(R.T @ R - np.eye(3))) <= 2e-15
