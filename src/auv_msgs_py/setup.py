@@ -22,6 +22,7 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'auv-bag = auv_msgs_py.bag_cli:main',
 
         ],
     },

@@ -39,7 +39,7 @@ from zlib import crc32
 import yaml
 
 __all__ = ['BagError', 'BagRecorder', 'BagInfo', 'TopicInfo', 'read_bag', 'read_bag_raw', 'bag_info',
-           'recover_bag', 'normalize_type', 'message_class', 'type_hash', 'qos_to_rosbags',
+           'recover_bag', 'select_topics', 'normalize_type', 'message_class', 'type_hash', 'qos_to_rosbags',
            'qos_from_rosbags', 'STORAGES']
 
 STORAGES = ('mcap', 'sqlite3')
@@ -675,7 +675,8 @@ def _open(path: str | os.PathLike, recover: bool) -> _Opened:
     return _Opened(info, messages)
 
 
-def _wanted(info: BagInfo, topics: Iterable[str] | None) -> set[str] | None:
+def select_topics(info: BagInfo, topics: Iterable[str] | None) -> set[str] | None:
+    """The bag's names for ``topics`` (``'odom'`` matches ``/odom``); None = all; BagError if absent."""
     if topics is None:
         return None
     if isinstance(topics, str):
@@ -700,7 +701,7 @@ def read_bag_raw(path: str | os.PathLike, topics: Iterable[str] | None = None, *
                  recover: bool = False) -> Iterator[tuple[str, int, bytes]]:
     """Iterate ``(topic, t_ns, cdr_bytes)`` in time order (optionally only ``topics``)."""
     opened = _open(path, recover)
-    return opened.messages(_wanted(opened.info, topics))
+    return opened.messages(select_topics(opened.info, topics))
 
 
 def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None, *,
@@ -713,7 +714,7 @@ def read_bag(path: str | os.PathLike, topics: Iterable[str] | None = None, *,
     from rclpy.serialization import deserialize_message
 
     opened = _open(path, recover)
-    wanted = _wanted(opened.info, topics)
+    wanted = select_topics(opened.info, topics)
     classes = {name: message_class(t.msgtype) for name, t in opened.info.topics.items()
                if wanted is None or name in wanted}
 
