@@ -1,0 +1,279 @@
+"""The simulated plant: REMUS 100 on SE(3), fixed step, Lie group Runge-Kutta (RKMK4).
+
+State: pose ``g = [[R, r], [0, 1]]`` (body-to-NED) and body twist ``nu`` (paper (2), (5)):
+``g' = g hat(nu)``, ``M nu' = tau + d + N(nu, eta)``.
+
+Integrator: the Runge-Kutta-Munthe-Kaas method built on the classical RK4 tableau (Munthe-Kaas
+1998; Hairer, Lubich, Wanner, *Geometric Numerical Integration*, IV.8).  Over a step the pose is
+``g_n exp(Theta)`` and ``(Theta, nu)`` obey ``Theta' = dexp^-1_{-Theta}(nu) = nu + [Theta, nu]/2 +
+[Theta, [Theta, nu]]/12 + O(Theta^4)`` (``[a, b] = ad_a b``; the next Bernoulli term vanishes, so the
+truncation keeps order 4), ``nu' = M^-1 (tau + d + N(nu, g_n exp(Theta)))``.  RK4 is applied to
+``(Theta, nu)`` from ``Theta = 0``, and ``g_{n+1} = g_n exp(Theta_{n+1})`` by the closed-form
+exponential (``auv_msgs_py.se3``): the pose stays on SE(3) to round-off, with no Euler angles and
+no re-orthonormalisation.  Measured order of convergence: 4 (``tests/test_sim_plant.py``).
+
+Inputs over a step (zero-order hold): the commanded ``tau`` is saturated (per-axis limits,
+reported), the disturbance ``d(t_n)`` and the NED current ``v_c(t_n)`` are evaluated at the step
+start and held.  Time is ``t_n = t0 + n dt`` (not accumulated), so a batch loop and a ROS lockstep
+loop that step the same times see the same disturbance samples.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from auv_msgs_py import se3
+
+from .actuators import ActuatorLimits, SaturationMonitor
+from .disturbances import Disturbances
+from .remus100 import Remus100
+
+__all__ = ['Plant', 'StepResult']
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one :meth:`Plant.step` applied over ``[t, t + dt]``.
+
+    ``tau_command``, ``tau_applied`` (6,) N and N m; ``d`` (6,) the disturbance (body frame);
+    ``saturated`` (6,) bool, axes clipped; ``dropped`` (6,) bool, nonzero commands on unactuated
+    axes (applied as 0); ``nu_c`` (6,) the body-frame current at ``t``.
+    """
+
+    t: float
+    tau_command: np.ndarray
+    tau_applied: np.ndarray
+    d: np.ndarray
+    saturated: np.ndarray
+    dropped: np.ndarray
+    nu_c: np.ndarray
+
+
+def _check_pose(g) -> np.ndarray:
+    g = np.array(g, dtype=float)
+    if g.shape != (4, 4) or not np.all(np.isfinite(g)):
+        raise ValueError(f'g0 must be a finite (4, 4) pose, got shape {g.shape}')
+    R = g[:3, :3]
+    err = np.max(np.abs(R.T @ R - np.eye(3)))
+    if err > 1e-9 or np.linalg.det(R) < 0 or np.any(g[3] != [0, 0, 0, 1]):
+        raise ValueError(f'g0 is not a rigid-body pose (|R^T R - I| = {err:.2g}, det R = {np.linalg.det(R):.3g})')
+    return g
+
+
+class Plant:
+    """REMUS 100 plant stepped at a fixed ``dt`` (s).
+
+    ``model``: :class:`~auv_sim.remus100.Remus100` (the plant's own parameters); ``limits``:
+    :class:`~auv_sim.actuators.ActuatorLimits`; ``disturbances``: :class:`~auv_sim.disturbances.
+    Disturbances` or None (none); ``g0`` (4, 4) initial pose (default identity); ``nu0`` (6,)
+    initial twist (default rest); ``t0`` initial time (s).
+
+    Attributes: ``t`` (s), ``g`` (4, 4), ``nu`` (6,), ``steps`` (int), ``saturation``
+    (:class:`~auv_sim.actuators.SaturationMonitor`: per-axis saturated time).
+    """
+
+    def __init__(self, model: Remus100 | None = None, limits: ActuatorLimits | None = None,
+                 disturbances: Disturbances | None = None, dt: float = 0.01, g0=None, nu0=None, t0: float = 0.0):
+        if model is None:
+            model = Remus100()
+        if not isinstance(model, Remus100):
+            raise TypeError(f'model must be a Remus100, got {type(model).__name__}')
+        if limits is None:
+            limits = ActuatorLimits.for_mode('underactuated', model.params)
+        if not isinstance(limits, ActuatorLimits):
+            raise TypeError(f'limits must be an ActuatorLimits, got {type(limits).__name__}')
+        if disturbances is not None and not isinstance(disturbances, Disturbances):
+            raise TypeError(f'disturbances must be a Disturbances or None, got {type(disturbances).__name__}')
+        if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
+            raise ValueError(f'dt must be a positive number of seconds, got {dt!r}')
+        if not (isinstance(t0, (int, float)) and math.isfinite(t0) and t0 >= 0):
+            raise ValueError(f't0 must be a finite time >= 0, got {t0!r}')
+        self.model = model
+        self.limits = limits
+        self.disturbances = disturbances
+        self.dt = float(dt)
+        self.t0 = float(t0)
+        self.g = np.eye(4) if g0 is None else _check_pose(g0)
+        if nu0 is None:
+            nu = [0.0] * 6
+        else:
+            arr = np.asarray(nu0, dtype=float)
+            if arr.shape != (6,) or not np.all(np.isfinite(arr)):
+                raise ValueError(f'nu0 must be 6 finite numbers, got {nu0!r}')
+            nu = arr.tolist()
+        self._nu = nu
+        self.steps = 0
+        self.saturation = SaturationMonitor(limits)
+        self._has_current = disturbances is not None and disturbances.has_current
+
+    # -- state ---------------------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        """Current time (s): ``t0 + steps * dt``."""
+        return self.t0 + self.steps * self.dt
+
+    @property
+    def nu(self) -> np.ndarray:
+        """Body twist ``[u, v, w, p, q, r]`` (6,), m/s and rad/s (a copy)."""
+        return np.array(self._nu)
+
+    @nu.setter
+    def nu(self, value) -> None:
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != (6,) or not np.all(np.isfinite(arr)):
+            raise ValueError(f'nu must be 6 finite numbers, got {value!r}')
+        self._nu = arr.tolist()
+
+    @property
+    def R(self) -> np.ndarray:
+        return self.g[:3, :3].copy()
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.g[:3, 3].copy()
+
+    def quaternion(self) -> np.ndarray:
+        """Body-to-NED attitude as a unit quaternion ``(x, y, z, w)``."""
+        return se3.rotmat_to_quat(self.g[:3, :3])
+
+    def saturation_report(self) -> str:
+        return self.saturation.report()
+
+    # -- one step --------------------------------------------------------------------------------------
+    def disturbance_at(self, t: float) -> list[float]:
+        return self.disturbances.force_tuple(t) if self.disturbances is not None else [0.0] * 6
+
+    def step(self, tau_command) -> StepResult:
+        """Advance by ``dt`` under ``tau_command`` (6,) [N, N m], held over the step.
+
+        Saturates the command (recorded in :attr:`saturation`), adds ``d(t)`` and integrates one
+        RKMK4 step.  Returns the :class:`StepResult` of the step that started at the old ``t``.
+        """
+        try:
+            cmd = [float(x) for x in tau_command]
+        except (TypeError, ValueError):
+            raise ValueError(f'tau_command must be 6 numbers, got {tau_command!r}') from None
+        if len(cmd) != 6:
+            raise ValueError(f'tau_command must be 6 numbers, got {len(cmd)}')
+        applied, sat, dropped = self.limits.saturate_single(cmd)
+        t = self.t
+        d = self.disturbance_at(t)
+        force = [applied[i] + d[i] for i in range(6)]
+        v_c_ned = self.disturbances.current_ned(t).tolist() if self._has_current else None
+        self._advance(force, v_c_ned)
+        self.saturation.record(cmd, sat, dropped, self.dt)
+        if v_c_ned is None:
+            nu_c = np.zeros(6)
+        else:
+            nu_c = np.concatenate([self.g[:3, :3].T @ np.asarray(v_c_ned), np.zeros(3)])
+        return StepResult(t=t, tau_command=np.array(cmd), tau_applied=np.array(applied), d=np.array(d),
+                          saturated=np.array(sat), dropped=np.array(dropped), nu_c=nu_c)
+
+    def _advance(self, f, v_c_ned) -> None:
+        """One RKMK4 step with the generalised force ``f = tau + d`` (6 floats) held."""
+        h = self.dt
+        rhs = self.model.nu_dot_single
+        g = self.g
+        R = g[:3, :3].tolist()
+        k_row = R[2]                                    # R^T e3 = row 2 of R
+        if v_c_ned is not None:
+            # Body-frame current at the step start, c = R_n^T v_c; at a stage R_n E: E^T c.
+            c = [R[0][j] * v_c_ned[0] + R[1][j] * v_c_ned[1] + R[2][j] * v_c_ned[2] for j in range(3)]
+        nu0 = self._nu
+
+        def stage(theta, nu):
+            # Attitude R_n exp(theta_w) enters only through k = E^T k_n (and the current).
+            E = se3.so3_exp_single(theta[3:])
+            k = [k_row[0] * E[0] + k_row[1] * E[3] + k_row[2] * E[6],
+                 k_row[0] * E[1] + k_row[1] * E[4] + k_row[2] * E[7],
+                 k_row[0] * E[2] + k_row[1] * E[5] + k_row[2] * E[8]]
+            if v_c_ned is None:
+                return rhs(nu, k, f)
+            vc = [E[0] * c[0] + E[3] * c[1] + E[6] * c[2],
+                  E[1] * c[0] + E[4] * c[1] + E[7] * c[2],
+                  E[2] * c[0] + E[5] * c[1] + E[8] * c[2]]
+            return rhs(nu, k, f, vc)
+
+        a1 = rhs(nu0, k_row, f, c) if v_c_ned is not None else rhs(nu0, k_row, f)
+        K1 = nu0
+        th2 = [0.5 * h * x for x in K1]
+        nu2 = [nu0[i] + 0.5 * h * a1[i] for i in range(6)]
+        a2 = stage(th2, nu2)
+        K2 = _dexpinv(th2, nu2)
+        th3 = [0.5 * h * x for x in K2]
+        nu3 = [nu0[i] + 0.5 * h * a2[i] for i in range(6)]
+        a3 = stage(th3, nu3)
+        K3 = _dexpinv(th3, nu3)
+        th4 = [h * x for x in K3]
+        nu4 = [nu0[i] + h * a3[i] for i in range(6)]
+        a4 = stage(th4, nu4)
+        K4 = _dexpinv(th4, nu4)
+        h6 = h / 6.0
+        theta = [h6 * (K1[i] + 2.0 * K2[i] + 2.0 * K3[i] + K4[i]) for i in range(6)]
+        self._nu = [nu0[i] + h6 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i]) for i in range(6)]
+        self.g = g @ se3.exp_single(theta)
+        self.steps += 1
+
+    # -- convenience -----------------------------------------------------------------------------------
+    def run(self, tau, steps: int, record: bool = True):
+        """Step ``steps`` times under ``tau``: a (6,) constant, a (steps, 6) array, or ``f(t, plant)``.
+
+        Returns a dict of arrays (``t`` (steps + 1,), ``g`` (steps + 1, 4, 4), ``nu``, ``tau_applied``,
+        ``d`` (steps, 6)) when ``record``; else None.
+        """
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
+            raise ValueError(f'steps must be an integer >= 0, got {steps!r}')
+        if callable(tau):
+            get = tau
+        else:
+            arr = np.asarray(tau, dtype=float)
+            if arr.shape == (6,):
+                const = arr.tolist()
+
+                def get(t, plant):
+                    return const
+            elif arr.shape == (steps, 6):
+                rows = arr.tolist()
+                start = self.steps
+
+                def get(t, plant):
+                    return rows[plant.steps - start]
+            else:
+                raise ValueError(f'tau must have shape (6,) or ({steps}, 6), got {arr.shape}')
+        if not record:
+            for _ in range(steps):
+                self.step(get(self.t, self))
+            return None
+        ts, gs, nus, taus, ds = [self.t], [self.g], [self.nu], [], []
+        for _ in range(steps):
+            res = self.step(get(self.t, self))
+            ts.append(self.t)
+            gs.append(self.g)
+            nus.append(self.nu)
+            taus.append(res.tau_applied)
+            ds.append(res.d)
+        return {'t': np.array(ts), 'g': np.array(gs), 'nu': np.array(nus),
+                'tau_applied': np.array(taus).reshape(-1, 6), 'd': np.array(ds).reshape(-1, 6)}
+
+
+def _dexpinv(theta, xi):
+    """``xi + [theta, xi]/2 + [theta, [theta, xi]]/12`` on se(3) twists ``(v, w)`` (6 floats each).
+
+    ``[a, b] = ad_a b = (w_a x v_b + v_a x w_b, w_a x w_b)`` (``auv_msgs_py.se3.ad``).
+    """
+    def bracket(a, b):
+        av0, av1, av2, aw0, aw1, aw2 = a
+        bv0, bv1, bv2, bw0, bw1, bw2 = b
+        return (aw1 * bv2 - aw2 * bv1 + av1 * bw2 - av2 * bw1,
+                aw2 * bv0 - aw0 * bv2 + av2 * bw0 - av0 * bw2,
+                aw0 * bv1 - aw1 * bv0 + av0 * bw1 - av1 * bw0,
+                aw1 * bw2 - aw2 * bw1,
+                aw2 * bw0 - aw0 * bw2,
+                aw0 * bw1 - aw1 * bw0)
+
+    b1 = bracket(theta, xi)
+    b2 = bracket(theta, b1)
+    return [xi[i] + 0.5 * b1[i] + b2[i] / 12.0 for i in range(6)]
