@@ -74,6 +74,25 @@ def test_split_with_neutral_and_paper_variants(nu, rpy):
     assert np.max(np.abs(split - ref)) <= _tol(ref)
 
 
+@settings(max_examples=100, deadline=None)
+@given(states, angles)
+def test_general_form_with_cg_and_cb_offsets(nu, rpy):
+    # x_G, y_G != 0 and a CB off the origin take the general rigid-body/restoring path; the split
+    # identity must still hold, and with zero offsets both paths agree.
+    model = Remus100(P.replace(x_G=0.012, y_G=-0.004, x_B=0.003, z_B=-0.002))
+    assert model._N0 == model._N0_general and MODEL._N0 == MODEL._N0_prestero
+    nu = np.array(nu)
+    R = se3.rpy_to_rotmat(np.array(rpy))
+    split = -model.C(nu) @ nu - model.D(nu) @ nu - model.g(R)
+    assert np.max(np.abs(split - model.N(nu, R))) <= _tol(split)
+    k = R[2]
+    a = np.array(MODEL._N0_general(*nu, *k))
+    b = np.array(MODEL._N0_prestero(*nu, *k))
+    assert np.max(np.abs(a - b)) <= _tol(a)
+    acc = model.nu_dot(nu, R, np.ones(6))
+    assert np.allclose(model.nu_dot_single(tuple(nu), tuple(k), (1.0,) * 6), acc, rtol=1e-13, atol=1e-12)
+
+
 def test_split_batched_matches_single():
     rng = np.random.default_rng(3)
     nu = rng.uniform(-1, 1, (4, 5, 6))

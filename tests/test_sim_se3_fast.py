@@ -8,7 +8,7 @@ import pytest
 from auv_msgs_py import se3
 
 
-@pytest.mark.parametrize('scale', [0.0, 1e-9, 1e-3, 0.1, 0.45, 0.55, 1.0, 2.0, 3.1])
+@pytest.mark.parametrize('scale', [0.0, 1e-9, 1e-3, 0.03, 0.06, 0.1, 0.45, 0.55, 1.0, 2.0, 3.1])
 def test_exp_single_matches_exp(scale):
     rng = np.random.default_rng(int(scale * 1000))
     for xi in rng.normal(size=(200, 6)) * scale:
@@ -17,3 +17,6 @@ def test_exp_single_matches_exp(scale):
         R = np.array(se3.so3_exp_single(xi[3:])).reshape(3, 3)
         assert np.max(np.abs(R - se3.so3_exp(xi[3:]))) <= 2e-15
         assert np.max(np.abs(R.T @ R - np.eye(3))) <= 2e-15
+        a = xi[:3] * 10.0
+        rot = np.array(se3.so3_rotate_single(xi[3:], a))
+        assert np.max(np.abs(rot - se3.so3_exp(xi[3:]) @ a)) <= 2e-15 * max(1.0, np.max(np.abs(a)))

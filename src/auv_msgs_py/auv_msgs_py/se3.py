@@ -427,6 +427,12 @@ class SE3:
 # the same one-step polish above it, tested equal to them to round-off (tests/test_sim_plant.py).
 
 def _coefficients_single(theta: float) -> tuple[float, float, float]:
+    t2 = theta * theta
+    if t2 < 0.01:
+        # theta < 0.1 (every integrator step): five terms are exact to < 3e-18.
+        return (1.0 + t2 * (-1.0 / 6 + t2 * (1.0 / 120 + t2 * (-1.0 / 5040 + t2 / 362880))),
+                0.5 + t2 * (-1.0 / 24 + t2 * (1.0 / 720 + t2 * (-1.0 / 40320 + t2 / 3628800))),
+                1.0 / 6 + t2 * (-1.0 / 120 + t2 * (1.0 / 5040 + t2 * (-1.0 / 362880 + t2 / 39916800))))
     if theta < _SERIES_THETA:
         t2 = theta * theta
         out = []
@@ -474,3 +480,13 @@ def exp_single(xi) -> np.ndarray:
     tz = (-B * wy + C * xz) * vx + (B * wx + C * yz) * vy + (1.0 - C * (xx + yy)) * vz
     return np.array([[E[0], E[1], E[2], tx], [E[3], E[4], E[5], ty], [E[6], E[7], E[8], tz],
                      [0.0, 0.0, 0.0, 1.0]])
+
+
+def so3_rotate_single(w, a) -> tuple[float, float, float]:
+    """``so3_exp(w) @ a`` for one rotation vector and one 3-vector (Rodrigues on the vector)."""
+    wx, wy, wz = float(w[0]), float(w[1]), float(w[2])
+    ax, ay, az = float(a[0]), float(a[1]), float(a[2])
+    A, B, _ = _coefficients_single((wx * wx + wy * wy + wz * wz) ** 0.5)
+    cx, cy, cz = wy * az - wz * ay, wz * ax - wx * az, wx * ay - wy * ax          # w x a
+    dx, dy, dz = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx          # w x (w x a)
+    return ax + A * cx + B * dx, ay + A * cy + B * dy, az + A * cz + B * dz

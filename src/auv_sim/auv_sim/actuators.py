@@ -26,6 +26,7 @@ __all__ = ['AXES', 'MODES', 'ActuatorLimits', 'SaturationMonitor']
 
 AXES = ('X', 'Y', 'Z', 'K', 'M', 'N')
 MODES = ('underactuated', 'full')
+_INF = float('inf')
 _ACTUATED = {'underactuated': (True, False, False, False, True, True), 'full': (True,) * 6}
 
 
@@ -98,7 +99,7 @@ class ActuatorLimits:
         applied, sat, dropped = [0.0] * 6, [False] * 6, [False] * 6
         for i in range(6):
             x = float(tau[i])
-            if not (x == x and abs(x) != float('inf')):
+            if not -_INF < x < _INF:
                 raise ValueError(f'tau[{AXES[i]}] is not finite: {x!r}')
             if act[i]:
                 c = lim[i]
@@ -131,6 +132,8 @@ class SaturationMonitor:
 
     def record(self, tau_cmd, saturated, dropped, dt: float) -> None:
         self.total_time += dt
+        if not (any(saturated) or any(dropped)):
+            return
         for i in range(6):
             if saturated[i]:
                 self.time[i] += dt

@@ -33,6 +33,9 @@ from .remus100 import Remus100
 
 __all__ = ['Plant', 'StepResult']
 
+_ZERO6 = np.zeros(6)
+_ZERO6.setflags(write=False)
+
 
 @dataclass(frozen=True)
 class StepResult:
@@ -166,7 +169,7 @@ class Plant:
         self._advance(force, v_c_ned)
         self.saturation.record(cmd, sat, dropped, self.dt)
         if v_c_ned is None:
-            nu_c = np.zeros(6)
+            nu_c = _ZERO6
         else:
             nu_c = np.concatenate([self.g[:3, :3].T @ np.asarray(v_c_ned), np.zeros(3)])
         return StepResult(t=t, tau_command=np.array(cmd), tau_applied=np.array(applied), d=np.array(d),
@@ -184,18 +187,15 @@ class Plant:
             c = [R[0][j] * v_c_ned[0] + R[1][j] * v_c_ned[1] + R[2][j] * v_c_ned[2] for j in range(3)]
         nu0 = self._nu
 
+        rotate = se3.so3_rotate_single
+
         def stage(theta, nu):
-            # Attitude R_n exp(theta_w) enters only through k = E^T k_n (and the current).
-            E = se3.so3_exp_single(theta[3:])
-            k = [k_row[0] * E[0] + k_row[1] * E[3] + k_row[2] * E[6],
-                 k_row[0] * E[1] + k_row[1] * E[4] + k_row[2] * E[7],
-                 k_row[0] * E[2] + k_row[1] * E[5] + k_row[2] * E[8]]
+            # The attitude R_n exp(theta_w) enters only through k = R^T e3 = exp(-theta_w) k_n
+            # (and the body-frame current exp(-theta_w) c).
+            mw = (-theta[3], -theta[4], -theta[5])
             if v_c_ned is None:
-                return rhs(nu, k, f)
-            vc = [E[0] * c[0] + E[3] * c[1] + E[6] * c[2],
-                  E[1] * c[0] + E[4] * c[1] + E[7] * c[2],
-                  E[2] * c[0] + E[5] * c[1] + E[8] * c[2]]
-            return rhs(nu, k, f, vc)
+                return rhs(nu, rotate(mw, k_row), f)
+            return rhs(nu, rotate(mw, k_row), f, rotate(mw, c))
 
         a1 = rhs(nu0, k_row, f, c) if v_c_ned is not None else rhs(nu0, k_row, f)
         K1 = nu0
@@ -259,21 +259,22 @@ class Plant:
                 'tau_applied': np.array(taus).reshape(-1, 6), 'd': np.array(ds).reshape(-1, 6)}
 
 
+def _bracket(a, b):
+    """``[a, b] = ad_a b = (w_a x v_b + v_a x w_b, w_a x w_b)`` on twists ``(v, w)`` (``se3.ad``)."""
+    av0, av1, av2, aw0, aw1, aw2 = a
+    bv0, bv1, bv2, bw0, bw1, bw2 = b
+    return (aw1 * bv2 - aw2 * bv1 + av1 * bw2 - av2 * bw1,
+            aw2 * bv0 - aw0 * bv2 + av2 * bw0 - av0 * bw2,
+            aw0 * bv1 - aw1 * bv0 + av0 * bw1 - av1 * bw0,
+            aw1 * bw2 - aw2 * bw1,
+            aw2 * bw0 - aw0 * bw2,
+            aw0 * bw1 - aw1 * bw0)
+
+
 def _dexpinv(theta, xi):
-    """``xi + [theta, xi]/2 + [theta, [theta, xi]]/12`` on se(3) twists ``(v, w)`` (6 floats each).
-
-    ``[a, b] = ad_a b = (w_a x v_b + v_a x w_b, w_a x w_b)`` (``auv_msgs_py.se3.ad``).
-    """
-    def bracket(a, b):
-        av0, av1, av2, aw0, aw1, aw2 = a
-        bv0, bv1, bv2, bw0, bw1, bw2 = b
-        return (aw1 * bv2 - aw2 * bv1 + av1 * bw2 - av2 * bw1,
-                aw2 * bv0 - aw0 * bv2 + av2 * bw0 - av0 * bw2,
-                aw0 * bv1 - aw1 * bv0 + av0 * bw1 - av1 * bw0,
-                aw1 * bw2 - aw2 * bw1,
-                aw2 * bw0 - aw0 * bw2,
-                aw0 * bw1 - aw1 * bw0)
-
-    b1 = bracket(theta, xi)
-    b2 = bracket(theta, b1)
-    return [xi[i] + 0.5 * b1[i] + b2[i] / 12.0 for i in range(6)]
+    """``xi + [theta, xi]/2 + [theta, [theta, xi]]/12`` on se(3) twists (6 floats each)."""
+    b1 = _bracket(theta, xi)
+    b2 = _bracket(theta, b1)
+    return [xi[0] + 0.5 * b1[0] + b2[0] / 12.0, xi[1] + 0.5 * b1[1] + b2[1] / 12.0,
+            xi[2] + 0.5 * b1[2] + b2[2] / 12.0, xi[3] + 0.5 * b1[3] + b2[3] / 12.0,
+            xi[4] + 0.5 * b1[4] + b2[4] / 12.0, xi[5] + 0.5 * b1[5] + b2[5] / 12.0]

@@ -292,11 +292,31 @@ class Remus100:
         for a in (M_RB, M_A, M):
             a.setflags(write=False)
         self.M_RB, self.M_A, self.M = M_RB, M_A, M
-        self.M_inv = np.linalg.inv(M)
+        lon, lat = [0, 2, 4], [1, 3, 5]
+        # With x_G = y_G = 0 (REMUS) M decouples into longitudinal (u, w, q) and lateral (v, p, r)
+        # blocks; inverting them separately keeps the cross entries of M^-1 exactly zero.
+        self._decoupled = not np.any(M[np.ix_(lon, lat)])
+        if self._decoupled:
+            M_inv = np.zeros((6, 6))
+            M_inv[np.ix_(lon, lon)] = np.linalg.inv(M[np.ix_(lon, lon)])
+            M_inv[np.ix_(lat, lat)] = np.linalg.inv(M[np.ix_(lat, lat)])
+            self.M_inv = M_inv
+        else:
+            self.M_inv = np.linalg.inv(M)
         self.M_inv.setflags(write=False)
         # Flat float tuples for the single-state path (Python floats beat numpy on 6-vectors).
         self._Mi = tuple(float(x) for x in self.M_inv.ravel())
         self._hydro = tuple(getattr(p, k) for k in HYDRO_FIELDS)
+        # Prestero's form when it applies (x_G = y_G = 0, origin at the CB), else the general one.
+        prestero_form = p.x_G == 0.0 and p.y_G == 0.0 and p.x_B == 0.0 and p.y_B == 0.0 and p.z_B == 0.0
+        mzg = m * p.z_G
+        self._prestero = (p.W - p.B, p.Xuu, p.Xwq - m, p.Xqq, p.Xvr + m, p.Xrr, mzg,
+                          p.Yvv, p.Yrr, p.Yuv, p.Ywp + m, p.Yur - m, p.Ypq,
+                          p.Zww, p.Zqq, p.Zuw, p.Zuq + m, p.Zvp - m, p.Zrp,
+                          -p.z_G * p.W, p.Kpp, -(p.Izz - p.Iyy),
+                          p.z_G * p.W, p.Mww, p.Mqq, p.Mrp - (p.Ixx - p.Izz), p.Muq, p.Muw, p.Mvp,
+                          p.Nvv, p.Nrr, p.Nuv, p.Npq - (p.Iyy - p.Ixx), p.Nwp, p.Nur)
+        self._N0 = self._N0_prestero if prestero_form else self._N0_general
         self._rigid = (m, p.x_G, p.y_G, p.z_G, p.Ixx, p.Iyy, p.Izz,
                        p.W - p.B, p.W * p.x_G - p.B * p.x_B, p.W * p.y_G - p.B * p.y_B,
                        p.W * p.z_G - p.B * p.z_B)
@@ -379,7 +399,7 @@ class Remus100:
         return -np.concatenate([(p.W - p.B) * k, _cross(np.broadcast_to(lever, k.shape), k)], axis=-1)
 
     # -- summed form -------------------------------------------------------------------------------
-    def _N0(self, u, v, w, p, q, r, k1, k2, k3):
+    def _N0_general(self, u, v, w, p, q, r, k1, k2, k3):
         """``N(nu) = -C nu - D nu - g`` summed term by term (floats or arrays alike; no current)."""
         (Xuu, Yvv, Zww, Kpp, Mww, Mqq, Nvv, Nrr, Yrr, Zqq, Yuv, Zuw, Yur, Zuq, Muw, Nuv, Muq, Nur,
          Xwq, Xvr, Xqq, Xrr, Ywp, Zvp, Ypq, Zrp, Mrp, Npq, Mvp, Nwp) = self._hydro
@@ -402,6 +422,22 @@ class Remus100:
              - m * (zg * cx - xg * cz) - (Ix - Iz) * r * p)
         N = (lx * k2 - ly * k1 + Nvv * v * av + Nrr * r * ar + Nuv * u * v + Npq * p * q + Nwp * w * p + Nur * u * r
              - m * (xg * cy - yg * cx) - (Iy - Ix) * p * q)
+        return X, Y, Z, K, M, N
+
+    def _N0_prestero(self, u, v, w, p, q, r, k1, k2, k3):
+        """:meth:`_N0_general` for ``x_G = y_G = 0`` and the origin at the CB: Prestero's form with the
+        coefficients pre-combined (REMUS100.md), about 40 % fewer operations."""
+        (WmB, Xuu, Xwq_m, Xqq, Xvr_m, Xrr, mzg, Yvv, Yrr, Yuv, Ywp_m, Yur_m, Ypq, Zww, Zqq, Zuw, Zuq_m, Zvp_m, Zrp,
+         Kg, Kpp, Kqr, Mg, Mww, Mqq, Mrp_I, Muq, Muw, Mvp, Nvv, Nrr, Nuv, Npq_I, Nwp, Nur) = self._prestero
+        X = WmB * k1 + Xuu * u * abs(u) + Xwq_m * w * q + Xqq * q * q + Xvr_m * v * r + Xrr * r * r - mzg * p * r
+        Y = (WmB * k2 + Yvv * v * abs(v) + Yrr * r * abs(r) + Yuv * u * v + Ywp_m * w * p + Yur_m * u * r
+             - mzg * q * r + Ypq * p * q)
+        Z = (WmB * k3 + Zww * w * abs(w) + Zqq * q * abs(q) + Zuw * u * w + Zuq_m * u * q + Zvp_m * v * p
+             + mzg * (p * p + q * q) + Zrp * r * p)
+        K = Kg * k2 + Kpp * p * abs(p) + Kqr * q * r + mzg * (u * r - w * p)
+        M = (Mg * k1 + Mww * w * abs(w) + Mqq * q * abs(q) + Mrp_I * r * p + mzg * (v * r - w * q) + Muq * u * q
+             + Muw * u * w + Mvp * v * p)
+        N = Nvv * v * abs(v) + Nrr * r * abs(r) + Nuv * u * v + Npq_I * p * q + Nwp * w * p + Nur * u * r
         return X, Y, Z, K, M, N
 
     def N(self, nu, R, nu_c=None) -> np.ndarray:
@@ -463,6 +499,16 @@ class Remus100:
             a = [f[i] + n0[i] for i in range(6)]
             cd = (-(q * c2 - r * c1), -(r * c0 - p * c2), -(p * c1 - q * c0))
         a0, a1, a2, a3, a4, a5 = a
+        if self._decoupled:
+            (m00, _, m02, _, m04, _, _, m11, _, m13, _, m15, m20, _, m22, _, m24, _,
+             _, m31, _, m33, _, m35, m40, _, m42, _, m44, _, _, m51, _, m53, _, m55) = self._Mi
+            out = [m00 * a0 + m02 * a2 + m04 * a4, m11 * a1 + m13 * a3 + m15 * a5, m20 * a0 + m22 * a2 + m24 * a4,
+                   m31 * a1 + m33 * a3 + m35 * a5, m40 * a0 + m42 * a2 + m44 * a4, m51 * a1 + m53 * a3 + m55 * a5]
+            if cd is not None:
+                out[0] += cd[0]
+                out[1] += cd[1]
+                out[2] += cd[2]
+            return out
         (m00, m01, m02, m03, m04, m05, m10, m11, m12, m13, m14, m15, m20, m21, m22, m23, m24, m25,
          m30, m31, m32, m33, m34, m35, m40, m41, m42, m43, m44, m45, m50, m51, m52, m53, m54, m55) = self._Mi
         out0 = m00 * a0 + m01 * a1 + m02 * a2 + m03 * a3 + m04 * a4 + m05 * a5
