@@ -23,6 +23,7 @@ setup(
     entry_points={
         'console_scripts': [
             'auv-bag = auv_msgs_py.bag_cli:main',
+            'recorder_node = auv_msgs_py.recorder:main',
 
         ],
     },

@@ -1,0 +1,288 @@
+"""Record topics into a rosbag2 bag: ``recorder_node`` and an in-process API.
+
+* :class:`BagSubscriber` subscribes (``raw=True``: the CDR bytes as published, no decode and
+  re-encode) to a list of topics on an existing node and writes every message into a
+  :class:`auv_msgs_py.bag.BagRecorder` with the node's clock at reception (the sim time when the
+  node has ``use_sim_time``).  Contract topics (``auv_msgs_py.topics``) are subscribed with the
+  contract's type and QoS (best effort for ``odom``) and their offered QoS goes into the bag;
+  any other topic is discovered from the graph and subscribed with a QoS adapted to its
+  publishers (reliable / transient local only if every publisher is), as ``ros2 bag record``
+  does.
+* :func:`attach_recorder` is the one-call form for a process that already spins nodes (the
+  main mission job): give it a node or an executor.
+* :class:`RecorderNode` (console script ``recorder_node``, ``ros2 run auv_msgs_py recorder_node``)
+  takes its topic list, output folder, storage and flush period as parameters
+  (``config/recorder_node.yaml``) and closes the bag cleanly on Ctrl-C / SIGTERM.
+
+The bag is flushed every ``flush_period`` wall seconds (a steady-clock timer, so it happens
+even while the sim time stands still), so a SIGKILL loses at most that much data.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+from collections.abc import Sequence
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from rclpy.node import Node
+
+from auv_msgs_py import topics as contract
+from auv_msgs_py.bag import STORAGES, BagError, BagRecorder, message_class, normalize_type
+from auv_msgs_py.params import ParameterError, ParamSpec, declare_parameters, load_defaults
+from auv_msgs_py.paths import config_file
+
+__all__ = ['BagSubscriber', 'RecorderNode', 'attach_recorder', 'contract_topics', 'ALL', 'PARAMS', 'main']
+
+NODE_NAME = 'recorder_node'
+ALL = 'all'  # in a topic list: every contract topic (and /clock)
+
+
+def contract_topics() -> dict[str, Any]:
+    """The contract's topics by name (``auv_msgs_py.topics.TOPICS``: ``.name``, ``.type``, ``.qos``)."""
+    return {t.name: t for t in contract.TOPICS.values()}
+
+
+def _expand(names: Sequence[str]) -> list[str]:
+    out: list[str] = []
+    for name in names:
+        items = list(contract_topics()) if name == ALL else [name]
+        for item in items:
+            if item not in out:
+                out.append(item)
+    return out
+
+
+def _adapted_qos(infos):
+    """A QoS that receives from every publisher in ``infos`` (TopicEndpointInfo list)."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
+    transient = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
+    return QoSProfile(depth=max([10] + [int(i.qos_profile.depth) for i in infos]),
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if transient else DurabilityPolicy.VOLATILE)
+
+
+class BagSubscriber:
+    """Record ``topic_names`` seen by ``node`` into ``recorder``.
+
+    Parameters
+    ----------
+    node : an rclpy ``Node`` that is (or will be) spun; its clock stamps the messages.
+    recorder : an open :class:`BagRecorder`; closed by :meth:`close`.
+    topic_names : names (relative ones resolve in the node's namespace; ``'all'`` = every
+        contract topic); a ``'name:pkg/msg/Type'`` entry gives the type of a non-contract topic.
+    flush_period_s : wall seconds between flushes.
+    owns_node : remove ``node`` from ``executor`` and destroy it in :meth:`close` (set by
+        :func:`attach_recorder`).
+
+    Call :meth:`close` while the executor is not spinning (after the mission loop), or from
+    the executor's own thread.
+    """
+
+    def __init__(self, node, recorder: BagRecorder, topic_names: Sequence[str] = (ALL,), *,
+                 flush_period_s: float = 1.0, owns_node: bool = False, executor=None,
+                 discovery_period_s: float = 0.5):
+        from rclpy.clock import Clock, ClockType
+
+        self.node = node
+        self.recorder = recorder
+        self._owns_node = owns_node
+        self._executor = executor
+        self._lock = threading.Lock()
+        self._subs: dict[str, Any] = {}
+        self._pending: dict[str, str | None] = {}  # resolved name -> explicit type or None
+        self._closed = False
+        known = {node.resolve_topic_name(n): t for n, t in contract_topics().items()}
+        if not topic_names:
+            raise BagError('topics: the list of topics to record is empty')
+        for entry in _expand(topic_names):
+            name, _, explicit = entry.partition(':')
+            if not name:
+                raise BagError(f'topics: {entry!r} has no topic name')
+            try:
+                resolved = node.resolve_topic_name(name)
+            except Exception as exc:  # noqa: BLE001 - rclpy raises InvalidTopicNameException & co.
+                raise BagError(f'topics: {name!r} is not a valid topic name ({exc})'.splitlines()[0]) from None
+            if explicit:
+                message_class(normalize_type(explicit))  # fail now on an unknown type
+            if resolved in known and not explicit:
+                spec = known[resolved]
+                self._subscribe(resolved, spec.type, spec.qos)
+            else:
+                self._pending[resolved] = explicit or None
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._flush_timer = node.create_timer(flush_period_s, self.recorder.flush, clock=steady)
+        self._discover_timer = None
+        if self._pending:
+            self._discover()
+            self._discover_timer = node.create_timer(discovery_period_s, self._discover, clock=steady)
+
+    @property
+    def topics(self) -> list[str]:
+        """Resolved names of the topics subscribed so far."""
+        return list(self._subs)
+
+    @property
+    def pending(self) -> list[str]:
+        """Topics asked for whose type is not known yet (no publisher seen)."""
+        return list(self._pending)
+
+    def _subscribe(self, resolved: str, msg_type, qos) -> None:
+        self.recorder.add_topic(resolved, msg_type, qos)
+        clock = self.node.get_clock()
+        write = self.recorder.write
+
+        def on_message(data: bytes, _topic=resolved) -> None:
+            if not self._closed:
+                write(_topic, data, clock.now().nanoseconds)
+
+        self._subs[resolved] = self.node.create_subscription(msg_type, resolved, on_message, qos, raw=True)
+
+    def _discover(self) -> None:
+        with self._lock:
+            for resolved, explicit in list(self._pending.items()):
+                infos = self.node.get_publishers_info_by_topic(resolved)
+                types = sorted({i.topic_type for i in infos})
+                if explicit is None and not types:
+                    continue  # no publisher yet
+                if explicit is None and len(types) > 1:
+                    self.node.get_logger().warning(f'not recording {resolved}: publishers disagree on its '
+                                                   f'type ({", ".join(types)})', throttle_duration_sec=10.0)
+                    continue
+                msgtype = normalize_type(explicit or types[0])
+                if explicit is not None and not infos:
+                    from rclpy.qos import QoSProfile
+                    qos = QoSProfile(depth=10)
+                else:
+                    qos = _adapted_qos(infos)
+                self._subscribe(resolved, message_class(msgtype), qos)
+                del self._pending[resolved]
+            if not self._pending and self._discover_timer is not None:
+                self._discover_timer.cancel()
+
+    def close(self) -> None:
+        """Stop recording and close the bag (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        for timer in (self._flush_timer, self._discover_timer):
+            if timer is not None:
+                timer.cancel()
+                self.node.destroy_timer(timer)
+        for sub in self._subs.values():
+            self.node.destroy_subscription(sub)
+        self.recorder.close()
+        if self._owns_node:
+            if self._executor is not None:
+                self._executor.remove_node(self.node)
+            self.node.destroy_node()
+
+
+def attach_recorder(node_or_executor, out_dir: str | Path, topics: Sequence[str] | None = None, *,
+                    storage: str = 'mcap', flush_period_s: float = 1.0, node_name: str = 'bag_recorder',
+                    use_sim_time: bool | None = None) -> BagSubscriber:
+    """Start recording ``topics`` (default: every contract topic and ``/clock``) into bag ``out_dir``.
+
+    ``node_or_executor``: an rclpy ``Node`` (its subscriptions and clock are used; spin it as
+    usual) or an ``Executor`` (a node ``node_name`` is created in the executor's context and
+    added to it; ``use_sim_time`` sets its clock).  Returns the :class:`BagSubscriber`; call its
+    ``close()`` before shutting rclpy down to finish the bag.
+    """
+    from rclpy.executors import Executor
+    from rclpy.parameter import Parameter
+
+    # rclpy.experimental.EventsExecutor is no rclpy.executors.Executor subclass: duck-type it.
+    is_executor = isinstance(node_or_executor, Executor) or (
+        not isinstance(node_or_executor, Node) and all(hasattr(node_or_executor, a)
+                                                       for a in ('add_node', 'remove_node', 'context')))
+    if not (is_executor or isinstance(node_or_executor, Node)):
+        raise BagError(f'attach_recorder: expected an rclpy Node or Executor, got {node_or_executor!r}')
+    recorder = BagRecorder(out_dir, storage, flush_period_s=flush_period_s)
+    node = None
+    try:
+        if is_executor:
+            overrides = [] if use_sim_time is None else [Parameter('use_sim_time', value=bool(use_sim_time))]
+            node = Node(node_name, context=node_or_executor.context, parameter_overrides=overrides)
+            node_or_executor.add_node(node)
+            return BagSubscriber(node, recorder, list(topics) if topics is not None else [ALL],
+                                 flush_period_s=flush_period_s, owns_node=True, executor=node_or_executor)
+        return BagSubscriber(node_or_executor, recorder, list(topics) if topics is not None else [ALL],
+                             flush_period_s=flush_period_s)
+    except BaseException:
+        recorder.close()
+        if node is not None:
+            node_or_executor.remove_node(node)
+            node.destroy_node()
+        raise
+
+
+PARAMS = [
+    ParamSpec('topics', 'string_array', "topics to record; 'all' = every contract topic and /clock; "
+              "'name:pkg/msg/Type' for a topic outside the contract", read_only=True),
+    ParamSpec('output', 'string', "bag folder to create ('' = ./bag_<UTC date>_<time>)", read_only=True),
+    ParamSpec('storage', 'string', 'rosbag2 storage plugin', choices=STORAGES, read_only=True),
+    ParamSpec('flush_period', 'double', 'wall seconds between flushes (data at risk on SIGKILL)',
+              low=0.01, high=3600.0, read_only=True),
+]
+
+
+class RecorderNode(Node):
+    """``recorder_node``: records the ``topics`` parameter's topics into bag ``output``."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        defaults = load_defaults(config_file('auv_msgs_py', 'recorder_node.yaml'), NODE_NAME)
+        self.params = declare_parameters(self, PARAMS, defaults)
+        out = self.params['output'] or datetime.now(UTC).strftime('bag_%Y%m%d_%H%M%S')
+        self.bag_path = Path(out)
+        recorder = BagRecorder(self.bag_path, self.params['storage'], flush_period_s=self.params['flush_period'])
+        try:
+            self.session = BagSubscriber(self, recorder, self.params['topics'],
+                                         flush_period_s=self.params['flush_period'])
+        except BaseException:
+            recorder.close()
+            raise
+        self.get_logger().info(f'recording {", ".join(self.session.topics + self.session.pending)} '
+                               f'into {self.bag_path} ({self.params["storage"]})')
+
+    def close(self) -> None:
+        """Finish the bag (idempotent)."""
+        session = getattr(self, 'session', None)
+        if session is not None:
+            session.close()
+
+    def destroy_node(self):
+        self.close()
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    """Console script ``recorder_node [--ros-args -p topics:="[odom, controller/wrench]" -p output:=DIR]``."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = RecorderNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (ParameterError, BagError) as exc:
+        print(f'{NODE_NAME}: {exc}', file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()  # closes the bag: summary, footer, final metadata.yaml
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
