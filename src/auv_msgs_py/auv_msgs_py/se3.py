@@ -490,3 +490,49 @@ def so3_rotate_single(w, a) -> tuple[float, float, float]:
     cx, cy, cz = wy * az - wz * ay, wz * ax - wx * az, wx * ay - wy * ax          # w x a
     dx, dy, dz = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx          # w x (w x a)
     return ax + A * cx + B * dx, ay + A * cy + B * dy, az + A * cz + B * dz
+
+
+# ---------------------------------------------------------------------------------------------
+# Unbatched logarithms (appended for the controller's per-step pose error, helper "control"):
+# one rotation / pose, Python floats, the same branches as :func:`so3_log` / :func:`log`, tested
+# equal to them to 1e-12 (tests/test_control_se3_single.py).
+
+def so3_log_single(R) -> tuple[float, float, float]:
+    """:func:`so3_log` of one rotation (3x3 nested sequence or array) -> 3 floats, ``|w| <= pi``."""
+    r00, r01, r02 = float(R[0][0]), float(R[0][1]), float(R[0][2])
+    r10, r11, r12 = float(R[1][0]), float(R[1][1]), float(R[1][2])
+    r20, r21, r22 = float(R[2][0]), float(R[2][1]), float(R[2][2])
+    sx, sy, sz = 0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)
+    sin_t = (sx * sx + sy * sy + sz * sz) ** 0.5
+    cos_t = 0.5 * (r00 + r11 + r22 - 1.0)
+    theta = float(np.arctan2(sin_t, cos_t))
+    if theta <= _LOG_PI_BRANCH:
+        ratio = 1.0 + theta * theta / 6.0 if theta < 1e-4 else theta / sin_t
+        return ratio * sx, ratio * sy, ratio * sz
+    # Near pi: the axis from the symmetric part (R + R^T)/2 - cos(theta) I = (1 - cos theta) a a^T.
+    S = ((r00 - cos_t, 0.5 * (r01 + r10), 0.5 * (r02 + r20)),
+         (0.5 * (r01 + r10), r11 - cos_t, 0.5 * (r12 + r21)),
+         (0.5 * (r02 + r20), 0.5 * (r12 + r21), r22 - cos_t))
+    k = max(range(3), key=lambda i: S[i][i])
+    denom = max(S[k][k] * (1.0 - cos_t), 1e-300) ** 0.5
+    ax, ay, az = S[0][k] / denom, S[1][k] / denom, S[2][k] / denom
+    sign = -1.0 if ax * sx + ay * sy + az * sz < 0.0 else 1.0
+    return sign * theta * ax, sign * theta * ay, sign * theta * az
+
+
+def log_single(T) -> tuple[float, ...]:
+    """:func:`log` of one pose (4x4) -> 6 floats ``(v, w)``."""
+    wx, wy, wz = so3_log_single(T)
+    t2 = wx * wx + wy * wy + wz * wz
+    theta = t2 ** 0.5
+    if theta < _SERIES_THETA:
+        D = _D_SERIES[-1]
+        for c in _D_SERIES[-2::-1]:
+            D = D * t2 + c
+    else:
+        D = (1.0 - 0.5 * theta * float(np.sin(theta)) / (1.0 - float(np.cos(theta)))) / t2
+    px, py, pz = float(T[0][3]), float(T[1][3]), float(T[2][3])
+    # V^-1 p = p - (w x p)/2 + D w x (w x p)
+    cx, cy, cz = wy * pz - wz * py, wz * px - wx * pz, wx * py - wy * px
+    dx, dy, dz = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx
+    return (px - 0.5 * cx + D * dx, py - 0.5 * cy + D * dy, pz - 0.5 * cz + D * dz, wx, wy, wz)
