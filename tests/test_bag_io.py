@@ -428,3 +428,19 @@ def test_not_a_bag_errors(tmp_path):
     (tmp_path / 'meta' / 'metadata.yaml').write_text('{not: [valid')
     with pytest.raises(BagError, match='metadata'):
         bag_info(tmp_path / 'meta')
+
+
+def test_custom_data_round_trip_also_when_unfinished(tmp_path):
+    rec = BagRecorder(tmp_path / 'b', flush_period_s=1e6)
+    rec.add_topic(*WRENCH)
+    rec.set_custom_data('params/controller_node', 'controller_node:\n  ros__parameters: {k: 1}\n')
+    rec.write(WRENCH[0], wrench(1, np.zeros(6)), 1)
+    rec.flush()
+    shutil.copytree(tmp_path / 'b', tmp_path / 'dead')
+    rec.close()
+    for path, recover in ((tmp_path / 'b', False), (tmp_path / 'dead', True)):
+        custom = bag_info(path, recover=recover).custom_data
+        assert custom['params/controller_node'] == 'controller_node:\n  ros__parameters: {k: 1}\n'
+        assert custom['writer'] == 'auv_msgs_py.bag'
+    with pytest.raises(BagError, match='string'):
+        BagRecorder(tmp_path / 'c').set_custom_data('k', 1)

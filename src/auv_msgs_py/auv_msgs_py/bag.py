@@ -337,6 +337,15 @@ class BagRecorder:
     def message_count(self) -> int:
         return sum(self._counts.values())
 
+    def set_custom_data(self, key: str, value: str) -> None:
+        """Store ``key: value`` (strings) in ``metadata.yaml``'s ``custom_data`` (and the MCAP metadata)."""
+        if not isinstance(key, str) or not isinstance(value, str):
+            raise BagError(f'custom data must be string: string, got {key!r}: {type(value).__name__}')
+        with self._lock:
+            self._check_open()
+            self._writer.set_custom_data(key, value)
+            self._write_metadata()
+
     @property
     def closed(self) -> bool:
         return self._closed
@@ -433,6 +442,7 @@ class BagInfo:
     start_ns: int
     end_ns: int
     note: str = ''
+    custom_data: dict = field(default_factory=dict)  # metadata.yaml's custom_data (strings)
 
     @property
     def duration_s(self) -> float:
@@ -637,8 +647,26 @@ def _recover_sqlite(path: Path, file: Path) -> tuple[dict[str, TopicInfo], list,
     return infos, out, 'unfinished: the writer stopped before closing it; read its committed data'
 
 
+def _custom_data(path: Path) -> dict:
+    meta = path / 'metadata.yaml'
+    if not (path.is_dir() and meta.is_file()):
+        return {}
+    try:
+        data = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information'].get('custom_data') or {}
+    except Exception:  # noqa: BLE001 - a broken metadata file was reported by _storage_file already
+        return {}
+    return {str(k): str(v) for k, v in data.items()} if isinstance(data, dict) else {}
+
+
 def _open(path: str | os.PathLike, recover: bool) -> _Opened:
-    path = Path(path)
+    opened = _open_storage(Path(path), recover)
+    info = opened.info
+    opened.info = BagInfo(info.path, info.storage, info.complete, info.topics, info.message_count, info.start_ns,
+                          info.end_ns, info.note, _custom_data(info.path))
+    return opened
+
+
+def _open_storage(path: Path, recover: bool) -> _Opened:
     storage, file = _storage_file(path)
     if storage == 'mcap':
         try:
