@@ -1,0 +1,299 @@
+"""The planner's single entry point, :func:`plan` (paper Steps 1-4), used by the CLI, the batch
+runner and the ROS node.
+
+Pipeline:
+
+1. Check the input (poses, weights, names, step count); ``D = g0^-1 gd`` (left invariance).
+2. Starts (:mod:`starts`): the fully actuated product-metric optimum, and for the underactuated
+   vehicle the forward/backward x short/long-roll boundary-layer paths.
+3. Multiple shooting (:mod:`multiple_shooting`) on ``K`` segments, all starts in one batch, first at
+   a coarse step count per segment, then the distinct converged optima refined at the requested
+   step count; the lowest cost wins and the number of distinct local optima is reported.
+4. The discrete extremal (:class:`integrators.Extremal`) and the time law
+   (:class:`time_law.Trajectory`) with the vehicle model's inverse dynamics.
+
+Why multiple shooting for every goal: the heading of an underactuated extremal is a saddle of a
+pendulum-like equation with rate ``~ |dr| sqrt(c_u / c_turn)`` (20-50 on 30 m goals with unit
+weights), so the sensitivity of ``g(1)`` to ``mu(0)`` is about ``exp(lambda)``, beyond double
+precision: single shooting cannot even represent the answer to 1e-9.  On ``K`` segments it is
+``exp(lambda / K)``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from auv_msgs_py import se3
+
+from .extremals import ExtremalInputError, actuated_mask, check_weights
+from .integrators import Extremal, IntegratorInputError, check_integrator, propagate
+from .multiple_shooting import solve_multiple
+from .shooting import euler_error
+from .starts import initial_guesses, joint_times, stiffness
+from .time_law import TimeLawError, Trajectory, check_time_law
+
+__all__ = ['plan', 'Plan', 'PlanningError', 'PlanInputError', 'load_defaults', 'DEFAULTS']
+
+
+class PlanningError(RuntimeError):
+    """No start converged; the message names the goal and the residual reached."""
+
+
+class PlanInputError(ValueError):
+    """Bad input to :func:`plan` (the message names the field and the value)."""
+
+
+DEFAULTS = {
+    'steps': 128, 'integrator': 'rkmk4', 'time_law': 'uniform', 'margin': 1.0, 'segments': 16,
+    'mesh': 'graded', 'tol': 1e-10, 'coarse_steps_per_segment': 4, 'max_iter': 120,
+}
+
+
+def load_defaults() -> dict:
+    """Defaults from ``config/planner.yaml`` of ``auv_planner`` (falls back to :data:`DEFAULTS`)."""
+    out = dict(DEFAULTS)
+    try:
+        import yaml
+
+        from auv_msgs_py.paths import config_file
+        with open(config_file('auv_planner', 'planner.yaml')) as f:
+            data = yaml.safe_load(f) or {}
+        out.update({k: v for k, v in (data.get('planner', data) or {}).items() if k in DEFAULTS})
+    except FileNotFoundError:
+        pass
+    return out
+
+
+@dataclass
+class Plan:
+    """Outcome of :func:`plan`.
+
+    ``cost``: J = int_0^1 sum c_i u_i^2 ds of paper (9) on the discrete extremal (see
+    :mod:`integrators`); ``residual_norm``: 2-norm of the stacked multiple-shooting residual
+    (segment joins and end condition ``log(gd^-1 g(1))``); ``endpoint_error``: ``|log(gd^-1 g(1))|``;
+    ``euler_error``: the paper's ``S(P0)`` (13); ``costate0``: ``mu(0)`` (6,), body frame, order
+    ``u v w p q r``; ``local_optima_seen``: distinct converged extremals among the starts.
+    """
+
+    converged: bool
+    cost: float
+    residual_norm: float
+    endpoint_error: float
+    euler_error: float
+    costate0: np.ndarray
+    iterations: int
+    local_optima_seen: int
+    solve_time_s: float
+    extremal: Extremal
+    trajectory: Trajectory | None
+    g0: np.ndarray
+    gd: np.ndarray
+    weights: np.ndarray
+    actuation: str
+    integrator: str
+    steps: int
+    segments: int
+    start: str
+    energy_drift: float
+    casimir_drift: float
+    momentum_drift: float
+    candidates: list = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (the ``auv-plan --json`` keys)."""
+        tr = self.trajectory
+        d = {
+            'converged': bool(self.converged), 'cost': self.cost, 'residual_norm': self.residual_norm,
+            'endpoint_error': self.endpoint_error, 'euler_error': self.euler_error,
+            'costate0': [float(x) for x in self.costate0], 'iterations': int(self.iterations),
+            'local_optima_seen': int(self.local_optima_seen), 'solve_time_s': self.solve_time_s,
+            'T_f': None if tr is None else tr.T_f, 'time_law': None if tr is None else tr.time_law,
+            'tau_peak': None if tr is None else [float(x) for x in tr.tau_peak],
+            'tau_limit': None if tr is None else [float(x) for x in tr.tau_limit],
+            'tau_unactuated_peak': None if tr is None else [float(x) for x in tr.tau_unactuated_peak],
+            'time_law_feasible': None if tr is None else bool(tr.feasible),
+            'casimir_drift': self.casimir_drift, 'energy_drift': self.energy_drift,
+            'momentum_drift': self.momentum_drift, 'actuation': self.actuation,
+            'integrator': self.integrator, 'steps': int(self.steps), 'segments': int(self.segments),
+            'weights': [float(x) for x in self.weights], 'start': self.start,
+            'candidates': self.candidates,
+        }
+        return d
+
+
+def _check_pose(name: str, g) -> np.ndarray:
+    try:
+        g = np.asarray(g, dtype=float)
+    except (TypeError, ValueError):
+        raise PlanInputError(f'{name}: not a 4x4 pose matrix: {g!r}') from None
+    if g.shape != (4, 4):
+        raise PlanInputError(f'{name}: expected a 4x4 pose matrix, got shape {g.shape}')
+    if not np.all(np.isfinite(g)):
+        raise PlanInputError(f'{name}: contains NaN or infinite values: {g.tolist()}')
+    R = g[:3, :3]
+    if np.max(np.abs(R.T @ R - np.eye(3))) > 1e-6 or np.linalg.det(R) < 0.0:
+        raise PlanInputError(f'{name}: rotation block is not a rotation matrix')
+    if np.max(np.abs(g[3] - [0.0, 0.0, 0.0, 1.0])) > 1e-12:
+        raise PlanInputError(f'{name}: last row must be [0, 0, 0, 1], got {g[3].tolist()}')
+    return g
+
+
+def _choose_segments(steps: int, wanted: int) -> int:
+    """The divisor of ``steps`` closest to ``wanted`` (so every segment has the same step count)."""
+    divs = [k for k in range(1, steps + 1) if steps % k == 0]
+    return min(divs, key=lambda k: (abs(math.log(k / wanted)), -k))
+
+
+def _distinct(ms: np.ndarray, costs: np.ndarray, rtol: float = 1e-5) -> list[int]:
+    keep: list[int] = []
+    for i in np.argsort(costs):
+        if not any(np.linalg.norm(ms[i] - ms[j]) <= rtol * (1.0 + np.linalg.norm(ms[j])) for j in keep):
+            keep.append(int(i))
+    return keep
+
+
+def _assemble(g0, m, joints, cinv, s_j, n, integrator) -> Extremal:
+    """Integrate every segment from its joint and stitch the node arrays."""
+    K = joints.shape[0] - 1
+    h = np.diff(s_j) / n
+    mu_j = np.einsum('kba,b->ka', se3.Ad(joints[:K]), m)
+    Rs, ps, mus, J = propagate(mu_j, cinv, n, integrator, record=True, h=h)
+    rel = joints[:K][None] @ se3.make_pose(Rs, ps)                     # (n+1, K, 4, 4)
+    s = (s_j[:K][None, :] + np.arange(n + 1)[:, None] * h[None, :])   # (n+1, K)
+    s_nodes = np.concatenate([s[:n].T.reshape(-1), [1.0]])
+    g_rel = np.concatenate([np.swapaxes(rel[:n], 0, 1).reshape(-1, 4, 4), rel[n, K - 1][None]])
+    mu_nodes = np.concatenate([np.swapaxes(mus[:n], 0, 1).reshape(-1, 6), mus[n, K - 1][None]])
+    return Extremal(g0=g0, mu0=m.copy(), cinv=cinv, integrator=integrator, s=s_nodes, g=g0 @ g_rel,
+                    mu=mu_nodes, cost=float(J.sum()))
+
+
+def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated', steps=None,
+         integrator: str | None = None, time_law: str | None = 'default', model=None, limits=None,
+         margin=None, segments=None, mesh=None, tol=None, max_iter=None) -> Plan:
+    """Energy-optimal manoeuvre from ``g0`` to ``gd`` (paper (8), (9), Steps 1-4).
+
+    Parameters
+    ----------
+    g0, gd : (4, 4) poses (NED, body-to-world).  ``g0=None`` is the identity.
+    weights : (6,) positive cost weights ``c`` of paper (9), order ``u v w p q r``.
+    actuation : ``'underactuated'`` (surge, pitch, yaw) or ``'full'``.
+    steps : total integrator steps N over ``s in [0, 1]`` (default from ``config/planner.yaml``).
+    integrator : ``'paper'`` (the paper's scheme, order 1) or ``'rkmk4'`` (order 4).
+    time_law : ``'uniform'`` (paper (14)), ``'rest-to-rest'``, or ``None`` for no time law.
+    model, limits : ``auv_sim.remus100.Remus100`` and ``auv_sim.actuators.ActuatorLimits``
+        (defaults: the vehicle file and ``ActuatorLimits.for_mode(actuation)``).
+    margin : fraction (0, 1] of the limits the time law may use (default 1.0).
+    segments : multiple-shooting segments (the divisor of ``steps`` closest to it is used).
+    mesh : ``'graded'`` (joints clustered at the ends, where the boundary layers are) or
+        ``'uniform'`` (h = 1/N, the paper's grid).
+    tol : convergence tolerance on the residual 2-norm.
+
+    Returns a :class:`Plan`; raises :class:`PlanInputError` on bad input and
+    :class:`PlanningError` when no start converges.
+    """
+    t_start = time.perf_counter()
+    cfg = load_defaults()
+    steps = cfg['steps'] if steps is None else steps
+    integrator = cfg['integrator'] if integrator is None else integrator
+    time_law = cfg['time_law'] if time_law == 'default' else time_law
+    margin = cfg['margin'] if margin is None else margin
+    segments = cfg['segments'] if segments is None else segments
+    mesh = cfg['mesh'] if mesh is None else mesh
+    tol = float(cfg['tol'] if tol is None else tol)
+    max_iter = int(cfg['max_iter'] if max_iter is None else max_iter)
+
+    g0 = np.eye(4) if g0 is None else _check_pose('g0', g0)
+    if gd is None:
+        raise PlanInputError('gd: the goal pose is required')
+    gd = _check_pose('gd', gd)
+    try:
+        c = check_weights(weights)
+        mask = actuated_mask(actuation)
+        integrator, steps = check_integrator(integrator, steps)
+        if time_law is not None:
+            time_law, margin = check_time_law(time_law, margin)
+    except (ExtremalInputError, IntegratorInputError, TimeLawError) as e:
+        raise PlanInputError(str(e)) from None
+    if mesh not in ('graded', 'uniform'):
+        raise PlanInputError(f"mesh: unknown name {mesh!r} (expected 'graded' or 'uniform')")
+    try:
+        seg_wanted = int(segments)
+        if seg_wanted < 1 or seg_wanted != float(segments):
+            raise ValueError
+    except (TypeError, ValueError):
+        raise PlanInputError(f'segments: must be an integer >= 1, got {segments!r}') from None
+    if not (np.isfinite(tol) and tol > 0.0):
+        raise PlanInputError(f'tol: must be a positive number, got {tol!r}')
+
+    cinv = np.where(mask, 1.0 / c, 0.0)
+    D = se3.inverse(g0) @ gd
+    lam = stiffness(D, c, actuation)
+    prev_K = None
+    # Attempts: the configured segmentation, then twice as many segments (shorter segments are
+    # better conditioned: the sensitivity per segment is about exp(lambda / K)).
+    best_nrm = np.inf
+    for attempt, want in enumerate((seg_wanted, 2 * seg_wanted, 4 * seg_wanted)):
+        K = _choose_segments(steps, want)
+        if attempt > 0 and K == prev_K:
+            continue
+        prev_K = K
+        n = steps // K
+        s_j = joint_times(K, lam, graded=(mesh == 'graded'))
+        names, m0, G0 = initial_guesses(D, c, actuation, s_j)
+        n_coarse = min(n, int(cfg['coarse_steps_per_segment']))
+        res = solve_multiple(m0, G0, cinv, n_coarse, integrator, s_j, tol=tol if n_coarse == n else 1e-7,
+                             max_iter=max_iter * (1 + attempt))
+        iters = res.iterations.copy()
+        ok = np.flatnonzero(res.converged)
+        if ok.size:
+            break
+        finite = np.where(np.isfinite(res.residual_norm), res.residual_norm, np.inf)
+        best_nrm = min(best_nrm, float(np.min(finite)))
+    if ok.size == 0:
+        raise PlanningError(
+            f'no start converged for goal xyz={np.round(gd[:3, 3], 6).tolist()} '
+            f'rpy_deg={np.round(np.degrees(se3.rotmat_to_rpy(gd[:3, :3])), 4).tolist()}: '
+            f'best residual {best_nrm:.3e} > tol {tol:.1e}')
+    keep = ok[_distinct(res.m[ok], res.cost[ok])]
+    if n_coarse != n:
+        ref = solve_multiple(res.m[keep], res.joints[keep], cinv, n, integrator, s_j, tol=tol, max_iter=max_iter)
+        m_f, G_f, nrm_f, cost_f, conv_f = ref.m, ref.joints, ref.residual_norm, ref.cost, ref.converged
+        it_f = iters[keep] + ref.iterations
+    else:
+        m_f, G_f, nrm_f, cost_f, conv_f = res.m[keep], res.joints[keep], res.residual_norm[keep], \
+            res.cost[keep], res.converged[keep]
+        it_f = iters[keep]
+    okf = np.flatnonzero(conv_f)
+    if okf.size == 0:
+        raise PlanningError(
+            f'no start converged for goal xyz={np.round(gd[:3, 3], 6).tolist()} after refinement '
+            f'to {steps} steps: best residual {np.nanmin(nrm_f):.3e} > tol {tol:.1e}')
+    distinct = _distinct(m_f[okf], cost_f[okf])
+    i = int(okf[np.argmin(cost_f[okf])])
+    candidates = [{'start': names[int(keep[j])], 'cost': float(cost_f[j]), 'converged': bool(conv_f[j])}
+                  for j in range(len(keep))]
+    extremal = _assemble(g0, m_f[i], G_f[i], cinv, s_j, n, integrator)
+    g_end = extremal.g[-1]
+    endpoint = float(np.linalg.norm(se3.log(se3.inverse(gd) @ g_end)))
+    diag = extremal.diagnostics()
+    solve_time = time.perf_counter() - t_start
+    trajectory = None
+    if time_law is not None:
+        if model is None:
+            from auv_sim.remus100 import Remus100
+            model = Remus100()
+        if limits is None:
+            from auv_sim.actuators import ActuatorLimits
+            limits = ActuatorLimits.for_mode(actuation)
+        trajectory = Trajectory(extremal, model, limits, time_law=time_law, margin=margin)
+    return Plan(converged=True, cost=float(cost_f[i]), residual_norm=float(nrm_f[i]), endpoint_error=endpoint,
+                euler_error=euler_error(g_end, gd), costate0=m_f[i].copy(), iterations=int(it_f[i]),
+                local_optima_seen=len(distinct), solve_time_s=solve_time, extremal=extremal,
+                trajectory=trajectory, g0=g0, gd=gd, weights=c, actuation=actuation, integrator=integrator,
+                steps=steps, segments=K, start=names[int(keep[i])], energy_drift=diag['energy_drift'],
+                casimir_drift=diag['casimir_drift'], momentum_drift=diag['momentum_drift'],
+                candidates=candidates)

@@ -1,0 +1,136 @@
+"""Initial guesses for multiple shooting: kinematic paths and their spatial momentum.
+
+Why these starts (measured, see README): with ``m = (m_v, m_w)`` the conserved spatial momentum,
+the surge speed on an underactuated extremal is ``u = m_v . e1 / c_u`` (``e1`` the heading) and the
+heading relative to ``m_v`` obeys a pendulum equation whose upright state, "aligned with ``m_v``",
+is a saddle with rate ``lambda ~ |dr| sqrt(c_u / c_turn)`` (about 20-50 on the test goals).  The
+optimal manoeuvres therefore turn quickly near both ends (boundary layers of width ``~ 1/lambda``)
+and run straight in between, forwards or backwards.  The starts below are that picture:
+
+* ``layer`` paths: turn at the start towards ``sigma dr`` (``sigma = +1`` forward, ``-1`` backward),
+  run straight along the chord, turn into the goal attitude at the end; the roll change about the
+  chord is taken the short way or the long way round (two "turn" families).  Momentum guess
+  ``m = (c_u U d, 0)``: straight running at speed ``U`` along ``d = dr / |dr|``, no moment.
+* the ``full`` path: the fully actuated product-metric optimum (straight line, SO(3) geodesic),
+  with ``m`` fitted by least squares so that the actuated costates along it match ``c xi``.
+
+All in the start frame (``g0 = I``, goal ``D = g0^-1 gd``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from auv_msgs_py import se3
+
+__all__ = ['stiffness', 'joint_times', 'full_path', 'layer_path', 'fit_momentum', 'initial_guesses']
+
+
+def stiffness(D: np.ndarray, weights: np.ndarray, actuation: str) -> float:
+    """Estimated saddle rate ``lambda = |dr| sqrt(c_u / min(c_q, c_r))`` (1 when fully actuated)."""
+    if actuation == 'full':
+        return 1.0
+    L = float(np.linalg.norm(D[:3, 3]))
+    return max(1.0, L * np.sqrt(weights[0] / min(weights[4], weights[5])))
+
+
+def joint_times(K: int, lam: float, graded: bool = True) -> np.ndarray:
+    """Joint virtual times ``(K+1,)`` on [0, 1], clustered at both ends when ``graded``.
+
+    ``s = (1 + tanh(b x) / tanh(b)) / 2`` on a uniform ``x`` grid, ``b = clip(0.7 ln lambda, 0.5, 3)``:
+    the end segments are a few times shorter than the middle ones, matching the boundary layers.
+    """
+    x = np.linspace(-1.0, 1.0, K + 1)
+    if not graded or lam <= 1.5:
+        return 0.5 * (x + 1.0)
+    b = float(np.clip(0.7 * np.log(lam), 0.5, 3.0))
+    s = 0.5 * (np.tanh(b * x) / np.tanh(b) + 1.0)
+    s[0], s[-1] = 0.0, 1.0
+    return s
+
+
+def full_path(D: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Product-metric optimum sampled at ``s``: ``(R0 exp(s w), s dr)``; ``(K+1, 4, 4)``."""
+    w = se3.so3_log(D[:3, :3])
+    return se3.make_pose(se3.so3_exp(s[:, None] * w), s[:, None] * D[:3, 3])
+
+
+def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Smallest rotation taking unit vector ``a`` to unit vector ``b``."""
+    ax = np.cross(a, b)
+    sn, cs = np.linalg.norm(ax), float(a @ b)
+    if sn < 1e-12:
+        if cs > 0.0:
+            return np.eye(3)
+        perp = np.cross(a, [0.0, 0.0, 1.0]) if abs(a[2]) < 0.9 else np.cross(a, [0.0, 1.0, 0.0])
+        return se3.so3_exp(np.pi * perp / np.linalg.norm(perp))
+    return se3.so3_exp(ax / sn * np.arctan2(sn, cs))
+
+
+def layer_path(D: np.ndarray, s: np.ndarray, sigma: float, tau: float, long_roll: bool = False) -> np.ndarray:
+    """Turn / run along the chord / turn, sampled at ``s``; ``(K+1, 4, 4)``.  See module doc."""
+    dr = D[:3, 3]
+    L = np.linalg.norm(dr)
+    d = dr / L
+    Rd = D[:3, :3]
+    Ra = _align(np.array([1.0, 0.0, 0.0]), sigma * d)
+    Rb = _align(Rd[:, 0], sigma * d) @ Rd
+    w_mid = se3.so3_log(Ra.T @ Rb)            # a rotation about body x (both x-axes are sigma d)
+    if long_roll:
+        ang = np.linalg.norm(w_mid)
+        axis = w_mid / ang if ang > 1e-9 else np.array([1.0, 0.0, 0.0])
+        w_mid = axis * (ang - 2.0 * np.pi)
+    wa, wb = se3.so3_log(Ra), se3.so3_log(Rb.T @ Rd)
+    out = np.empty((len(s), 4, 4))
+    for i, si in enumerate(s):
+        if si <= tau:
+            R, pos = se3.so3_exp(si / tau * wa), np.zeros(3)
+        elif si >= 1.0 - tau:
+            R, pos = Rb @ se3.so3_exp((si - 1.0 + tau) / tau * wb), dr
+        else:
+            a = (si - tau) / (1.0 - 2.0 * tau)
+            R, pos = Ra @ se3.so3_exp(a * w_mid), a * dr
+        out[i] = se3.make_pose(R, pos)
+    return out
+
+
+def fit_momentum(G: np.ndarray, s: np.ndarray, weights: np.ndarray, mask: np.ndarray,
+                 ridge: float = 1e-6) -> np.ndarray:
+    """Least-squares ``m`` with ``(Ad_{g(s)}^T m)_A = c_A xi_A(s)`` along the path samples ``G``."""
+    seg = se3.log(se3.inverse(G[:-1]) @ G[1:]) / np.diff(s)[:, None]
+    xi = np.empty((len(s), 6))
+    xi[0], xi[-1] = seg[0], seg[-1]
+    xi[1:-1] = 0.5 * (seg[:-1] + seg[1:])
+    AdT = np.swapaxes(se3.Ad(G), -1, -2)
+    A = AdT[:, mask, :].reshape(-1, 6)
+    b = (weights * xi)[:, mask].reshape(-1)
+    sc = float(np.sum(A * A)) + 1.0
+    return np.linalg.solve(A.T @ A + ridge * sc * np.eye(6), A.T @ b)
+
+
+def initial_guesses(D: np.ndarray, weights: np.ndarray, actuation: str, s: np.ndarray):
+    """Starts for :func:`multiple_shooting.solve_multiple`: ``(names, m0 (S,6), joints0 (S,K+1,4,4))``."""
+    mask = np.ones(6, dtype=bool) if actuation == 'full' else np.array([1, 0, 0, 0, 1, 1], dtype=bool)
+    names, ms, Gs = [], [], []
+    G = full_path(D, s)
+    if actuation == 'full':
+        w = se3.so3_log(D[:3, :3])
+        names.append('full')
+        ms.append(weights * np.concatenate([D[:3, 3], w]))   # exact m for isotropic weights
+        Gs.append(G)
+        return names, np.array(ms), np.array(Gs)
+    L = float(np.linalg.norm(D[:3, 3]))
+    lam = stiffness(D, weights, actuation)
+    if L > 1e-6:
+        tau = min(0.25, 2.0 / lam)
+        d = D[:3, 3] / L
+        U = L / (1.0 - tau)
+        for sigma, tag in ((1.0, 'forward'), (-1.0, 'backward')):
+            for long_roll in (False, True):
+                names.append(f'{tag}{"-long-roll" if long_roll else ""}')
+                ms.append(np.concatenate([weights[0] * U * d, np.zeros(3)]))
+                Gs.append(layer_path(D, s, sigma, tau, long_roll))
+    names.append('full')
+    ms.append(fit_momentum(G, s, weights, mask))
+    Gs.append(G)
+    return names, np.array(ms), np.array(Gs)
