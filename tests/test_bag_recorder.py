@@ -201,7 +201,7 @@ def test_attach_recorder_to_executor_stamps_with_sim_time(tmp_path):
 def test_attach_recorder_to_node_default_topics_are_the_contract(tmp_path):
     ros = _Ros()
     try:
-        session = attach_recorder(ros.node, tmp_path / 'bag')
+        session = attach_recorder(ros.node, tmp_path / 'bag', custom_data={'scenario': 'paper'})
         expected = {ros.node.resolve_topic_name(n) for n in contract_topics()}
         assert set(session.topics) == expected and '/clock' in expected
         assert session.node is ros.node
@@ -211,6 +211,7 @@ def test_attach_recorder_to_node_default_topics_are_the_contract(tmp_path):
         ros.close()
     info = bag_info(tmp_path / 'bag')
     assert set(info.topics) == expected and info.message_count == 0
+    assert info.custom_data['scenario'] == 'paper'
     with pytest.raises(BagError, match='expected an rclpy Node or Executor'):
         attach_recorder(object(), tmp_path / 'bag2')
     assert not (tmp_path / 'bag2').exists() or bag_info(tmp_path / 'bag2').message_count == 0

@@ -191,8 +191,8 @@ def attach_recorder(node_or_executor, out_dir: str | Path, topics: Sequence[str]
     usual) or an ``Executor`` (a node ``node_name`` is created in the executor's context and
     added to it; ``use_sim_time`` sets its clock).  ``custom_data`` (strings) goes into the bag's
     ``metadata.yaml``, e.g. ``{'scenario': 'paper', 'params/controller_node': <params-file text>}``
-    (``auv-bag plot`` and ``replay-controller`` use ``params/<node>`` entries).  Returns the :class:`BagSubscriber`; call its
-    ``close()`` before shutting rclpy down to finish the bag.
+    (``auv-bag plot`` and ``replay-controller`` use ``params/<node>`` entries).  Returns the
+    :class:`BagSubscriber`; call its ``close()`` before shutting rclpy down to finish the bag.
     """
     from rclpy.executors import Executor
     from rclpy.parameter import Parameter
