@@ -22,7 +22,8 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'auv-simulate = auv_sim.cli:main'
+            'auv-simulate = auv_sim.cli:main',
+            'sim_node = auv_sim.node:main',
         ],
     },
 )

@@ -1,0 +1,405 @@
+"""``sim_node``: the REMUS 100 plant as a ROS 2 node, owner of simulated time.
+
+A thin shell around :class:`auv_sim.plant.Plant` (CONVENTIONS.md, "Time"):
+
+* publishes ``/clock`` (starting at ``clock_start`` = 1 s: time 0 means "no clock yet" to rclpy),
+  ``odom`` (pose of ``body_frame`` in ``world_frame``, twist = nu in the body frame) and
+  ``sim/disturbance`` (the true disturbance d applied over the step, body frame);
+* applies the latest ``controller/wrench`` (saturated by the plant's actuator limits);
+* **lockstep** (default): step ``k -> k+1`` runs only once the wrench stamped ``t_k`` (the stamp of
+  the odometry of step ``k``) has arrived.  While waiting, the step's odometry and clock are
+  re-sent every ``resend_period`` wall seconds (a best-effort sample may be lost, a subscriber may
+  join late); after the first command, if the command for a step does not come within
+  ``lockstep_timeout`` wall seconds the sim steps with the held command (real-time use).  A run is
+  then deterministic for a given seed and as fast as the CPU allows;
+* ``real_time_factor`` > 0 paces the steps against the wall clock (1 = real time); without
+  lockstep the sim free-runs at that pace and applies whatever command is latest.
+
+Stamps are exact integers: ``t_k = clock_start + k dt`` in nanoseconds, so the controller can
+answer with the same stamp and the sim can match it without rounding.
+
+Bad wrench messages (non-finite fields, wrong frame id, stamps going backwards) are dropped with
+a throttled warning and counted on ``/diagnostics``; the plant never sees them.
+
+The node keeps the run's history (:meth:`SimNode.history`) and, with ``log_file`` set, writes it
+as ``.npz`` when the run reaches ``duration`` or the node is destroyed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from auv_msgs_py import conversions, se3, topics
+from auv_msgs_py.diagnostics import ERROR, OK, WARN, DropCounter, make_array, make_status
+from auv_msgs_py.params import ParameterError, ParamSpec, declare_parameters, load_defaults
+from auv_msgs_py.paths import config_file
+from auv_sim.actuators import ActuatorLimits
+from auv_sim.disturbances import DisturbanceConfig, Disturbances
+from auv_sim.plant import Plant
+from auv_sim.remus100 import Remus100, Remus100Params
+
+__all__ = ['SimNode', 'PARAMS', 'main']
+
+NODE_NAME = 'sim_node'
+
+
+def _nonempty(s: str) -> str | None:
+    return None if s.strip() else 'must not be empty'
+
+
+PARAMS = [
+    ParamSpec('dt', 'double', 'plant integration step = odometry period [s]', low=1e-4, high=1.0, read_only=True),
+    ParamSpec('steps_per_command', 'int', 'plant steps per odometry message and command (control_dt / dt)',
+              low=1, high=10000, read_only=True),
+    ParamSpec('clock_start', 'double', 'simulated time of the first step [s] (> 0: time 0 means "no clock")',
+              low=1e-3, high=1e9, read_only=True),
+    ParamSpec('duration', 'double', 'simulated run length [s] after clock_start; 0 runs until stopped',
+              low=0.0, high=1e7),
+    ParamSpec('lockstep', 'bool', 'advance a step only when the wrench stamped for it has arrived'),
+    ParamSpec('lockstep_timeout', 'double', 'wall seconds to wait for the wrench of a step before stepping '
+              'with the held command (0 waits forever); not applied before the first command', low=0.0, high=3600.0),
+    ParamSpec('startup_timeout', 'double', 'wall seconds to wait for the first command before stepping '
+              'anyway (0 waits forever)', low=0.0, high=3600.0),
+    ParamSpec('resend_period', 'double', 'while waiting for a command, re-send the odometry and clock of the '
+              'current step every this many wall seconds', low=1e-3, high=10.0),
+    ParamSpec('real_time_factor', 'double', 'simulated seconds per wall second (0: as fast as possible; '
+              'required > 0 without lockstep)', low=0.0, high=1000.0),
+    ParamSpec('vehicle_file', 'string', "vehicle description YAML ('' = auv_sim config/remus100.yaml)",
+              read_only=True),
+    ParamSpec('actuation', 'string', 'which generalised forces the vehicle can apply', read_only=True,
+              choices=('underactuated', 'full')),
+    ParamSpec('disturbances', 'string', "disturbance preset ('paper', 'none') or a YAML file path",
+              read_only=True, check=_nonempty),
+    ParamSpec('seed', 'int', 'random seed of the disturbance noise', low=0, high=2**31 - 1, read_only=True),
+    ParamSpec('initial_position', 'double_array', 'initial position of the body origin in NED [m]',
+              length=3, low=-1e6, high=1e6, read_only=True),
+    ParamSpec('initial_rpy', 'double_array', 'initial roll, pitch, yaw (Fossen zyx) [rad]', length=3,
+              low=-2 * math.pi, high=2 * math.pi, read_only=True),
+    ParamSpec('initial_nu', 'double_array', 'initial body twist nu = [u v w p q r] [m/s, rad/s]', length=6,
+              low=-100.0, high=100.0, read_only=True),
+    ParamSpec('world_frame', 'string', 'frame id of the NED world frame', read_only=True, check=_nonempty),
+    ParamSpec('body_frame', 'string', 'frame id of the FRD body frame', read_only=True, check=_nonempty),
+    ParamSpec('publish_clock', 'bool', 'publish /clock (the sim owns time); false when another source does'),
+    ParamSpec('diagnostics_period', 'double', 'period of /diagnostics on the node clock [s]', low=0.01,
+              high=3600.0, read_only=True),
+    ParamSpec('log_file', 'string', "write the run history (.npz) here at the end ('' = off)", read_only=True),
+]
+
+
+def _apply_sim_time_default(node: Node, defaults: dict) -> None:
+    """Give ``use_sim_time`` the config default unless the caller or the command line set it."""
+    overrides = getattr(node, '_parameter_overrides', {})
+    if 'use_sim_time' in defaults and 'use_sim_time' not in overrides:
+        node.set_parameters([Parameter('use_sim_time', value=bool(defaults['use_sim_time']))])
+
+
+class SimNode(Node):
+    """The simulator node; ``kwargs`` go to :class:`rclpy.node.Node` (e.g. ``parameter_overrides``).
+
+    Raises :class:`auv_msgs_py.params.ParameterError` when a parameter is invalid at start.
+    """
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs):
+        super().__init__(node_name, **kwargs)
+        try:
+            self._setup()
+        except BaseException:
+            # A node that cannot start must not linger in the context (e.g. a test that goes on).
+            super().destroy_node()
+            raise
+
+    def _setup(self) -> None:
+        defaults = load_defaults(config_file('auv_sim', 'sim_node.yaml'), NODE_NAME)
+        _apply_sim_time_default(self, defaults)
+        self.p = declare_parameters(self, PARAMS, defaults, on_change=self._on_params)
+        self._check_combination(self.p)
+        self.add_on_set_parameters_callback(self._check_set)
+
+        p = self.p
+        try:
+            vehicle = Remus100Params.from_yaml(p['vehicle_file'] or None)
+        except (OSError, ValueError) as exc:
+            raise ParameterError(f'vehicle_file: {exc}') from None
+        model = Remus100(vehicle)
+        self.limits = ActuatorLimits.for_mode(p['actuation'], vehicle)
+        dist_name = p['disturbances']
+        try:
+            if dist_name.endswith(('.yaml', '.yml')):
+                dist_cfg = DisturbanceConfig.from_yaml(dist_name)
+            else:
+                dist_cfg = DisturbanceConfig.preset(dist_name)
+        except (OSError, ValueError, KeyError) as exc:
+            raise ParameterError(f'disturbances: {exc}') from None
+        self.dt = p['dt']
+        disturbances = Disturbances(dist_cfg, seed=p['seed'], dt=self.dt)
+        g0 = se3.make_pose(se3.rpy_to_rotmat(np.array(p['initial_rpy'])), np.array(p['initial_position']))
+        self.plant = Plant(model, self.limits, disturbances, dt=self.dt, g0=g0, nu0=np.array(p['initial_nu']))
+
+        self.world_frame, self.body_frame = p['world_frame'], p['body_frame']
+        self._t0_ns = int(round(p['clock_start'] * 1e9))
+        self._dt_ns = int(round(self.dt * 1e9))
+        self.k = 0                                  # current step: the plant is at t_k
+        self.finished = False
+        self._cmd = np.zeros(6)                     # held command (body wrench)
+        self._cmd_stamp_ns = -1                     # stamp of the latest accepted command
+        self._have_first_cmd = False
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._waiting_since = time.monotonic()
+        self._last_send = 0.0
+        self._pace_origin: tuple[float, int] | None = None   # (wall, k) when pacing started
+        self.stats = {'steps': 0, 'lockstep_timeouts': 0, 'resends': 0, 'cpu_s': 0.0}
+        self.latencies: list[float] = []            # wall s from odometry sent to its wrench received
+        self._hist: dict[str, list] = {k: [] for k in ('t', 'g', 'nu', 'tau_command', 'tau_applied', 'd',
+                                                       'saturated')}
+        self._log_written = False
+        self._record_state()
+
+        self.drops = DropCounter(self)
+        self.pub_odom = self.create_publisher(topics.ODOM.type, topics.ODOM.name, topics.ODOM.qos)
+        self.pub_dist = self.create_publisher(topics.SIM_DISTURBANCE.type, topics.SIM_DISTURBANCE.name,
+                                              topics.SIM_DISTURBANCE.qos)
+        self.pub_clock = self.create_publisher(topics.CLOCK.type, topics.CLOCK.name, topics.CLOCK.qos)
+        self.pub_diag = self.create_publisher(topics.DIAGNOSTICS.type, topics.DIAGNOSTICS.name,
+                                              topics.DIAGNOSTICS.qos)
+        self.sub_wrench = self.create_subscription(topics.WRENCH.type, topics.WRENCH.name, self._on_wrench,
+                                                   topics.WRENCH.qos)
+        self._step_timer = None
+        self._make_step_timer()
+        self.create_timer(p['diagnostics_period'], self._publish_diagnostics)
+        self._send_state()
+
+    # ---------------------------------------------------------------- parameters
+    @staticmethod
+    def _check_combination(p: dict) -> None:
+        if not p['lockstep'] and p['real_time_factor'] <= 0.0:
+            raise ParameterError('real_time_factor: must be > 0 when lockstep is false '
+                                 f"(got {p['real_time_factor']!r}): a free-running sim needs a pace")
+
+    def _check_set(self, params):
+        from rcl_interfaces.msg import SetParametersResult
+        merged = dict(self.p)
+        merged.update({q.name: q.value for q in params if q.name in merged})
+        try:
+            self._check_combination(merged)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _on_params(self, changed: dict) -> None:
+        self.p.update(changed)
+        if {'real_time_factor', 'lockstep'} & set(changed):
+            self._make_step_timer()
+        if 'duration' in changed and not self._at_end():
+            self.finished = False
+
+    def _make_step_timer(self) -> None:
+        """A wall-clock (steady) timer: pacing, resends and lockstep timeouts."""
+        if self._step_timer is not None:
+            self.destroy_timer(self._step_timer)
+        rtf = self.p['real_time_factor']
+        period = self.p['resend_period']
+        if rtf > 0.0:
+            period = min(period, max(self.dt / rtf, 1e-3))
+        self._pace_origin = None
+        self._step_timer = self.create_timer(period, self._on_step_timer, clock=self._wall)
+
+    # ---------------------------------------------------------------- time and state
+    def stamp_ns(self, k: int | None = None) -> int:
+        """Stamp of step ``k`` (default: the current step) in nanoseconds."""
+        return self._t0_ns + (self.k if k is None else k) * self._dt_ns
+
+    @property
+    def sim_time(self) -> float:
+        """Current simulated time [s] since ``clock_start``."""
+        return self.k * self._dt_ns * 1e-9
+
+    def _at_end(self) -> bool:
+        duration = self.p['duration']
+        return duration > 0.0 and self.stamp_ns() >= self._t0_ns + int(round(duration * 1e9))
+
+    def _record_state(self) -> None:
+        h = self._hist
+        h['t'].append(self.sim_time)
+        h['g'].append(np.array(self.plant.g, dtype=float))
+        h['nu'].append(np.array(self.plant.nu, dtype=float))
+
+    def history(self) -> dict[str, np.ndarray]:
+        """The run so far: ``t`` (K+1,), ``g`` (K+1,4,4), ``nu`` (K+1,6) at the steps, and the per-step
+        ``tau_command``, ``tau_applied``, ``d`` (K,6), ``saturated`` (K,6) (step k acts on [t_k, t_k+1])."""
+        out = {}
+        for key, vals in self._hist.items():
+            if vals:
+                out[key] = np.array(vals)
+            else:
+                out[key] = np.zeros((0, 6), dtype=bool if key == 'saturated' else float)
+        return out
+
+    def write_log(self, path: str | Path | None = None) -> Path | None:
+        """Write :meth:`history` as ``.npz`` to ``path`` (default: the ``log_file`` parameter)."""
+        path = path or self.p['log_file']
+        if not path:
+            return None
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix('.tmp.npz')
+        np.savez(tmp, **self.history(), clock_start=self.p['clock_start'], dt=self.dt,
+                 latencies=np.array(self.latencies), cpu_s=self.stats['cpu_s'])
+        tmp.replace(path)
+        self._log_written = True
+        return path
+
+    # ---------------------------------------------------------------- messages out
+    def _send_state(self) -> None:
+        """Publish /clock and odometry for the current step (also used for resends)."""
+        stamp = conversions.time_from_ns(self.stamp_ns())
+        if self.p['publish_clock']:
+            self.pub_clock.publish(conversions.clock_msg(stamp))
+        self.pub_odom.publish(conversions.odometry_from_state(self.plant.g, self.plant.nu, stamp,
+                                                              self.world_frame, self.body_frame))
+        self._last_send = time.monotonic()
+
+    # ---------------------------------------------------------------- commands in
+    def _on_wrench(self, msg) -> None:
+        try:
+            stamp_ns = conversions.stamp_to_ns(msg.header.stamp)
+            tau = conversions.wrench_to_array(msg, frame_id=self.body_frame)
+        except conversions.ConversionError as exc:
+            self.drops.drop(topics.WRENCH.name, str(exc))
+            return
+        if stamp_ns < self._cmd_stamp_ns:
+            self.drops.drop(topics.WRENCH.name, f'stamp going backwards: {stamp_ns} ns after {self._cmd_stamp_ns} ns')
+            return
+        if stamp_ns == self._cmd_stamp_ns:
+            return                                   # the answer to a resent odometry: already have it
+        if self.p['lockstep'] and stamp_ns != self.stamp_ns():
+            if stamp_ns > self.stamp_ns():
+                self.drops.drop(topics.WRENCH.name, f'stamp ahead of the simulation: {stamp_ns} ns > '
+                                f'{self.stamp_ns()} ns')
+            return                                   # a late answer to an earlier step: ignore
+        if stamp_ns == self.stamp_ns():
+            self.latencies.append(time.monotonic() - self._last_send)
+        self._cmd = tau
+        self._cmd_stamp_ns = stamp_ns
+        self._have_first_cmd = True
+        if self.p['lockstep'] and self.p['real_time_factor'] <= 0.0:
+            self._advance()
+
+    def _have_cmd_for_step(self) -> bool:
+        return self._cmd_stamp_ns == self.stamp_ns()
+
+    def _on_step_timer(self) -> None:
+        if self.finished:
+            return
+        now = time.monotonic()
+        p = self.p
+        rtf = p['real_time_factor']
+        if rtf > 0.0:
+            if self._pace_origin is None:
+                self._pace_origin = (now, self.k)
+            wall0, k0 = self._pace_origin
+            due = wall0 + (self.k - k0) * self.dt / rtf
+            if now + 1e-4 < due:
+                return
+            if not p['lockstep'] or self._have_cmd_for_step():
+                self._advance()
+                return
+        waited = now - self._waiting_since
+        timeout = p['lockstep_timeout'] if self._have_first_cmd else p['startup_timeout']
+        if timeout > 0.0 and waited > timeout:
+            self.stats['lockstep_timeouts'] += 1
+            self.get_logger().warning(
+                f'no wrench for t = {self.stamp_ns() * 1e-9:.3f} s within {timeout} s: stepping with the held '
+                f'command ({self.stats["lockstep_timeouts"]} timeouts so far)', throttle_duration_sec=2.0)
+            self._advance()
+        elif now - self._last_send >= p['resend_period']:
+            self.stats['resends'] += 1
+            self._send_state()
+
+    def _advance(self) -> None:
+        """``steps_per_command`` plant steps with the held command, then publish the new state."""
+        if self.finished:
+            return
+        cpu0 = time.thread_time()
+        h = self._hist
+        for _ in range(self.p['steps_per_command']):
+            k_stamp = conversions.time_from_ns(self.stamp_ns())
+            result = self.plant.step(self._cmd)
+            h['tau_command'].append(self._cmd.copy())
+            h['tau_applied'].append(result.tau_applied)
+            h['d'].append(result.d)
+            h['saturated'].append(result.saturated)
+            self.pub_dist.publish(conversions.wrench_stamped(result.d, k_stamp, self.body_frame))
+            self.k += 1
+            self.stats['steps'] += 1
+            self._record_state()
+            if self._at_end():
+                break
+        self._waiting_since = time.monotonic()
+        self._send_state()
+        if self._at_end():
+            self.finished = True
+            self.get_logger().info(f'reached the end of the run at t = {self.stamp_ns() * 1e-9:.3f} s')
+            if self.p['log_file']:
+                self.write_log()
+        self.stats['cpu_s'] += time.thread_time() - cpu0
+
+    # ---------------------------------------------------------------- diagnostics
+    def _publish_diagnostics(self) -> None:
+        if self.drops.total or self.stats['lockstep_timeouts']:
+            level, message = WARN, 'running; dropped commands or lockstep timeouts'
+        else:
+            level, message = OK, 'finished' if self.finished else 'running'
+        if not np.all(np.isfinite(self.plant.nu)):
+            level, message = ERROR, 'plant state is not finite'
+        values = {'sim_time': f'{self.stamp_ns() * 1e-9:.6f}', 'steps': self.stats['steps'],
+                  'lockstep': self.p['lockstep'], 'lockstep_timeouts': self.stats['lockstep_timeouts'],
+                  'resends': self.stats['resends'], 'real_time_factor': self.p['real_time_factor'],
+                  'finished': self.finished, 'command': np.array2string(self._cmd, precision=4)}
+        values.update(self.drops.as_values())
+        status = make_status(f'{self.get_name()}: simulator', level, message, values)
+        self.pub_diag.publish(make_array(conversions.time_from_ns(self.stamp_ns()), [status]))
+
+    def destroy_node(self):
+        if self.p.get('log_file') and not self._log_written:
+            try:
+                self.write_log()
+            except OSError as exc:
+                self.get_logger().error(f'cannot write {self.p["log_file"]}: {exc}')
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    """Console script ``sim_node``: ``sim_node [--ros-args -p name:=value --params-file F]``."""
+    import sys
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimNode()
+        from rclpy.experimental import EventsExecutor
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except ParameterError as exc:
+        print(f'sim_node: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

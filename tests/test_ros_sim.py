@@ -1,0 +1,178 @@
+"""sim_node (auv_sim.node.SimNode): parameters, the lockstep protocol, bad commands.
+
+Real nodes and an EventsExecutor in this process; DDS is isolated per pytest process by
+tests/conftest.py (unique ROS_DOMAIN_ID, localhost discovery).
+"""
+
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from auv_msgs_py import conversions, topics
+from auv_msgs_py.params import ParameterError
+from auv_sim.node import SimNode
+
+BODY = 'base_link_frd'
+
+
+@pytest.fixture
+def ctx():
+    context = rclpy.Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    yield context
+    context.try_shutdown()
+
+
+def spin_until(executor, cond, timeout=10.0):
+    t0 = time.monotonic()
+    while not cond():
+        if time.monotonic() - t0 > timeout:
+            return False
+        executor.spin_once(timeout_sec=0.02)
+    return True
+
+
+class Echo(Node):
+    """A stand-in controller: answers each odometry with a wrench of the same stamp (optionally late)."""
+
+    def __init__(self, context, tau=(2.0, 0.0, 0.0, 0.0, 0.0, 0.0), answer=True):
+        super().__init__('echo', context=context, parameter_overrides=[Parameter('use_sim_time', value=True)])
+        self.tau = np.array(tau)
+        self.answer = answer
+        self.stamps = []
+        self.pub = topics.create_publisher(self, topics.WRENCH)
+        topics.create_subscription(self, topics.ODOM, self.on_odom)
+
+    def on_odom(self, msg):
+        self.stamps.append(conversions.stamp_to_ns(msg.header.stamp))
+        if self.answer:
+            self.pub.publish(conversions.wrench_stamped(self.tau, msg.header.stamp, BODY))
+
+
+def make(ctx, **params):
+    return SimNode(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+
+
+@pytest.mark.parametrize('name,value,needle', [
+    ('dt', 0.0, 'dt'), ('disturbances', 'storm', 'disturbances'), ('actuation', 'sideways', 'sideways'),
+    ('initial_nu', [0.0, 0.0], 'initial_nu'), ('real_time_factor', -1.0, 'real_time_factor'),
+    ('lockstep', False, 'real_time_factor'), ('world_frame', '', 'world_frame'),
+    ('vehicle_file', '/nonexistent/remus.yaml', 'vehicle_file'),
+])
+def test_rejects_invalid_parameters_at_start(ctx, name, value, needle):
+    with pytest.raises(ParameterError, match=needle):
+        make(ctx, **{name: value})
+    # the failed node left nothing behind: a valid one starts under the same name
+    make(ctx).destroy_node()
+
+
+def test_rejects_invalid_parameters_on_set_and_keeps_running(ctx):
+    sim = make(ctx, duration=0.5)
+    for name, value in [('real_time_factor', -2.0), ('lockstep', False), ('lockstep_timeout', math.nan),
+                        ('duration', -1.0)]:
+        result = sim.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and name.split('_')[0] in result.reason
+    assert sim.p['real_time_factor'] == 0.0 and sim.p['lockstep'] is True
+    # read-only parameters cannot change at all
+    assert not sim.set_parameters([Parameter('dt', value=0.02)])[0].successful
+    # a valid change is taken
+    assert sim.set_parameters([Parameter('lockstep_timeout', value=2.0)])[0].successful
+    assert sim.p['lockstep_timeout'] == 2.0
+    sim.destroy_node()
+
+
+def test_lockstep_advances_only_on_the_stamped_command(ctx):
+    sim = make(ctx, duration=0.5, disturbances='none')
+    echo = Echo(ctx)
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(sim)
+    ex.add_node(echo)
+    assert spin_until(ex, lambda: sim.finished, 20.0)
+    assert sim.k == 50
+    # every step's odometry was answered once: stamps t0 + k dt, in order (resends repeat a stamp)
+    unique = sorted(set(echo.stamps))
+    assert unique[:50] == [1_000_000_000 + k * 10_000_000 for k in range(50)]
+    h = sim.history()
+    assert h['tau_command'].shape == (50, 6) and np.allclose(h['tau_command'][:, 0], 2.0)
+    assert sim.plant.nu[0] > 0.0 and len(sim.latencies) == 50
+    ex.shutdown()
+    sim.destroy_node()
+    echo.destroy_node()
+
+
+def test_waits_and_resends_without_an_answer_then_times_out(ctx):
+    sim = make(ctx, duration=1.0, disturbances='none', resend_period=0.02, lockstep_timeout=0.2,
+               startup_timeout=0.3)
+    echo = Echo(ctx, answer=False)
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(sim)
+    ex.add_node(echo)
+    t0 = time.monotonic()
+    spin_until(ex, lambda: time.monotonic() - t0 > 0.2, 1.0)
+    assert sim.k == 0                                   # no command: the sim stands still ...
+    assert sim.stats['resends'] >= 3 and len(echo.stamps) >= 3   # ... and re-sends the step's odometry
+    assert spin_until(ex, lambda: sim.k >= 2, 5.0)          # startup_timeout, then lockstep_timeout
+    assert sim.stats['lockstep_timeouts'] >= 2
+    ex.shutdown()
+    sim.destroy_node()
+    echo.destroy_node()
+
+
+def test_bad_commands_are_dropped_and_counted(ctx):
+    sim = make(ctx, duration=0.0, disturbances='none', lockstep_timeout=0.0)
+    test = Node('bad_commander', context=ctx)
+    pub = topics.create_publisher(test, topics.WRENCH)
+    diag = []
+    test.create_subscription(topics.DIAGNOSTICS.type, topics.DIAGNOSTICS.name, diag.append, topics.DIAGNOSTICS.qos)
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(sim)
+    ex.add_node(test)
+    spin_until(ex, lambda: pub.get_subscription_count() > 0, 5.0)
+    stamp = conversions.time_from_ns(sim.stamp_ns())
+    good = conversions.wrench_stamped(np.ones(6), stamp, BODY)
+    nan = conversions.wrench_stamped(np.ones(6), stamp, BODY)
+    nan.wrench.force.y = math.nan
+    inf = conversions.wrench_stamped(np.ones(6), stamp, BODY)
+    inf.wrench.torque.z = math.inf
+    wrong_frame = conversions.wrench_stamped(np.ones(6), stamp, 'base_link')
+    future = conversions.wrench_stamped(np.ones(6), conversions.time_from_ns(sim.stamp_ns() + 10**9), BODY)
+    for msg in (nan, inf, wrong_frame, future):
+        pub.publish(msg)
+    assert spin_until(ex, lambda: sim.drops.total >= 4, 5.0)
+    assert sim.k == 0 and np.all(np.isfinite(sim.plant.nu))
+    pub.publish(good)                                   # the good one advances a step
+    assert spin_until(ex, lambda: sim.k == 1, 5.0)
+    back = conversions.wrench_stamped(np.ones(6), conversions.time_from_ns(sim.stamp_ns() - 2 * 10_000_000), BODY)
+    pub.publish(back)                                   # stamps going backwards
+    assert spin_until(ex, lambda: sim.drops.total >= 5, 5.0)
+    keys = ' '.join(sim.drops.counts)
+    assert 'wrench.force.y' in keys and 'wrench.torque.z' in keys and 'frame_id' in keys and 'backwards' in keys
+    sim._publish_diagnostics()
+    assert spin_until(ex, lambda: any('dropped_messages' in [kv.key for kv in s.values]
+                                      for a in diag for s in a.status if 'simulator' in s.name), 5.0)
+    ex.shutdown()
+    sim.destroy_node()
+    test.destroy_node()
+
+
+def test_paced_real_time(ctx):
+    sim = make(ctx, duration=0.3, disturbances='none', real_time_factor=1.0)
+    echo = Echo(ctx)
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(sim)
+    ex.add_node(echo)
+    assert spin_until(ex, lambda: sim.k >= 1, 5.0)
+    t0, k0 = time.monotonic(), sim.k
+    assert spin_until(ex, lambda: sim.finished, 10.0)
+    wall = time.monotonic() - t0
+    assert wall >= 0.8 * (sim.k - k0) * 0.01          # not faster than real time
+    ex.shutdown()
+    sim.destroy_node()
+    echo.destroy_node()
