@@ -108,6 +108,7 @@ class DisturbanceObserver:
         self._I_minus_Phi = np.eye(6) - self.Phi
         self._K0M = self.K0 @ self.M
         self._M_over_dt = self.M / self.dt
+        self._cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._d0 = np.zeros(6) if d0 is None else np.asarray(d0, dtype=float).copy()
         if self._d0.shape != (6,) or not np.all(np.isfinite(self._d0)):
             raise ValueError(f'd0 must be 6 finite numbers, got {d0!r}')
@@ -122,13 +123,30 @@ class DisturbanceObserver:
         self._nu_prev: np.ndarray | None = None
         self._N_prev: np.ndarray | None = None
 
+    def _transition(self, dt: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``Phi``, ``I - Phi`` and ``M / h`` for the nominal step or an irregular one (cached)."""
+        if dt is None or abs(dt - self.dt) <= 1e-9 * self.dt:
+            return self.Phi, self._I_minus_Phi, self._M_over_dt
+        if not (np.isfinite(dt) and dt > 0.0):
+            raise ValueError(f'observer step dt must be a positive number of seconds, got {dt!r}')
+        key = round(float(dt), 12)
+        hit = self._cache.get(key)
+        if hit is None:
+            Phi = expm(-self.K0 * key)
+            hit = (Phi, np.eye(6) - Phi, self.M / key)
+            if len(self._cache) < 64:
+                self._cache[key] = hit
+        return hit
+
     def update(self, nu: np.ndarray, R: np.ndarray, tau_prev: np.ndarray | None = None,
-               N_value: np.ndarray | None = None) -> np.ndarray:
+               N_value: np.ndarray | None = None, dt: float | None = None) -> np.ndarray:
         """Advance one control step to the new sample and return ``d_hat`` (6,).
 
         ``nu`` (6,) and ``R`` (3, 3) are the new measurement; ``tau_prev`` (6,) is the force that was
         *applied* (after saturation) over the step that just ended (ignored at the first call).
-        ``N_value`` optionally passes ``N(nu, R)`` if the caller has already evaluated it.
+        ``N_value`` optionally passes ``N(nu, R)`` if the caller has already evaluated it.  ``dt``
+        is the length of the step that ended if it differs from the nominal ``self.dt`` (a late
+        sample): the update stays exact for it (its ``expm`` is computed and cached).
         """
         nu = np.asarray(nu, dtype=float)
         N_now = self.N(nu, R) if N_value is None else np.asarray(N_value, dtype=float)
@@ -139,13 +157,14 @@ class DisturbanceObserver:
             if tau_prev is None:
                 raise ValueError('tau_prev is required after the first observer update')
             tau_prev = np.asarray(tau_prev, dtype=float)
+            Phi, I_minus_Phi, M_over_dt = self._transition(dt)
             if self.hold == 'foh':
-                d_avg = self._M_over_dt @ (nu - self._nu_prev) - 0.5 * (self._N_prev + N_now) - tau_prev
-                self.d_hat = self.Phi @ self.d_hat + self._I_minus_Phi @ d_avg
+                d_avg = M_over_dt @ (nu - self._nu_prev) - 0.5 * (self._N_prev + N_now) - tau_prev
+                self.d_hat = Phi @ self.d_hat + I_minus_Phi @ d_avg
                 self.q = self.d_hat - self._K0M @ nu
             else:
                 u = self._N_prev + tau_prev + self._K0M @ self._nu_prev
-                self.q = self.Phi @ self.q - self._I_minus_Phi @ u
+                self.q = Phi @ self.q - I_minus_Phi @ u
                 self.d_hat = self.q + self._K0M @ nu
         self._nu_prev = nu.copy()
         self._N_prev = N_now

@@ -1,0 +1,1 @@
+../src/auv_controller/config/scenarios/paper-uniform.yaml

@@ -1,0 +1,231 @@
+"""The controller core: observer (16)-(17) + guidance + outer loop (22), one call per control step.
+
+This is the whole per-step work of the controller, free of ROS: the batch runner
+(``batch.py``) and the ROS controller node call :meth:`ControllerCore.step` with the same
+arguments, so a lockstep ROS run reproduces a batch run exactly (``ARCHITECTURE.md``).
+
+Order of work inside a step at time ``t`` with the measured pose ``g`` and twist ``nu``:
+
+1. ``N(nu, eta)`` from the controller's own model (one evaluation, shared by 2 and 4);
+2. observer update with the force *applied* over the step that just ended (after saturation,
+   unactuated axes 0): ``d_hat`` at ``t``;
+3. reference ``(g*, V*, V*')`` from the trajectory at ``t`` (after ``T_f``: the goal, at rest)
+   and the guidance law's corrected ``(V_ref, V_ref')``;
+4. outer loop (22) and saturation: the command ``tau`` held until the next step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .guidance import GUIDANCE_NAMES, make_guidance, model_N
+from .observer import DisturbanceObserver, as_gain_matrix
+from .tracking import OuterLoop
+
+__all__ = ['ControllerConfig', 'ControllerCore', 'ControlStep', 'ConfigError']
+
+
+class ConfigError(ValueError):
+    """A controller or scenario setting is invalid; the message names the field and the value."""
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Controller settings (defaults: ``config/controller.yaml``).
+
+    ``dt`` control step [s]; ``k3`` outer-loop gain (> 1/2, scalar or 6 values); ``K0`` observer
+    gain [1/s] (scalar or 6 values); ``observer`` on/off (off: ``d_hat = 0``, the ablation);
+    ``observer_hold`` ``'foh'``/``'zoh'``; ``guidance`` ``'auto'`` (``'los'`` underactuated,
+    ``'pose-full'`` fully actuated), ``'los'``, ``'pose-full'`` or ``'paper'``;
+    ``guidance_params``: keyword arguments of the guidance law, by law name; ``feedforward``
+    ``'instant'`` (``M V*'(t)`` in (22), the paper) or ``'step-average'`` (``M (V*(t + h) - V*(t)) / h``:
+    the acceleration the held command must produce over the coming step, which removes the
+    O(h) lag of a zero-order-held ``M V*'(t)``).
+    """
+
+    dt: float = 0.01
+    k3: object = 20.0
+    K0: object = 2.0
+    observer: bool = True
+    observer_hold: str = 'foh'
+    guidance: str = 'auto'
+    guidance_params: dict = field(default_factory=dict)
+    feedforward: str = 'step-average'
+
+    @classmethod
+    def from_dict(cls, d: dict | None, origin: str = 'controller') -> ControllerConfig:
+        d = dict(d or {})
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise ConfigError(f'{origin}: unknown controller setting {unknown[0]!r}')
+        cfg = cls(**d)
+        cfg.validate(origin)
+        return cfg
+
+    @classmethod
+    def from_yaml(cls, path: str | Path | None = None) -> ControllerConfig:
+        """Load the defaults (``config/controller.yaml`` of ``auv_controller`` when ``path`` is None)."""
+        if path is None:
+            from auv_msgs_py.paths import config_file
+            path = config_file('auv_controller', 'controller.yaml')
+        try:
+            doc = yaml.safe_load(Path(path).read_text())
+        except OSError as exc:
+            raise ConfigError(f'{path}: cannot read controller file ({exc.strerror})') from None
+        if not isinstance(doc, dict) or 'controller' not in doc:
+            raise ConfigError(f'{path}: missing top-level key "controller"')
+        return cls.from_dict(doc['controller'], origin=str(path))
+
+    def merged(self, overrides: dict | None, origin: str = 'controller') -> ControllerConfig:
+        """A copy with some settings replaced (``guidance_params`` merged per law)."""
+        if not overrides:
+            return self
+        overrides = dict(overrides)
+        names = {f.name for f in fields(self)}
+        unknown = sorted(set(overrides) - names)
+        if unknown:
+            raise ConfigError(f'{origin}: unknown controller setting {unknown[0]!r}')
+        gp = {k: dict(v) for k, v in self.guidance_params.items()}
+        for law, params in (overrides.pop('guidance_params', None) or {}).items():
+            if not isinstance(params, dict):
+                raise ConfigError(f'{origin}: guidance_params.{law} must be a mapping, got {params!r}')
+            gp.setdefault(law, {}).update(params)
+        cfg = replace(self, guidance_params=gp, **overrides)
+        cfg.validate(origin)
+        return cfg
+
+    def validate(self, origin: str = 'controller') -> None:
+        if isinstance(self.dt, bool) or not isinstance(self.dt, (int, float)) or not (np.isfinite(self.dt)
+                                                                                      and self.dt > 0):
+            raise ConfigError(f'{origin}: dt must be a positive number of seconds, got {self.dt!r}')
+        try:
+            as_gain_matrix(self.k3, 'k3', lower=0.5)
+            as_gain_matrix(self.K0, 'K0')
+        except ValueError as exc:
+            raise ConfigError(f'{origin}: {exc}') from None
+        if not isinstance(self.observer, bool):
+            raise ConfigError(f'{origin}: observer must be true or false, got {self.observer!r}')
+        if self.observer_hold not in ('foh', 'zoh'):
+            raise ConfigError(f"{origin}: observer_hold must be 'foh' or 'zoh', got {self.observer_hold!r}")
+        if self.guidance not in ('auto',) + GUIDANCE_NAMES:
+            raise ConfigError(f'{origin}: guidance must be one of auto, {", ".join(GUIDANCE_NAMES)}, '
+                              f'got {self.guidance!r}')
+        if self.feedforward not in ('instant', 'step-average'):
+            raise ConfigError(f"{origin}: feedforward must be 'instant' or 'step-average', got {self.feedforward!r}")
+        if not isinstance(self.guidance_params, dict):
+            raise ConfigError(f'{origin}: guidance_params must be a mapping, got {self.guidance_params!r}')
+
+    def guidance_law(self, actuation: str) -> str:
+        if self.guidance != 'auto':
+            return self.guidance
+        return 'pose-full' if actuation == 'full' else 'los'
+
+
+@dataclass(frozen=True)
+class ControlStep:
+    """Output of one :meth:`ControllerCore.step`.
+
+    ``tau`` (6,) the command after saturation (send this); ``tau_demand`` (6,) before it;
+    ``saturated`` (6,) bool; ``d_hat`` (6,) the disturbance estimate (zeros without observer);
+    ``g_star`` (4, 4), ``V_star``, ``V_star_dot`` (6,) the plan at ``t``; ``V_ref`` (6,) the
+    guidance's corrected velocity reference.
+    """
+
+    t: float
+    tau: np.ndarray
+    tau_demand: np.ndarray
+    saturated: np.ndarray
+    d_hat: np.ndarray
+    g_star: np.ndarray
+    V_star: np.ndarray
+    V_star_dot: np.ndarray
+    V_ref: np.ndarray
+
+
+class ControllerCore:
+    """Observer + guidance + outer loop around a trajectory.
+
+    Parameters
+    ----------
+    trajectory : object with ``sample(t) -> (g* (4, 4), V* (6,), V*' (6,))``
+        ``auv_planner.time_law.Trajectory`` (holds the goal at rest after ``T_f``).
+    model : ``auv_sim.remus100.Remus100``
+        The controller's own vehicle model (may differ from the plant's: model mismatch).
+    limits : ``auv_sim.actuators.ActuatorLimits`` or None
+        Actuation mode and saturation; ``None``: fully actuated, unlimited.
+    config : ControllerConfig
+    actuation : ``'underactuated'`` | ``'full'``
+        Picks the guidance law when ``config.guidance == 'auto'``.
+    """
+
+    def __init__(self, trajectory, model, limits=None, config: ControllerConfig | None = None,
+                 actuation: str = 'underactuated'):
+        if actuation not in ('underactuated', 'full'):
+            raise ConfigError(f"actuation must be 'underactuated' or 'full', got {actuation!r}")
+        self.config = config = config or ControllerConfig()
+        config.validate()
+        if not callable(getattr(trajectory, 'sample', None)):
+            raise ConfigError(f'trajectory must provide sample(t), got {type(trajectory).__name__}')
+        self.trajectory = trajectory
+        self.model = model
+        self.limits = limits
+        self.actuation = actuation
+        self.observer = (DisturbanceObserver(model.M, model.N, config.K0, config.dt, hold=config.observer_hold)
+                         if config.observer else None)
+        law = config.guidance_law(actuation)
+        try:
+            self.guidance = make_guidance(law, **config.guidance_params.get(law, {}))
+        except TypeError as exc:
+            raise ConfigError(f'guidance_params.{law}: {exc}') from None
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        self.outer = OuterLoop(model, config.k3, limits)
+        self._step_average = config.feedforward == 'step-average'
+        self.reset()
+
+    def reset(self) -> None:
+        """Start over (the observer forgets its history, the guidance its warm starts)."""
+        if self.observer is not None:
+            self.observer.reset()
+        self.guidance.reset()
+        self._tau_prev = np.zeros(6)
+        self._t_prev: float | None = None
+
+    def set_trajectory(self, trajectory) -> None:
+        """Switch to a new plan (a new goal) without resetting the observer."""
+        self.trajectory = trajectory
+        self.guidance.reset()
+
+    def step(self, t: float, g: np.ndarray, nu: np.ndarray) -> ControlStep:
+        """One control step at time ``t`` [s] with pose ``g`` (4, 4) and body twist ``nu`` (6,)."""
+        g = np.asarray(g, dtype=float)
+        nu = np.asarray(nu, dtype=float)
+        if g.shape != (4, 4) or nu.shape != (6,) or not (np.all(np.isfinite(g)) and np.all(np.isfinite(nu))):
+            raise ValueError(f'controller step needs a finite pose (4, 4) and twist (6,), got {g.shape}, {nu.shape}')
+        R = g[:3, :3]
+        N_now = np.array(model_N(self.model, nu, R))
+        if self.observer is not None:
+            step_dt = None if self._t_prev is None else t - self._t_prev
+            d_hat = self.observer.update(nu, R, self._tau_prev, N_value=N_now, dt=step_dt)
+        else:
+            d_hat = np.zeros(6)
+        g_star, V_star, V_star_dot = self.trajectory.sample(t)
+        V_ff = V_star_dot
+        if self._step_average:
+            V_ff = (self.trajectory.sample(t + self.config.dt)[1] - V_star) / self.config.dt
+        V_ref, V_ref_dot = self.guidance.reference(g, nu, g_star, V_star, V_ff,
+                                                   d_hat if self.observer is not None else None, self.model)
+        N_ff = N_now
+        if self._step_average:
+            # N at mid-step of the predicted motion: the held command meets the step-average N.
+            N_ff = np.array(model_N(self.model, nu + 0.5 * self.config.dt * V_ff, R))
+        out = self.outer.command(nu, R, V_ref, V_ref_dot, d_hat if self.observer is not None else None, N_ff)
+        self._tau_prev = out.tau
+        self._t_prev = float(t)
+        return ControlStep(float(t), out.tau, out.tau_demand, out.saturated, d_hat, np.asarray(g_star),
+                           np.asarray(V_star), np.asarray(V_star_dot), V_ref)

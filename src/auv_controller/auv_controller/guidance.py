@@ -1,0 +1,301 @@
+"""Guidance on SE(3): the velocity reference the outer loop (22) tracks.
+
+The paper feeds the planned twist ``V*`` straight into (22) and argues that ``nu -> V*`` implies
+``g -> g*`` (section 2.4).  That holds only if every axis can be driven: the underactuated REMUS
+(only X, M, N act) is pushed off the path by any sway or heave force (the paper's 1 N sway and 5 N
+heave constants, the 7 N net buoyancy, the centripetal sway force of a turn) and nothing brings
+it back.  A guidance layer closes the pose loop through the actuated directions.
+
+Pose error: ``E = g*^-1 g`` and ``xi_e = log(E) = (rho, phi)`` (``auv_msgs_py.se3.log``; the
+vehicle relative to the reference, in the reference's body frame to first order).
+
+Three laws, selected by name (:func:`make_guidance`):
+
+``'paper'`` -- :class:`PaperLiteral`
+    ``V_ref = V*``, ``V_ref' = V*'``: the paper's section 2.4 read literally (no pose feedback).
+
+``'pose-full'`` -- :class:`FullPoseFeedback` (fully actuated vehicle)
+    ``V_ref = Ad_{E^-1} V* - k_p xi_e``.  The first term is the reference twist seen from the
+    vehicle, the second a proportional pose feedback on all six axes.  Since
+    ``E' = E hat(nu - Ad_{E^-1} V*)`` and ``dexp^-1_{-xi} xi = xi``, a vehicle that tracks
+    ``V_ref`` exactly has ``xi_e' = -k_p xi_e`` exactly (scalar ``k_p``), for any error size
+    below a half turn.  (Bullo and Murray, "Tracking for fully actuated mechanical systems: a
+    geometric framework", Automatica 35, 1999, the kinematic part.)
+
+``'los'`` -- :class:`UnderactuatedLOS` (the underactuated vehicle: surge, pitch, yaw)
+    3-D line-of-sight guidance with sideslip (crab) compensation on SE(3), after Fossen (2011,
+    *Handbook of Marine Craft Hydrodynamics and Motion Control*, sections 10.3.2 and 10.5: LOS
+    with crab-angle compensation) and Lekkas and Fossen (2014, "Integral LOS path following for
+    curved paths based on a monotone cubic Hermite spline parametrization", IEEE TCST 22(6)):
+
+    * cross-track errors from the pose error ``rho`` (reference frame): a desired attitude
+      ``R_d = R* Rz(dpsi) Ry(dtheta)`` turns the nose back to the path with
+      ``dpsi_los = -sigma atan(rho_y / Delta)``, ``dtheta_los = sigma atan(rho_z / Delta)``
+      (``Delta`` the look-ahead distance, ``sigma`` the sign of the planned surge: the plan may
+      drive backwards);
+    * crab compensation from the observer: the sway and heave velocities ``(v_s, w_s)`` at which
+      the unactuated rows balance, ``N_Y(nu_s) + d_hat_Y = 0`` and ``N_Z(nu_s) + d_hat_Z = 0``
+      (one damped Newton step per control step, warm started; this includes the sway and heave
+      force the plan's ``tau*`` needs but cannot get, e.g. the net buoyancy and the centripetal
+      force of a turn), give the heading and pitch offsets that keep the *course* on the path:
+      ``dpsi_c = -atan(v_s / u)``, ``dtheta_c = atan(w_s / u)``.  With ``crab='measured'`` the
+      measured ``v, w`` are used instead (no observer needed), with ``crab='none'`` none;
+    * attitude loop on SO(3): ``omega_ref = R^T R_d omega* - k_R log(R_d^T R)``, of which ``q`` and
+      ``r`` are used (roll is unactuated and passively stable, ``z_G > 0``);
+    * surge: ``u_ref = u* - sat(k_x x_b)`` with ``x_b`` the along-body position error
+      ``(R^T (r - r*))_x``: when the nose points back at the reference (after a disturbance, or
+      while holding the goal), surging closes the distance.
+
+    The offsets are clipped (``psi_max``, ``theta_max``) and the surge correction saturates at
+    ``du_max``; below ``u_min`` the crab angles use ``u_min`` (a crab angle is meaningless at rest).
+
+    Holding the goal (the reference at rest, ``V* = V*' = 0``).  A torpedo-shaped vehicle with only
+    X, M, N cannot produce a vertical or lateral force at rest other than by thrust along its
+    axis, and REMUS is 7 N positively buoyant: it can hold depth only while moving (hull lift and
+    cross-flow drag at an angle of attack).  So the hold is a slow shuttle ("yo-yo") along the
+    goal's x axis: the surge reference is ``+-u_hold``, its sign flipping when the along-track
+    error ``rho_x`` leaves the band ``+-hold_band`` (hysteresis), and the LOS and crab terms above
+    keep the course on the goal's axis and depth for the current direction of travel.
+
+All laws return ``(V_ref (6,), V_ref_dot (6,))``.  The feed-forward ``V_ref_dot`` is the plan's
+``V*'`` (the correction's own derivative is left to the feedback, as in LOS practice).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from auv_msgs_py import se3
+
+__all__ = ['model_N', 'PaperLiteral', 'FullPoseFeedback', 'UnderactuatedLOS', 'make_guidance', 'GUIDANCE_NAMES']
+
+GUIDANCE_NAMES = ('paper', 'pose-full', 'los')
+
+
+def model_N(model, nu, R) -> list[float]:
+    """``N(nu, eta)`` of one state as 6 floats: ``nu`` 6 numbers, ``R`` (3, 3) attitude.
+
+    Uses the model's unchecked float path when it has one (``Remus100._N0`` on ``R^T e3``, ~20x
+    faster than the checked, batched ``N``; the same arithmetic, so the same bits), else ``model.N``.
+    """
+    fast = getattr(model, '_N0', None)
+    if fast is not None:
+        k = R[2]
+        return list(fast(*(float(x) for x in nu), float(k[0]), float(k[1]), float(k[2])))
+    return np.asarray(model.N(np.asarray(nu, dtype=float), R), dtype=float).tolist()
+
+
+def _positive(name: str, value, allow_zero: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f'guidance parameter {name} must be a number, got {value!r}') from None
+    if not math.isfinite(v) or v < 0.0 or (v == 0.0 and not allow_zero):
+        raise ValueError(f'guidance parameter {name} must be {">= 0" if allow_zero else "> 0"}, got {value!r}')
+    return v
+
+
+def _rz(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _ry(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _clip(x: float, lim: float) -> float:
+    return lim if x > lim else (-lim if x < -lim else x)
+
+
+class PaperLiteral:
+    """The paper's section 2.4: ``V_ref = V*`` (no pose feedback)."""
+
+    name = 'paper'
+
+    def reset(self) -> None:
+        pass
+
+    def reference(self, g, nu, g_star, V_star, V_star_dot, d_hat=None, model=None):
+        return np.array(V_star, dtype=float), np.array(V_star_dot, dtype=float)
+
+
+class FullPoseFeedback:
+    """``V_ref = Ad_{E^-1} V* - k_p log(E)``, ``E = g*^-1 g`` (module docstring); all six axes.
+
+    ``k_p`` [1/s] > 0: the pose error decays as ``exp(-k_p t)`` when the velocity is tracked.
+    """
+
+    name = 'pose-full'
+
+    def __init__(self, k_p: float = 0.5):
+        self.k_p = _positive('k_p', k_p)
+
+    def reset(self) -> None:
+        pass
+
+    def reference(self, g, nu, g_star, V_star, V_star_dot, d_hat=None, model=None):
+        g = np.asarray(g, dtype=float)
+        g_star = np.asarray(g_star, dtype=float)
+        E = np.empty((4, 4))
+        E[:3, :3] = g_star[:3, :3].T @ g[:3, :3]
+        E[:3, 3] = g_star[:3, :3].T @ (g[:3, 3] - g_star[:3, 3])
+        E[3] = (0.0, 0.0, 0.0, 1.0)
+        xi_e = np.array(se3.log_single(E))
+        # Ad_{E^-1} = [[R_E^T, -R_E^T skew(p_E)], [0, R_E^T]]
+        RT = E[:3, :3].T
+        V = np.asarray(V_star, dtype=float)
+        w_star = V[3:]
+        v_part = RT @ (V[:3] + np.cross(w_star, E[:3, 3]))
+        V_ref = np.concatenate([v_part, RT @ w_star]) - self.k_p * xi_e
+        return V_ref, np.array(V_star_dot, dtype=float)
+
+
+class UnderactuatedLOS:
+    """3-D LOS guidance with observer-based crab compensation (module docstring).
+
+    Parameters (SI units, radians)
+    ----------
+    lookahead : float
+        ``Delta`` [m], the LOS look-ahead distance (smaller: stiffer return to the path).
+    k_x : float
+        Along-body position gain [1/s].
+    du_max : float
+        Saturation of the surge correction [m/s].
+    k_R : float
+        Attitude gain [1/s].
+    psi_max, theta_max : float
+        Clip of the heading and pitch offsets [rad].
+    u_min : float
+        Speed floor for the crab angles and the LOS sign [m/s].
+    crab : ``'observer'`` | ``'measured'`` | ``'none'``
+        Source of the sideslip compensation.
+    u_hold : float
+        Shuttle speed while holding the goal [m/s] (0: no shuttle, surge on the position error only).
+    hold_band : float
+        Half width of the shuttle's hysteresis band along the goal's x axis [m].
+    """
+
+    name = 'los'
+
+    def __init__(self, lookahead: float = 3.0, k_x: float = 0.4, du_max: float = 0.6, k_R: float = 1.0,
+                 psi_max: float = math.radians(60.0), theta_max: float = math.radians(35.0), u_min: float = 0.3,
+                 crab: str = 'observer', u_hold: float = 0.3, hold_band: float = 0.3):
+        self.lookahead = _positive('lookahead', lookahead)
+        self.k_x = _positive('k_x', k_x, allow_zero=True)
+        self.du_max = _positive('du_max', du_max, allow_zero=True)
+        self.k_R = _positive('k_R', k_R)
+        self.psi_max = _positive('psi_max', psi_max)
+        self.theta_max = _positive('theta_max', theta_max)
+        if self.psi_max >= math.pi / 2 or self.theta_max >= math.pi / 2:
+            raise ValueError(f'guidance parameters psi_max, theta_max must be < pi/2, got {psi_max!r}, {theta_max!r}')
+        self.u_min = _positive('u_min', u_min)
+        if crab not in ('observer', 'measured', 'none'):
+            raise ValueError(f"guidance parameter crab must be 'observer', 'measured' or 'none', got {crab!r}")
+        self.crab = crab
+        self.u_hold = _positive('u_hold', u_hold, allow_zero=True)
+        self.hold_band = _positive('hold_band', hold_band, allow_zero=True)
+        self.reset()
+
+    def reset(self) -> None:
+        self._vw = (0.0, 0.0)      # warm start of the crab solve
+        self._shuttle = 0.0        # hold shuttle direction: 0 (not holding), +1, -1
+        self.last = {}             # diagnostics of the latest call (offsets, crab velocities)
+
+    def _crab_velocities(self, nu, R, u_ref, d_hat, model) -> tuple[float, float]:
+        """Sway/heave velocities where the unactuated rows balance (one damped Newton step)."""
+        if self.crab == 'none':
+            return 0.0, 0.0
+        if self.crab == 'measured' or d_hat is None or model is None:
+            return float(nu[1]), float(nu[2])
+        v, w = float(self._vw[0]), float(self._vw[1])
+        p, q, r = float(nu[3]), float(nu[4]), float(nu[5])
+        h = 1e-4
+        f0 = model_N(model, (u_ref, v, w, p, q, r), R)
+        fv = model_N(model, (u_ref, v + h, w, p, q, r), R)
+        fw = model_N(model, (u_ref, v, w + h, p, q, r), R)
+        r1, r2 = f0[1] + float(d_hat[1]), f0[2] + float(d_hat[2])
+        # Damping: the hydrodynamic slope vanishes at rest (v|v| terms); -1 N s/m keeps the step finite.
+        a = (fv[1] - f0[1]) / h - 1.0
+        b = (fw[1] - f0[1]) / h
+        c = (fv[2] - f0[2]) / h
+        d = (fw[2] - f0[2]) / h - 1.0
+        det = a * d - b * c
+        if det == 0.0 or not math.isfinite(det):
+            return v, w
+        sv = (d * r1 - b * r2) / det
+        sw = (a * r2 - c * r1) / det
+        vmax = max(abs(u_ref), self.u_min) * math.tan(max(self.psi_max, self.theta_max))
+        v, w = _clip(v - sv, vmax), _clip(w - sw, vmax)
+        self._vw = (v, w)
+        return v, w
+
+    def reference(self, g, nu, g_star, V_star, V_star_dot, d_hat=None, model=None):
+        g = np.asarray(g, dtype=float)
+        g_star = np.asarray(g_star, dtype=float)
+        R, r = g[:3, :3], g[:3, 3]
+        R_star, r_star = g_star[:3, :3], g_star[:3, 3]
+        dr = r - r_star
+        E = np.empty((4, 4))
+        E[:3, :3] = R_star.T @ R
+        E[:3, 3] = R_star.T @ dr
+        E[3] = (0.0, 0.0, 0.0, 1.0)
+        rho = se3.log_single(E)                 # xi_e = log(g*^-1 g)
+        u_star = float(V_star[0])
+        sigma = -1.0 if u_star < -self.u_min else 1.0
+        # Surge: the along-body position error (vehicle ahead of the reference -> slow down).
+        x_b = float(R[0, 0] * dr[0] + R[1, 0] * dr[1] + R[2, 0] * dr[2])
+        u_ref = u_star - _clip(self.k_x * x_b, self.du_max)
+        holding = self.u_hold > 0.0 and not np.any(V_star) and not np.any(V_star_dot)
+        if holding:
+            if self._shuttle == 0.0:
+                self._shuttle = 1.0 if nu[0] >= 0.0 else -1.0
+            if rho[0] > self.hold_band:
+                self._shuttle = -1.0
+            elif rho[0] < -self.hold_band:
+                self._shuttle = 1.0
+            sigma = self._shuttle
+            u_ref = sigma * self.u_hold
+        else:
+            self._shuttle = 0.0
+        # LOS back to the path (reference-frame cross-track errors).
+        dpsi_los = -sigma * math.atan2(rho[1], self.lookahead)
+        dth_los = sigma * math.atan2(rho[2], self.lookahead)
+        # Crab compensation: keep the course, not the heading, on the path.
+        v_s, w_s = self._crab_velocities(nu, R, u_ref, d_hat, model)
+        u_eff = sigma * max(abs(u_ref), self.u_min) if abs(u_ref) < self.u_min else u_ref
+        dpsi_c = -math.atan(v_s / u_eff)
+        dth_c = math.atan(w_s / u_eff)
+        dpsi = _clip(dpsi_los + dpsi_c, self.psi_max)
+        dth = _clip(dth_los + dth_c, self.theta_max)
+        R_d = R_star @ (_rz(dpsi) @ _ry(dth))
+        e_R = np.array(se3.so3_log_single(R_d.T @ R))
+        omega_ref = R.T @ (R_d @ np.asarray(V_star[3:], dtype=float)) - self.k_R * e_R
+        V_ref = np.array(V_star, dtype=float)
+        V_ref[0] = u_ref
+        V_ref[4] = omega_ref[1]
+        V_ref[5] = omega_ref[2]
+        self.last = {'dpsi': dpsi, 'dtheta': dth, 'v_crab': v_s, 'w_crab': w_s, 'x_b': x_b, 'holding': holding}
+        return V_ref, np.array(V_star_dot, dtype=float)
+
+
+def make_guidance(name: str, **params):
+    """A guidance law by name: ``'paper'``, ``'pose-full'`` (``k_p``) or ``'los'`` (see its parameters)."""
+    if name == 'paper':
+        if params:
+            raise ValueError(f'guidance paper takes no parameters, got {sorted(params)}')
+        return PaperLiteral()
+    cls = {'pose-full': FullPoseFeedback, 'los': UnderactuatedLOS}.get(name)
+    if cls is not None:
+        try:
+            return cls(**params)
+        except TypeError:
+            import inspect
+            known = [k for k in inspect.signature(cls).parameters]
+            bad = sorted(set(params) - set(known))
+            raise ValueError(f'guidance {name}: unknown parameter {bad[0] if bad else params!r} '
+                             f'(expected {", ".join(known)})') from None
+    raise ValueError(f'unknown guidance {name!r}; expected one of {", ".join(GUIDANCE_NAMES)}')

@@ -1,0 +1,98 @@
+"""Closed-loop metrics from a run's time series (issue 5's list), all in SI units.
+
+Input series (``K`` control samples, see ``batch.run_scenario``): ``t`` (K,), ``g`` (K, 4, 4),
+``nu`` (K, 6), ``g_star`` (K, 4, 4), ``V_star`` (K, 6), ``d_hat`` (K, 6), ``d`` (K, 6) and
+``d_smooth`` (K, 6) (the disturbance applied over the control interval that *ends* at sample k,
+so that sample k of ``d_hat`` and of ``d`` describe the same interval), ``tau`` (K, 6) and
+``saturated`` (K, 6) over the interval that *starts* at sample k.
+
+Definitions:
+
+* position error ``|r - r*|`` [m]; attitude error ``|log(R*^T R)|`` [rad] (the rotation angle);
+* velocity error ``|nu - V*|`` (all six components, m/s and rad/s mixed as in the paper's Fig. 3),
+  and per axis;
+* phases: ``manoeuvre`` = ``[5 s, T_f]`` (the first 5 s excluded: the observer's start-up),
+  ``hold`` = ``[T_f, end]``; ``final`` = the last sample, against the goal ``gd``;
+* observer error ``|d_hat - d|`` for ``t >= 5 s``; its smooth-part ratio
+  ``RMS|d_hat - d_smooth| / RMS|d_smooth|`` (the random part is white at the plant step and
+  cannot be estimated; ``NaN``-free: 0/0 is reported as ``None``);
+* saturation time per axis [s] (control samples with the axis clipped x control step).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from auv_msgs_py import se3
+
+__all__ = ['compute_metrics', 'SUMMARY_KEYS', 'summary']
+
+SUMMARY_KEYS = ('scenario', 'T_f', 'duration', 'final_position_error_m', 'max_position_error_m',
+                'hold_max_position_error_m', 'final_attitude_error_rad', 'rms_velocity_error', 'max_velocity_error',
+                'observer_rms_error', 'observer_rms_error_smooth_ratio', 'saturation_time_s', 'realtime_factor')
+
+
+def _rms(x: np.ndarray) -> float | None:
+    return float(np.sqrt(np.mean(x * x))) if x.size else None
+
+
+def _max(x: np.ndarray) -> float | None:
+    return float(np.max(x)) if x.size else None
+
+
+def compute_metrics(series: dict, gd: np.ndarray, T_f: float, control_dt: float, t_skip: float = 5.0) -> dict:
+    """The metrics dict of a run (module docstring); plain floats, lists and None only (JSON-ready)."""
+    t = series['t']
+    g, g_star = series['g'], series['g_star']
+    pos_err = np.linalg.norm(g[:, :3, 3] - g_star[:, :3, 3], axis=1)
+    att_err = se3.rotation_angle(se3.so3_log(np.swapaxes(g_star[:, :3, :3], -1, -2) @ g[:, :3, :3]))
+    vel_err_axes = series['nu'] - series['V_star']
+    vel_err = np.linalg.norm(vel_err_axes, axis=1)
+    man = (t >= t_skip) & (t <= T_f)
+    hold = t >= T_f
+    after = t >= t_skip
+    g_end = g[-1]
+    final_pos = float(np.linalg.norm(g_end[:3, 3] - gd[:3, 3]))
+    final_att = float(se3.rotation_angle(se3.so3_log(gd[:3, :3].T @ g_end[:3, :3])))
+    obs_err = np.linalg.norm(series['d_hat'] - series['d'], axis=1)[after]
+    smooth_err = np.linalg.norm(series['d_hat'] - series['d_smooth'], axis=1)[after]
+    smooth_mag = np.linalg.norm(series['d_smooth'], axis=1)[after]
+    smooth_rms = _rms(smooth_mag)
+    ratio = None if not smooth_rms else _rms(smooth_err) / smooth_rms
+    sat_time = (np.sum(series['saturated'], axis=0) * control_dt).tolist()
+    out = {
+        'T_f': float(T_f),
+        'duration': float(t[-1] - t[0] + control_dt),
+        'final_position_error_m': final_pos,
+        'final_attitude_error_rad': final_att,
+        'max_position_error_m': _max(pos_err[man]),
+        'rms_position_error_m': _rms(pos_err[man]),
+        'hold_max_position_error_m': _max(pos_err[hold]),
+        'hold_rms_position_error_m': _rms(pos_err[hold]),
+        'max_attitude_error_rad': _max(att_err[man]),
+        'rms_attitude_error_rad': _rms(att_err[man]),
+        'hold_max_attitude_error_rad': _max(att_err[hold]),
+        'rms_velocity_error': _rms(vel_err),
+        'max_velocity_error': _max(vel_err),
+        'rms_velocity_error_axes': np.sqrt(np.mean(vel_err_axes ** 2, axis=0)).tolist(),
+        'max_velocity_error_axes': np.max(np.abs(vel_err_axes), axis=0).tolist(),
+        'manoeuvre_rms_velocity_error': _rms(vel_err[man]),
+        'manoeuvre_max_velocity_error': _max(vel_err[man]),
+        'observer_rms_error': _rms(obs_err),
+        'observer_rms_error_smooth': _rms(smooth_err),
+        'observer_rms_error_smooth_ratio': ratio,
+        'saturation_time_s': sat_time,
+        'max_abs_tau': np.max(np.abs(series['tau']), axis=0).tolist(),
+    }
+    for k, v in out.items():
+        if isinstance(v, float) and not math.isfinite(v):
+            raise FloatingPointError(f'metric {k} is not finite ({v}); the run diverged')
+    return out
+
+
+def summary(metrics: dict, scenario: str) -> dict:
+    """The ``--json`` object: exactly :data:`SUMMARY_KEYS`, in that order."""
+    m = dict(metrics, scenario=scenario)
+    return {k: m[k] for k in SUMMARY_KEYS}

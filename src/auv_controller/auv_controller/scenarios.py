@@ -1,0 +1,267 @@
+"""Named mission scenarios: data (YAML), read by the batch runner and the ROS main job alike.
+
+A scenario fixes everything a closed-loop run depends on: start and goal poses, actuation mode,
+the planner's settings (weights, steps, integrator, time law, and the fraction of the actuator
+limits the plan may use), the disturbance set, the seed, the duration, the control and plant
+steps, controller overrides and the controller's model mismatch.
+
+Where scenario files are found (:func:`load_scenario`), first hit wins:
+
+1. ``name_or_path`` itself if it is an existing file (any path, e.g. ``my_run.yaml``);
+2. ``<repo>/scenarios/<name>.yaml``: the repository's top-level ``scenarios/`` folder (found from
+   this package's source location, i.e. in a source checkout or an editable install), the place
+   for a user's own scenarios;
+3. ``<config_dir('auv_controller')>/scenarios/<name>.yaml``: the shipped scenarios
+   (``src/auv_controller/config/scenarios`` in the source tree, ``share/auv_controller/config/
+   scenarios`` after ``colcon build``; located by ``auv_msgs_py.paths.config_dir``).
+
+The shipped set (:func:`list_scenarios`): ``paper`` (goal (24), the paper's disturbances,
+underactuated), ``paper-full`` (the same, fully actuated), ``calm`` (goal (24), no disturbances),
+``turn-dive`` (goal (20, 10, 5) m, yaw 90 deg), ``reversal`` (a heading reversal with a depth change),
+``paper-uniform`` (the paper's uniform time law at the full limits, for comparison).
+
+File format (top-level key ``scenario``; angles in degrees in the file, radians in code)::
+
+    scenario:
+      name: paper
+      description: ...
+      start: {xyz: [0, 0, 0], rpy_deg: [0, 0, 0]}       # NED position [m], Fossen zyx angles
+      goal:  {xyz: [20, 0, 0], rpy_deg: [0, 0, 0]}
+      actuation: underactuated                        # or full
+      planner: {weights: [1, 1, 1, 1, 1, 1], steps: null, integrator: null,   # null: planner defaults
+                time_law: rest-to-rest, limit_fraction: 0.5}
+      disturbances: paper                             # paper | none | a mapping (auv_sim format)
+      seed: 0
+      duration: 100.0                                 # [s]
+      plant_dt: 0.01                                  # [s]
+      control_dt: 0.01                                # [s], an integer multiple of plant_dt
+      controller: {}                                  # overrides of config/controller.yaml
+      model: {scale: 1.0, seed: null}                 # controller's model vs the plant's
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from auv_msgs_py import se3
+
+from .core import ConfigError
+
+__all__ = ['Scenario', 'ScenarioError', 'load_scenario', 'list_scenarios', 'scenario_from_dict', 'scenario_dirs']
+
+
+class ScenarioError(ConfigError):
+    """A scenario is missing or invalid; the message names the file, the field and the value."""
+
+
+_TOP_KEYS = {'name', 'description', 'start', 'goal', 'actuation', 'planner', 'disturbances', 'seed', 'duration',
+             'plant_dt', 'control_dt', 'controller', 'model'}
+_PLANNER_KEYS = {'weights', 'steps', 'integrator', 'time_law', 'limit_fraction'}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario (see the module docstring for the fields and units).
+
+    ``g0``, ``gd`` (4, 4) start and goal poses; ``disturbances`` is ``'paper'``, ``'none'`` or a
+    mapping in ``auv_sim.disturbances`` format; ``planner`` a dict with ``weights`` (6,),
+    ``steps``, ``integrator``, ``time_law``, ``limit_fraction`` in (0, 1].
+    """
+
+    name: str
+    g0: np.ndarray
+    gd: np.ndarray
+    actuation: str = 'underactuated'
+    planner: dict = field(default_factory=dict)
+    disturbances: object = 'paper'
+    seed: int = 0
+    duration: float = 100.0
+    plant_dt: float = 0.01
+    control_dt: float = 0.01
+    controller: dict = field(default_factory=dict)
+    model_scale: float = 1.0
+    model_seed: int | None = None
+    description: str = ''
+    source: str = ''
+
+    @property
+    def control_ratio(self) -> int:
+        """Plant steps per control step."""
+        return int(round(self.control_dt / self.plant_dt))
+
+    def with_changes(self, **kw) -> Scenario:
+        """A validated copy with some fields replaced (e.g. ``seed``, ``duration``)."""
+        out = replace(self, **kw)
+        return scenario_from_dict(out.to_dict(), origin=self.source or self.name)
+
+    def to_dict(self) -> dict:
+        """The scenario as a file mapping (round-trips through :func:`scenario_from_dict`)."""
+        def pose(g):
+            return {'xyz': [float(x) for x in g[:3, 3]],
+                    'rpy_deg': [float(math.degrees(a)) for a in se3.rotmat_to_rpy(g[:3, :3])]}
+        return {'name': self.name, 'description': self.description, 'start': pose(self.g0), 'goal': pose(self.gd),
+                'actuation': self.actuation, 'planner': dict(self.planner), 'disturbances': self.disturbances,
+                'seed': self.seed, 'duration': self.duration, 'plant_dt': self.plant_dt,
+                'control_dt': self.control_dt, 'controller': dict(self.controller),
+                'model': {'scale': self.model_scale, 'seed': self.model_seed}}
+
+
+def _number(v, where: str, *, positive=False, minimum=None, maximum=None) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ScenarioError(f'{where} must be a number, got {v!r}')
+    v = float(v)
+    if not math.isfinite(v):
+        raise ScenarioError(f'{where} must be finite, got {v!r}')
+    if positive and v <= 0:
+        raise ScenarioError(f'{where} must be > 0, got {v!r}')
+    if minimum is not None and v < minimum:
+        raise ScenarioError(f'{where} must be >= {minimum}, got {v!r}')
+    if maximum is not None and v > maximum:
+        raise ScenarioError(f'{where} must be <= {maximum}, got {v!r}')
+    return v
+
+
+def _vector(v, n: int, where: str) -> np.ndarray:
+    if not isinstance(v, (list, tuple)) or len(v) != n:
+        raise ScenarioError(f'{where} must be a list of {n} numbers, got {v!r}')
+    return np.array([_number(x, f'{where}[{i}]') for i, x in enumerate(v)])
+
+
+def _pose(d, where: str) -> np.ndarray:
+    if d is None:
+        d = {}
+    if not isinstance(d, dict):
+        raise ScenarioError(f'{where} must be a mapping with xyz and rpy_deg, got {d!r}')
+    unknown = sorted(set(d) - {'xyz', 'rpy_deg'})
+    if unknown:
+        raise ScenarioError(f'{where}: unknown key {unknown[0]!r} (expected xyz, rpy_deg)')
+    xyz = _vector(d.get('xyz', [0.0, 0.0, 0.0]), 3, f'{where}.xyz')
+    rpy = _vector(d.get('rpy_deg', [0.0, 0.0, 0.0]), 3, f'{where}.rpy_deg')
+    return se3.make_pose(se3.rpy_to_rotmat(np.radians(rpy)), xyz)
+
+
+def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
+    """Validate a scenario mapping (the content under the file's ``scenario:`` key)."""
+    if not isinstance(d, dict):
+        raise ScenarioError(f'{origin}: a scenario must be a mapping, got {type(d).__name__}')
+    unknown = sorted(set(d) - _TOP_KEYS)
+    if unknown:
+        raise ScenarioError(f'{origin}: unknown scenario key {unknown[0]!r}')
+    name = d.get('name')
+    if not isinstance(name, str) or not name:
+        raise ScenarioError(f'{origin}: name must be a non-empty string, got {name!r}')
+    where = f'{origin}'
+    actuation = d.get('actuation', 'underactuated')
+    if actuation not in ('underactuated', 'full'):
+        raise ScenarioError(f"{where}: actuation must be 'underactuated' or 'full', got {actuation!r}")
+    pl = d.get('planner') or {}
+    if not isinstance(pl, dict):
+        raise ScenarioError(f'{where}: planner must be a mapping, got {pl!r}')
+    unknown = sorted(set(pl) - _PLANNER_KEYS)
+    if unknown:
+        raise ScenarioError(f'{where}: unknown planner key {unknown[0]!r} (expected {sorted(_PLANNER_KEYS)})')
+    weights = _vector(pl.get('weights', [1.0] * 6), 6, f'{where}: planner.weights')
+    if np.any(weights <= 0):
+        raise ScenarioError(f'{where}: planner.weights must all be > 0, got {weights.tolist()}')
+    steps = pl.get('steps')
+    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int) or steps < 1):
+        raise ScenarioError(f'{where}: planner.steps must be null or an integer >= 1, got {steps!r}')
+    integrator = pl.get('integrator')
+    if integrator is not None and not isinstance(integrator, str):
+        raise ScenarioError(f'{where}: planner.integrator must be null or a name, got {integrator!r}')
+    time_law = pl.get('time_law', 'rest-to-rest')
+    if time_law not in ('uniform', 'rest-to-rest'):
+        raise ScenarioError(f"{where}: planner.time_law must be 'uniform' or 'rest-to-rest', got {time_law!r}")
+    planner = {'weights': weights.tolist(), 'steps': steps, 'integrator': integrator, 'time_law': time_law,
+               'limit_fraction': _number(pl.get('limit_fraction', 0.5), f'{where}: planner.limit_fraction',
+                                         positive=True, maximum=1.0)}
+    dist = d.get('disturbances', 'paper')
+    if not (dist in ('paper', 'none') or isinstance(dist, dict)):
+        raise ScenarioError(f"{where}: disturbances must be 'paper', 'none' or a mapping, got {dist!r}")
+    if isinstance(dist, dict):
+        from auv_sim.disturbances import DisturbanceConfig
+        try:
+            DisturbanceConfig.from_dict(dist)
+        except ValueError as exc:
+            raise ScenarioError(f'{where}: disturbances: {exc}') from None
+    seed = d.get('seed', 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ScenarioError(f'{where}: seed must be an integer >= 0, got {seed!r}')
+    duration = _number(d.get('duration', 100.0), f'{where}: duration', positive=True)
+    plant_dt = _number(d.get('plant_dt', 0.01), f'{where}: plant_dt', positive=True)
+    control_dt = _number(d.get('control_dt', plant_dt), f'{where}: control_dt', positive=True)
+    ratio = control_dt / plant_dt
+    if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
+        raise ScenarioError(f'{where}: control_dt ({control_dt}) must be an integer multiple of plant_dt ({plant_dt})')
+    ctl = d.get('controller') or {}
+    if not isinstance(ctl, dict):
+        raise ScenarioError(f'{where}: controller must be a mapping of controller settings, got {ctl!r}')
+    if 'dt' in ctl:
+        raise ScenarioError(f'{where}: controller.dt is set by control_dt, remove it')
+    model = d.get('model') or {}
+    if not isinstance(model, dict) or set(model) - {'scale', 'seed'}:
+        raise ScenarioError(f'{where}: model must be a mapping with scale and seed, got {model!r}')
+    scale = _number(model.get('scale', 1.0), f'{where}: model.scale', positive=True)
+    mseed = model.get('seed')
+    if mseed is not None and (isinstance(mseed, bool) or not isinstance(mseed, int) or mseed < 0):
+        raise ScenarioError(f'{where}: model.seed must be null or an integer >= 0, got {mseed!r}')
+    return Scenario(name=name, g0=_pose(d.get('start'), f'{where}: start'), gd=_pose(d.get('goal'), f'{where}: goal'),
+                    actuation=actuation, planner=planner, disturbances=dist, seed=seed, duration=duration,
+                    plant_dt=plant_dt, control_dt=control_dt, controller=dict(ctl), model_scale=scale,
+                    model_seed=mseed, description=str(d.get('description', '')), source=origin)
+
+
+def scenario_dirs() -> list[Path]:
+    """Folders searched for scenarios by name, in order (module docstring)."""
+    out = []
+    repo = Path(__file__).resolve().parents[3] / 'scenarios'      # <repo>/src/auv_controller/auv_controller
+    if repo.is_dir():
+        out.append(repo)
+    try:
+        from auv_msgs_py.paths import config_dir
+        shipped = config_dir('auv_controller') / 'scenarios'
+        if shipped.is_dir() and shipped not in out:
+            out.append(shipped)
+    except FileNotFoundError:
+        pass
+    return out
+
+
+def list_scenarios() -> list[str]:
+    """Names of the scenarios found in :func:`scenario_dirs` (sorted, duplicates once)."""
+    names = set()
+    for folder in scenario_dirs():
+        names.update(p.stem for p in folder.glob('*.yaml'))
+    return sorted(names)
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a scenario by name (``paper``, ``calm``, ...) or from a YAML file path."""
+    if isinstance(name_or_path, Scenario):
+        return name_or_path
+    text = str(name_or_path)
+    path = Path(text)
+    if not path.is_file():
+        path = None
+        for folder in scenario_dirs():
+            cand = folder / f'{text}.yaml'
+            if cand.is_file():
+                path = cand
+                break
+        if path is None:
+            known = ', '.join(list_scenarios()) or 'none found'
+            raise ScenarioError(f'unknown scenario {text!r} (known: {known})')
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ScenarioError(f'{path}: cannot read scenario file ({exc.strerror})') from None
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f'{path}: not valid YAML ({str(exc).splitlines()[0]})') from None
+    if not isinstance(doc, dict) or 'scenario' not in doc:
+        raise ScenarioError(f'{path}: missing top-level key "scenario"')
+    return scenario_from_dict(doc['scenario'], origin=str(path))

@@ -1,0 +1,22 @@
+# Scenario "paper" (format: auv_controller/scenarios.py).  The paper's mission (section 3): goal (24), the paper's disturbances, underactuated (X, M, N).
+scenario:
+  name: paper
+  description: "The paper's mission (section 3): goal (24), the paper's disturbances, underactuated (X, M, N)."
+  start: {xyz: [0.0, 0.0, 0.0], rpy_deg: [0.0, 0.0, 0.0]}        # NED [m], Fossen zyx roll-pitch-yaw [deg]
+  goal: {xyz: [20.0, 0.0, 0.0], rpy_deg: [0.0, 0.0, 0.0]}
+  actuation: underactuated
+  planner:
+    weights: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+    steps: null          # null: the planner's default (auv_planner/config/planner.yaml)
+    integrator: null
+    time_law: rest-to-rest
+    # Fraction of the actuator limits the plan may use: the rest is the outer loop's authority
+    # to cancel disturbances (the paper's reach 15 N in surge against a 7 N thruster).
+    limit_fraction: 0.5
+  disturbances: paper
+  seed: 0
+  duration: 100.0       # [s], the paper's run
+  plant_dt: 0.01        # [s]
+  control_dt: 0.01      # [s]
+  controller: {}        # overrides of config/controller.yaml
+  model: {scale: 1.0, seed: null}   # controller model = plant model

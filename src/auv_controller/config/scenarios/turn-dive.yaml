@@ -1,0 +1,22 @@
+# Scenario "turn-dive" (format: auv_controller/scenarios.py).  Turn and dive: goal (20, 10, 5) m with yaw 90 deg, the paper's disturbances, underactuated.
+scenario:
+  name: turn-dive
+  description: "Turn and dive: goal (20, 10, 5) m with yaw 90 deg, the paper's disturbances, underactuated."
+  start: {xyz: [0.0, 0.0, 0.0], rpy_deg: [0.0, 0.0, 0.0]}        # NED [m], Fossen zyx roll-pitch-yaw [deg]
+  goal: {xyz: [20.0, 10.0, 5.0], rpy_deg: [0.0, 0.0, 90.0]}
+  actuation: underactuated
+  planner:
+    weights: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+    steps: null          # null: the planner's default (auv_planner/config/planner.yaml)
+    integrator: null
+    time_law: rest-to-rest
+    # Fraction of the actuator limits the plan may use: the rest is the outer loop's authority
+    # to cancel disturbances (the paper's reach 15 N in surge against a 7 N thruster).
+    limit_fraction: 0.5
+  disturbances: paper
+  seed: 0
+  duration: 100.0       # [s], the paper's run
+  plant_dt: 0.01        # [s]
+  control_dt: 0.01      # [s]
+  controller: {}        # overrides of config/controller.yaml
+  model: {scale: 1.0, seed: null}   # controller model = plant model
