@@ -536,3 +536,26 @@ def log_single(T) -> tuple[float, ...]:
     cx, cy, cz = wy * pz - wz * py, wz * px - wx * pz, wx * py - wy * px
     dx, dy, dz = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx
     return (px - 0.5 * cx + D * dx, py - 0.5 * cy + D * dy, pz - 0.5 * cz + D * dz, wx, wy, wz)
+
+
+def rotmat_to_quat_single(R) -> tuple[float, float, float, float]:
+    """:func:`rotmat_to_quat` of one rotation (a 3x3 matrix, or a 4x4 pose's rotation block) -> 4 floats
+    ``(x, y, z, w)`` with ``w >= 0``: the same Shepperd pivots, without numpy's per-call overhead (the
+    simulator publishes one pose per step)."""
+    r00, r01, r02 = float(R[0][0]), float(R[0][1]), float(R[0][2])
+    r10, r11, r12 = float(R[1][0]), float(R[1][1]), float(R[1][2])
+    r20, r21, r22 = float(R[2][0]), float(R[2][1]), float(R[2][2])
+    tr = r00 + r11 + r22
+    d = (r00, r11, r22, tr)
+    k = max(range(4), key=d.__getitem__)           # first largest, as np.argmax
+    if k == 0:
+        q = (1.0 + r00 - r11 - r22, r01 + r10, r02 + r20, r21 - r12)
+    elif k == 1:
+        q = (r01 + r10, 1.0 - r00 + r11 - r22, r12 + r21, r02 - r20)
+    elif k == 2:
+        q = (r02 + r20, r12 + r21, 1.0 - r00 - r11 + r22, r10 - r01)
+    else:
+        q = (r21 - r12, r02 - r20, r10 - r01, 1.0 + tr)
+    n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]) ** 0.5
+    s = -1.0 / n if q[3] < 0.0 else 1.0 / n
+    return q[0] * s, q[1] * s, q[2] * s, q[3] * s

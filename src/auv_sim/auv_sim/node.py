@@ -262,9 +262,18 @@ class SimNode(Node):
         stamp = conversions.time_from_ns(self.stamp_ns())
         if self.p['publish_clock']:
             self.pub_clock.publish(conversions.clock_msg(stamp))
-        self.pub_odom.publish(conversions.odometry_from_state(self.plant.g, self.plant.nu, stamp,
-                                                              self.world_frame, self.body_frame))
+        self.pub_odom.publish(self._odometry(stamp))
         self._last_send = time.monotonic()
+
+    def _odometry(self, stamp):
+        """``nav_msgs/Odometry`` of the plant state (what ``conversions.odometry_from_state`` builds, from its
+        validated parts, with the one-pose quaternion fast path: this runs every step)."""
+        g = self.plant.g
+        msg = topics.ODOM.type(header=conversions.header_msg(stamp, self.world_frame),
+                               child_frame_id=self.body_frame)
+        msg.pose.pose = conversions.pose_msg_from_pq(g[:3, 3], se3.rotmat_to_quat_single(g), 'pose.pose')
+        msg.twist.twist = conversions.twist_msg(self.plant.nu)
+        return msg
 
     # ---------------------------------------------------------------- commands in
     def _on_wrench(self, msg) -> None:
@@ -327,7 +336,7 @@ class SimNode(Node):
         """``steps_per_command`` plant steps with the held command, then publish the new state."""
         if self.finished:
             return
-        cpu0 = time.thread_time()
+        cpu0 = time.perf_counter()
         h = self._hist
         for _ in range(self.p['steps_per_command']):
             k_stamp = conversions.time_from_ns(self.stamp_ns())
@@ -349,7 +358,7 @@ class SimNode(Node):
             self.get_logger().info(f'reached the end of the run at t = {self.stamp_ns() * 1e-9:.3f} s')
             if self.p['log_file']:
                 self.write_log()
-        self.stats['cpu_s'] += time.thread_time() - cpu0
+        self.stats['cpu_s'] += time.perf_counter() - cpu0
 
     # ---------------------------------------------------------------- diagnostics
     def _publish_diagnostics(self) -> None:

@@ -1,0 +1,543 @@
+"""``controller_node``: disturbance observer (16)-(17) + guidance + outer loop (22) as a ROS 2 node.
+
+A thin shell around the controller core that the batch runner uses too (so a lockstep ROS run
+reproduces a batch run): on each ``odom`` message it samples the reference at the odometry's
+stamp, runs the core, and answers with ``controller/wrench`` stamped with the *same* stamp (the
+sim's lockstep waits for exactly that stamp), plus ``controller/disturbance_estimate``.
+
+Where the reference comes from (parameter ``reference_source``):
+
+* ``trajectory`` -- ``planner/reference``: the whole planned trajectory (latched, transient local),
+  sampled at the odometry stamp: exactly at a point when the stamps fall on the plan's grid
+  (``reference_dt`` = sim ``dt``), else interpolated (:class:`SampledReference`).  This is what
+  makes a lockstep run reproduce the batch runner.
+* ``stream`` -- the latest ``planner/pose_ref``, ``twist_ref``, ``accel_ref`` at or before the
+  odometry stamp (for planners that only stream); its age is the reference age.
+* ``auto`` (default) -- the trajectory when one has been received, else the stream.
+
+Watchdog (``watchdog_timeout``, default 0.5 s of node time): with no odometry for longer than
+that, or no usable reference (none yet, or a streamed one older than that), the node commands
+a zero wrench and reports ERROR on ``/diagnostics`` until data returns; the observer restarts from
+the first odometry after an outage.
+
+Bad ``odom`` and reference messages (non-finite fields, non-unit quaternions, wrong frame ids,
+stamps going backwards) are dropped with a throttled warning and counted on ``/diagnostics``.
+An odometry message with the stamp just answered (a lockstep resend) gets the same answer again
+without running the core twice.  No non-finite number is ever published.
+"""
+
+from __future__ import annotations
+
+import bisect
+import sys
+import time
+
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from auv_msgs_py import conversions, se3, topics
+from auv_msgs_py.diagnostics import ERROR, OK, WARN, DropCounter, make_array, make_status
+from auv_msgs_py.params import ParameterError, ParamSpec, declare_parameters, load_defaults
+from auv_msgs_py.paths import config_file
+
+__all__ = ['ControllerNode', 'SampledReference', 'PARAMS', 'main']
+
+NODE_NAME = 'controller_node'
+
+
+def _nonempty(s: str) -> str | None:
+    return None if s.strip() else 'must not be empty'
+
+
+class SampledReference:
+    """A planned trajectory given by samples (ROS-free): ``t_ns`` (K,) int nanoseconds after the plan's
+    start, ``g`` (K, 4, 4), ``V``, ``V_dot`` (K, 6).
+
+    :meth:`sample` follows ``auv_planner.time_law.Trajectory.sample``: before the first sample the
+    start pose at rest, after the last one its pose at rest, at a sample time that sample exactly,
+    in between ``g`` on the SE(3) geodesic and ``V``, ``V_dot`` linearly.
+    """
+
+    def __init__(self, t_ns, g, V, V_dot):
+        self.t_ns = np.asarray(t_ns, dtype=np.int64)
+        self.g = np.asarray(g, dtype=float)
+        self.V = np.asarray(V, dtype=float)
+        self.V_dot = np.asarray(V_dot, dtype=float)
+        K = self.t_ns.shape[0]
+        if K < 1 or self.g.shape != (K, 4, 4) or self.V.shape != (K, 6) or self.V_dot.shape != (K, 6):
+            raise ValueError(f'reference needs K >= 1 samples with g (K,4,4), V and V_dot (K,6); got t '
+                             f'{self.t_ns.shape}, g {self.g.shape}, V {self.V.shape}, V_dot {self.V_dot.shape}')
+        if np.any(np.diff(self.t_ns) <= 0):
+            raise ValueError('reference sample times must increase strictly')
+        self._t_list = self.t_ns.tolist()
+        self._zero = np.zeros(6)
+
+    @property
+    def T_end(self) -> float:
+        """Time of the last sample [s]."""
+        return self._t_list[-1] * 1e-9
+
+    def sample(self, t_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(g*, V*, V_dot*)`` at ``t_ns`` nanoseconds after the plan's start."""
+        ts = self._t_list
+        if t_ns <= ts[0]:
+            if t_ns == ts[0]:
+                return self.g[0], self.V[0], self.V_dot[0]
+            return self.g[0], self._zero, self._zero
+        if t_ns >= ts[-1]:
+            if t_ns == ts[-1]:
+                return self.g[-1], self.V[-1], self.V_dot[-1]
+            return self.g[-1], self._zero, self._zero
+        j = bisect.bisect_right(ts, t_ns) - 1
+        if ts[j] == t_ns:
+            return self.g[j], self.V[j], self.V_dot[j]
+        s = (t_ns - ts[j]) / (ts[j + 1] - ts[j])
+        ga, gb = self.g[j], self.g[j + 1]
+        g = ga @ se3.exp(s * se3.log(se3.inverse(ga) @ gb))
+        V = (1 - s) * self.V[j] + s * self.V[j + 1]
+        V_dot = (1 - s) * self.V_dot[j] + s * self.V_dot[j + 1]
+        return g, V, V_dot
+
+
+class _PlanOnCoreClock:
+    """The trajectory as the core sees it: core time ``t`` [s] counts from the node's epoch; the plan
+    starts ``offset_ns`` after it (a replan starts later)."""
+
+    def __init__(self, reference: SampledReference, offset_ns: int):
+        self.reference = reference
+        self.offset_ns = int(offset_ns)
+        self.T_f = reference.T_end
+
+    def sample(self, t: float):
+        return self.reference.sample(int(round(t * 1e9)) - self.offset_ns)
+
+
+class _LatestStream:
+    """The streamed references as a 'trajectory': the latest pose/twist/accel, whatever ``t``."""
+
+    def __init__(self):
+        self.g = None
+        self.V = None
+        self.V_dot = None
+        self.stamp_ns = {'pose': -1, 'twist': -1, 'accel': -1}
+
+    def complete(self) -> bool:
+        return self.g is not None and self.V is not None and self.V_dot is not None
+
+    def oldest_ns(self) -> int:
+        return min(self.stamp_ns.values())
+
+    def sample(self, t: float):
+        return self.g, self.V, self.V_dot
+
+
+def _yaml_mapping(text: str) -> str | None:
+    import yaml
+    try:
+        value = yaml.safe_load(text) if text.strip() else {}
+    except yaml.YAMLError as exc:
+        return f'not valid YAML ({str(exc).splitlines()[0]})'
+    return None if isinstance(value, dict) else 'must be a YAML mapping of controller settings'
+
+
+PARAMS = [
+    ParamSpec('controller_file', 'string', "controller settings YAML ('' = auv_controller config/controller.yaml, "
+              'shared with the batch runner)', read_only=True),
+    ParamSpec('controller_overrides', 'string', 'YAML mapping of ControllerConfig entries that override '
+              'controller_file, e.g. "{k3: 25.0, guidance: paper}" (a change restarts the observer)',
+              check=_yaml_mapping),
+    ParamSpec('actuation', 'string', 'which generalised forces the vehicle can apply', read_only=True,
+              choices=('underactuated', 'full')),
+    ParamSpec('vehicle_file', 'string', "the controller's vehicle model YAML ('' = auv_sim default)",
+              read_only=True),
+    ParamSpec('model_scale', 'double', "scale of the controller model's inertia and hydrodynamic terms "
+              '(model mismatch; 1 = the vehicle file)', low=0.1, high=10.0, read_only=True),
+    ParamSpec('model_seed', 'int', 'seed of a random per-coefficient mismatch of model_scale (-1: uniform '
+              'scaling)', low=-1, high=2**31 - 1, read_only=True),
+    ParamSpec('watchdog_timeout', 'double', 'no odometry or no reference for longer than this [s, node clock]: '
+              'zero wrench and ERROR', low=0.01, high=3600.0),
+    ParamSpec('reference_source', 'string', 'trajectory (planner/reference), stream (pose/twist/accel_ref) or '
+              'auto (trajectory when received)', choices=('auto', 'trajectory', 'stream')),
+    ParamSpec('world_frame', 'string', 'frame id of the NED world frame', read_only=True, check=_nonempty),
+    ParamSpec('body_frame', 'string', 'frame id of the FRD body frame', read_only=True, check=_nonempty),
+    ParamSpec('diagnostics_period', 'double', 'period of /diagnostics on the node clock [s]', low=0.01,
+              high=3600.0, read_only=True),
+    ParamSpec('log_file', 'string', "write the control history (.npz) here when the node stops ('' = off)",
+              read_only=True),
+]
+
+
+def _apply_sim_time_default(node: Node, defaults: dict) -> None:
+    """Give ``use_sim_time`` the config default unless the caller or the command line set it."""
+    overrides = getattr(node, '_parameter_overrides', {})
+    if 'use_sim_time' in defaults and 'use_sim_time' not in overrides:
+        node.set_parameters([Parameter('use_sim_time', value=bool(defaults['use_sim_time']))])
+
+
+class ControllerNode(Node):
+    """The controller node; ``kwargs`` go to :class:`rclpy.node.Node` (e.g. ``parameter_overrides``).
+
+    Raises :class:`auv_msgs_py.params.ParameterError` when a parameter is invalid at start.
+    ``core`` is the :class:`auv_controller.core.ControllerCore` (built when the first reference arrives).
+    """
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs):
+        super().__init__(node_name, **kwargs)
+        try:
+            self._setup()
+        except BaseException:
+            # A node that cannot start must not linger in the context (e.g. a test that goes on).
+            super().destroy_node()
+            raise
+
+    def _setup(self) -> None:
+        defaults = load_defaults(config_file('auv_controller', 'controller_node.yaml'), NODE_NAME)
+        _apply_sim_time_default(self, defaults)
+        self.p = declare_parameters(self, PARAMS, defaults, on_change=self._on_params)
+        self.config = self._make_config(self.p['controller_overrides'])
+        self.add_on_set_parameters_callback(self._check_set)
+        p = self.p
+        self.model, self.limits = self._make_model(p)
+        self.world_frame, self.body_frame = p['world_frame'], p['body_frame']
+
+        self.core = None
+        self._epoch_ns: int | None = None          # core time 0 (the first odometry answered)
+        self._reference: SampledReference | None = None
+        self._reference_stamp_ns = -1
+        self._stream = _LatestStream()
+        self._odom_stamp_ns = -1
+        self._last_odom_clock_ns: int | None = None   # node clock when the latest odometry arrived
+        self._first_odom_clock_ns: int | None = None
+        self._answer = None                        # (stamp_ns, wrench msg, estimate msg): resends
+        self.state = 'waiting'                     # waiting | ok | no_odometry | no_reference
+        self._state_reason = 'no odometry or reference yet'
+        self.stats = {'steps': 0, 'zero_commands': 0, 'outages': 0, 'resends': 0, 'core_errors': 0,
+                      'cpu_s': 0.0}
+        self._sat_count = np.zeros(6, dtype=np.int64)
+        self._last_step = None
+        self._hist: dict[str, list] = {k: [] for k in ('t', 'tau', 'tau_demand', 'saturated', 'd_hat', 'g_star',
+                                                       'V_star', 'V_star_dot', 'V_ref')}
+        self._log_written = False
+        self.drops = DropCounter(self)
+
+        self.pub_wrench = self.create_publisher(topics.WRENCH.type, topics.WRENCH.name, topics.WRENCH.qos)
+        self.pub_estimate = self.create_publisher(topics.DISTURBANCE_ESTIMATE.type, topics.DISTURBANCE_ESTIMATE.name,
+                                                  topics.DISTURBANCE_ESTIMATE.qos)
+        self.pub_diag = self.create_publisher(topics.DIAGNOSTICS.type, topics.DIAGNOSTICS.name,
+                                              topics.DIAGNOSTICS.qos)
+        self.create_subscription(topics.ODOM.type, topics.ODOM.name, self._on_odom, topics.ODOM.qos)
+        self.create_subscription(topics.REFERENCE.type, topics.REFERENCE.name, self._on_reference,
+                                 topics.REFERENCE.qos)
+        self.create_subscription(topics.POSE_REF.type, topics.POSE_REF.name, self._on_pose_ref, topics.POSE_REF.qos)
+        self.create_subscription(topics.TWIST_REF.type, topics.TWIST_REF.name, self._on_twist_ref,
+                                 topics.TWIST_REF.qos)
+        self.create_subscription(topics.ACCEL_REF.type, topics.ACCEL_REF.name, self._on_accel_ref,
+                                 topics.ACCEL_REF.qos)
+        self._watchdog_timer = self.create_timer(p['watchdog_timeout'] / 4.0, self._watchdog)
+        self.create_timer(p['diagnostics_period'], self._publish_diagnostics)
+
+    # ---------------------------------------------------------------- configuration
+    def _make_config(self, overrides_text: str):
+        import yaml
+
+        from auv_controller.core import ConfigError, ControllerConfig
+        try:
+            base = ControllerConfig.from_yaml(self.p['controller_file'] or None)
+            cfg = base.merged(yaml.safe_load(overrides_text) or {}, origin='controller_overrides')
+        except ConfigError as exc:
+            raise ParameterError(str(exc)) from None
+        return cfg
+
+    @staticmethod
+    def _make_model(p: dict):
+        from auv_sim.actuators import ActuatorLimits
+        from auv_sim.remus100 import Remus100, Remus100Params
+        try:
+            vehicle = Remus100Params.from_yaml(p['vehicle_file'] or None)
+            if p['model_scale'] != 1.0 or p['model_seed'] >= 0:
+                rng = np.random.default_rng(p['model_seed']) if p['model_seed'] >= 0 else None
+                vehicle = vehicle.scaled(p['model_scale'], rng=rng)
+        except (OSError, ValueError) as exc:
+            raise ParameterError(f'vehicle_file: {exc}') from None
+        return Remus100(vehicle), ActuatorLimits.for_mode(p['actuation'], vehicle)
+
+    def _check_set(self, params):
+        from rcl_interfaces.msg import SetParametersResult
+        for q in params:
+            if q.name == 'controller_overrides':
+                try:
+                    self._make_config(q.value)
+                except ParameterError as exc:
+                    return SetParametersResult(successful=False, reason=f'controller_overrides: {exc}')
+        return SetParametersResult(successful=True)
+
+    def _on_params(self, changed: dict) -> None:
+        self.p.update(changed)
+        if 'controller_overrides' in changed:
+            self.config = self._make_config(changed['controller_overrides'])
+            if self.core is not None:
+                self.core = self._new_core(self.core.trajectory)
+            self.get_logger().info(f'controller settings changed: {changed["controller_overrides"]}; '
+                                   'observer restarted')
+        if 'watchdog_timeout' in changed:
+            self.destroy_timer(self._watchdog_timer)
+            self._watchdog_timer = self.create_timer(changed['watchdog_timeout'] / 4.0, self._watchdog)
+
+    def _new_core(self, trajectory):
+        from auv_controller.core import ControllerCore
+        return ControllerCore(trajectory, self.model, self.limits, self.config, actuation=self.p['actuation'])
+
+    # ---------------------------------------------------------------- references in
+    def _on_reference(self, msg) -> None:
+        try:
+            stamp_ns = conversions.stamp_to_ns(msg.header.stamp)
+            data = conversions.reference_to_arrays(msg, frame_id=self.world_frame, joint_name=self.body_frame)
+            reference = SampledReference(data.t_ns, data.poses, data.V, data.V_dot)
+        except (conversions.ConversionError, ValueError) as exc:
+            self.drops.drop(topics.REFERENCE.name, str(exc))
+            return
+        if stamp_ns < self._reference_stamp_ns:
+            self.drops.drop(topics.REFERENCE.name, f'stamp going backwards: plan starting {stamp_ns} ns after one '
+                            f'starting {self._reference_stamp_ns} ns')
+            return
+        self._reference = reference
+        self._reference_stamp_ns = stamp_ns
+        self._plan_adapter = None
+        self.get_logger().info(f'new reference: {len(reference.t_ns)} samples, {reference.T_end:.2f} s, '
+                               f'starting at t = {stamp_ns * 1e-9:.3f} s')
+
+    def _on_stream(self, msg, key: str, topic: str, convert) -> None:
+        try:
+            stamp_ns = conversions.stamp_to_ns(msg.header.stamp)
+            value = convert(msg)
+        except conversions.ConversionError as exc:
+            self.drops.drop(topic, str(exc))
+            return
+        if stamp_ns < self._stream.stamp_ns[key]:
+            self.drops.drop(topic, f'stamp going backwards: {stamp_ns} ns after {self._stream.stamp_ns[key]} ns')
+            return
+        self._stream.stamp_ns[key] = stamp_ns
+        setattr(self._stream, {'pose': 'g', 'twist': 'V', 'accel': 'V_dot'}[key], value)
+
+    def _on_pose_ref(self, msg) -> None:
+        self._on_stream(msg, 'pose', topics.POSE_REF.name,
+                        lambda m: conversions.pose_stamped_to_pose(m, frame_id=self.world_frame))
+
+    def _on_twist_ref(self, msg) -> None:
+        self._on_stream(msg, 'twist', topics.TWIST_REF.name,
+                        lambda m: conversions.twist_to_array(m, frame_id=self.body_frame))
+
+    def _on_accel_ref(self, msg) -> None:
+        self._on_stream(msg, 'accel', topics.ACCEL_REF.name,
+                        lambda m: conversions.accel_to_array(m, frame_id=self.body_frame))
+
+    def _select_reference(self, stamp_ns: int):
+        """``(trajectory for the core, age [s], source)`` or ``(None, reason, None)``."""
+        source = self.p['reference_source']
+        if source != 'stream' and self._reference is not None:
+            if getattr(self, '_plan_adapter', None) is None:
+                self._plan_adapter = _PlanOnCoreClock(self._reference, self._reference_stamp_ns - self._epoch_ns)
+            return self._plan_adapter, 0.0, 'trajectory'
+        if source != 'trajectory':
+            if self._stream.complete():
+                age = (stamp_ns - self._stream.oldest_ns()) * 1e-9
+                if age <= self.p['watchdog_timeout']:
+                    return self._stream, age, 'stream'
+                return None, f'streamed reference is {age:.3f} s old', None
+            if source == 'stream':
+                return None, 'no streamed reference yet', None
+        return None, 'no reference yet', None
+
+    # ---------------------------------------------------------------- odometry: the control step
+    def _on_odom(self, msg) -> None:
+        cpu0 = time.perf_counter()
+        try:
+            self._control(msg)
+        finally:
+            self.stats['cpu_s'] += time.perf_counter() - cpu0
+
+    def _control(self, msg) -> None:
+        try:
+            stamp_ns = conversions.stamp_to_ns(msg.header.stamp)
+            g, nu = conversions.odometry_to_state(msg, world_frame=self.world_frame, body_frame=self.body_frame)
+        except conversions.ConversionError as exc:
+            self.drops.drop(topics.ODOM.name, str(exc))
+            return
+        if stamp_ns < self._odom_stamp_ns:
+            self.drops.drop(topics.ODOM.name, f'stamp going backwards: {stamp_ns} ns after {self._odom_stamp_ns} ns')
+            return
+        if self._answer is not None and self._answer[0] == stamp_ns:
+            self.stats['resends'] += 1                # a lockstep resend: same answer, core not run twice
+            self.pub_wrench.publish(self._answer[1])
+            self.pub_estimate.publish(self._answer[2])
+            return
+        self._odom_stamp_ns = stamp_ns
+        now_ns = self.get_clock().now().nanoseconds
+        self._last_odom_clock_ns = now_ns
+        if self._first_odom_clock_ns is None:
+            self._first_odom_clock_ns = now_ns
+        if self._epoch_ns is None:
+            self._epoch_ns = stamp_ns
+        trajectory, age, source = self._select_reference(stamp_ns)
+        if trajectory is None:
+            waited = (now_ns - self._first_odom_clock_ns) * 1e-9
+            if self._reference is None and not self._stream.complete() and waited <= self.p['watchdog_timeout'] \
+                    and self.state == 'waiting':
+                return                                # start-up: the sim waits for our first answer
+            self._outage('no_reference', age)
+            self._publish_zero(stamp_ns)
+            return
+        if self.core is None:
+            self.core = self._new_core(trajectory)
+        elif self.core.trajectory is not trajectory:
+            self.core.set_trajectory(trajectory)
+        if self.state != 'ok':
+            if self.state != 'waiting':
+                self.get_logger().info(f'odometry and reference back ({self._state_reason} before): control resumed')
+            self.state, self._state_reason = 'ok', ''
+        try:
+            step = self.core.step((stamp_ns - self._epoch_ns) * 1e-9, g, nu)
+            if not (np.all(np.isfinite(step.tau)) and np.all(np.isfinite(step.d_hat))):
+                raise FloatingPointError(f'non-finite command {step.tau!r}')
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
+            self.stats['core_errors'] += 1
+            self.get_logger().error(f'controller core failed, commanding zero: {exc}', throttle_duration_sec=2.0)
+            self.core.reset()
+            self._publish_zero(stamp_ns)
+            return
+        stamp = conversions.time_from_ns(stamp_ns)
+        wrench = conversions.wrench_stamped(step.tau, stamp, self.body_frame)
+        estimate = conversions.wrench_stamped(step.d_hat, stamp, self.body_frame)
+        self.pub_wrench.publish(wrench)
+        self.pub_estimate.publish(estimate)
+        self._answer = (stamp_ns, wrench, estimate)
+        self._last_step, self._last_source, self._last_age = step, source, age
+        self.stats['steps'] += 1
+        self._sat_count += step.saturated
+        h = self._hist
+        h['t'].append(stamp_ns)
+        h['tau'].append(step.tau)
+        h['tau_demand'].append(step.tau_demand)
+        h['saturated'].append(step.saturated)
+        h['d_hat'].append(step.d_hat)
+        h['g_star'].append(step.g_star)
+        h['V_star'].append(step.V_star)
+        h['V_star_dot'].append(step.V_star_dot)
+        h['V_ref'].append(step.V_ref)
+
+    def _publish_zero(self, stamp_ns: int) -> None:
+        wrench = conversions.wrench_stamped(np.zeros(6), conversions.time_from_ns(stamp_ns), self.body_frame)
+        self.pub_wrench.publish(wrench)
+        self.stats['zero_commands'] += 1
+
+    def _outage(self, state: str, reason: str) -> None:
+        if self.state != state:
+            self.stats['outages'] += 1
+            self.get_logger().error(f'watchdog: {reason}: commanding zero wrench until data returns')
+            self.state, self._state_reason = state, reason
+            if self.core is not None:
+                self.core.reset()                   # the observer restarts when data returns
+            self._answer = None
+            self._publish_diagnostics()
+
+    def _watchdog(self) -> None:
+        now_ns = self.get_clock().now().nanoseconds
+        if now_ns == 0 or self._last_odom_clock_ns is None:
+            return
+        silent = (now_ns - self._last_odom_clock_ns) * 1e-9
+        if silent > self.p['watchdog_timeout']:
+            self._outage('no_odometry', f'no odometry for {silent:.3f} s')
+            self._publish_zero(now_ns)
+
+    # ---------------------------------------------------------------- diagnostics and history
+    def _publish_diagnostics(self) -> None:
+        names = ('X', 'Y', 'Z', 'K', 'M', 'N')
+        if self.state in ('no_odometry', 'no_reference'):
+            level, message = ERROR, f'watchdog: {self._state_reason}; commanding zero wrench'
+        elif self.state == 'waiting':
+            level, message = WARN, 'waiting for odometry and a reference'
+        elif self.stats['core_errors'] or self.drops.total:
+            level, message = WARN, 'tracking; dropped bad messages or core errors'
+        else:
+            level, message = OK, 'tracking'
+        values = {'state': self.state, 'steps': self.stats['steps'], 'zero_commands': self.stats['zero_commands'],
+                  'outages': self.stats['outages'], 'core_errors': self.stats['core_errors'],
+                  'resends_answered': self.stats['resends'], 'cpu_s': f'{self.stats["cpu_s"]:.3f}'}
+        steps = max(self.stats['steps'], 1)
+        values.update({f'saturated_fraction[{n}]': f'{c / steps:.4f}' for n, c in zip(names, self._sat_count)})
+        step = self._last_step
+        if step is not None:
+            values.update({'saturated_now': ','.join(n for n, s in zip(names, step.saturated) if s) or 'none',
+                           'd_hat': np.array2string(step.d_hat, precision=4),
+                           'tau': np.array2string(step.tau, precision=4),
+                           'reference_source': self._last_source,
+                           'reference_age_s': f'{self._last_age:.4f}'})
+        if self._reference is not None:
+            values['plan_start_s'] = f'{self._reference_stamp_ns * 1e-9:.6f}'
+            values['plan_duration_s'] = f'{self._reference.T_end:.6f}'
+        values.update(self.drops.as_values())
+        status = make_status(f'{self.get_name()}: controller', level, message, values)
+        self.pub_diag.publish(make_array(self.get_clock().now().to_msg(), [status]))
+
+    def history(self) -> dict[str, np.ndarray]:
+        """The answered control steps: ``t_ns`` (K,) odometry stamps, ``tau``, ``tau_demand``, ``d_hat``,
+        ``V_star``, ``V_star_dot``, ``V_ref`` (K, 6), ``saturated`` (K, 6) bool, ``g_star`` (K, 4, 4)."""
+        shapes = {'g_star': (0, 4, 4), 't': (0,)}
+        out = {}
+        for key, vals in self._hist.items():
+            name = 't_ns' if key == 't' else key
+            out[name] = np.array(vals) if vals else np.zeros(shapes.get(key, (0, 6)))
+        return out
+
+    def write_log(self, path=None):
+        """Write :meth:`history` as ``.npz`` to ``path`` (default: the ``log_file`` parameter)."""
+        from pathlib import Path
+        path = path or self.p['log_file']
+        if not path:
+            return None
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix('.tmp.npz')
+        np.savez(tmp, **self.history(), epoch_ns=-1 if self._epoch_ns is None else self._epoch_ns,
+                 cpu_s=self.stats['cpu_s'])
+        tmp.replace(path)
+        self._log_written = True
+        return path
+
+    def destroy_node(self):
+        if self.p.get('log_file') and not self._log_written:
+            try:
+                self.write_log()
+            except OSError as exc:
+                self.get_logger().error(f'cannot write {self.p["log_file"]}: {exc}')
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    """Console script ``controller_node``: ``controller_node [--ros-args -p name:=value --params-file F]``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ControllerNode()
+        from rclpy.experimental import EventsExecutor
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except ParameterError as exc:
+        print(f'controller_node: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,271 @@
+"""controller_node (auv_controller.node.ControllerNode): parameters, the reference sampler, the
+watchdog, bad messages, lockstep resends.  A test node plays the sim and the planner."""
+
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from auv_controller.node import ControllerNode, SampledReference
+from auv_msgs_py import conversions, se3, topics
+from auv_msgs_py.diagnostics import ERROR, OK
+from auv_msgs_py.params import ParameterError
+
+WORLD, BODY = 'map_ned', 'base_link_frd'
+T0 = 1_000_000_000
+DT = 10_000_000
+
+
+@pytest.fixture
+def ctx():
+    context = rclpy.Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    yield context
+    context.try_shutdown()
+
+
+def spin_until(executor, cond, timeout=10.0):
+    t0 = time.monotonic()
+    while not cond():
+        if time.monotonic() - t0 > timeout:
+            return False
+        executor.spin_once(timeout_sec=0.02)
+    return True
+
+
+def straight_reference(T=20.0, dt=0.01):
+    """x = t^2/10 for t < 5 s, then 1 m/s: a simple surge manoeuvre (t, g, V, V_dot)."""
+    t = np.arange(int(round(T / dt)) + 1) * dt
+    g = np.tile(np.eye(4), (len(t), 1, 1))
+    g[:, 0, 3] = np.where(t < 5, t ** 2 / 10, 2.5 + (t - 5))
+    V = np.zeros((len(t), 6))
+    V[:, 0] = np.minimum(t / 5, 1.0)
+    V_dot = np.zeros((len(t), 6))
+    V_dot[:, 0] = np.where(t < 5, 0.2, 0.0)
+    return t, g, V, V_dot
+
+
+class FakeWorld(Node):
+    """Publishes /clock, odometry and the latched reference; records wrenches, estimates, diagnostics."""
+
+    def __init__(self, context):
+        super().__init__('fake_world', context=context)
+        self.clock = topics.create_publisher(self, topics.CLOCK)
+        self.odom = topics.create_publisher(self, topics.ODOM)
+        self.ref = topics.create_publisher(self, topics.REFERENCE)
+        self.wrenches, self.estimates, self.diags = [], [], []
+        topics.create_subscription(self, topics.WRENCH, self.wrenches.append)
+        topics.create_subscription(self, topics.DISTURBANCE_ESTIMATE, self.estimates.append)
+        topics.create_subscription(self, topics.DIAGNOSTICS, self.diags.append)
+
+    def publish_reference(self):
+        t, g, V, V_dot = straight_reference()
+        self.ref.publish(conversions.reference_to_msg(t, g, V, V_dot, conversions.time_from_ns(T0), WORLD, BODY))
+
+    def tick(self, stamp_ns, g=None, nu=None, clock=True):
+        stamp = conversions.time_from_ns(stamp_ns)
+        if clock:
+            self.clock.publish(conversions.clock_msg(stamp))
+        g = np.eye(4) if g is None else g
+        nu = np.zeros(6) if nu is None else nu
+        msg = conversions.odometry_from_state(g, nu, stamp, WORLD, BODY)
+        self.odom.publish(msg)
+        return msg
+
+    def answers(self, stamp_ns):
+        return [w for w in self.wrenches if conversions.stamp_to_ns(w.header.stamp) == stamp_ns]
+
+    def controller_status(self):
+        out = [s for a in self.diags for s in a.status if 'controller' in s.name]
+        return out[-1] if out else None
+
+
+def make(ctx, **params):
+    return ControllerNode(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+
+
+def setup(ctx, **params):
+    ctl = make(ctx, **params)
+    world = FakeWorld(ctx)
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(ctl)
+    ex.add_node(world)
+    assert spin_until(ex, lambda: world.odom.get_subscription_count() > 0 and world.ref.get_subscription_count() > 0)
+    return ctl, world, ex
+
+
+def teardown(ex, *nodes):
+    ex.shutdown()
+    for n in nodes:
+        n.destroy_node()
+
+
+# ---------------------------------------------------------------------------------------------
+def test_sampled_reference_exact_at_samples_and_held_outside():
+    t, g, V, V_dot = straight_reference(T=2.0)
+    ref = SampledReference(np.round(t * 1e9).astype(np.int64), g, V, V_dot)
+    gs, Vs, Vds = ref.sample(37 * DT)
+    assert np.array_equal(gs, g[37]) and np.array_equal(Vs, V[37]) and np.array_equal(Vds, V_dot[37])
+    gs, Vs, _ = ref.sample(37 * DT + DT // 2)                 # between samples: halfway
+    assert np.allclose(gs[:3, 3], 0.5 * (g[37, :3, 3] + g[38, :3, 3]), atol=1e-12)
+    assert np.allclose(Vs, 0.5 * (V[37] + V[38]))
+    gs, Vs, Vds = ref.sample(-5)                               # before the start: start pose at rest
+    assert np.array_equal(gs, g[0]) and not Vs.any() and not Vds.any()
+    gs, Vs, Vds = ref.sample(10 ** 10)                         # after the end: last pose at rest
+    assert np.array_equal(gs, g[-1]) and not Vs.any() and not Vds.any()
+    with pytest.raises(ValueError, match='increase'):
+        SampledReference([0, 0], g[:2], V[:2], V_dot[:2])
+
+
+@pytest.mark.parametrize('name,value,needle', [
+    ('controller_overrides', '{k3: 0.1}', 'k3'), ('controller_overrides', '[1, 2', 'YAML'),
+    ('controller_overrides', '{gain: 3}', 'gain'), ('actuation', 'sideways', 'sideways'),
+    ('watchdog_timeout', 0.0, 'watchdog_timeout'), ('reference_source', 'psychic', 'psychic'),
+    ('model_scale', -1.0, 'model_scale'), ('body_frame', '', 'body_frame'),
+])
+def test_rejects_invalid_parameters_at_start(ctx, name, value, needle):
+    with pytest.raises(ParameterError, match=needle):
+        make(ctx, **{name: value})
+    make(ctx).destroy_node()
+
+
+def test_rejects_invalid_parameters_on_set_and_keeps_running(ctx):
+    ctl = make(ctx)
+    for name, value, needle in [('controller_overrides', '{K0: -1.0}', 'K0'), ('watchdog_timeout', -1.0, 'watchdog'),
+                                ('reference_source', 'x', 'x')]:
+        result = ctl.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and needle in result.reason
+    assert ctl.config.K0 == 2.0 or np.allclose(ctl.config.K0, 2.0)
+    assert ctl.set_parameters([Parameter('controller_overrides', value='{k3: 25.0}')])[0].successful
+    assert ctl.config.k3 == 25.0
+    assert not ctl.set_parameters([Parameter('actuation', value='full')])[0].successful    # read-only
+    ctl.destroy_node()
+
+
+def test_answers_each_odometry_with_its_stamp_and_resends_from_cache(ctx):
+    ctl, world, ex = setup(ctx)
+    world.publish_reference()
+    assert spin_until(ex, lambda: ctl._reference is not None)
+    for k in range(5):
+        world.tick(T0 + k * DT)
+        assert spin_until(ex, lambda k=k: world.answers(T0 + k * DT), 5.0)
+    steps = ctl.stats['steps']
+    world.tick(T0 + 4 * DT)                                     # a lockstep resend of the last step
+    assert spin_until(ex, lambda: len(world.answers(T0 + 4 * DT)) == 2, 5.0)
+    assert ctl.stats['steps'] == steps and ctl.stats['resends'] == 1   # the core did not run twice
+    a, b = world.answers(T0 + 4 * DT)
+    assert conversions.wrench_to_array(a, BODY).tolist() == conversions.wrench_to_array(b, BODY).tolist()
+    # surge reference accelerating: the command pushes forward
+    assert conversions.wrench_to_array(a, BODY)[0] > 0.0
+    teardown(ex, ctl, world)
+
+
+def test_waits_for_a_reference_at_start_then_answers(ctx):
+    ctl, world, ex = setup(ctx)
+    world.tick(T0)
+    spin_until(ex, lambda: False, 0.3)
+    assert world.answers(T0) == [] and ctl.state == 'waiting'   # lockstep start-up: no answer yet
+    world.publish_reference()
+    assert spin_until(ex, lambda: ctl._reference is not None)
+    world.tick(T0)                                              # the sim's resend
+    assert spin_until(ex, lambda: world.answers(T0), 5.0) and ctl.state == 'ok'
+    teardown(ex, ctl, world)
+
+
+def test_watchdog_fires_when_odometry_stops_and_recovers(ctx):
+    ctl, world, ex = setup(ctx, watchdog_timeout=0.3)
+    world.publish_reference()
+    assert spin_until(ex, lambda: ctl._reference is not None)
+    k = 0
+    for k in range(20):                                         # 0.2 s of normal operation
+        world.tick(T0 + k * DT)
+        assert spin_until(ex, lambda k=k: world.answers(T0 + k * DT), 5.0)
+    assert ctl.state == 'ok'
+    n_before = len(world.wrenches)
+    # odometry stops; the clock goes on (100 Hz of sim time) for 0.6 s
+    for j in range(1, 61):
+        world.clock.publish(conversions.clock_msg(conversions.time_from_ns(T0 + (k + j) * DT)))
+        spin_until(ex, lambda: False, 0.003)
+    assert spin_until(ex, lambda: ctl.state == 'no_odometry', 5.0)
+    zeros = world.wrenches[n_before:]
+    assert zeros and all(not conversions.wrench_to_array(w, BODY).any() for w in zeros)
+    ctl._publish_diagnostics()
+    assert spin_until(ex, lambda: (s := world.controller_status()) is not None and s.level == ERROR, 5.0)
+    assert 'watchdog' in world.controller_status().message
+    # odometry resumes: control resumes (observer restarted), status back to OK
+    k2 = k + 61
+    world.tick(T0 + k2 * DT)
+    assert spin_until(ex, lambda: world.answers(T0 + k2 * DT), 5.0)
+    assert ctl.state == 'ok' and ctl.stats['outages'] == 1
+    ctl._publish_diagnostics()
+    assert spin_until(ex, lambda: world.controller_status().level == OK, 5.0)
+    teardown(ex, ctl, world)
+
+
+def test_no_reference_gives_zero_wrench_and_error_after_the_timeout(ctx):
+    ctl, world, ex = setup(ctx, watchdog_timeout=0.2)
+    for k in range(40):                                         # 0.4 s of odometry, no plan ever
+        world.tick(T0 + k * DT)
+        spin_until(ex, lambda: False, 0.003)
+    assert spin_until(ex, lambda: ctl.state == 'no_reference', 5.0)
+    assert world.wrenches and all(not conversions.wrench_to_array(w, BODY).any() for w in world.wrenches)
+    teardown(ex, ctl, world)
+
+
+def test_bad_odometry_is_dropped_counted_and_never_reaches_the_outputs(ctx):
+    ctl, world, ex = setup(ctx)
+    world.publish_reference()
+    assert spin_until(ex, lambda: ctl._reference is not None)
+    world.tick(T0 + 5 * DT)
+    assert spin_until(ex, lambda: world.answers(T0 + 5 * DT), 5.0)
+    bad = []
+    m = conversions.odometry_from_state(np.eye(4), np.zeros(6), conversions.time_from_ns(T0 + 6 * DT), WORLD, BODY)
+    m.twist.twist.linear.x = math.nan
+    bad.append(m)
+    m = conversions.odometry_from_state(np.eye(4), np.zeros(6), conversions.time_from_ns(T0 + 6 * DT), WORLD, BODY)
+    m.pose.pose.position.y = math.inf
+    bad.append(m)
+    m = conversions.odometry_from_state(np.eye(4), np.zeros(6), conversions.time_from_ns(T0 + 6 * DT), WORLD, BODY)
+    m.pose.pose.orientation.w = 0.5                            # not a unit quaternion
+    bad.append(m)
+    m = conversions.odometry_from_state(np.eye(4), np.zeros(6), conversions.time_from_ns(T0 + 6 * DT), 'map', BODY)
+    bad.append(m)                                               # wrong frame id
+    m = conversions.odometry_from_state(np.eye(4), np.zeros(6), conversions.time_from_ns(T0 + 2 * DT), WORLD, BODY)
+    bad.append(m)                                               # stamp going backwards
+    n = len(world.wrenches)
+    for m in bad:
+        world.odom.publish(m)
+    assert spin_until(ex, lambda: ctl.drops.total >= 5, 5.0)
+    assert len(world.wrenches) == n                             # nothing answered
+    keys = ' '.join(ctl.drops.counts)
+    assert 'twist.twist.linear.x' in keys and 'orientation' in keys and 'frame_id' in keys and 'backwards' in keys
+    world.tick(T0 + 6 * DT)
+    assert spin_until(ex, lambda: world.answers(T0 + 6 * DT), 5.0)
+    for msg in world.wrenches + world.estimates:
+        assert np.all(np.isfinite(conversions.wrench_to_array(msg, BODY)))
+    teardown(ex, ctl, world)
+
+
+def test_uses_the_streamed_reference_when_asked(ctx):
+    ctl, world, ex = setup(ctx, reference_source='stream')
+    pose = topics.create_publisher(world, topics.POSE_REF)
+    twist = topics.create_publisher(world, topics.TWIST_REF)
+    accel = topics.create_publisher(world, topics.ACCEL_REF)
+    assert spin_until(ex, lambda: accel.get_subscription_count() > 0)
+    stamp = conversions.time_from_ns(T0)
+    g = se3.make_pose(np.eye(3), np.array([1.0, 0.0, 0.0]))
+    pose.publish(conversions.pose_stamped(g, stamp, WORLD))
+    twist.publish(conversions.twist_stamped([1.0, 0, 0, 0, 0, 0], stamp, BODY))
+    accel.publish(conversions.accel_stamped(np.zeros(6), stamp, BODY))
+    assert spin_until(ex, lambda: ctl._stream.complete())
+    world.tick(T0)
+    assert spin_until(ex, lambda: world.answers(T0), 5.0)
+    assert ctl._last_source == 'stream'
+    assert conversions.wrench_to_array(world.answers(T0)[0], BODY)[0] > 0.0   # behind the reference: push
+    teardown(ex, ctl, world)
