@@ -353,3 +353,18 @@ def test_se3_class_api():
     np.testing.assert_allclose((batch @ batch.inverse()).matrix, np.broadcast_to(np.eye(4), (2, 4, 4)),
                                atol=1e-15)
     np.testing.assert_allclose(batch.log(), np.stack([xi1, xi2]), atol=1e-14)
+
+
+@pytest.mark.parametrize('scale', [1e-3, 0.2, 2.0])
+def test_uniform_batches_take_the_same_values(scale):
+    # Batches whose angles are all below (or all above) the series threshold, or all below pi/2
+    # for log, skip the other branch; they must agree with the element-by-element results.
+    rng = np.random.default_rng(11)
+    xi = rng.normal(size=(50, 6))
+    xi[:, 3:] *= scale / np.linalg.norm(xi[:, 3:], axis=1, keepdims=True)
+    T = se3.exp(xi)
+    for k in range(len(xi)):
+        np.testing.assert_allclose(T[k], se3.exp(xi[k]), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(se3.so3_exp(xi[:, 3:])[k], se3.so3_exp(xi[k, 3:]), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(se3.log(T), xi, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(se3.log(T), np.stack([se3.log(t) for t in T]), rtol=0, atol=1e-15)

@@ -99,13 +99,17 @@ _D_SERIES = (1 / 12, 1 / 720, 1 / 30240, 1 / 1209600, 1 / 47900160, 691 / 130767
 def _coefficients(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``A = sin t/t``, ``B = (1 - cos t)/t^2``, ``C = (t - sin t)/t^3`` without cancellation."""
     small = theta < _SERIES_THETA
-    t = np.where(small, 1.0, theta)
     t2 = theta * theta
+    # Evaluate only the branches the batch needs (a planner's steps are all small, for instance).
+    if small.all():
+        return _series(t2, _A_SERIES), _series(t2, _B_SERIES), _series(t2, _C_SERIES)
+    t = np.where(small, 1.0, theta)
     s, c = np.sin(t), np.cos(t)
-    A = np.where(small, _series(t2, _A_SERIES), s / t)
-    B = np.where(small, _series(t2, _B_SERIES), (1.0 - c) / (t * t))
-    C = np.where(small, _series(t2, _C_SERIES), (t - s) / (t * t * t))
-    return A, B, C
+    A, B, C = s / t, (1.0 - c) / (t * t), (t - s) / (t * t * t)
+    if not small.any():
+        return A, B, C
+    return (np.where(small, _series(t2, _A_SERIES), A), np.where(small, _series(t2, _B_SERIES), B),
+            np.where(small, _series(t2, _C_SERIES), C))
 
 
 def _polish_rotation(E: np.ndarray, theta: np.ndarray) -> np.ndarray:
@@ -120,6 +124,37 @@ def _polish_rotation(E: np.ndarray, theta: np.ndarray) -> np.ndarray:
     return E - np.where((theta >= _SERIES_THETA)[..., None, None], 0.5 * (E @ err), 0.0)
 
 
+# Batched kernels written entry by entry: on a batch of 3x3 matrices numpy's stacked matmul costs
+# about 50 ns per matrix (and several times that with a transposed operand), an elementwise
+# operation about 0.5 ns per element, so Rodrigues and the polishing step cost far less this way
+# (benchmarks/se3.py).  The arithmetic is that of the matrix forms above, term for term.
+
+def _rotation_entries(x, y, z, theta, A, B) -> list:
+    """``I + A W + B W^2`` (``W^2 = w w^T - |w|^2 I``) then :func:`_polish_rotation`, as 9 arrays."""
+    xx, yy, zz = x * x, y * y, z * z
+    Bxy, Bxz, Byz = B * (x * y), B * (x * z), B * (y * z)
+    Ax, Ay, Az = A * x, A * y, A * z
+    e = (1.0 - B * (yy + zz), Bxy - Az, Bxz + Ay,
+         Bxy + Az, 1.0 - B * (xx + zz), Byz - Ax,
+         Bxz - Ay, Byz + Ax, 1.0 - B * (xx + yy))
+    e00, e01, e02, e10, e11, e12, e20, e21, e22 = e
+    # S = (E^T E - I) / 2 where polished, 0 below the series threshold; then E <- E - E S.
+    h = np.where(theta >= _SERIES_THETA, 0.5, 0.0)
+    s00 = h * (e00 * e00 + e10 * e10 + e20 * e20 - 1.0)
+    s11 = h * (e01 * e01 + e11 * e11 + e21 * e21 - 1.0)
+    s22 = h * (e02 * e02 + e12 * e12 + e22 * e22 - 1.0)
+    s01 = h * (e00 * e01 + e10 * e11 + e20 * e21)
+    s02 = h * (e00 * e02 + e10 * e12 + e20 * e22)
+    s12 = h * (e01 * e02 + e11 * e12 + e21 * e22)
+    S = ((s00, s01, s02), (s01, s11, s12), (s02, s12, s22))
+    rows = ((e00, e01, e02), (e10, e11, e12), (e20, e21, e22))
+    return [r[j] - (r[0] * S[0][j] + r[1] * S[1][j] + r[2] * S[2][j]) for r in rows for j in range(3)]
+
+
+def _cross(ax, ay, az, bx, by, bz) -> tuple:
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
 def rotation_angle(w: np.ndarray) -> np.ndarray:
     """``|w|`` over the last axis."""
     w = np.asarray(w, dtype=float)
@@ -129,10 +164,12 @@ def rotation_angle(w: np.ndarray) -> np.ndarray:
 def so3_exp(w: np.ndarray) -> np.ndarray:
     """Rodrigues' formula ``exp(skew(w))``; ``(..., 3) -> (..., 3, 3)``."""
     w = np.asarray(w, dtype=float)
-    theta = rotation_angle(w)
+    if w.shape == (3,):
+        return np.array(so3_exp_single(w)).reshape(3, 3)   # no per-operation numpy overhead
+    x, y, z = w[..., 0], w[..., 1], w[..., 2]
+    theta = np.sqrt(x * x + y * y + z * z)
     A, B, _ = _coefficients(theta)
-    W = skew(w)
-    return _polish_rotation(np.eye(3) + A[..., None, None] * W + B[..., None, None] * (W @ W), theta)
+    return np.stack(_rotation_entries(x, y, z, theta, A, B), axis=-1).reshape(w.shape[:-1] + (3, 3))
 
 
 def so3_left_jacobian(w: np.ndarray) -> np.ndarray:
@@ -172,6 +209,9 @@ def so3_log(R: np.ndarray) -> np.ndarray:
     ratio = np.where(small, 1.0 + theta * theta / 6.0,
                      theta / np.where(small, 1.0, sin_t))
     w_small = ratio[..., None] * s
+    big = theta > _LOG_PI_BRANCH
+    if not big.any():
+        return w_small
     # Branch 2: theta > pi/2, axis from the symmetric part.
     S = 0.5 * (R + np.swapaxes(R, -1, -2)) - cos_t[..., None, None] * np.eye(3)
     diag = np.diagonal(S, axis1=-2, axis2=-1)
@@ -182,7 +222,7 @@ def so3_log(R: np.ndarray) -> np.ndarray:
     axis = col / denom[..., None]
     sign = np.where(np.sum(axis * s, axis=-1) < 0.0, -1.0, 1.0)
     w_big = (sign * theta)[..., None] * axis
-    return np.where((theta > _LOG_PI_BRANCH)[..., None], w_big, w_small)
+    return np.where(big[..., None], w_big, w_small)
 
 
 def make_pose(R: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -213,23 +253,39 @@ def exp(xi: np.ndarray) -> np.ndarray:
     ``xi``: twist(s) ``(..., 6)`` = ``(v, w)``.  Returns poses ``(..., 4, 4)``.
     """
     xi = np.asarray(xi, dtype=float)
-    v, w = xi[..., :3], xi[..., 3:]
-    theta = rotation_angle(w)
+    if xi.shape == (6,):
+        return exp_single(xi)                               # no per-operation numpy overhead
+    vx, vy, vz, x, y, z = (xi[..., i] for i in range(6))
+    theta = np.sqrt(x * x + y * y + z * z)
     A, B, C = _coefficients(theta)
-    W = skew(w)
-    W2 = W @ W
-    eye = np.eye(3)
-    E = _polish_rotation(eye + A[..., None, None] * W + B[..., None, None] * W2, theta)
-    V = eye + B[..., None, None] * W + C[..., None, None] * W2
-    return make_pose(E, np.einsum('...ij,...j->...i', V, v))
+    out = np.empty(xi.shape[:-1] + (4, 4))
+    e = _rotation_entries(x, y, z, theta, A, B)
+    # V v = v + B (w x v) + C w x (w x v)   (V = I + B W + C W^2)
+    c = _cross(x, y, z, vx, vy, vz)
+    d = _cross(x, y, z, *c)
+    for i, vi in enumerate((vx, vy, vz)):
+        out[..., i, 0], out[..., i, 1], out[..., i, 2] = e[3 * i], e[3 * i + 1], e[3 * i + 2]
+        out[..., i, 3] = vi + B * c[i] + C * d[i]
+    out[..., 3, :3] = 0.0
+    out[..., 3, 3] = 1.0
+    return out
 
 
 def log(T: np.ndarray) -> np.ndarray:
     """Inverse of :func:`exp` with rotation angle in ``[0, pi]``; ``(..., 4, 4) -> (..., 6)``."""
     T = np.asarray(T, dtype=float)
     w = so3_log(T[..., :3, :3])
-    v = np.einsum('...ij,...j->...i', so3_left_jacobian_inverse(w), T[..., :3, 3])
-    return np.concatenate([v, w], axis=-1)
+    x, y, z = w[..., 0], w[..., 1], w[..., 2]
+    t2 = x * x + y * y + z * z
+    small = t2 < _SERIES_THETA * _SERIES_THETA
+    t = np.where(small, 1.0, np.sqrt(t2))
+    D = np.where(small, _series(t2, _D_SERIES), (1.0 - 0.5 * t * np.sin(t) / (1.0 - np.cos(t))) / (t * t))
+    # V^-1 p = p - (w x p)/2 + D w x (w x p), as so3_left_jacobian_inverse(w) @ p
+    px, py, pz = T[..., 0, 3], T[..., 1, 3], T[..., 2, 3]
+    c = _cross(x, y, z, px, py, pz)
+    d = _cross(x, y, z, *c)
+    return np.stack([px - 0.5 * c[0] + D * d[0], py - 0.5 * c[1] + D * d[1], pz - 0.5 * c[2] + D * d[2],
+                     x, y, z], axis=-1)
 
 
 def compose(T1: np.ndarray, T2: np.ndarray) -> np.ndarray:
