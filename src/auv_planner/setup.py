@@ -22,7 +22,8 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'auv-plan = auv_planner.cli:main'
+            'auv-plan = auv_planner.cli:main',
+            'planner_node = auv_planner.node:main',
         ],
     },
 )

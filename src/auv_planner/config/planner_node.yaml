@@ -1,0 +1,26 @@
+# Defaults of planner_node (auv_planner.node.PlannerNode); load with `--ros-args --params-file`.
+# Every entry is declared with a description and range (see `ros2 param describe`).
+# The defaults are the `paper` scenario's (scenarios/paper.yaml).
+planner_node:
+  ros__parameters:
+    use_sim_time: true
+    start_position: [0.0, 0.0, 0.0]       # NED [m], initial plan only (replans start at odometry)
+    start_rpy: [0.0, 0.0, 0.0]            # [rad]
+    goal_position: [20.0, 0.0, 0.0]       # NED [m]: the paper's goal (24)
+    goal_rpy: [0.0, 0.0, 0.0]             # [rad]
+    weights: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+    actuation: underactuated
+    steps: 200
+    integrator: rkmk4                     # paper | rkmk4
+    time_law: rest-to-rest                # uniform (paper (14)) | rest-to-rest
+    limit_fraction: 0.5                   # of the actuator limits, for the time law
+    vehicle_file: ''                      # '' = auv_sim/config/remus100.yaml
+    reference_dt: 0.01                    # = the control step: the controller samples the reference exactly
+    path_dt: 0.1
+    reference_rate: 20.0                  # [Hz] of pose_ref / twist_ref / accel_ref
+    start_time: 1.0                       # stamp of the initial plan's t = 0 (the sim's clock_start)
+    plan_on_start: true
+    world_frame: map_ned
+    body_frame: base_link_frd
+    diagnostics_period: 1.0
+    log_file: ''                          # JSON summary of each successful plan ('' = off)
