@@ -42,7 +42,8 @@ def _max(x: np.ndarray) -> float | None:
     return float(np.max(x)) if x.size else None
 
 
-def compute_metrics(series: dict, gd: np.ndarray, T_f: float, control_dt: float, t_skip: float = 5.0) -> dict:
+def compute_metrics(series: dict, gd: np.ndarray, T_f: float, control_dt: float, t_skip: float = 5.0,
+                    duration: float | None = None) -> dict:
     """The metrics dict of a run (module docstring); plain floats, lists and None only (JSON-ready)."""
     t = series['t']
     g, g_star = series['g'], series['g_star']
@@ -64,7 +65,7 @@ def compute_metrics(series: dict, gd: np.ndarray, T_f: float, control_dt: float,
     sat_time = (np.sum(series['saturated'], axis=0) * control_dt).tolist()
     out = {
         'T_f': float(T_f),
-        'duration': float(t[-1] - t[0] + control_dt),
+        'duration': float(len(t) * control_dt if duration is None else duration),
         'final_position_error_m': final_pos,
         'final_attitude_error_rad': final_att,
         'max_position_error_m': _max(pos_err[man]),

@@ -1,0 +1,245 @@
+"""The paper's closed loop without ROS: plan, then controller core + plant in one Python loop.
+
+:func:`run_scenario` takes a scenario (``scenarios.py``), plans with ``auv_planner.planner.plan``,
+and steps the controller core (``core.ControllerCore``: observer (16)-(17), guidance, outer loop
+(22)) and the plant (``auv_sim.plant.Plant``: REMUS 100, RKMK4, the scenario's disturbances) for
+the scenario's duration.  After ``T_f`` the reference holds the goal pose at rest (the
+trajectory's contract).
+
+How ``T_f`` relates to the limits.  The plan is timed against a *fraction* of the actuator limits
+(``planner.limit_fraction``, 0.5 in the shipped scenarios): the time law makes the planned force
+``tau*`` touch ``fraction x tau_max`` on its binding axis, and the rest of the range is the
+outer loop's authority to cancel disturbances and correct errors.  At the full limits (the
+paper's own tuning of ``T_f``) the surge thruster is already at 7 N for the plan alone, the
+paper's surge disturbance (1 N + 6 N sinusoid + 8 N random) then saturates it for most of the
+manoeuvre, and the error grows without bound while it does.  Half the range covers the smooth
+part of the disturbance (7 N peak) only in part, so the choice is a compromise between speed
+(``T_f`` grows as ``1/sqrt(fraction)`` for drag-bound motion) and authority; the benchmark
+shows both ends (``paper`` vs ``paper-uniform``).
+
+Ablations (``variant=``): ``'full'`` (the defaults), ``'no-observer'`` (``d_hat = 0``; the guidance's
+crab compensation falls back to the measured sway/heave velocities), ``'no-pose-feedback'``
+(guidance ``'paper'``: ``V_ref = V*``, observer on), ``'paper-literal'`` (the paper read literally:
+``V_ref = V*``, the observer with the literal zero-order hold, the uniform time law at the full
+limits).
+
+Timing: the control step is an integer multiple of the plant step; the command is held between
+control steps.  The same ``ControllerCore.step(t, g, nu)`` is what the ROS controller node calls.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .core import ControllerConfig, ControllerCore
+from .metrics import compute_metrics
+from .scenarios import Scenario, ScenarioError, load_scenario
+
+__all__ = ['run_scenario', 'MissionResult', 'VARIANTS', 'make_plan', 'make_models', 'SampledTrajectory']
+
+VARIANTS = {
+    'full': {'controller': {}, 'planner': {}},
+    'no-observer': {'controller': {'observer': False}, 'planner': {}},
+    'no-pose-feedback': {'controller': {'guidance': 'paper'}, 'planner': {}},
+    'paper-literal': {'controller': {'guidance': 'paper', 'observer_hold': 'zoh'},
+                      'planner': {'time_law': 'uniform', 'limit_fraction': 1.0}},
+}
+
+
+@dataclass
+class MissionResult:
+    """A closed-loop run: ``scenario``, ``variant``, ``plan`` (the planner's ``Plan`` or None when a
+    trajectory was given), ``trajectory``, ``series`` (dict of arrays, see ``metrics.py``),
+    ``metrics`` (dict), ``config`` (the ControllerConfig used), ``wall_time_s``."""
+
+    scenario: Scenario
+    variant: str
+    plan: object
+    trajectory: object
+    series: dict
+    metrics: dict
+    config: ControllerConfig
+    wall_time_s: float
+
+
+class SampledTrajectory:
+    """A trajectory with its samples on the control grid precomputed (``sample_many``, one call).
+
+    ``sample(t)`` returns the precomputed values when ``t`` is a grid time ``t0 + k dt`` (exactly,
+    as the batch loop produces it) and defers to the wrapped trajectory otherwise.  Attributes of
+    the wrapped trajectory (``T_f``, ``tau_star``, ...) are forwarded.
+    """
+
+    def __init__(self, trajectory, times: np.ndarray):
+        self._traj = trajectory
+        self._times = np.asarray(times, dtype=float)
+        g, V, Vd = trajectory.sample_many(self._times)
+        self._g, self._V, self._Vd = g, V, Vd
+        self._index = {float(t): i for i, t in enumerate(self._times)}
+
+    def __getattr__(self, name):
+        return getattr(self._traj, name)
+
+    def sample(self, t: float):
+        i = self._index.get(float(t))
+        if i is None:
+            return self._traj.sample(t)
+        return self._g[i], self._V[i], self._Vd[i]
+
+
+def make_models(scenario: Scenario):
+    """``(plant_model, controller_model, limits)`` of a scenario (the controller's model mismatch)."""
+    from auv_sim.actuators import ActuatorLimits
+    from auv_sim.remus100 import Remus100, Remus100Params
+    params = Remus100Params.from_yaml()
+    plant_model = Remus100(params)
+    if scenario.model_scale != 1.0 or scenario.model_seed is not None:
+        rng = None if scenario.model_seed is None else np.random.default_rng(scenario.model_seed)
+        ctl_model = Remus100(params.scaled(scenario.model_scale, rng=rng))
+    else:
+        ctl_model = Remus100(params)
+    return plant_model, ctl_model, ActuatorLimits.for_mode(scenario.actuation, params)
+
+
+def make_plan(scenario: Scenario, planner_overrides: dict | None = None):
+    """Plan the scenario's manoeuvre with its own model instance; returns the planner's ``Plan``.
+
+    The time law is computed against ``limit_fraction`` x the actuator limits (module docstring).
+    """
+    from auv_planner.planner import PlanningError, plan
+    from auv_sim.actuators import ActuatorLimits
+    from auv_sim.remus100 import Remus100, Remus100Params
+    pl = dict(scenario.planner, **(planner_overrides or {}))
+    params = Remus100Params.from_yaml()
+    model = Remus100(params)
+    limits = ActuatorLimits.for_mode(scenario.actuation, params)
+    result = plan(scenario.g0, scenario.gd, weights=tuple(pl['weights']), actuation=scenario.actuation,
+                  steps=pl['steps'], integrator=pl['integrator'], time_law=pl['time_law'], model=model,
+                  limits=limits, margin=pl['limit_fraction'])
+    if not result.converged:
+        raise PlanningError(f'scenario {scenario.name}: the plan to {scenario.gd[:3, 3].tolist()} did not converge '
+                            f'(residual {result.residual_norm:.3g})')
+    return result
+
+
+def run_scenario(scenario: Scenario | str, *, variant: str = 'full', seed: int | None = None,
+                 duration: float | None = None, controller: dict | None = None, trajectory=None,
+                 plan_result=None, limits=None) -> MissionResult:
+    """Run one closed-loop mission.
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+        A scenario or its name / file (``scenarios.load_scenario``).
+    variant : str
+        ``'full'`` or an ablation of :data:`VARIANTS`.
+    seed : int, optional
+        Overrides the scenario's disturbance seed.
+    duration : float, optional
+        Overrides the scenario's duration [s].
+    controller : dict, optional
+        Controller settings overriding the defaults, the scenario's and the variant's.
+    trajectory : object with ``sample``/``sample_many``/``T_f``, optional
+        Use this reference instead of planning (tests); ``plan_result`` reuses a plan.
+    limits : ``auv_sim.actuators.ActuatorLimits``, optional
+        Replace the vehicle's actuator limits (plant and controller alike; the plan keeps the
+        vehicle's), e.g. to test the control law without saturation.
+
+    Returns
+    -------
+    MissionResult
+        ``series``: ``t`` (K,), ``g``, ``g_star`` (K, 4, 4), ``nu``, ``V_star``, ``V_ref``, ``V_star_dot``,
+        ``d_hat``, ``d``, ``d_smooth``, ``tau``, ``tau_demand`` (K, 6), ``saturated`` (K, 6) bool, with
+        ``K = duration / control_dt`` control samples at ``t_k = k control_dt``; ``metrics``: see
+        ``metrics.compute_metrics`` (plus ``wall_time_s``, ``realtime_factor``).
+    """
+    from auv_sim.disturbances import DisturbanceConfig, Disturbances
+    from auv_sim.plant import Plant
+
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    if variant not in VARIANTS:
+        raise ScenarioError(f'unknown variant {variant!r}; expected one of {", ".join(VARIANTS)}')
+    changes = {}
+    if seed is not None:
+        changes['seed'] = seed
+    if duration is not None:
+        changes['duration'] = duration
+    if changes:
+        scenario = scenario.with_changes(**changes)
+    var = VARIANTS[variant]
+    base = ControllerConfig.from_yaml()
+    cfg = base.merged(scenario.controller, origin=f'{scenario.source or scenario.name}: controller')
+    cfg = cfg.merged(dict(var['controller'], dt=scenario.control_dt), origin=f'variant {variant}')
+    if controller:
+        cfg = cfg.merged(controller, origin='controller overrides')
+
+    plant_model, ctl_model, vehicle_limits = make_models(scenario)
+    limits = vehicle_limits if limits is None else limits
+    if trajectory is None:
+        if plan_result is None:
+            plan_result = make_plan(scenario, var['planner'])
+        trajectory = plan_result.trajectory
+    T_f = float(trajectory.T_f)
+
+    ratio = scenario.control_ratio
+    h = scenario.plant_dt
+    n_ctl = int(round(scenario.duration / scenario.control_dt))
+    times = np.arange(n_ctl) * scenario.control_dt
+    traj = SampledTrajectory(trajectory, np.arange(n_ctl + 1) * scenario.control_dt)
+
+    if isinstance(scenario.disturbances, dict):
+        dcfg = DisturbanceConfig.from_dict(scenario.disturbances, name=f'{scenario.name}-disturbances')
+    else:
+        dcfg = DisturbanceConfig.preset(scenario.disturbances)
+    dist = Disturbances(dcfg, seed=scenario.seed, dt=h)
+    plant = Plant(plant_model, limits, dist, dt=h, g0=scenario.g0)
+    core = ControllerCore(traj, ctl_model, limits, cfg, actuation=scenario.actuation)
+
+    S = {k: np.empty((n_ctl, 4, 4)) for k in ('g', 'g_star')}
+    for k in ('nu', 'V_star', 'V_star_dot', 'V_ref', 'd_hat', 'd', 'd_smooth', 'tau', 'tau_demand'):
+        S[k] = np.empty((n_ctl, 6))
+    S['saturated'] = np.empty((n_ctl, 6), dtype=bool)
+    d_sum = np.zeros(6)
+    s_sum = np.zeros(6)
+    wall0 = time.perf_counter()
+    for k in range(n_ctl):
+        t = times[k]
+        g, nu = plant.g, plant.nu
+        out = core.step(t, g, nu)
+        S['g'][k] = g
+        S['nu'][k] = nu
+        S['g_star'][k] = out.g_star
+        S['V_star'][k] = out.V_star
+        S['V_star_dot'][k] = out.V_star_dot
+        S['V_ref'][k] = out.V_ref
+        S['d_hat'][k] = out.d_hat
+        S['tau'][k] = out.tau
+        S['tau_demand'][k] = out.tau_demand
+        S['saturated'][k] = out.saturated
+        # The disturbance over the interval that ended at t (what d_hat_k estimates); 0 at k = 0.
+        S['d'][k] = d_sum / ratio if k else 0.0
+        S['d_smooth'][k] = s_sum / ratio if k else 0.0
+        d_sum[:] = 0.0
+        s_sum[:] = 0.0
+        tau = out.tau.tolist()
+        for _ in range(ratio):
+            ts = plant.t
+            res = plant.step(tau)
+            d_sum += res.d
+            s_sum += dist.smooth_tuple(ts)
+    wall = time.perf_counter() - wall0
+    if not (np.all(np.isfinite(S['nu'])) and np.all(np.isfinite(S['g']))):
+        raise FloatingPointError(f'scenario {scenario.name}: the closed loop diverged (non-finite state)')
+    S['t'] = times
+    metrics = compute_metrics(S, scenario.gd, T_f, scenario.control_dt, duration=scenario.duration)
+    metrics['wall_time_s'] = wall
+    metrics['realtime_factor'] = scenario.duration / wall if wall > 0 else None
+    metrics['variant'] = variant
+    metrics['seed'] = scenario.seed
+    if hasattr(trajectory, 'tau_unactuated_peak'):
+        metrics['tau_unactuated_peak'] = np.asarray(trajectory.tau_unactuated_peak, dtype=float).tolist()
+    return MissionResult(scenario, variant, plan_result, trajectory, S, metrics, cfg, wall)

@@ -1,0 +1,121 @@
+"""``auv-mission``: the paper's closed-loop mission from the command line.
+
+::
+
+    auv-mission --batch --scenario NAME [--seed S] [--out DIR] [--json]
+                [--variant full|no-observer|no-pose-feedback|paper-literal] [--duration T]
+
+``--batch`` runs the ROS-free closed loop (``auv_controller.batch.run_scenario``): plan, then
+controller core + plant.  ``--json`` prints one JSON object with the keys of
+``metrics.SUMMARY_KEYS``; ``--out DIR`` writes ``summary.json`` (that object plus the full metrics
+under ``"details"``), ``series.npz`` (the time series) and the figures (``figures.py``).
+Without ``--batch`` (the ROS mode, wired by the node-suite issue) the batch mode runs too, with a
+note on stderr.  Exit status: 0 success, 2 bad input (one line on stderr naming it), 3 when the
+planner finds no plan, 1 when the closed loop diverges.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ['main', 'build_parser']
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):            # one line, exit 2
+        sys.stderr.write(f'auv-mission: error: {message}\n')
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .batch import VARIANTS
+    p = _Parser(prog='auv-mission', description="The paper's closed-loop mission (planner, controller, REMUS 100).")
+    p.add_argument('--batch', action='store_true', help='run the ROS-free batch loop')
+    p.add_argument('--scenario', default='paper', help='scenario name or YAML file (default: paper)')
+    p.add_argument('--seed', type=int, default=None, help='disturbance seed (default: the scenario\'s)')
+    p.add_argument('--duration', type=float, default=None, help='run length [s] (default: the scenario\'s)')
+    p.add_argument('--variant', default='full', choices=sorted(VARIANTS), help='controller variant (ablations)')
+    p.add_argument('--out', default=None, help='folder for summary.json, series.npz and the figures')
+    p.add_argument('--json', action='store_true', help='print the summary as one JSON object')
+    p.add_argument('--no-figures', action='store_true', help='with --out: skip the PNG figures')
+    return p
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    return x
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    from auv_planner.planner import PlanInputError, PlanningError
+
+    from .batch import make_models, run_scenario
+    from .core import ConfigError
+    from .metrics import summary
+
+    if not args.batch:
+        sys.stderr.write('auv-mission: note: the ROS 2 node suite is not wired into this command yet; '
+                         'running the batch (ROS-free) closed loop\n')
+    if args.seed is not None and args.seed < 0:
+        sys.stderr.write(f'auv-mission: error: --seed must be >= 0, got {args.seed}\n')
+        return 2
+    if args.duration is not None and not (np.isfinite(args.duration) and args.duration > 0):
+        sys.stderr.write(f'auv-mission: error: --duration must be a positive number of seconds, got {args.duration}\n')
+        return 2
+    try:
+        result = run_scenario(args.scenario, variant=args.variant, seed=args.seed, duration=args.duration)
+    except (PlanInputError, ConfigError) as exc:
+        sys.stderr.write(f'auv-mission: error: {exc}\n')
+        return 2
+    except PlanningError as exc:
+        sys.stderr.write(f'auv-mission: planning failed: {exc}\n')
+        return 3
+    except FloatingPointError as exc:
+        sys.stderr.write(f'auv-mission: the closed loop failed: {exc}\n')
+        return 1
+    except ValueError as exc:
+        sys.stderr.write(f'auv-mission: error: {str(exc).splitlines()[0]}\n')
+        return 2
+    summ = _jsonable(summary(result.metrics, result.scenario.name))
+    if args.out:
+        out = Path(args.out)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            sys.stderr.write(f'auv-mission: error: --out {args.out}: {exc.strerror}\n')
+            return 2
+        (out / 'summary.json').write_text(json.dumps(dict(summ, variant=result.variant, seed=result.scenario.seed,
+                                                          details=_jsonable(result.metrics)), indent=2) + '\n')
+        np.savez_compressed(out / 'series.npz', **result.series)
+        if not args.no_figures:
+            from .figures import save_figures
+            save_figures(result, out, limits=make_models(result.scenario)[2])
+    if args.json:
+        print(json.dumps(summ))
+    else:
+        m = result.metrics
+
+        def f(key, nd=3):
+            v = m.get(key)
+            return 'n/a' if v is None else f'{v:.{nd}f}'
+        print(f'{result.scenario.name} ({result.variant}, seed {result.scenario.seed}): T_f = {f("T_f", 2)} s; '
+              f'max position error {f("max_position_error_m")} m (5 s..T_f), final {f("final_position_error_m")} m; '
+              f'RMS velocity error {f("rms_velocity_error", 4)}; observer smooth ratio '
+              f'{f("observer_rms_error_smooth_ratio")}; {f("realtime_factor", 0)}x real time'
+              + (f'; wrote {args.out}' if args.out else ''))
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
