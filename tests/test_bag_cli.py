@@ -65,6 +65,9 @@ def test_bad_bags_give_one_line_and_exit_2(tmp_path, mission_bag):
     data[len(data) // 3:len(data) // 3 + 32] = b'\x00' * 32
     f.write_bytes(bytes(data))
     assert 'corrupt' in _one_line_error(run_cli('play', bad, '--rate', '0', '--delay', '0'))
+    assert run_cli('info', bad).returncode == 0  # the summary is intact; --check reads the data too
+    assert 'corrupt' in _one_line_error(run_cli('info', bad, '--check'))
+    assert run_cli('info', mission_bag, '--check').returncode == 0
     assert 'invalid choice' in _one_line_error(run_cli('nope'))
     assert '--rate' in _one_line_error(run_cli('play', mission_bag, '--rate', '-1'))
     assert "no topic 'nope'" in _one_line_error(run_cli('play', mission_bag, '--topics', 'nope'))

@@ -658,11 +658,33 @@ def _custom_data(path: Path) -> dict:
     return {str(k): str(v) for k, v in data.items()} if isinstance(data, dict) else {}
 
 
+_CACHE: dict = {}  # (path, recover, file stats) -> _Opened: several passes over one bag open it once
+
+
+def _stat_key(path: Path) -> tuple:
+    out = []
+    for p in ([path] + sorted(path.iterdir())) if path.is_dir() else [path]:
+        try:
+            st = p.stat()
+            out.append((p.name, st.st_mtime_ns, st.st_size))
+        except OSError:
+            pass
+    return tuple(out)
+
+
 def _open(path: str | os.PathLike, recover: bool) -> _Opened:
-    opened = _open_storage(Path(path), recover)
+    path = Path(path)
+    key = (str(path.resolve()), recover, _stat_key(path)) if path.exists() else None
+    if key is not None and key in _CACHE:
+        return _CACHE[key]
+    opened = _open_storage(path, recover)
     info = opened.info
     opened.info = BagInfo(info.path, info.storage, info.complete, info.topics, info.message_count, info.start_ns,
                           info.end_ns, info.note, _custom_data(info.path))
+    if key is not None:
+        while len(_CACHE) >= 4:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = opened
     return opened
 
 

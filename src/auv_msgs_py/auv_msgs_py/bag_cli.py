@@ -53,13 +53,15 @@ def format_info(info: BagInfo) -> str:
     for name in sorted(info.topics):
         t = info.topics[name]
         lines.append(f'  {name:<{width}}  {t.msgtype:<{twidth}}  {t.count:>8} msgs  {_qos_text(t.qos)}')
+    if info.custom_data:
+        lines.append('custom data: ' + ', '.join(sorted(info.custom_data)))
     return '\n'.join(lines)
 
 
 def _info_dict(info: BagInfo) -> dict:
     return {'path': str(info.path), 'storage': info.storage, 'complete': info.complete, 'note': info.note,
             'message_count': info.message_count, 'start_ns': info.start_ns, 'end_ns': info.end_ns,
-            'duration_s': info.duration_s,
+            'duration_s': info.duration_s, 'custom_data_keys': sorted(info.custom_data),
             'topics': {n: {'type': t.msgtype, 'count': t.count, 'type_description_hash': t.type_hash,
                            'qos': _qos_text(t.qos)} for n, t in sorted(info.topics.items())}}
 
@@ -142,8 +144,345 @@ def play_bag(path, *, rate: float = 1.0, topics=None, clock: bool = False, delay
             node.destroy_node()
 
 
+# ---------------------------------------------------------------------------------------------
+# replay-controller: the recorded odometry and reference through the controller core
+
+
+def _bag_topic(info: BagInfo, contract_name: str, namespace: str = '') -> str | None:
+    """The bag's name of a contract topic (``odom`` -> ``/odom`` or ``/<namespace>/odom``)."""
+    name = contract_name.lstrip('/')
+    want = '/' + '/'.join(p for p in (namespace.strip('/'), name) if p)
+    if want in info.topics:
+        return want
+    ends = [t for t in info.topics if t.endswith('/' + name)]
+    return ends[0] if len(ends) == 1 else None
+
+
+def controller_parameters(params_file=None, overrides=None) -> dict:
+    """``controller_node`` parameters: its defaults, then ``params_file``, then ``overrides``.
+
+    ``overrides``: a YAML mapping of :class:`auv_controller.core.ControllerConfig` entries merged
+    on top of the file's ``controller_overrides`` (e.g. ``"{k3: 25.0, K0: 3.0}"``).
+    """
+    import yaml
+
+    from auv_controller.node import NODE_NAME, PARAMS
+    from auv_msgs_py.params import ParameterError, load_defaults, validate_value
+    from auv_msgs_py.paths import config_file
+
+    p = load_defaults(config_file('auv_controller', 'controller_node.yaml'), NODE_NAME)
+    if params_file is not None:
+        p.update(load_defaults(params_file, NODE_NAME))
+    specs = {s.name: s for s in PARAMS}
+    for name in list(p):
+        if name in specs:
+            p[name] = validate_value(specs[name], p[name])
+    if overrides:
+        try:
+            extra = yaml.safe_load(overrides)
+        except yaml.YAMLError as exc:
+            raise ParameterError(f'--overrides: not valid YAML ({str(exc).splitlines()[0]})') from None
+        if not isinstance(extra, dict):
+            raise ParameterError(f'--overrides: expected a YAML mapping like "{{k3: 25.0}}", got {overrides!r}')
+        base = yaml.safe_load(p['controller_overrides']) or {}
+        base.update(extra)
+        p['controller_overrides'] = yaml.safe_dump(base, default_flow_style=True).strip()
+    return p
+
+
+def node_parameters_file(path, node_name: str, info: BagInfo | None = None, params_file=None):
+    """Where a node's parameters for a bag come from: ``(file or None, source label)``.
+
+    ``params_file`` if given; else the bag's ``custom_data['params/<node>']`` (written by the
+    mission); else ``<bag>/../params/<node>.yaml`` (the mission's output layout); else ``None``
+    (the package defaults).
+    """
+    import tempfile
+
+    if params_file is not None:
+        return Path(params_file), str(params_file)
+    info = info or bag_info(path)
+    text = info.custom_data.get(f'params/{node_name}')
+    if text:
+        tmp = Path(tempfile.mkdtemp(prefix='auv_bag_params_')) / f'{node_name}.yaml'
+        tmp.write_text(text)
+        return tmp, f'bag custom_data params/{node_name}'
+    beside = Path(path).resolve().parent / 'params' / f'{node_name}.yaml'
+    if beside.is_file():
+        return beside, str(beside)
+    return None, 'package defaults'
+
+
+def replay_controller(path, *, params_file=None, overrides=None, epoch_ns=None, namespace='',
+                      recover=False) -> dict:
+    """Feed a bag's odometry and reference through :class:`auv_controller.core.ControllerCore`.
+
+    The core is built exactly as ``controller_node`` builds it (same parameters, vehicle model,
+    limits, reference sampling, core clock) and stepped once per odometry stamp the node
+    answered (a lockstep resend of a stamp is answered once).  Core time 0 is ``epoch_ns`` (the
+    node's first odometry; default: ``controller_log.npz`` next to the bag, else the bag's first
+    odometry stamp).  Returns the replayed and recorded wrench and disturbance estimate per
+    stamp, and their maximum absolute differences.
+    """
+    import numpy as np
+    import yaml
+
+    from auv_controller.core import ConfigError, ControllerConfig, ControllerCore
+    from auv_controller.node import ControllerNode, SampledReference, _PlanOnCoreClock
+    from auv_msgs_py import conversions, topics
+    from auv_msgs_py.bag import read_bag
+    from auv_msgs_py.params import ParameterError
+
+    info = bag_info(path, recover=recover)
+    names = {key: _bag_topic(info, spec.name, namespace) for key, spec in
+             (('odom', topics.ODOM), ('reference', topics.REFERENCE), ('wrench', topics.WRENCH),
+              ('estimate', topics.DISTURBANCE_ESTIMATE))}
+    for key in ('odom', 'reference'):
+        if names[key] is None:
+            raise BagError(f'{path}: no {getattr(topics, key.upper()).name} topic in the bag '
+                           f'(topics: {", ".join(sorted(info.topics))}); cannot replay the controller')
+    params_file, params_source = node_parameters_file(path, 'controller_node', info, params_file)
+    p = controller_parameters(params_file, overrides)
+    try:
+        config = ControllerConfig.from_yaml(p['controller_file'] or None).merged(
+            yaml.safe_load(p['controller_overrides']) or {}, origin='controller_overrides')
+    except ConfigError as exc:
+        raise ParameterError(str(exc)) from None
+    model, limits = ControllerNode._make_model(p)
+    world, body = p['world_frame'], p['body_frame']
+
+    if epoch_ns is None:
+        log = Path(path).parent / 'controller_log.npz'
+        if log.is_file():
+            with np.load(log) as z:
+                if 'epoch_ns' in z and int(z['epoch_ns']) >= 0:
+                    epoch_ns = int(z['epoch_ns'])
+
+    wanted = [n for n in names.values() if n is not None]
+    recorded = {'wrench': {}, 'estimate': {}}
+    core = reference = plan = None
+    ref_stamp = -1
+    last_stamp = answered = -1
+    replay = {}
+    skipped = {'bad_odometry': 0, 'bad_reference': 0, 'resends': 0, 'before_reference': 0}
+    for topic, _, msg in read_bag(path, wanted, recover=recover):
+        if topic == names['wrench'] or topic == names['estimate']:
+            key = 'wrench' if topic == names['wrench'] else 'estimate'
+            try:
+                recorded[key][conversions.stamp_to_ns(msg.header.stamp)] = conversions.wrench_to_array(msg.wrench)
+            except conversions.ConversionError:
+                pass
+        elif topic == names['reference']:
+            try:
+                stamp = conversions.stamp_to_ns(msg.header.stamp)
+                data = conversions.reference_to_arrays(msg, frame_id=world, joint_name=body)
+                new = SampledReference(data.t_ns, data.poses, data.V, data.V_dot)
+            except (conversions.ConversionError, ValueError):
+                skipped['bad_reference'] += 1
+                continue
+            if stamp >= ref_stamp:
+                reference, ref_stamp, plan = new, stamp, None
+        else:
+            try:
+                stamp = conversions.stamp_to_ns(msg.header.stamp)
+                g, nu = conversions.odometry_to_state(msg, world_frame=world, body_frame=body)
+            except conversions.ConversionError:
+                skipped['bad_odometry'] += 1
+                continue
+            # the node's order: stamps going backwards are dropped; a stamp it has answered
+            # already is a lockstep resend (answered again without running the core)
+            if stamp < last_stamp:
+                skipped['bad_odometry'] += 1
+                continue
+            if stamp == answered:
+                skipped['resends'] += 1
+                continue
+            last_stamp = stamp
+            if epoch_ns is None:
+                epoch_ns = stamp
+            if reference is None:
+                skipped['before_reference'] += 1
+                continue
+            if plan is None:
+                plan = _PlanOnCoreClock(reference, ref_stamp - epoch_ns)
+            if core is None:
+                core = ControllerCore(plan, model, limits, config, actuation=p['actuation'])
+            elif core.trajectory is not plan:
+                core.set_trajectory(plan)
+            step = core.step((stamp - epoch_ns) * 1e-9, g, nu)
+            replay[stamp] = (step.tau, step.d_hat, g, nu, step)
+            answered = stamp
+    if not replay:
+        raise BagError(f'{path}: no odometry after a reference: nothing to replay')
+    stamps = sorted(replay)
+    tau = np.array([replay[s][0] for s in stamps])
+    d_hat = np.array([replay[s][1] for s in stamps])
+    steps = [replay[s_][4] for s_ in stamps]
+    out = {'bag': str(path), 'epoch_ns': epoch_ns, 'steps': len(stamps), 'skipped': skipped,
+           'params_source': params_source, 'controller_overrides': p['controller_overrides'],
+           'stamps_ns': np.array(stamps, dtype=np.int64), 'tau': tau, 'd_hat': d_hat,
+           'g': np.array([replay[s_][2] for s_ in stamps]), 'nu': np.array([replay[s_][3] for s_ in stamps]),
+           'g_star': np.array([st.g_star for st in steps]), 'V_star': np.array([st.V_star for st in steps]),
+           'V_star_dot': np.array([st.V_star_dot for st in steps]), 'V_ref': np.array([st.V_ref for st in steps]),
+           'tau_demand': np.array([st.tau_demand for st in steps]),
+           'saturated': np.array([st.saturated for st in steps], dtype=bool),
+           '_reference': reference, '_ref_stamp_ns': ref_stamp, '_limits': limits, '_params': p, '_config': config,
+           '_recorded_wrench': recorded['wrench'], '_recorded_estimate': recorded['estimate']}
+    for key, series, label in (('wrench', tau, 'tau'), ('estimate', d_hat, 'd_hat')):
+        common = [i for i, s in enumerate(stamps) if s in recorded[key]]
+        rec = np.array([recorded[key][stamps[i]] for i in common]).reshape(-1, 6)
+        diff = np.abs(series[common] - rec) if common else np.zeros((0, 6))
+        out[f'recorded_{label}'] = rec
+        out[f'compared_{label}'] = len(common)
+        out[f'max_abs_diff_{label}'] = diff.max(axis=0).tolist() if common else None
+        out[f'bit_identical_{label}'] = bool(common) and bool(np.array_equal(series[common], rec))
+    return out
+
+
+def _cmd_replay_controller(args) -> int:
+    import numpy as np
+
+    res = replay_controller(args.bag, params_file=args.params, overrides=args.overrides, epoch_ns=args.epoch_ns,
+                            namespace=args.namespace, recover=args.recover)
+    if args.out:
+        np.savez(args.out, stamps_ns=res['stamps_ns'], tau=res['tau'], d_hat=res['d_hat'])
+    summary = {k: v for k, v in res.items() if not hasattr(v, 'shape') and not k.startswith('_')}
+    print(json.dumps(summary, indent=2))
+    if args.check and not (res['bit_identical_tau'] and res['bit_identical_d_hat']):
+        print('auv-bag: replayed wrench or disturbance estimate differs from the recorded one', file=sys.stderr)
+        return 1
+    return 0
+
+
+# ---------------------------------------------------------------------------------------------
+# plot: the mission's figures from the bag alone
+
+
+class _PlanOnCoreTime:
+    """The recorded plan as ``auv_controller.figures`` wants a trajectory: core time [s] -> sample."""
+
+    def __init__(self, reference, offset_ns: int):
+        self.reference = reference
+        self.offset_ns = int(offset_ns)
+        self.T_f = self.offset_ns * 1e-9 + reference.T_end
+
+    def sample(self, t: float):
+        return self.reference.sample(int(round(t * 1e9)) - self.offset_ns)
+
+    def sample_many(self, t):
+        import numpy as np
+
+        samples = [self.sample(float(x)) for x in np.asarray(t, dtype=float)]
+        return tuple(np.array([s_[i] for s_ in samples]) for i in range(3))
+
+
+def bag_series(path, *, params_file=None, sim_params_file=None, recover=False) -> dict:
+    """The mission's time series (``auv_controller.metrics`` layout) from a bag.
+
+    One sample per control step (each odometry stamp the controller answered), core time
+    ``t`` [s] from the first odometry: ``g``, ``nu`` (recorded odometry), ``tau``, ``d_hat``
+    (recorded wrench and estimate), ``g_star``, ``V_star``, ``V_star_dot``, ``V_ref``,
+    ``tau_demand``, ``saturated`` (the controller core replayed on the recorded data, which
+    reproduces the recorded wrench bit for bit), ``d`` (recorded ``sim/disturbance``, averaged
+    over the plant steps of the interval that ends at ``t_k``, 0 at ``k = 0``) and ``d_smooth``
+    (its sinusoid + constant part from the sim's disturbance settings).  Returns
+    ``{'series', 'T_f', 'gd', 'g0', 'control_dt', 'limits', 'replay', 'name', 'seed'}``.
+    """
+    import numpy as np
+
+    from auv_msgs_py import conversions, topics
+    from auv_msgs_py.bag import read_bag
+    from auv_msgs_py.params import load_defaults
+    from auv_msgs_py.paths import config_file
+    from auv_sim.disturbances import DisturbanceConfig, Disturbances
+
+    info = bag_info(path, recover=recover)
+    rep = replay_controller(path, params_file=params_file, recover=recover)
+    stamps = rep['stamps_ns']
+    epoch = rep['epoch_ns']
+    K = len(stamps)
+    S = {k: rep[k] for k in ('g', 'nu', 'g_star', 'V_star', 'V_star_dot', 'V_ref', 'tau_demand', 'saturated')}
+    # t_k = k control_dt (the batch runner's and the mission's grid), k counted from the epoch
+    control_dt = float(rep['_config'].dt)
+    ctl_ns = int(round(control_dt * 1e9))
+    S['t'] = np.rint((stamps - epoch) / ctl_ns).astype(np.int64) * control_dt
+    rec_w, rec_e = rep['_recorded_wrench'], rep['_recorded_estimate']
+    S['tau'] = np.array([rec_w.get(int(s_), rep['tau'][i]) for i, s_ in enumerate(stamps)]).reshape(K, 6)
+    S['d_hat'] = np.array([rec_e.get(int(s_), rep['d_hat'][i]) for i, s_ in enumerate(stamps)]).reshape(K, 6)
+
+    sim_file, _ = node_parameters_file(path, 'sim_node', info, sim_params_file)
+    sp = load_defaults(config_file('auv_sim', 'sim_node.yaml'), 'sim_node')
+    if sim_file is not None:
+        sp.update(load_defaults(sim_file, 'sim_node'))
+    name = str(sp['disturbances'])
+    dcfg = DisturbanceConfig.from_yaml(name) if name.endswith(('.yaml', '.yml')) else DisturbanceConfig.preset(name)
+    h = float(sp['dt'])
+    dt_ns = int(round(h * 1e9))
+    clock0_ns = int(round(float(sp['clock_start']) * 1e9))
+    dist = Disturbances(dcfg, seed=int(sp['seed']), dt=h)
+    S['d'] = np.zeros((K, 6))
+    S['d_smooth'] = np.zeros((K, 6))
+    dist_topic = _bag_topic(info, topics.SIM_DISTURBANCE.name)
+    if dist_topic is not None:
+        by_stamp = {}
+        for _, _, msg in read_bag(path, [dist_topic], recover=recover):
+            by_stamp[conversions.stamp_to_ns(msg.header.stamp)] = conversions.wrench_to_array(msg.wrench)
+        d_stamps = np.array(sorted(by_stamp), dtype=np.int64)
+        if d_stamps.size:
+            d_vals = np.array([by_stamp[int(x)] for x in d_stamps])
+            for k in range(1, K):
+                sel = (d_stamps >= stamps[k - 1]) & (d_stamps < stamps[k])
+                n = int(np.count_nonzero(sel))
+                if n:
+                    # d over the interval ending at t_k: the plant steps j of [t_{k-1}, t_k), each
+                    # at the plant's own time j h (t0 = 0), summed in order as the mission does
+                    S['d'][k] = np.sum(d_vals[sel], axis=0) / n
+                    acc = np.zeros(6)
+                    for x in d_stamps[sel]:
+                        acc += dist.smooth_tuple(int(round((int(x) - clock0_ns) / dt_ns)) * h)
+                    S['d_smooth'][k] = acc / n
+    plan = _PlanOnCoreTime(rep['_reference'], rep['_ref_stamp_ns'] - epoch)
+    gd = rep['_reference'].g[-1]
+    return {'series': S, 'T_f': plan.T_f, 'gd': gd, 'g0': S['g'][0], 'control_dt': control_dt,
+            'limits': rep['_limits'], 'replay': rep, 'trajectory': plan,
+            'name': info.custom_data.get('scenario', Path(path).name), 'seed': int(sp['seed'])}
+
+
+def plot_bag(path, out_dir, *, params_file=None, sim_params_file=None, recover=False):
+    """Write ``auv_controller.figures``' PNGs of a recorded mission into ``out_dir``; return
+    ``(paths, metrics)``."""
+    from types import SimpleNamespace
+
+    from auv_controller.figures import save_figures
+    from auv_controller.metrics import compute_metrics
+
+    data = bag_series(path, params_file=params_file, sim_params_file=sim_params_file, recover=recover)
+    if len(data['series']['t']) < 2:
+        raise BagError(f'{path}: fewer than two control steps recorded: nothing to plot')
+    metrics = compute_metrics(data['series'], data['gd'], data['T_f'], data['control_dt'])
+    scenario = SimpleNamespace(name=data['name'], seed=data['seed'], g0=data['g0'], gd=data['gd'])
+    result = SimpleNamespace(scenario=scenario, variant='from bag', plan=None, trajectory=data['trajectory'],
+                             series=data['series'], metrics=metrics)
+    return save_figures(result, out_dir, limits=data['limits']), metrics
+
+
+def _cmd_plot(args) -> int:
+    paths, metrics = plot_bag(args.bag, args.out, params_file=args.params, sim_params_file=args.sim_params,
+                              recover=args.recover)
+    for p in paths:
+        print(p)
+    if args.metrics:
+        Path(args.metrics).write_text(json.dumps(metrics, indent=2))
+    return 0
+
+
 def _cmd_info(args) -> int:
     info = bag_info(args.bag, recover=args.recover)
+    if args.check:  # read and decode every message: chunk CRCs, CDR payloads
+        from auv_msgs_py.bag import read_bag
+        n = sum(1 for _ in read_bag(args.bag, recover=args.recover))
+        if n != info.message_count:
+            raise BagError(f'{args.bag}: the summary counts {info.message_count} messages but {n} were read')
     print(json.dumps(_info_dict(info), indent=2) if args.json else format_info(info))
     return 0
 
@@ -181,6 +520,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument('bag')
     s.add_argument('--json', action='store_true', help='machine-readable output')
     s.add_argument('--recover', action='store_true', help='read an unfinished or truncated bag up to its last flush')
+    s.add_argument('--check', action='store_true', help='also read and decode every message (CRCs, payloads)')
     s.set_defaults(func=_cmd_info)
 
     s = sub.add_parser('play', help='publish the recorded messages with their timing')
@@ -200,17 +540,41 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument('--out', default=None, help='new bag folder (default BAG_recovered)')
     s.add_argument('--storage', choices=['mcap', 'sqlite3'], default=None)
     s.set_defaults(func=_cmd_recover)
+
+    s = sub.add_parser('replay-controller', help='run the recorded odometry and reference through the controller '
+                       'core and compare with the recorded wrench and disturbance estimate')
+    s.add_argument('bag')
+    s.add_argument('--params', default=None, help='controller_node parameters file (default: the package defaults)')
+    s.add_argument('--overrides', default=None, help='YAML mapping of controller settings, e.g. "{k3: 25.0}"')
+    s.add_argument('--epoch-ns', type=int, default=None, help="core time 0 (default: controller_log.npz's, "
+                   'else the first odometry stamp)')
+    s.add_argument('--namespace', default='', help='namespace of the recorded topics')
+    s.add_argument('--out', default=None, help='write the replayed series (.npz)')
+    s.add_argument('--check', action='store_true', help='exit 1 unless bit-identical')
+    s.add_argument('--recover', action='store_true')
+    s.set_defaults(func=_cmd_replay_controller)
+
+    s = sub.add_parser('plot', help="the mission's figures from the bag alone")
+    s.add_argument('bag')
+    s.add_argument('--out', required=True, help='folder for the PNGs')
+    s.add_argument('--params', default=None, help='controller_node parameters file (default: from the bag)')
+    s.add_argument('--sim-params', default=None, help='sim_node parameters file (default: from the bag)')
+    s.add_argument('--metrics', default=None, help='also write the metrics as JSON here')
+    s.add_argument('--recover', action='store_true')
+    s.set_defaults(func=_cmd_plot)
     return p
 
 
 def main(argv=None) -> int:
+    from auv_msgs_py.params import ParameterError
+
     args = build_parser().parse_args(argv)
     if getattr(args, 'rate', 0.0) < 0 or getattr(args, 'delay', 0.0) < 0:
         print('auv-bag: --rate and --delay must be >= 0', file=sys.stderr)
         return 2
     try:
         return args.func(args)
-    except BagError as exc:
+    except (BagError, ParameterError) as exc:
         print(f'auv-bag: {exc}', file=sys.stderr)
         return 2
     except BrokenPipeError:  # `auv-bag info | head`
