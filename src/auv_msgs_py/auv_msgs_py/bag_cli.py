@@ -90,15 +90,17 @@ def play_bag(path, *, rate: float = 1.0, topics=None, clock: bool = False, delay
     own = node is None
     node = node or Node('bag_player')
     try:
-        pubs, reliable = {}, set()
+        pubs, ack_every = {}, {}
         for name in sorted(selected):
             qos = qos_from_rosbags(info.topics[name].qos)
             # Depth is not part of QoS matching: a deeper writer history keeps a burst (rate 0)
-            # from overwriting samples a reliable reader has not acknowledged yet.
-            qos.depth = max(qos.depth, _PLAY_DEPTH)
+            # from overwriting samples a reliable reader has not acknowledged yet.  Not for
+            # transient local topics, where the depth is how many old samples a late reader gets.
+            if qos.durability.name != 'TRANSIENT_LOCAL':
+                qos.depth = max(qos.depth, _PLAY_DEPTH)
             pubs[name] = node.create_publisher(message_class(info.topics[name].msgtype), name, qos)
             if qos.reliability.name == 'RELIABLE':
-                reliable.add(name)
+                ack_every[name] = max(1, qos.depth // 2)
         clock_pub = None
         if clock:
             from rosgraph_msgs.msg import Clock
@@ -131,7 +133,7 @@ def play_bag(path, *, rate: float = 1.0, topics=None, clock: bool = False, delay
                 last_clock = t_ns
             pub.publish(data)
             counts[topic] += 1
-            if rate == 0 and topic in reliable and counts[topic] % (_PLAY_DEPTH // 2) == 0:
+            if rate == 0 and topic in ack_every and counts[topic] % ack_every[topic] == 0:
                 pub.wait_for_all_acked(Duration(seconds=2.0))  # as fast as the readers take it
         if linger_s > 0:
             time.sleep(linger_s)  # let reliable samples reach late readers before the writers go
