@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import time
@@ -147,6 +148,7 @@ def main():
     ap.add_argument('--accuracy', action='store_true',
                     help='also compare the plant with a tight DOP853 reference over the 100 s run (~6 min)')
     args = ap.parse_args()
+    load0 = os.getloadavg()[0]
     model = Remus100()
     model_res = bench_model(model, args.repeats)
     plant_res, final = bench_plant(model, args.repeats)
@@ -160,7 +162,11 @@ def main():
                    'tau': TAU},
            'model': model_res, 'plant_rkmk4': plant_res, 'solve_ivp': ivp_res,
            'speedup_plant_vs_solve_ivp': ivp_res['wall_s'] / plant_res['wall_s'],
-           'target_realtime_factor': 200.0, 'meets_target': plant_res['realtime_factor'] >= 200.0,
+           'target_realtime_factor': 200.0,
+           # Wall time suffers when other processes share the 2 cores; CPU time is the plant's own cost.
+           'meets_target_wall': plant_res['realtime_factor'] >= 200.0,
+           'meets_target_cpu': plant_res['realtime_factor_cpu'] >= 200.0,
+           'load_average_1min_at_start': load0, 'cpu_count': os.cpu_count(),
            'final_state_difference_plant_vs_solve_ivp': agreement}
     if args.accuracy:
         out['final_state_difference_plant_vs_tight_reference'] = accuracy_reference(model, final, T_RUN)

@@ -21,7 +21,6 @@ loop that step the same times see the same disturbance samples.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -33,26 +32,52 @@ from .remus100 import Remus100
 
 __all__ = ['Plant', 'StepResult']
 
-_ZERO6 = np.zeros(6)
-_ZERO6.setflags(write=False)
+_ZERO6 = (0.0,) * 6
 
 
-@dataclass(frozen=True)
 class StepResult:
-    """What one :meth:`Plant.step` applied over ``[t, t + dt]``.
+    """What one :meth:`Plant.step` applied over ``[t, t + dt]`` (arrays built on access).
 
-    ``tau_command``, ``tau_applied`` (6,) N and N m; ``d`` (6,) the disturbance (body frame);
-    ``saturated`` (6,) bool, axes clipped; ``dropped`` (6,) bool, nonzero commands on unactuated
-    axes (applied as 0); ``nu_c`` (6,) the body-frame current at ``t``.
+    ``t`` (s, the step start); ``tau_command``, ``tau_applied`` (6,) N and N m; ``d`` (6,) the
+    disturbance (body frame); ``saturated`` (6,) bool, axes clipped; ``dropped`` (6,) bool, nonzero
+    commands on unactuated axes (applied as 0); ``nu_c`` (6,) the body-frame current at the end of
+    the step (zeros without current).
     """
 
-    t: float
-    tau_command: np.ndarray
-    tau_applied: np.ndarray
-    d: np.ndarray
-    saturated: np.ndarray
-    dropped: np.ndarray
-    nu_c: np.ndarray
+    __slots__ = ('t', '_cmd', '_applied', '_d', '_sat', '_dropped', '_nu_c')
+
+    def __init__(self, t, cmd, applied, d, sat, dropped, nu_c):
+        self.t = t
+        self._cmd, self._applied, self._d = cmd, applied, d
+        self._sat, self._dropped, self._nu_c = sat, dropped, nu_c
+
+    @property
+    def tau_command(self) -> np.ndarray:
+        return np.array(self._cmd)
+
+    @property
+    def tau_applied(self) -> np.ndarray:
+        return np.array(self._applied)
+
+    @property
+    def d(self) -> np.ndarray:
+        return np.array(self._d)
+
+    @property
+    def saturated(self) -> np.ndarray:
+        return np.array(self._sat, dtype=bool)
+
+    @property
+    def dropped(self) -> np.ndarray:
+        return np.array(self._dropped, dtype=bool)
+
+    @property
+    def nu_c(self) -> np.ndarray:
+        return np.array(self._nu_c)
+
+    def __repr__(self) -> str:
+        return (f'StepResult(t={self.t!r}, tau_applied={self._applied!r}, d={self._d!r}, '
+                f'saturated={self._sat!r})')
 
 
 def _check_pose(g) -> np.ndarray:
@@ -172,8 +197,7 @@ class Plant:
             nu_c = _ZERO6
         else:
             nu_c = np.concatenate([self.g[:3, :3].T @ np.asarray(v_c_ned), np.zeros(3)])
-        return StepResult(t=t, tau_command=np.array(cmd), tau_applied=np.array(applied), d=np.array(d),
-                          saturated=np.array(sat), dropped=np.array(dropped), nu_c=nu_c)
+        return StepResult(t, cmd, applied, d, sat, dropped, nu_c)
 
     def _advance(self, f, v_c_ned) -> None:
         """One RKMK4 step with the generalised force ``f = tau + d`` (6 floats) held."""
@@ -197,23 +221,24 @@ class Plant:
                 return rhs(nu, rotate(mw, k_row), f)
             return rhs(nu, rotate(mw, k_row), f, rotate(mw, c))
 
+        h2 = 0.5 * h
         a1 = rhs(nu0, k_row, f, c) if v_c_ned is not None else rhs(nu0, k_row, f)
         K1 = nu0
-        th2 = [0.5 * h * x for x in K1]
-        nu2 = [nu0[i] + 0.5 * h * a1[i] for i in range(6)]
+        th2 = [h2 * x for x in K1]
+        nu2 = [x + h2 * y for x, y in zip(nu0, a1)]
         a2 = stage(th2, nu2)
         K2 = _dexpinv(th2, nu2)
-        th3 = [0.5 * h * x for x in K2]
-        nu3 = [nu0[i] + 0.5 * h * a2[i] for i in range(6)]
+        th3 = [h2 * x for x in K2]
+        nu3 = [x + h2 * y for x, y in zip(nu0, a2)]
         a3 = stage(th3, nu3)
         K3 = _dexpinv(th3, nu3)
         th4 = [h * x for x in K3]
-        nu4 = [nu0[i] + h * a3[i] for i in range(6)]
+        nu4 = [x + h * y for x, y in zip(nu0, a3)]
         a4 = stage(th4, nu4)
         K4 = _dexpinv(th4, nu4)
         h6 = h / 6.0
-        theta = [h6 * (K1[i] + 2.0 * K2[i] + 2.0 * K3[i] + K4[i]) for i in range(6)]
-        self._nu = [nu0[i] + h6 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i]) for i in range(6)]
+        theta = [h6 * (k1 + 2.0 * (k2 + k3) + k4) for k1, k2, k3, k4 in zip(K1, K2, K3, K4)]
+        self._nu = [x + h6 * (b1 + 2.0 * (b2 + b3) + b4) for x, b1, b2, b3, b4 in zip(nu0, a1, a2, a3, a4)]
         self.g = g @ se3.exp_single(theta)
         self.steps += 1
 
