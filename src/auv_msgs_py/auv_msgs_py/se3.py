@@ -200,6 +200,8 @@ def so3_log(R: np.ndarray) -> np.ndarray:
     ``(R + R^T)/2 - cos(theta) I = (1 - cos theta) a a^T``, which stays accurate up to ``pi``.
     """
     R = np.asarray(R, dtype=float)
+    if R.shape == (3, 3):
+        return np.array(so3_log_single(R))                  # no per-operation numpy overhead
     s = unskew(R)
     sin_t = rotation_angle(s)
     cos_t = 0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0)
@@ -274,6 +276,8 @@ def exp(xi: np.ndarray) -> np.ndarray:
 def log(T: np.ndarray) -> np.ndarray:
     """Inverse of :func:`exp` with rotation angle in ``[0, pi]``; ``(..., 4, 4) -> (..., 6)``."""
     T = np.asarray(T, dtype=float)
+    if T.shape == (4, 4):
+        return np.array(log_single(T))                      # no per-operation numpy overhead
     w = so3_log(T[..., :3, :3])
     x, y, z = w[..., 0], w[..., 1], w[..., 2]
     t2 = x * x + y * y + z * z
