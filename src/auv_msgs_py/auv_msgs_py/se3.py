@@ -11,7 +11,11 @@ Conventions (``shared/design/MATH.md``):
 Every function accepts a leading batch shape: a twist array of shape ``(..., 6)``, a pose array of
 shape ``(..., 4, 4)``.  Near ``theta = 0`` the trigonometric coefficients are evaluated from their
 Taylor series, and ``log`` has a dedicated branch for ``theta`` near ``pi``, so that the round trip
-``log(exp(xi)) = xi`` holds to about 1e-15 (absolute) up to ``theta = pi - 1e-6``.
+``log(exp(xi)) = xi`` holds to about 1e-15 (absolute) up to ``theta = pi - 1e-6``.  ``exp`` and
+``so3_exp`` end with one Newton-Schulz step, so that ``max |R^T R - I| <= 1e-15`` (plain Rodrigues
+leaves about 2.5e-15 near pi).  Batches are computed entry by entry (elementwise numpy, no stacked
+3x3 matmuls); a single twist, pose or rotation goes through the unbatched Python-float paths at
+the end of the module (same formulas; tests/test_se3.py checks batched against looped results).
 
 The typed wrapper :class:`SE3` follows the spirit of ``jaxlie``: ``SE3.exp(xi)``, ``T.log()``,
 ``T1 @ T2``, ``T.inverse()``, ``T.adjoint()``.
