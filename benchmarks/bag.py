@@ -1,6 +1,7 @@
 """Bag record and read throughput: odometry at 100 Hz over a 100 s mission (10 000 messages).
 
-Prints one JSON object.  For each storage (mcap, sqlite3), medians over ``--repeats`` runs of:
+Prints one JSON object.  For each storage (mcap, sqlite3), medians over ``--repeats`` rounds
+(each round runs every variant once, round-robin, so machine load hits all of them alike) of:
 
 * ``record``: :class:`auv_msgs_py.bag.BagRecorder` writing rclpy ``Odometry`` messages
   (rclpy serialisation included, periodic flushes at the default 1 s) and writing the CDR bytes
@@ -52,13 +53,15 @@ def make_odometry(n):
     return msgs
 
 
-def timed(fn, repeats):
-    times = []
+def timed_interleaved(fns, repeats):
+    """Medians of each function's time, run round-robin so that machine load hits all alike."""
+    times = [[] for _ in fns]
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn()
+            times[i].append(time.perf_counter() - t0)
+    return [statistics.median(t) for t in times]
 
 
 def rates(seconds, n, nbytes):
@@ -70,7 +73,7 @@ def bench_storage(storage, msgs, raw, nbytes, fresh, repeats):
     from rosbags.rosbag2 import Reader, StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
-    from auv_msgs_py.bag import BagRecorder, _msgdef, qos_to_rosbags, read_bag, read_bag_raw, type_hash
+    from auv_msgs_py.bag import _CACHE, BagRecorder, _msgdef, qos_to_rosbags, read_bag, read_bag_raw, type_hash
 
     typestore = get_typestore(Stores.ROS2_JAZZY)
     n = len(msgs)
@@ -96,9 +99,7 @@ def bench_storage(storage, msgs, raw, nbytes, fresh, repeats):
             for t, d in raw:
                 w.write(conn, t, d)
 
-    rec_msgs = timed(ours_msgs, repeats)
-    rec_raw = timed(ours_raw, repeats)
-    rec_base = timed(rosbags_write, repeats)
+    rec_msgs, rec_raw, rec_base = timed_interleaved([ours_msgs, ours_raw, rosbags_write], repeats)
 
     bag = fresh()
     with BagRecorder(bag, storage) as rec:
@@ -108,10 +109,12 @@ def bench_storage(storage, msgs, raw, nbytes, fresh, repeats):
     size = sum(p.stat().st_size for p in bag.iterdir())
 
     def read_ours():
+        _CACHE.clear()  # a cold open every time, as a user's first read
         k = sum(1 for _ in read_bag(bag))
         assert k == n
 
     def read_ours_raw():
+        _CACHE.clear()
         k = sum(1 for _ in read_bag_raw(bag))
         assert k == n
 
@@ -125,10 +128,8 @@ def bench_storage(storage, msgs, raw, nbytes, fresh, repeats):
             k = sum(1 for c, _, d in r.messages() if typestore.deserialize_cdr(d, c.msgtype) is not None)
         assert k == n
 
-    rd = timed(read_ours, repeats)
-    rd_raw = timed(read_ours_raw, repeats)
-    rd_base = timed(read_rosbags, repeats)
-    rd_base_dec = timed(read_rosbags_decoded, repeats)
+    rd, rd_raw, rd_base, rd_base_dec = timed_interleaved([read_ours, read_ours_raw, read_rosbags,
+                                                          read_rosbags_decoded], repeats)
     return {
         'bag_bytes': size,
         'record': {
@@ -150,7 +151,7 @@ def bench_storage(storage, msgs, raw, nbytes, fresh, repeats):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--repeats', type=int, default=5)
+    ap.add_argument('--repeats', type=int, default=7)
     args = ap.parse_args(argv)
 
     from rclpy.serialization import serialize_message
