@@ -211,6 +211,10 @@ def test_bad_plant_inputs():
         Plant(MODEL, UNDER, g0=np.ones((4, 4)))
     with pytest.raises(ValueError, match='nu0'):
         Plant(MODEL, UNDER, nu0=[0, 0, np.nan, 0, 0, 0])
+    with pytest.raises(ValueError, match='disturbances were built for dt = 0.01'):
+        Plant(MODEL, UNDER, Disturbances(DisturbanceConfig.preset('paper'), dt=0.01), dt=0.02)
+    held = DisturbanceConfig.from_dict({'random': {'amplitude': [8, 8, 8, 0, 0, 0], 'hold_time': 0.1}})
+    Plant(MODEL, UNDER, Disturbances(held, dt=0.01), dt=0.02)      # explicit hold time: fine
     plant = Plant(MODEL, UNDER)
     with pytest.raises(ValueError, match='tau_command'):
         plant.step([1, 2, 3])

@@ -119,6 +119,12 @@ class Plant:
             raise ValueError(f'dt must be a positive number of seconds, got {dt!r}')
         if not (isinstance(t0, (int, float)) and math.isfinite(t0) and t0 >= 0):
             raise ValueError(f't0 must be a finite time >= 0, got {t0!r}')
+        if (disturbances is not None and disturbances.dt != float(dt)
+                and ((disturbances._random_on and disturbances.config.random_hold_time is None)
+                     or (disturbances.config.current_gm_enabled and disturbances.config.current_gm_hold_time is None))):
+            # "Held for one step" would silently mean another step than the plant's.
+            raise ValueError(f'disturbances were built for dt = {disturbances.dt} s but the plant steps '
+                             f'dt = {dt} s: build Disturbances(..., dt={dt}) or set the hold_time explicitly')
         self.model = model
         self.limits = limits
         self.disturbances = disturbances
