@@ -208,8 +208,10 @@ class ControllerNode(Node):
         self._reference_stamp_ns = -1
         self._stream = _LatestStream()
         self._odom_stamp_ns = -1
-        self._last_odom_clock_ns: int | None = None   # node clock when the latest odometry arrived
-        self._first_odom_clock_ns: int | None = None
+        # Silence is measured on the odometry's own stamps against the node clock (the same sim time),
+        # never from the node clock at reception: that reads 0 until the first /clock arrives.
+        self._last_odom_stamp_ns: int | None = None
+        self._first_odom_stamp_ns: int | None = None
         self._answer = None                        # (stamp_ns, wrench msg, estimate msg): resends
         self.state = 'waiting'                     # waiting | ok | no_odometry | no_reference
         self._state_reason = 'no odometry or reference yet'
@@ -374,15 +376,14 @@ class ControllerNode(Node):
             self.pub_estimate.publish(self._answer[2])
             return
         self._odom_stamp_ns = stamp_ns
-        now_ns = self.get_clock().now().nanoseconds
-        self._last_odom_clock_ns = now_ns
-        if self._first_odom_clock_ns is None:
-            self._first_odom_clock_ns = now_ns
+        self._last_odom_stamp_ns = stamp_ns
+        if self._first_odom_stamp_ns is None:
+            self._first_odom_stamp_ns = stamp_ns
         if self._epoch_ns is None:
             self._epoch_ns = stamp_ns
         trajectory, age, source = self._select_reference(stamp_ns)
         if trajectory is None:
-            waited = (now_ns - self._first_odom_clock_ns) * 1e-9
+            waited = (stamp_ns - self._first_odom_stamp_ns) * 1e-9   # lockstep start-up: stays 0
             if self._reference is None and not self._stream.complete() and waited <= self.p['watchdog_timeout'] \
                     and self.state == 'waiting':
                 return                                # start-up: the sim waits for our first answer
@@ -444,9 +445,9 @@ class ControllerNode(Node):
 
     def _watchdog(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
-        if now_ns == 0 or self._last_odom_clock_ns is None:
+        if now_ns == 0 or self._last_odom_stamp_ns is None:
             return
-        silent = (now_ns - self._last_odom_clock_ns) * 1e-9
+        silent = (now_ns - self._last_odom_stamp_ns) * 1e-9
         if silent > self.p['watchdog_timeout']:
             self._outage('no_odometry', f'no odometry for {silent:.3f} s')
             self._publish_zero(now_ns)
