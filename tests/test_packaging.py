@@ -25,18 +25,6 @@ PACKAGES = ('auv_msgs_py', 'auv_sim', 'auv_planner', 'auv_controller')
 VENV_BIN = Path(sys.executable).parent
 COLCON = VENV_BIN / 'colcon'
 
-# Known defects outside this test's owner, marked strict so the mark must go when they are fixed.
-KNOWN_BROKEN_MANIFESTS = {
-    'auv_msgs_py': "src/auv_msgs_py/package.xml line 6: 'numpy<->ROS' in <description> is not well-formed XML "
-                   "(write '&lt;-&gt;' or 'to'); until then colcon silently builds the package as plain Python",
-}
-
-
-def _packages_params():
-    return [pytest.param(p, marks=pytest.mark.xfail(strict=True, reason=KNOWN_BROKEN_MANIFESTS[p]))
-            if p in KNOWN_BROKEN_MANIFESTS else p for p in PACKAGES]
-
-
 def _env() -> dict[str, str]:
     env = dict(os.environ)
     venv = str(VENV_BIN.parent)
@@ -91,7 +79,7 @@ def _colcon_types(tmp: Path) -> dict[str, str]:
     return types
 
 
-@pytest.mark.parametrize('pkg', _packages_params())
+@pytest.mark.parametrize('pkg', PACKAGES)
 def test_package_xml_parses(pkg):
     from catkin_pkg.package import parse_package
     manifest = parse_package(str(SRC / pkg))        # raises with the line and column of bad XML
@@ -101,7 +89,7 @@ def test_package_xml_parses(pkg):
     assert all('@' in m.email for m in manifest.maintainers)
 
 
-@pytest.mark.parametrize('pkg', _packages_params())
+@pytest.mark.parametrize('pkg', PACKAGES)
 def test_colcon_sees_an_ament_python_package(built, pkg):
     assert _colcon_types(built).get(pkg) == 'ros.ament_python'
     proc = _colcon(['info', '--base-paths', str(SRC), '--packages-select', pkg], cwd=built, log_base=built / 'log')

@@ -3,7 +3,7 @@
 <package format="3">
   <name>auv_msgs_py</name>
   <version>0.1.0</version>
-  <description>Shared vocabulary of auv-se3: SE(3) maths, NED/ENU frames, numpy<->ROS message conversions and the topic contract.</description>
+  <description>Shared vocabulary of auv-se3: SE(3) maths, NED/ENU frames, numpy to ROS message conversions and the topic contract.</description>
   <maintainer email="maintainers@auv-se3.org">auv-se3 maintainers</maintainer>
   <license>Apache-2.0</license>
 
