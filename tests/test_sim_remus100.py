@@ -182,6 +182,9 @@ def test_single_state_path_and_inverse_dynamics(nu, rpy, tau, vc):
     fast_c = np.array(MODEL.nu_dot_single(tuple(nu), tuple(R[2]), tuple(tau), tuple(vc)))
     assert np.allclose(fast_c, acc_c, rtol=1e-13, atol=1e-12)
     assert np.allclose(MODEL.tau_required(nu, acc, R), tau, rtol=0, atol=1e-10)
+    assert np.array_equal(np.array(MODEL.N_single(tuple(nu), tuple(R[2]))), MODEL.N(nu, R))
+    assert np.allclose(MODEL.N_single(tuple(nu), tuple(R[2]), tuple(vc)), MODEL.N(nu, R, nu_c), rtol=1e-13,
+                       atol=1e-11)
     assert np.allclose(MODEL.nu_dot(nu, R, tau - 1.0, d=np.ones(6)), acc, atol=1e-12)
 
 

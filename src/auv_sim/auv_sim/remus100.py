@@ -481,6 +481,18 @@ class Remus100:
         return np.einsum('ij,...j->...i', self.M, nu_dot) - self.N(nu, R, nu_c)
 
     # -- the lean single-state path ------------------------------------------------------------------
+    def N_single(self, nu, k, v_c=None) -> tuple[float, ...]:
+        """:meth:`N` for one state with Python floats (no input checks): ``nu`` 6 floats, ``k`` the 3
+        floats ``R^T e3`` (row 2 of ``R``), ``v_c`` None or the body-frame current velocity (3)."""
+        u, v, w, p, q, r = nu
+        if v_c is None:
+            return self._N0(u, v, w, p, q, r, k[0], k[1], k[2])
+        c0, c1, c2 = v_c
+        n0 = self._N0(u - c0, v - c1, w - c2, p, q, r, k[0], k[1], k[2])
+        cd = (-(q * c2 - r * c1), -(r * c0 - p * c2), -(p * c1 - q * c0), 0.0, 0.0, 0.0)
+        Mx = self.M
+        return tuple(n0[i] + float(Mx[i, 0] * cd[0] + Mx[i, 1] * cd[1] + Mx[i, 2] * cd[2]) for i in range(6))
+
     def nu_dot_single(self, nu, k, f, v_c=None) -> tuple[float, ...]:
         """``nu'`` for one state with Python floats (the plant's inner loop; no input checks).
 
