@@ -1,0 +1,613 @@
+"""The main job: the closed-loop mission with the three ROS 2 nodes, sim time, lockstep.
+
+:func:`run_mission` runs a scenario (``auv_controller.scenarios``; ``paper`` by default) with
+``planner_node``, ``controller_node`` and ``sim_node``:
+
+* ``processes=False`` (default): the three nodes in this process, spun by one rclpy
+  ``EventsExecutor`` (polled with ``spin_once`` so Ctrl-C stops it: TOOLCHAIN.md);
+* ``processes=True``: each node in its own OS process (``python -m auv_sim.node --ros-args
+  --params-file ...`` with this interpreter), talking over DDS; this process only records.
+
+Both are lockstep runs on sim time: the sim starts ``/clock`` at 1 s and advances a step only
+when the controller has answered that step's odometry, so the run is deterministic for a seed
+and reproduces the batch runner (``auv_controller.batch``) when in one process.
+
+The output folder gets ``params/<node>.yaml`` (the exact parameters of each node),
+``sim_log.npz`` and ``controller_log.npz`` (the run's histories), ``summary.json`` (the batch
+runner's metrics for the run, plus timing), the figures (``auv_controller.figures``), and with
+``record_bag`` the bag of every contract topic and ``/clock`` in ``bag/``.  On Ctrl-C the
+mission stops cleanly, keeps what was written and writes the summary of the part that ran
+(``"interrupted": true``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+__all__ = ['run_mission', 'main_ros', 'node_parameters', 'MissionError']
+
+
+class MissionError(RuntimeError):
+    """The mission could not run (a node failed to start, a process died, a timeout)."""
+
+
+CLOCK_START = 1.0          # the sim's first stamp [s] (time 0 means "no clock yet" to rclpy)
+NODE_NAMES = ('planner_node', 'controller_node', 'sim_node')
+_MODULES = {'planner_node': 'auv_planner.node', 'controller_node': 'auv_controller.node',
+            'sim_node': 'auv_sim.node'}
+
+
+# ------------------------------------------------------------------------------------------------
+# Scenario -> node parameters
+
+def _disturbance_config(scenario):
+    from auv_sim.disturbances import DisturbanceConfig
+    if isinstance(scenario.disturbances, dict):
+        return DisturbanceConfig.from_dict(scenario.disturbances, name=f'{scenario.name}-disturbances')
+    return DisturbanceConfig.preset(scenario.disturbances)
+
+
+def node_parameters(scenario, out_dir: str | Path, *, real_time_factor: float = 0.0,
+                    log_files: bool = False) -> dict[str, dict]:
+    """The parameters of the three nodes for ``scenario`` (the batch runner's settings, one to one).
+
+    ``out_dir`` receives ``params/disturbances.yaml`` when the scenario gives its disturbances as a
+    mapping.  With ``log_files`` the nodes write their histories into ``out_dir`` (multi-process runs).
+    """
+    from auv_msgs_py import se3
+
+    sc = scenario
+    out = Path(out_dir)
+    if isinstance(sc.disturbances, dict):
+        dist_file = out / 'params' / 'disturbances.yaml'
+        dist_file.parent.mkdir(parents=True, exist_ok=True)
+        dist_file.write_text(yaml.safe_dump({'disturbances': sc.disturbances}, sort_keys=False))
+        disturbances = str(dist_file.resolve())
+    else:
+        disturbances = str(sc.disturbances)
+    ratio = sc.control_ratio
+    start_rpy = [float(a) for a in se3.rotmat_to_rpy(sc.g0[:3, :3])]
+    goal_rpy = [float(a) for a in se3.rotmat_to_rpy(sc.gd[:3, :3])]
+    start_xyz = [float(x) for x in sc.g0[:3, 3]]
+    goal_xyz = [float(x) for x in sc.gd[:3, 3]]
+    from auv_planner.planner import load_defaults as planner_defaults
+    defaults = planner_defaults()
+    pl = {k: (defaults.get(k) if v is None else v) for k, v in sc.planner.items()}   # null: planner default
+    controller_overrides = dict(sc.controller, dt=float(sc.control_dt))
+    logs = {k: (str((out / f).resolve()) if log_files else '')
+            for k, f in (('sim', 'sim_log.npz'), ('controller', 'controller_log.npz'), ('planner', 'plan.json'))}
+    return {
+        'planner_node': {
+            'use_sim_time': True, 'start_position': start_xyz, 'start_rpy': start_rpy,
+            'goal_position': goal_xyz, 'goal_rpy': goal_rpy, 'weights': [float(w) for w in pl['weights']],
+            'actuation': sc.actuation, 'steps': int(pl['steps']), 'integrator': pl['integrator'],
+            'time_law': pl['time_law'], 'limit_fraction': float(pl['limit_fraction']),
+            'reference_dt': float(sc.control_dt), 'start_time': CLOCK_START, 'plan_on_start': True,
+            'log_file': logs['planner'],
+        },
+        'controller_node': {
+            'use_sim_time': True, 'controller_overrides': yaml.safe_dump(controller_overrides,
+                                                                         default_flow_style=True).strip(),
+            'actuation': sc.actuation, 'model_scale': float(sc.model_scale),
+            'model_seed': -1 if sc.model_seed is None else int(sc.model_seed), 'reference_source': 'trajectory',
+            'log_file': logs['controller'],
+        },
+        'sim_node': {
+            'use_sim_time': True, 'dt': float(sc.plant_dt), 'steps_per_command': int(ratio),
+            'clock_start': CLOCK_START, 'duration': float(sc.duration), 'lockstep': True,
+            'real_time_factor': float(real_time_factor), 'actuation': sc.actuation,
+            'disturbances': disturbances, 'seed': int(sc.seed), 'initial_position': start_xyz,
+            'initial_rpy': start_rpy, 'initial_nu': [0.0] * 6, 'log_file': logs['sim'],
+        },
+    }
+
+
+def _overrides(values: dict) -> list:
+    from rclpy.parameter import Parameter
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+def _write_params_files(params: dict[str, dict], out: Path) -> dict[str, Path]:
+    folder = out / 'params'
+    folder.mkdir(parents=True, exist_ok=True)
+    files = {}
+    for name, values in params.items():
+        path = folder / f'{name}.yaml'
+        path.write_text(yaml.safe_dump({name: {'ros__parameters': values}}, sort_keys=False))
+        files[name] = path
+    return files
+
+
+# ------------------------------------------------------------------------------------------------
+# Progress
+
+class _Progress:
+    """A bar on stderr when it is a terminal, else a line per 10 %; nothing when disabled."""
+
+    def __init__(self, total_s: float, enabled: bool):
+        self.total = max(total_s, 1e-9)
+        self.enabled = enabled
+        self.tty = enabled and sys.stderr.isatty()
+        self._last_wall = 0.0
+        self._last_decile = -1
+        self._wall0 = time.perf_counter()
+
+    def update(self, sim_s: float, force: bool = False) -> None:
+        if not self.enabled:
+            return
+        frac = min(max(sim_s / self.total, 0.0), 1.0)
+        now = time.perf_counter()
+        if self.tty:
+            if force or now - self._last_wall >= 0.2:
+                self._last_wall = now
+                width = 30
+                fill = int(round(frac * width))
+                rate = sim_s / max(now - self._wall0, 1e-9)
+                sys.stderr.write(f'\r[{"#" * fill}{"." * (width - fill)}] {100 * frac:5.1f}%  '
+                                 f't = {sim_s:6.1f} / {self.total:.1f} s  ({rate:5.1f}x real time) ')
+                sys.stderr.flush()
+        else:
+            decile = int(frac * 10 + 1e-9)
+            if decile > self._last_decile:
+                self._last_decile = decile
+                sys.stderr.write(f'mission: {10 * decile}%\n')
+                sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.tty:
+            sys.stderr.write('\n')
+            sys.stderr.flush()
+
+
+# ------------------------------------------------------------------------------------------------
+# Histories -> the batch runner's series
+
+def build_series(scenario, sim_hist: dict, ctl_hist: dict) -> tuple[dict, dict]:
+    """The series of ``auv_controller.batch.run_scenario`` from the sim's and the controller's histories.
+
+    Control samples ``k`` at ``t_k = k control_dt`` are matched to the controller's answers by stamp;
+    a step the controller did not answer (a lockstep timeout) holds the previous answer and is
+    counted.  Returns ``(series, info)``.
+    """
+    from auv_sim.disturbances import Disturbances
+
+    sc = scenario
+    ratio = sc.control_ratio
+    h = sc.plant_dt
+    dt_ns = int(round(h * 1e9))
+    t0_ns = int(round(CLOCK_START * 1e9))
+    n_states = len(sim_hist['g'])
+    n_ctl = min(int(round(sc.duration / sc.control_dt)), (n_states - 1) // ratio + 1 if n_states else 0)
+    by_stamp = {int(s): i for i, s in enumerate(np.asarray(ctl_hist['t_ns']).tolist())}
+    rows, missing, last = [], 0, None
+    for k in range(n_ctl):
+        i = by_stamp.get(t0_ns + k * ratio * dt_ns)
+        if i is None:
+            missing += 1
+            i = last
+        if i is None:
+            break
+        rows.append(i)
+        last = i
+    K = len(rows)
+    idx = np.arange(K) * ratio
+    S = {'t': np.arange(K) * sc.control_dt, 'g': np.asarray(sim_hist['g'])[idx],
+         'nu': np.asarray(sim_hist['nu'])[idx]}
+    for key in ('g_star', 'V_star', 'V_star_dot', 'V_ref', 'd_hat', 'tau', 'tau_demand', 'saturated'):
+        S[key] = np.asarray(ctl_hist[key])[rows] if K else np.zeros((0, 6))
+    S['saturated'] = S['saturated'].astype(bool)
+    d_plant = np.asarray(sim_hist['d'])
+    dist = Disturbances(_disturbance_config(sc), seed=sc.seed, dt=h)
+    S['d'] = np.zeros((K, 6))
+    S['d_smooth'] = np.zeros((K, 6))
+    for k in range(1, K):
+        steps = range((k - 1) * ratio, k * ratio)
+        S['d'][k] = np.sum(d_plant[steps.start:steps.stop], axis=0) / ratio
+        acc = np.zeros(6)
+        for j in steps:
+            acc += dist.smooth_tuple(j * h)
+        S['d_smooth'][k] = acc / ratio
+    return S, {'control_samples': K, 'unanswered_steps': missing}
+
+
+def _latency_stats(latencies) -> dict:
+    lat = np.asarray(latencies, dtype=float)
+    if lat.size == 0:
+        return {'samples': 0, 'median_ms': None, 'p99_ms': None, 'max_ms': None}
+    return {'samples': int(lat.size), 'median_ms': float(np.median(lat) * 1e3),
+            'p99_ms': float(np.percentile(lat, 99) * 1e3), 'max_ms': float(lat.max() * 1e3)}
+
+
+def _proc_cpu_s(pid: int) -> float | None:
+    """User + system CPU seconds of a live process (Linux ``/proc``)."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+# ------------------------------------------------------------------------------------------------
+# The run
+
+def _make_context():
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    context = rclpy.Context()
+    # No rclpy signal handlers: Ctrl-C raises KeyboardInterrupt in the spin loop, which stops the
+    # mission cleanly (TOOLCHAIN.md: EventsExecutor.spin() would ignore it; spin_once does not).
+    rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
+    return context
+
+
+def _attach_bag(context, executor, out: Path, nodes_for_clock=None):
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from auv_msgs_py.recorder import attach_recorder
+    node = Node('mission_recorder', context=context, parameter_overrides=[Parameter('use_sim_time', value=True)])
+    executor.add_node(node)
+    return node, attach_recorder(node, out / 'bag')
+
+
+def _run_in_process(sc, out: Path, params: dict, record_bag: bool, progress: _Progress, timeout_s: float | None):
+    from rclpy.experimental import EventsExecutor
+
+    from auv_controller.node import ControllerNode
+    from auv_planner.node import PlannerNode
+    from auv_sim.node import SimNode
+
+    context = _make_context()
+    nodes, bag, rec_node, executor = [], None, None, None
+    info = {'interrupted': False}
+    try:
+        executor = EventsExecutor(context=context)
+        wall0 = time.perf_counter()
+        planner = PlannerNode(context=context, parameter_overrides=_overrides(params['planner_node']))
+        nodes.append(planner)
+        if planner.plan is None:
+            raise MissionError(f'planning failed: {planner.stats["last_error"]}')
+        info['plan_wall_s'] = time.perf_counter() - wall0
+        controller = ControllerNode(context=context, parameter_overrides=_overrides(params['controller_node']))
+        nodes.append(controller)
+        if record_bag:
+            rec_node, bag = _attach_bag(context, executor, out)
+        sim = SimNode(context=context, parameter_overrides=_overrides(params['sim_node']))
+        nodes.append(sim)
+        for n in nodes:
+            executor.add_node(n)
+        loop0 = time.perf_counter()
+        try:
+            while not sim.finished:
+                executor.spin_once(timeout_sec=0.1)
+                progress.update(sim.sim_time)
+                if timeout_s is not None and time.perf_counter() - loop0 > timeout_s:
+                    raise MissionError(f'the mission did not finish within {timeout_s} s of wall time '
+                                       f'(sim time {sim.sim_time:.2f} s)')
+        except KeyboardInterrupt:
+            info['interrupted'] = True
+        info['loop_wall_s'] = time.perf_counter() - loop0
+        progress.update(sim.sim_time, force=True)
+        info['sim_time_s'] = sim.sim_time
+        info['latency'] = _latency_stats(sim.latencies)
+        info['cpu_s'] = {'sim_node': sim.stats['cpu_s'], 'controller_node': controller.stats['cpu_s'],
+                         'planner_node': planner.stats['last_plan_wall_s'],
+                         'process_total': time.process_time()}
+        info['lockstep_timeouts'] = sim.stats['lockstep_timeouts']
+        info['dropped_messages'] = {'sim_node': sim.drops.total, 'controller_node': controller.drops.total}
+        sim_hist, ctl_hist = sim.history(), controller.history()
+        sim.write_log(out / 'sim_log.npz')
+        controller.write_log(out / 'controller_log.npz')
+        plan = planner.plan
+        plan_doc = plan.to_dict()
+        (out / 'plan.json').write_text(json.dumps(dict(plan_doc, plan_start_ns=planner.plan_stamp_ns), indent=1))
+        return sim_hist, ctl_hist, plan_doc, info
+    finally:
+        if bag is not None:
+            bag.close()
+        for n in nodes + ([rec_node] if rec_node is not None else []):
+            try:
+                n.destroy_node()
+            except Exception:  # noqa: BLE001 - best effort at shutdown
+                pass
+        if executor is not None:
+            executor.shutdown()
+        context.try_shutdown()
+
+
+def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Progress, timeout_s: float | None):
+    from rclpy.experimental import EventsExecutor
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from auv_msgs_py import conversions, topics
+
+    files = _write_params_files(params, out)
+    for key in ('sim_log.npz', 'controller_log.npz', 'plan.json'):
+        (out / key).unlink(missing_ok=True)
+    logs = out / 'logs'
+    logs.mkdir(parents=True, exist_ok=True)
+    context = _make_context()
+    procs: dict[str, subprocess.Popen] = {}
+    log_handles = []
+    monitor, bag, executor = None, None, None
+    info = {'interrupted': False}
+    sim_t = [0.0]
+    end_ns = int(round((CLOCK_START + sc.duration) * 1e9))
+    try:
+        executor = EventsExecutor(context=context)
+        monitor = Node('mission_monitor', context=context, parameter_overrides=[Parameter('use_sim_time', value=True)])
+
+        def on_clock(msg):
+            sim_t[0] = conversions.stamp_to_ns(msg.clock) * 1e-9 - CLOCK_START
+
+        topics.create_subscription(monitor, topics.CLOCK, on_clock)
+        executor.add_node(monitor)
+        if record_bag:
+            from auv_msgs_py.recorder import attach_recorder
+            bag = attach_recorder(monitor, out / 'bag')
+        wall0 = time.perf_counter()
+        for name in NODE_NAMES:                      # planner first: its latched plan waits for the others
+            handle = open(logs / f'{name}.log', 'w')
+            log_handles.append(handle)
+            procs[name] = subprocess.Popen(
+                [sys.executable, '-m', _MODULES[name], '--ros-args', '--params-file', str(files[name])],
+                stdout=handle, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=dict(os.environ))
+        sim_log = out / 'sim_log.npz'
+        loop0 = None
+        try:
+            while not sim_log.exists():
+                executor.spin_once(timeout_sec=0.05)
+                if loop0 is None and sim_t[0] > 0.0:
+                    loop0 = time.perf_counter()
+                progress.update(sim_t[0])
+                for name, p in procs.items():
+                    if p.poll() is not None:
+                        raise MissionError(f'{name} exited with status {p.returncode} '
+                                           f'(see {logs / (name + ".log")}): {_tail(logs / (name + ".log"))}')
+                if timeout_s is not None and time.perf_counter() - wall0 > timeout_s:
+                    raise MissionError(f'the mission did not finish within {timeout_s} s of wall time '
+                                       f'(sim time {sim_t[0]:.2f} s)')
+            sim_t[0] = (end_ns * 1e-9) - CLOCK_START
+        except KeyboardInterrupt:
+            info['interrupted'] = True
+        info['loop_wall_s'] = time.perf_counter() - (loop0 or wall0)
+        info['wall_s_with_start'] = time.perf_counter() - wall0
+        progress.update(sim_t[0], force=True)
+        info['cpu_s'] = {name: _proc_cpu_s(p.pid) for name, p in procs.items()}
+    finally:
+        _stop_processes(procs)
+        for handle in log_handles:
+            handle.close()
+        if bag is not None:
+            bag.close()
+        if monitor is not None:
+            monitor.destroy_node()
+        if executor is not None:
+            executor.shutdown()
+        context.try_shutdown()
+    try:
+        sim_npz = dict(np.load(out / 'sim_log.npz'))
+        ctl_npz = dict(np.load(out / 'controller_log.npz'))
+        plan_doc = json.loads((out / 'plan.json').read_text())
+    except (OSError, ValueError) as exc:
+        raise MissionError(f'a node did not leave its log in {out}: {exc}') from None
+    info['sim_time_s'] = float(sim_npz['t'][-1]) if len(sim_npz['t']) else 0.0
+    info['latency'] = _latency_stats(sim_npz.get('latencies', []))
+    info['cpu_s']['sim_node_callbacks'] = float(sim_npz.get('cpu_s', np.nan))
+    info['cpu_s']['controller_node_callbacks'] = float(ctl_npz.get('cpu_s', np.nan))
+    return sim_npz, ctl_npz, plan_doc, info
+
+
+def _tail(path: Path, n: int = 3) -> str:
+    try:
+        lines = [ln for ln in path.read_text(errors='replace').splitlines() if ln.strip()]
+    except OSError:
+        return ''
+    return ' | '.join(lines[-n:])
+
+
+def _stop_processes(procs: dict, timeout_s: float = 10.0) -> None:
+    """SIGINT each child (they write their logs and exit), then wait; kill what hangs."""
+    for p in procs.values():
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    deadline = time.monotonic() + timeout_s
+    for p in procs.values():
+        try:
+            p.wait(timeout=max(deadline - time.monotonic(), 0.1))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(timeout=5)
+
+
+def run_mission(scenario='paper', out_dir='out/mission', processes: bool = False, record_bag: bool = True,
+                progress: bool = True, *, duration: float | None = None, seed: int | None = None,
+                real_time_factor: float = 0.0, timeout_s: float | None = None, figures: bool = True) -> dict:
+    """Run the closed-loop mission with the ROS 2 nodes; write ``out_dir``; return the summary dict.
+
+    Parameters
+    ----------
+    scenario : str, path or ``Scenario``
+        ``auv_controller.scenarios.load_scenario`` name or file (default ``'paper'``).
+    out_dir : str or Path
+        Output folder (created): ``summary.json``, figures, logs, ``params/``, ``bag/``.
+    processes : bool
+        One OS process per node over DDS instead of one process with an executor.
+    record_bag : bool
+        Record every contract topic and ``/clock`` into ``out_dir/bag`` (MCAP).
+    progress : bool
+        Progress on stderr (a bar on a terminal, a line per 10 % otherwise).
+    duration, seed : optional
+        Override the scenario's duration [s] and disturbance seed.
+    real_time_factor : float
+        0 = as fast as possible (lockstep); 1 = real time.
+    timeout_s : float, optional
+        Wall-clock limit of the run; :class:`MissionError` beyond it.
+    figures : bool
+        Draw the figures (``auv_controller.figures``) into ``out_dir``.
+
+    Returns
+    -------
+    dict
+        The batch runner's metrics (``auv_controller.metrics.compute_metrics`` plus ``wall_time_s``,
+        ``realtime_factor``, ``variant``, ``seed``, ``tau_unactuated_peak``) and ``scenario``, with a
+        ``ros`` entry (mode, latency, CPU per node, drops, outputs) and ``interrupted``.  The same
+        object is written to ``out_dir/summary.json``.
+    """
+    from auv_controller.metrics import compute_metrics
+    from auv_controller.scenarios import load_scenario
+
+    sc = load_scenario(scenario)
+    changes = {}
+    if duration is not None:
+        changes['duration'] = float(duration)
+    if seed is not None:
+        changes['seed'] = int(seed)
+    if changes:
+        sc = sc.with_changes(**changes)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    params = node_parameters(sc, out, real_time_factor=real_time_factor, log_files=processes)
+    _write_params_files(params, out)
+    bar = _Progress(sc.duration, progress)
+    try:
+        if processes:
+            sim_hist, ctl_hist, plan_doc, info = _run_processes(sc, out, params, record_bag, bar, timeout_s)
+        else:
+            sim_hist, ctl_hist, plan_doc, info = _run_in_process(sc, out, params, record_bag, bar, timeout_s)
+    finally:
+        bar.close()
+    series, match = build_series(sc, sim_hist, ctl_hist)
+    T_f = float(plan_doc['T_f'])
+    summary: dict = {'scenario': sc.name}
+    if match['control_samples'] >= 2:
+        summary.update(compute_metrics(series, sc.gd, T_f, sc.control_dt))
+    else:
+        summary['T_f'] = T_f
+    wall = info.get('loop_wall_s') or float('nan')
+    sim_s = info.get('sim_time_s', 0.0)
+    summary.update({'wall_time_s': wall, 'realtime_factor': sim_s / wall if wall and wall > 0 else None,
+                    'variant': 'full', 'seed': sc.seed,
+                    'tau_unactuated_peak': plan_doc.get('tau_unactuated_peak'),
+                    'interrupted': bool(info.get('interrupted'))})
+    summary['ros'] = {
+        'mode': 'processes' if processes else 'in-process', 'lockstep': True,
+        'real_time_factor_setting': real_time_factor, 'sim_time_s': sim_s,
+        'odom_to_wrench_latency': info.get('latency'), 'cpu_s': info.get('cpu_s'),
+        'lockstep_timeouts': info.get('lockstep_timeouts'), 'dropped_messages': info.get('dropped_messages'),
+        'control_samples': match['control_samples'], 'unanswered_steps': match['unanswered_steps'],
+        'plan': {k: plan_doc.get(k) for k in ('converged', 'cost', 'residual_norm', 'T_f', 'time_law',
+                                               'solve_time_s')},
+        'bag': str(out / 'bag') if record_bag else None,
+    }
+    np.savez(out / 'series.npz', **series)
+    if figures and match['control_samples'] >= 2:
+        summary['ros']['figures'] = _figures(sc, series, summary, out)
+    (out / 'summary.json').write_text(json.dumps(_jsonable(summary), indent=1))
+    return summary
+
+
+class _SeriesTrajectory:
+    """The reference as the run saw it (``g_star`` at the control samples), for the figures."""
+
+    def __init__(self, t: np.ndarray, g_star: np.ndarray, T_f: float):
+        self.t, self.g_star, self.T_f = t, g_star, T_f
+
+    def sample_many(self, t):
+        dt = self.t[1] - self.t[0]
+        idx = np.clip(np.round(np.asarray(t, dtype=float) / dt).astype(int), 0, len(self.t) - 1)
+        return self.g_star[idx], None, None
+
+
+def _figures(sc, series: dict, metrics: dict, out: Path) -> list[str]:
+    from types import SimpleNamespace
+
+    from auv_controller.figures import save_figures
+    result = SimpleNamespace(scenario=sc, variant='full (ROS)', series=series, metrics=metrics,
+                             trajectory=_SeriesTrajectory(series['t'], series['g_star'], metrics['T_f']))
+    return [str(p) for p in save_figures(result, out)]
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x
+
+
+def main_ros(argv=None) -> int:
+    """``auv-mission`` without ``--batch``: the mission with the ROS 2 nodes (exit 0; 2 on bad input;
+    130 when interrupted, after writing what ran)."""
+    import argparse
+
+    from auv_controller.core import ConfigError
+
+    ap = argparse.ArgumentParser(prog='auv-mission', description='Run the closed-loop mission with the ROS 2 '
+                                 'planner, controller and simulator nodes (lockstep, sim time).')
+    ap.add_argument('--scenario', default='paper', help='scenario name or YAML file (default: paper)')
+    ap.add_argument('--out', default='out/mission', help='output folder (default: out/mission)')
+    ap.add_argument('--processes', action='store_true', help='one OS process per node over DDS')
+    ap.add_argument('--json', action='store_true', help='print the summary as JSON on stdout')
+    ap.add_argument('--no-bag', action='store_true', help='do not record the bag')
+    ap.add_argument('--no-figures', action='store_true', help='do not draw the figures')
+    ap.add_argument('--no-progress', action='store_true', help='no progress on stderr')
+    ap.add_argument('--duration', type=float, help='override the scenario duration [s]')
+    ap.add_argument('--seed', type=int, help='override the disturbance seed')
+    ap.add_argument('--real-time-factor', type=float, default=0.0,
+                    help='pace the sim (1 = real time; default 0 = as fast as possible)')
+    ap.add_argument('--timeout', type=float, help='wall-clock limit [s]')
+    try:
+        args = ap.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    if args.duration is not None and not (np.isfinite(args.duration) and args.duration > 0):
+        print(f'auv-mission: --duration must be > 0, got {args.duration}', file=sys.stderr)
+        return 2
+    if not (np.isfinite(args.real_time_factor) and args.real_time_factor >= 0):
+        print(f'auv-mission: --real-time-factor must be >= 0, got {args.real_time_factor}', file=sys.stderr)
+        return 2
+    try:
+        summary = run_mission(args.scenario, args.out, processes=args.processes, record_bag=not args.no_bag,
+                              progress=not args.no_progress, duration=args.duration, seed=args.seed,
+                              real_time_factor=args.real_time_factor, timeout_s=args.timeout,
+                              figures=not args.no_figures)
+    except (ConfigError, ValueError) as exc:
+        print(f'auv-mission: {exc}', file=sys.stderr)
+        return 2
+    except MissionError as exc:
+        print(f'auv-mission: {exc}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print('auv-mission: interrupted', file=sys.stderr)
+        return 130
+    if args.json:
+        print(json.dumps(_jsonable(summary), indent=1))
+    else:
+        m = summary
+        print(f'{m["scenario"]}: final position error {m.get("final_position_error_m", float("nan")):.3f} m, '
+              f'T_f {m["T_f"]:.1f} s, {m["ros"]["sim_time_s"]:.1f} s simulated at '
+              f'{(m["realtime_factor"] or 0):.1f}x real time; wrote {args.out}/summary.json', file=sys.stderr)
+    return 130 if summary.get('interrupted') else 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main_ros())

@@ -1,0 +1,244 @@
+"""The main job (auv_controller.mission) with real nodes and executors, no launch files.
+
+* in one process, lockstep, the run reproduces the batch runner (auv_controller.batch) to 1e-6 m;
+* one OS process per node over DDS completes and agrees within 1 %;
+* replanning on goal_pose mid-mission reaches the new goal;
+* every endpoint's QoS matches the contract (auv_msgs_py.topics);
+* Ctrl-C stops cleanly (exit 130), keeps the output and prints no traceback.
+DDS is isolated per pytest process by tests/conftest.py; subprocesses inherit it.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from auv_controller.batch import run_scenario
+from auv_controller.mission import main_ros, node_parameters, run_mission
+from auv_controller.node import ControllerNode
+from auv_controller.scenarios import load_scenario, scenario_from_dict
+from auv_msgs_py import conversions, se3, topics
+from auv_msgs_py.bag import bag_info
+from auv_planner.node import PlannerNode
+from auv_sim.node import SimNode
+
+SHORT = 20.0          # [s] of sim time for the quick comparisons
+COMPARED = ('final_position_error_m', 'max_position_error_m', 'final_attitude_error_rad', 'rms_velocity_error',
+            'max_velocity_error', 'observer_rms_error', 'rms_position_error_m')
+
+
+@pytest.fixture(scope='module')
+def batch_short():
+    return run_scenario('paper', duration=SHORT)
+
+
+def _overrides(values):
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+def test_in_process_mission_reproduces_the_batch_runner(tmp_path, batch_short):
+    out = tmp_path / 'mission'
+    summary = run_mission('paper', out, duration=SHORT, progress=False)
+    b = batch_short
+    series = dict(np.load(out / 'series.npz'))
+    assert series['g'].shape == b.series['g'].shape
+    # lockstep + the same core: the same run, to round-off
+    assert np.abs(series['g'][:, :3, 3] - b.series['g'][:, :3, 3]).max() < 1e-6
+    assert np.abs(series['g'][-1, :3, 3] - b.series['g'][-1, :3, 3]).max() < 1e-6
+    assert np.abs(series['tau'] - b.series['tau']).max() < 1e-6
+    for key in COMPARED:
+        assert summary[key] == pytest.approx(b.metrics[key], rel=1e-6, abs=1e-9), key
+    assert summary['T_f'] == pytest.approx(b.metrics['T_f'], rel=1e-12)
+    assert set(b.metrics) - {'wall_time_s', 'realtime_factor'} <= set(summary)
+    ros = summary['ros']
+    assert ros['mode'] == 'in-process' and ros['unanswered_steps'] == 0 and ros['lockstep_timeouts'] == 0
+    assert ros['odom_to_wrench_latency']['samples'] == int(SHORT / 0.01)
+    # the output folder: summary, figures, logs, parameters, the bag of every contract topic
+    on_disk = json.loads((out / 'summary.json').read_text())
+    assert on_disk['final_position_error_m'] == pytest.approx(summary['final_position_error_m'])
+    for name in ('manoeuvre_3d.png', 'disturbances.png', 'velocity_error.png', 'sim_log.npz', 'controller_log.npz',
+                 'params/sim_node.yaml', 'params/planner_node.yaml', 'params/controller_node.yaml'):
+        assert (out / name).is_file(), name
+    info = bag_info(out / 'bag')
+    recorded = set(info.topics)
+    for t in ('/odom', '/controller/wrench', '/clock', '/planner/reference', '/planner/path', '/sim/disturbance',
+              '/controller/disturbance_estimate', '/diagnostics', '/planner/twist_ref'):
+        assert t in recorded, t
+    assert info.topics['/odom'].count >= 0.9 * SHORT / 0.01
+
+
+def test_multi_process_mission_completes_and_agrees(tmp_path, batch_short):
+    summary = run_mission('paper', tmp_path / 'procs', processes=True, duration=SHORT, progress=False,
+                          record_bag=False, figures=False, timeout_s=240.0)
+    assert summary['ros']['mode'] == 'processes' and not summary['interrupted']
+    for key in COMPARED:
+        assert summary[key] == pytest.approx(batch_short.metrics[key], rel=0.01, abs=1e-6), key
+    cpu = summary['ros']['cpu_s']
+    assert all(cpu[n] is not None and cpu[n] > 0 for n in ('sim_node', 'controller_node', 'planner_node'))
+
+
+def _spin_until(ex, cond, timeout):
+    t0 = time.monotonic()
+    while not cond():
+        if time.monotonic() - t0 > timeout:
+            return False
+        ex.spin_once(timeout_sec=0.05)
+    return True
+
+
+def test_qos_of_every_endpoint_matches_the_contract(tmp_path):
+    sc = load_scenario('calm').with_changes(duration=1.0)
+    params = node_parameters(sc, tmp_path)
+    context = rclpy.Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        nodes = [PlannerNode(context=context, parameter_overrides=_overrides(params['planner_node'])),
+                 ControllerNode(context=context, parameter_overrides=_overrides(params['controller_node'])),
+                 SimNode(context=context, parameter_overrides=_overrides(params['sim_node']))]
+        probe = Node('qos_probe', context=context)
+        ex = EventsExecutor(context=context)
+        for n in nodes + [probe]:
+            ex.add_node(n)
+        ours = {n.get_name() for n in nodes}
+        expected_pubs = {'odom': 'sim_node', 'sim/disturbance': 'sim_node', '/clock': 'sim_node',
+                         'controller/wrench': 'controller_node', 'controller/disturbance_estimate': 'controller_node',
+                         'planner/path': 'planner_node', 'planner/reference': 'planner_node',
+                         'planner/twist_ref': 'planner_node', 'planner/accel_ref': 'planner_node',
+                         'planner/pose_ref': 'planner_node', '/diagnostics': 'sim_node'}
+        expected_subs = {'odom': {'controller_node', 'planner_node'}, 'controller/wrench': {'sim_node'},
+                         'planner/reference': {'controller_node'}, 'planner/pose_ref': {'controller_node'},
+                         'planner/twist_ref': {'controller_node'}, 'planner/accel_ref': {'controller_node'},
+                         'goal_pose': {'planner_node'}}
+
+        def endpoints(name, kind):
+            fn = probe.get_publishers_info_by_topic if kind == 'pub' else probe.get_subscriptions_info_by_topic
+            return [e for e in fn(probe.resolve_topic_name(name)) if e.node_name in ours]
+
+        assert _spin_until(ex, lambda: all(any(e.node_name == who for e in endpoints(n, 'pub'))
+                                           for n, who in expected_pubs.items()), 10.0)
+        checked = 0
+        for topic in topics.TOPICS.values():
+            for kind in ('pub', 'sub'):
+                for e in endpoints(topic.name, kind):
+                    if topic is topics.CLOCK and kind == 'sub':
+                        continue                            # rclpy's own TimeSource subscription
+                    assert e.qos_profile.reliability == topic.qos.reliability, (topic.name, kind, e.node_name)
+                    assert e.qos_profile.durability == topic.qos.durability, (topic.name, kind, e.node_name)
+                    assert e.topic_type == topic.type_name, (topic.name, e.topic_type)
+                    checked += 1
+        for name, who in expected_subs.items():
+            assert who <= {e.node_name for e in endpoints(name, 'sub')}, name
+        assert checked >= len(expected_pubs) + sum(len(v) for v in expected_subs.values())
+        ex.shutdown()
+        for n in nodes + [probe]:
+            n.destroy_node()
+    finally:
+        context.try_shutdown()
+
+
+def test_replanning_on_goal_pose_mid_mission_reaches_the_new_goal(tmp_path):
+    """A goal_pose at t = 4 s: the planner replans from the latest odometry, the controller switches to the
+    new reference and the vehicle arrives.  Neutral buoyancy (B = W, given to all three nodes): the shipped
+    vehicle is 7 N positively buoyant and, underactuated, cannot hold depth at rest (the batch's ``calm``
+    run rises about 7 m while holding the goal), which is the vehicle's limit, not the replanning's."""
+    import yaml
+
+    from auv_msgs_py.paths import config_file
+    doc = yaml.safe_load(config_file('auv_sim', 'remus100.yaml').read_text())
+    doc['parameters']['B']['value'] = doc['parameters']['W']['value']
+    neutral = tmp_path / 'remus100_neutral.yaml'
+    neutral.write_text(yaml.safe_dump(doc))
+    base = load_scenario('calm').to_dict()
+    base.update(name='replan', goal={'xyz': [6.0, 0.0, 0.0], 'rpy_deg': [0.0, 0.0, 0.0]}, duration=60.0)
+    base['planner'] = dict(base['planner'], steps=64)
+    sc = scenario_from_dict(base)
+    params = node_parameters(sc, tmp_path)
+    for values in params.values():
+        values['vehicle_file'] = str(neutral)
+    new_goal = se3.make_pose(se3.rpy_to_rotmat(np.array([0.0, 0.0, 0.4])), np.array([6.0, 2.5, 0.0]))
+    context = rclpy.Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        planner = PlannerNode(context=context, parameter_overrides=_overrides(params['planner_node']))
+        controller = ControllerNode(context=context, parameter_overrides=_overrides(params['controller_node']))
+        sim = SimNode(context=context, parameter_overrides=_overrides(params['sim_node']))
+        user = Node('user', context=context)
+        goal_pub = topics.create_publisher(user, topics.GOAL_POSE)
+        ex = EventsExecutor(context=context)
+        for n in (planner, controller, sim, user):
+            ex.add_node(n)
+        assert _spin_until(ex, lambda: sim.sim_time >= 4.0, 120.0)
+        goal_pub.publish(conversions.pose_stamped(new_goal, conversions.time_from_ns(sim.stamp_ns()), 'map_ned'))
+        assert _spin_until(ex, lambda: planner.stats['plans'] == 2, 60.0)
+        T_f2 = planner.plan.trajectory.T_f
+        plan_start = planner.plan_stamp_ns * 1e-9 - 1.0
+        assert 3.9 <= plan_start <= 6.0                        # from where the vehicle was
+        assert np.allclose(planner.plan.g0[:3, 3], sim.history()['g'][int(round(plan_start / 0.01)), :3, 3])
+        end = plan_start + T_f2
+        assert end < sc.duration
+        tracking = []
+        while sim.sim_time < end:
+            assert _spin_until(ex, lambda: sim.sim_time >= min(len(tracking) + plan_start + 1.0, end), 120.0)
+            step = controller._last_step
+            tracking.append(np.linalg.norm(sim.plant.g[:3, 3] - step.g_star[:3, 3]))
+        assert controller._reference_stamp_ns == planner.plan_stamp_ns      # the controller follows plan 2
+        g = sim.plant.g
+        err = np.linalg.norm(g[:3, 3] - new_goal[:3, 3])
+        yaw_err = abs(se3.rotmat_to_rpy(g[:3, :3])[2] - 0.4)
+        assert err < 0.5 and yaw_err < 0.1, (err, yaw_err)
+        assert max(tracking) < 0.5, tracking
+        assert controller.stats['outages'] == 0 and controller.drops.total == 0
+        ex.shutdown()
+        for n in (planner, controller, sim, user):
+            n.destroy_node()
+    finally:
+        context.try_shutdown()
+
+
+def test_ctrl_c_stops_cleanly_and_keeps_the_output(tmp_path):
+    out = tmp_path / 'interrupted'
+    env = dict(os.environ, MPLBACKEND='Agg')
+    proc = subprocess.Popen([sys.executable, '-m', 'auv_controller.mission', '--scenario', 'paper', '--out', str(out),
+                             '--no-figures'], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        t0 = time.monotonic()
+        while not (out / 'params' / 'sim_node.yaml').exists() and time.monotonic() - t0 < 60:
+            time.sleep(0.1)
+        time.sleep(6.0)                                          # planning, then some simulated seconds
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert 'Traceback' not in err
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['interrupted'] is True and 0 < summary['ros']['sim_time_s'] < 100.0
+    assert (out / 'sim_log.npz').is_file() and (out / 'bag' / 'metadata.yaml').is_file()
+
+
+def test_main_ros_rejects_bad_input_with_exit_2(capsys):
+    assert main_ros(['--scenario', 'no-such-scenario', '--no-progress']) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'no-such-scenario' in err
+    assert main_ros(['--duration', '-3']) == 2
+
+
+def test_paper_length_mission_reproduces_the_batch_runner(tmp_path):
+    """The full 100 s paper mission (one check of the real length)."""
+    b = run_scenario('paper')
+    summary = run_mission('paper', tmp_path / 'paper', progress=False, record_bag=False, figures=False)
+    assert summary['final_position_error_m'] == pytest.approx(b.metrics['final_position_error_m'], abs=1e-6)
+    series = dict(np.load(tmp_path / 'paper' / 'series.npz'))
+    assert np.abs(series['g'][-1, :3, 3] - b.series['g'][-1, :3, 3]).max() < 1e-6
