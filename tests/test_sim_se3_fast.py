@@ -12,11 +12,14 @@ from auv_msgs_py import se3
 def test_exp_single_matches_exp(scale):
     rng = np.random.default_rng(int(scale * 1000))
     for xi in rng.normal(size=(200, 6)) * scale:
-        assert np.max(np.abs(se3.exp_single(xi) - se3.exp(xi))) <= 2e-15
-        assert np.max(np.abs(se3.exp_single(xi.tolist()) - se3.exp(xi))) <= 2e-15
+        # se3.exp of a single twist dispatches to exp_single: compare with the batched kernel.
+        batched = se3.exp(xi[None])[0]
+        tol = 2e-15 * max(1.0, float(np.max(np.abs(batched))))   # translation grows with |xi|
+        assert np.max(np.abs(se3.exp_single(xi) - batched)) <= tol
+        assert np.max(np.abs(se3.exp_single(xi.tolist()) - batched)) <= tol
         R = np.array(se3.so3_exp_single(xi[3:])).reshape(3, 3)
-        assert np.max(np.abs(R - se3.so3_exp(xi[3:]))) <= 2e-15
+        assert np.max(np.abs(R - se3.so3_exp(xi[None, 3:])[0])) <= 2e-15
         assert np.max(np.abs(R.T @ R - np.eye(3))) <= 2e-15
         a = xi[:3] * 10.0
         rot = np.array(se3.so3_rotate_single(xi[3:], a))
-        assert np.max(np.abs(rot - se3.so3_exp(xi[3:]) @ a)) <= 2e-15 * max(1.0, np.max(np.abs(a)))
+        assert np.max(np.abs(rot - se3.so3_exp(xi[None, 3:])[0] @ a)) <= 2e-15 * max(1.0, np.max(np.abs(a)))
