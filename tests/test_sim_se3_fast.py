@@ -14,7 +14,7 @@ def test_exp_single_matches_exp(scale):
     for xi in rng.normal(size=(200, 6)) * scale:
         # se3.exp of a single twist dispatches to exp_single: compare with the batched kernel.
         batched = se3.exp(xi[None])[0]
-        tol = 2e-15 * max(1.0, float(np.max(np.abs(batched))))   # translation grows with |xi|
+        tol = 2e-15 * max(1.0, float(np.max(np.abs(xi))))   # rounding grows with |xi|
         assert np.max(np.abs(se3.exp_single(xi) - batched)) <= tol
         assert np.max(np.abs(se3.exp_single(xi.tolist()) - batched)) <= tol
         R = np.array(se3.so3_exp_single(xi[3:])).reshape(3, 3)
