@@ -267,7 +267,34 @@ def replay_controller(path, *, params_file=None, overrides=None, epoch_ns=None, 
     last_stamp = answered = -1
     replay = {}
     skipped = {'bad_odometry': 0, 'bad_reference': 0, 'resends': 0, 'before_reference': 0}
-    for topic, _, msg in read_bag(path, wanted, recover=recover):
+    # Subscribers see messages in their own order: the recorder may get the first odometry before
+    # the plan although the controller got the plan first.  A reference that reached the recorder
+    # before the controller's (last) answer to an odometry stamp was known to the controller when
+    # it answered that stamp (it cannot run the core without one).
+    msgs = list(read_bag(path, wanted, recover=recover))
+    answer_at = {}
+    for i, (topic, _, msg) in enumerate(msgs):
+        if topic == names['wrench']:
+            try:
+                answer_at[conversions.stamp_to_ns(msg.header.stamp)] = i
+            except conversions.ConversionError:
+                pass
+    refs = [i for i, (topic, _, _) in enumerate(msgs) if topic == names['reference']]
+    next_ref = 0
+
+    def take_reference(msg):
+        nonlocal reference, ref_stamp, plan
+        try:
+            stamp = conversions.stamp_to_ns(msg.header.stamp)
+            data = conversions.reference_to_arrays(msg, frame_id=world, joint_name=body)
+            new = SampledReference(data.t_ns, data.poses, data.V, data.V_dot)
+        except (conversions.ConversionError, ValueError):
+            skipped['bad_reference'] += 1
+            return
+        if stamp >= ref_stamp:
+            reference, ref_stamp, plan = new, stamp, None
+
+    for i, (topic, _, msg) in enumerate(msgs):
         if topic == names['wrench'] or topic == names['estimate']:
             key = 'wrench' if topic == names['wrench'] else 'estimate'
             try:
@@ -275,15 +302,7 @@ def replay_controller(path, *, params_file=None, overrides=None, epoch_ns=None, 
             except conversions.ConversionError:
                 pass
         elif topic == names['reference']:
-            try:
-                stamp = conversions.stamp_to_ns(msg.header.stamp)
-                data = conversions.reference_to_arrays(msg, frame_id=world, joint_name=body)
-                new = SampledReference(data.t_ns, data.poses, data.V, data.V_dot)
-            except (conversions.ConversionError, ValueError):
-                skipped['bad_reference'] += 1
-                continue
-            if stamp >= ref_stamp:
-                reference, ref_stamp, plan = new, stamp, None
+            continue  # taken in order below, at the odometry it applies to
         else:
             try:
                 stamp = conversions.stamp_to_ns(msg.header.stamp)
@@ -302,6 +321,10 @@ def replay_controller(path, *, params_file=None, overrides=None, epoch_ns=None, 
             last_stamp = stamp
             if epoch_ns is None:
                 epoch_ns = stamp
+            limit = max(i, answer_at.get(stamp, i))
+            while next_ref < len(refs) and refs[next_ref] < limit:
+                take_reference(msgs[refs[next_ref]][2])
+                next_ref += 1
             if reference is None:
                 skipped['before_reference'] += 1
                 continue

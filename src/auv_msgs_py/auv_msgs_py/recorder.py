@@ -3,7 +3,8 @@
 * :class:`BagSubscriber` subscribes (``raw=True``: the CDR bytes as published, no decode and
   re-encode) to a list of topics on an existing node and writes every message into a
   :class:`auv_msgs_py.bag.BagRecorder` with the node's clock at reception (the sim time when the
-  node has ``use_sim_time``).  Contract topics (``auv_msgs_py.topics``) are subscribed with the
+  node has ``use_sim_time``; messages that arrive while that clock still reads 0 are written
+  at its first non-zero time).  Contract topics (``auv_msgs_py.topics``) are subscribed with the
   contract's type and QoS (best effort for ``odom``) and their offered QoS goes into the bag;
   any other topic is discovered from the graph and subscribed with a QoS adapted to its
   publishers (reliable / transient local only if every publisher is), as ``ros2 bag record``
@@ -28,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile
 
 from auv_msgs_py import topics as contract
 from auv_msgs_py.bag import STORAGES, BagError, BagRecorder, message_class, normalize_type
@@ -38,6 +40,8 @@ __all__ = ['BagSubscriber', 'RecorderNode', 'attach_recorder', 'contract_topics'
 
 NODE_NAME = 'recorder_node'
 ALL = 'all'  # in a topic list: every contract topic (and /clock)
+_EARLY_MAX = 10_000  # messages held while the clock reads 0 (sim time not started yet)
+_SUB_DEPTH = 100  # the recorder's own queue per topic
 
 
 def contract_topics() -> dict[str, Any]:
@@ -96,6 +100,7 @@ class BagSubscriber:
         self._subs: dict[str, Any] = {}
         self._pending: dict[str, str | None] = {}  # resolved name -> explicit type or None
         self._closed = False
+        self._early: list[tuple[str, bytes]] = []
         known = {node.resolve_topic_name(n): t for n, t in contract_topics().items()}
         if not topic_names:
             raise BagError('topics: the list of topics to record is empty')
@@ -137,10 +142,34 @@ class BagSubscriber:
         write = self.recorder.write
 
         def on_message(data: bytes, _topic=resolved) -> None:
-            if not self._closed:
-                write(_topic, data, clock.now().nanoseconds)
+            if self._closed:
+                return
+            t_ns = clock.now().nanoseconds
+            if t_ns == 0 or self._early:
+                self._hold(_topic, data, t_ns)
+            else:
+                write(_topic, data, t_ns)
 
-        self._subs[resolved] = self.node.create_subscription(msg_type, resolved, on_message, qos, raw=True)
+        # The bag keeps the offered (contract) QoS; the subscription itself keeps a deeper queue
+        # (depth is not part of QoS matching) so a busy executor does not lose best-effort samples.
+        sub_qos = QoSProfile(history=qos.history, depth=qos.depth, reliability=qos.reliability,
+                             durability=qos.durability)
+        if qos.durability != DurabilityPolicy.TRANSIENT_LOCAL and qos.history == HistoryPolicy.KEEP_LAST:
+            sub_qos.depth = max(qos.depth, _SUB_DEPTH)
+        self._subs[resolved] = self.node.create_subscription(msg_type, resolved, on_message, sub_qos, raw=True)
+
+    def _hold(self, topic: str, data: bytes, t_ns: int) -> None:
+        # On sim time the clock reads 0 until the first /clock arrives (a plan, the first /clock
+        # itself): keep those messages and write them, in order, at the first real time, so the
+        # bag does not start with a jump from 0.
+        with self._lock:
+            if t_ns == 0 and len(self._early) < _EARLY_MAX:
+                self._early.append((topic, data))
+                return
+            early, self._early = self._early, []
+        for topic_, data_ in early:
+            self.recorder.write(topic_, data_, t_ns)
+        self.recorder.write(topic, data, t_ns)
 
     def _discover(self) -> None:
         with self._lock:
@@ -175,6 +204,10 @@ class BagSubscriber:
                 self.node.destroy_timer(timer)
         for sub in self._subs.values():
             self.node.destroy_subscription(sub)
+        with self._lock:
+            early, self._early = self._early, []
+        for topic, data in early:  # the clock never started: keep them at time 0
+            self.recorder.write(topic, data, 0)
         self.recorder.close()
         if self._owns_node:
             if self._executor is not None:
