@@ -106,6 +106,7 @@ def controller_run(tmp_path_factory):
         th.join(5)
         session.close()
         history = ctrl.history()
+        history['config'] = ctrl.config
         ctrl.write_log(out / 'controller_log.npz')
         ctrl.destroy_node()
         driver.destroy_node()
@@ -150,3 +151,34 @@ def test_replay_cli(controller_run, tmp_path):
     assert r.returncode == 1 and 'differs' in r.stderr
     r = subprocess.run([*cmd, '--overrides', '{k3: 0.1}'], capture_output=True, text=True, timeout=130)
     assert r.returncode == 2 and 'k3' in r.stderr and 'Traceback' not in r.stderr, r.stderr
+
+
+def _with_custom_data(src, dst, **custom):
+    import shutil
+
+    import yaml
+
+    shutil.copytree(src, dst)
+    meta_path = dst / 'metadata.yaml'
+    doc = yaml.safe_load(meta_path.read_text())
+    info = doc['rosbag2_bagfile_information']
+    info['custom_data'] = dict(info.get('custom_data') or {}, **custom)
+    meta_path.write_text(yaml.safe_dump(doc))
+    return dst
+
+
+def test_stored_controller_config_is_used(controller_run, tmp_path):
+    """custom_data['controller_config'] (the run's effective config) replaces controller.yaml."""
+    from dataclasses import asdict
+
+    import yaml
+
+    out, bag, history = controller_run
+    cfg = asdict(history['config'])
+    same = _with_custom_data(bag, out / 'bag_same', controller_config=yaml.safe_dump(cfg))
+    res = replay_controller(same)
+    assert 'controller_config' in res['params_source']
+    assert res['bit_identical_tau'] and res['bit_identical_d_hat']
+    other = _with_custom_data(bag, tmp_path / 'bag_other', controller_config=yaml.safe_dump(dict(cfg, K0=0.5)))
+    res = replay_controller(other)
+    assert not res['bit_identical_d_hat']

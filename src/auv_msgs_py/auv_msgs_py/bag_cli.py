@@ -220,7 +220,11 @@ def replay_controller(path, *, params_file=None, overrides=None, epoch_ns=None, 
     """Feed a bag's odometry and reference through :class:`auv_controller.core.ControllerCore`.
 
     The core is built exactly as ``controller_node`` builds it (same parameters, vehicle model,
-    limits, reference sampling, core clock) and stepped once per odometry stamp the node
+    limits, reference sampling, core clock).  Parameters: ``params_file``, else the bag's
+    ``custom_data['params/controller_node']``, else ``<bag>/../params/controller_node.yaml``, else
+    the package defaults; a ``custom_data['controller_config']`` (YAML of the run's effective
+    ``ControllerConfig``) replaces ``controller_file`` + ``controller_overrides``, so later edits
+    of ``controller.yaml`` do not change the replay and stepped once per odometry stamp the node
     answered (a lockstep resend of a stamp is answered once).  Core time 0 is ``epoch_ns`` (the
     node's first odometry; default: ``controller_log.npz`` next to the bag, else the bag's first
     odometry stamp).  Returns the replayed and recorded wrench and disturbance estimate per
@@ -244,10 +248,24 @@ def replay_controller(path, *, params_file=None, overrides=None, epoch_ns=None, 
             raise BagError(f'{path}: no {getattr(topics, key.upper()).name} topic in the bag '
                            f'(topics: {", ".join(sorted(info.topics))}); cannot replay the controller')
     params_file, params_source = node_parameters_file(path, 'controller_node', info, params_file)
+    explicit_params = params_file is not None
     p = controller_parameters(params_file, overrides)
+    stored = info.custom_data.get('controller_config')
     try:
-        config = ControllerConfig.from_yaml(p['controller_file'] or None).merged(
-            yaml.safe_load(p['controller_overrides']) or {}, origin='controller_overrides')
+        if stored and not explicit_params:
+            # The effective ControllerConfig of the run, stored by the recorder's owner: immune to
+            # later edits of controller.yaml (which the node parameters only name).
+            try:
+                doc = yaml.safe_load(stored)
+            except yaml.YAMLError as exc:
+                raise ParameterError(f'custom_data controller_config: not valid YAML ({exc})'.splitlines()[0]) \
+                    from None
+            config = ControllerConfig.from_dict(doc, origin='bag custom_data controller_config')
+            config = config.merged(yaml.safe_load(overrides) if overrides else {}, origin='--overrides')
+            params_source += ' + bag custom_data controller_config'
+        else:
+            config = ControllerConfig.from_yaml(p['controller_file'] or None).merged(
+                yaml.safe_load(p['controller_overrides']) or {}, origin='controller_overrides')
     except ConfigError as exc:
         raise ParameterError(str(exc)) from None
     model, limits = ControllerNode._make_model(p)
@@ -467,10 +485,52 @@ def bag_series(path, *, params_file=None, sim_params_file=None, recover=False) -
                         acc += dist.smooth_tuple(int(round((int(x) - clock0_ns) / dt_ns)) * h)
                     S['d_smooth'][k] = acc / n
     plan = _PlanOnCoreTime(rep['_reference'], rep['_ref_stamp_ns'] - epoch)
-    gd = rep['_reference'].g[-1]
-    return {'series': S, 'T_f': plan.T_f, 'gd': gd, 'g0': S['g'][0], 'control_dt': control_dt,
-            'limits': rep['_limits'], 'replay': rep, 'trajectory': plan,
+    T_f, T_f_source = _plan_duration(path, info, plan, recover)
+    plan.T_f = T_f
+    # The goal: the planner's parameters (what it planned to), else the plan's last pose.
+    gd, gd_source = rep['_reference'].g[-1], 'last reference sample'
+    planner_file, planner_source = node_parameters_file(path, 'planner_node', info)
+    if planner_file is not None:
+        from auv_msgs_py import se3
+        pp = load_defaults(planner_file, 'planner_node')
+        if 'goal_position' in pp and 'goal_rpy' in pp:
+            gd = se3.make_pose(se3.rpy_to_rotmat(np.asarray(pp['goal_rpy'], dtype=float)),
+                               np.asarray(pp['goal_position'], dtype=float))
+            gd_source = planner_source
+    return {'series': S, 'T_f': T_f, 'gd': gd, 'g0': S['g'][0], 'control_dt': control_dt,
+            'limits': rep['_limits'], 'replay': rep, 'trajectory': plan, 'sources': {
+                'controller_params': rep['params_source'], 'T_f': T_f_source, 'goal': gd_source},
             'name': info.custom_data.get('scenario', Path(path).name), 'seed': int(sp['seed'])}
+
+
+def _plan_duration(path, info: BagInfo, plan, recover: bool) -> tuple[float, str]:
+    """The plan's ``T_f`` [s, core time]: the mission's ``plan.json`` beside the bag (exact), else
+    the planner's ``/diagnostics`` (6 decimals), else the end of the recorded reference (on its grid)."""
+    from auv_msgs_py import topics
+    from auv_msgs_py.bag import read_bag
+
+    doc = Path(path).resolve().parent / 'plan.json'
+    if doc.is_file():
+        try:
+            d = json.loads(doc.read_text())
+            return plan.offset_ns * 1e-9 + float(d['T_f']), str(doc)
+        except (ValueError, KeyError, TypeError):
+            pass
+    diag = _bag_topic(info, topics.DIAGNOSTICS.name)
+    if diag is not None:
+        found = None
+        for _, _, msg in read_bag(path, [diag], recover=recover):
+            for status in msg.status:
+                if 'planner' in status.name:
+                    values = {kv.key: kv.value for kv in status.values}
+                    if 'T_f' in values:
+                        found = values['T_f']
+        if found is not None:
+            try:
+                return plan.offset_ns * 1e-9 + float(found), 'planner diagnostics'
+            except ValueError:
+                pass
+    return plan.T_f, 'end of the recorded reference'
 
 
 def plot_bag(path, out_dir, *, params_file=None, sim_params_file=None, recover=False):
