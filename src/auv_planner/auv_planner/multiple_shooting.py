@@ -107,7 +107,7 @@ def _apply(m, joints, step):
 
 def solve_multiple(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_steps: int, integrator: str,
                    s_joints: np.ndarray, tol: float = 1e-9, max_iter: int = 60,
-                   lam0: float = 1e-3, patience: float | None = 2.0) -> MultipleShootingResult:
+                   lam0: float = 1e-6, patience: float | None = 2.0) -> MultipleShootingResult:
     """Levenberg-Marquardt on the multiple-shooting system, for ``S`` starts at once.
 
     ``m0 (S, 6)`` spatial-momentum guesses, ``joints0 (S, K+1, 4, 4)`` joint-pose guesses with

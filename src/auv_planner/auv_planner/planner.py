@@ -48,7 +48,7 @@ class PlanInputError(ValueError):
 
 
 DEFAULTS = {
-    'steps': 128, 'integrator': 'rkmk4', 'time_law': 'uniform', 'margin': 1.0, 'segments': 16,
+    'steps': 128, 'integrator': 'rkmk4', 'time_law': 'uniform', 'margin': 1.0, 'segments': 32,
     'mesh': 'graded', 'tol': 1e-10, 'coarse_steps_per_segment': 4, 'max_iter': 120,
 }
 

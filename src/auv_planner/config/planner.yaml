@@ -4,7 +4,7 @@ planner:
   integrator: rkmk4             # 'paper' (the paper's scheme, order 1) or 'rkmk4' (order 4)
   time_law: uniform             # 'uniform' (paper (14)) or 'rest-to-rest'
   margin: 1.0                   # fraction of the actuator limits the time law may use
-  segments: 16                  # multiple-shooting segments (a divisor of steps is used)
+  segments: 32                  # multiple-shooting segments (a divisor of steps is used)
   mesh: graded                  # 'graded' (joints clustered at the ends) or 'uniform' (h = 1/N)
   tol: 1.0e-10                  # tolerance on the stacked shooting residual (2-norm)
   coarse_steps_per_segment: 4   # first solve at this many steps per segment, then refine
