@@ -29,14 +29,21 @@ def _pos_err(S):
 
 
 def test_fully_actuated_perfect_model_tracks_to_numerical_noise(plans):
+    # The only error left is the zero-order hold of the command over a control step; with the
+    # step-average feed-forward it is second order in the step (measured ratio ~25 for 5x the step).
     sc, plan = plans['calm']
-    sc = sc.with_changes(actuation='full', duration=45.0)
+    errs = {}
+    for control_dt in (0.01, 0.05):
+        run = sc.with_changes(actuation='full', duration=45.0, control_dt=control_dt)
+        for guidance in ('pose-full', 'paper'):
+            S = run_scenario(run, plan_result=plan, limits=BIG, controller={'guidance': guidance}).series
+            errs[control_dt, guidance] = (_pos_err(S).max(), np.linalg.norm(S['nu'] - S['V_star'], axis=1).max())
+            assert np.abs(S['d_hat']).max() < 1e-5     # the observer sees no disturbance
     for guidance in ('pose-full', 'paper'):
-        r = run_scenario(sc, plan_result=plan, limits=BIG, controller={'guidance': guidance})
-        S = r.series
-        assert _pos_err(S).max() < 5e-6          # metres, over a 20 m manoeuvre and the hold
-        assert np.linalg.norm(S['nu'] - S['V_star'], axis=1).max() < 5e-6
-        assert np.abs(S['d_hat']).max() < 1e-5     # the observer sees no disturbance
+        pos, vel = errs[0.01, guidance]
+        assert pos < 2e-6 and vel < 1e-6           # metres and m/s, over a 20 m manoeuvre and the hold
+        pos5, _ = errs[0.05, guidance]
+        assert pos5 < 3e-5 and 10.0 < pos5 / pos < 40.0
 
 
 def test_underactuated_perfect_model_stays_within_the_unactuated_bound(plans):

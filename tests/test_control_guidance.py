@@ -77,7 +77,7 @@ def test_observer_crab_solves_the_sway_balance():
     law = UnderactuatedLOS(crab='observer')
     V = np.array([1.0, 0, 0, 0, 0, 0])
     d_hat = np.array([0.0, 20.0, 0.0, 0, 0, 0])
-    for _ in range(30):                 # one Newton step per call, warm started
+    for _ in range(60):                 # one chord-Newton step per call, warm started
         law.reference(np.eye(4), V, np.eye(4), V, np.zeros(6), d_hat, model)
     v = law.last['v_crab']
     assert abs(model.N(np.array([1.0, v, law.last['w_crab'], 0, 0, 0]), np.eye(3))[1] + 20.0) < 1e-6
@@ -85,7 +85,19 @@ def test_observer_crab_solves_the_sway_balance():
 
 
 def test_hold_shuttles_along_the_goal_axis():
-    law = UnderactuatedLOS(u_hold=0.3, hold_band=0.5)
+    law = UnderactuatedLOS(hold_mode='shuttle', u_hold=0.3, hold_band=0.5)
     z = np.zeros(6)
     out = [law.reference(_pose([x, 0, 0]), z, np.eye(4), z, z)[0][0] for x in (0.0, 0.6, 0.2, -0.6, 0.0)]
     assert out == pytest.approx([0.3, -0.3, -0.3, 0.3, 0.3])
+
+
+def test_hold_loiters_round_the_goal():
+    law = UnderactuatedLOS()                    # default hold_mode: loiter
+    z = np.zeros(6)
+    # Vehicle 3 m north of the goal heading east: it is going round clockwise (seen from above, NED).
+    V_ref, _ = law.reference(_pose([3.0, 0, 0], [0, 0, 90]), np.array([0.2, 0, 0, 0, 0, 0]), np.eye(4), z, z)
+    assert V_ref[0] == pytest.approx(law.loiter_speed)
+    assert law.last['holding'] and law._loiter_dir == 1.0
+    assert V_ref[5] > 0.0                       # outside the circle: turn in (towards the goal)
+    with pytest.raises(ValueError, match='hold_mode'):
+        UnderactuatedLOS(hold_mode='hover')

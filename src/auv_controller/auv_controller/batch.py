@@ -66,28 +66,28 @@ class MissionResult:
 
 
 class SampledTrajectory:
-    """A trajectory with its samples on the control grid precomputed (``sample_many``, one call).
+    """A trajectory with its samples on a uniform time grid precomputed (``sample_many``, one call).
 
-    ``sample(t)`` returns the precomputed values when ``t`` is a grid time ``t0 + k dt`` (exactly,
-    as the batch loop produces it) and defers to the wrapped trajectory otherwise.  Attributes of
-    the wrapped trajectory (``T_f``, ``tau_star``, ...) are forwarded.
+    ``sample(t)`` returns the precomputed sample of the grid time ``k dt`` when ``t`` is within
+    1e-9 s of it (the core asks for ``t`` and ``t + dt``, which round differently from ``(k + 1) dt``),
+    and defers to the wrapped trajectory otherwise.  Other attributes (``T_f``, ``tau_star``, ...)
+    are forwarded.
     """
 
-    def __init__(self, trajectory, times: np.ndarray):
+    def __init__(self, trajectory, dt: float, n: int):
         self._traj = trajectory
-        self._times = np.asarray(times, dtype=float)
-        g, V, Vd = trajectory.sample_many(self._times)
-        self._g, self._V, self._Vd = g, V, Vd
-        self._index = {float(t): i for i, t in enumerate(self._times)}
+        self._dt = float(dt)
+        self._times = np.arange(n) * self._dt
+        self._g, self._V, self._Vd = trajectory.sample_many(self._times)
 
     def __getattr__(self, name):
         return getattr(self._traj, name)
 
     def sample(self, t: float):
-        i = self._index.get(float(t))
-        if i is None:
-            return self._traj.sample(t)
-        return self._g[i], self._V[i], self._Vd[i]
+        i = int(round(t / self._dt))
+        if 0 <= i < len(self._times) and abs(self._times[i] - t) <= 1e-9:
+            return self._g[i], self._V[i], self._Vd[i]
+        return self._traj.sample(t)
 
 
 def make_models(scenario: Scenario):
@@ -189,7 +189,7 @@ def run_scenario(scenario: Scenario | str, *, variant: str = 'full', seed: int |
     h = scenario.plant_dt
     n_ctl = int(round(scenario.duration / scenario.control_dt))
     times = np.arange(n_ctl) * scenario.control_dt
-    traj = SampledTrajectory(trajectory, np.arange(n_ctl + 1) * scenario.control_dt)
+    traj = SampledTrajectory(trajectory, scenario.control_dt, n_ctl + 1)
 
     if isinstance(scenario.disturbances, dict):
         dcfg = DisturbanceConfig.from_dict(scenario.disturbances, name=f'{scenario.name}-disturbances')

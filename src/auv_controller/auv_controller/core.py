@@ -47,9 +47,9 @@ class ControllerConfig:
     O(h) lag of a zero-order-held ``M V*'(t)``).
     """
 
-    dt: float = 0.01
+    dt: float = 0.05
     k3: object = 20.0
-    K0: object = 2.0
+    K0: object = 5.0
     observer: bool = True
     observer_hold: str = 'foh'
     guidance: str = 'auto'

@@ -50,12 +50,22 @@ Three laws, selected by name (:func:`make_guidance`):
     ``du_max``; below ``u_min`` the crab angles use ``u_min`` (a crab angle is meaningless at rest).
 
     Holding the goal (the reference at rest, ``V* = V*' = 0``).  A torpedo-shaped vehicle with only
-    X, M, N cannot produce a vertical or lateral force at rest other than by thrust along its
-    axis, and REMUS is 7 N positively buoyant: it can hold depth only while moving (hull lift and
-    cross-flow drag at an angle of attack).  So the hold is a slow shuttle ("yo-yo") along the
-    goal's x axis: the surge reference is ``+-u_hold``, its sign flipping when the along-track
-    error ``rho_x`` leaves the band ``+-hold_band`` (hysteresis), and the LOS and crab terms above
-    keep the course on the goal's axis and depth for the current direction of travel.
+    X, M, N cannot produce a vertical or lateral force at rest other than by thrust along its axis,
+    and REMUS is 7 N positively buoyant: hovering would need the nose straight down and a pitch
+    moment of ``z_G W = 5.9 N m`` (> 4.83 N m available).  It can hold depth only while moving
+    (hull lift and cross-flow drag at an angle of attack).  So while the reference holds the goal
+    the law tracks a virtual target instead (``hold_mode``):
+
+    * ``'loiter'`` (default): the point of a horizontal circle of radius ``loiter_radius`` around
+      the goal nearest the vehicle, moving along it at ``loiter_speed``, turning the way the vehicle
+      already goes round the goal; depth is held by the LOS and crab terms above;
+    * ``'shuttle'``: back and forth along the goal's x axis at ``+-u_hold``, reversing when the
+      along-track error leaves ``+-hold_band`` (each reversal flips the pitch, slowly: the vehicle
+      loses depth meanwhile);
+    * ``'none'``: the law as during the manoeuvre, with a zero reference twist.
+
+    The position error while holding is then about the loiter radius the yaw authority allows
+    (measured: 1.3-1.5 m on the paper's disturbances).
 
 All laws return ``(V_ref (6,), V_ref_dot (6,))``.  The feed-forward ``V_ref_dot`` is the plan's
 ``V*'`` (the correction's own derivative is left to the feedback, as in LOS practice).
@@ -72,6 +82,8 @@ from auv_msgs_py import se3
 __all__ = ['model_N', 'PaperLiteral', 'FullPoseFeedback', 'UnderactuatedLOS', 'make_guidance', 'GUIDANCE_NAMES']
 
 GUIDANCE_NAMES = ('paper', 'pose-full', 'los')
+_JAC_EVERY = 10       # control steps between refreshes of the crab solve's Jacobian
+_CRAB_STEP = 0.02     # m/s, largest change of the crab velocities per control step
 
 
 def model_N(model, nu, R) -> list[float]:
@@ -84,6 +96,7 @@ def model_N(model, nu, R) -> list[float]:
     if fast is not None:
         k = R[2]
         return list(fast(*(float(x) for x in nu), float(k[0]), float(k[1]), float(k[2])))
+    R = np.asarray(R, dtype=float)
     return np.asarray(model.N(np.asarray(nu, dtype=float), R), dtype=float).tolist()
 
 
@@ -95,16 +108,6 @@ def _positive(name: str, value, allow_zero: bool = False) -> float:
     if not math.isfinite(v) or v < 0.0 or (v == 0.0 and not allow_zero):
         raise ValueError(f'guidance parameter {name} must be {">= 0" if allow_zero else "> 0"}, got {value!r}')
     return v
-
-
-def _rz(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _ry(a: float) -> np.ndarray:
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def _clip(x: float, lim: float) -> float:
@@ -173,6 +176,10 @@ class UnderactuatedLOS:
         Speed floor for the crab angles and the LOS sign [m/s].
     crab : ``'observer'`` | ``'measured'`` | ``'none'``
         Source of the sideslip compensation.
+    hold_mode : ``'loiter'`` | ``'shuttle'`` | ``'none'``
+        What the vehicle does while the reference holds the goal (class docstring).
+    loiter_radius, loiter_speed : float
+        Loiter circle around the goal [m] and the speed along it [m/s].
     u_hold : float
         Shuttle speed while holding the goal [m/s] (0: no shuttle, surge on the position error only).
     hold_band : float
@@ -183,7 +190,8 @@ class UnderactuatedLOS:
 
     def __init__(self, lookahead: float = 3.0, k_x: float = 0.4, du_max: float = 0.6, k_R: float = 1.0,
                  psi_max: float = math.radians(60.0), theta_max: float = math.radians(35.0), u_min: float = 0.3,
-                 crab: str = 'observer', u_hold: float = 0.3, hold_band: float = 0.3):
+                 crab: str = 'observer', hold_mode: str = 'loiter', u_hold: float = 0.3, hold_band: float = 0.3,
+                 loiter_radius: float = 1.0, loiter_speed: float = 0.2):
         self.lookahead = _positive('lookahead', lookahead)
         self.k_x = _positive('k_x', k_x, allow_zero=True)
         self.du_max = _positive('du_max', du_max, allow_zero=True)
@@ -196,60 +204,114 @@ class UnderactuatedLOS:
         if crab not in ('observer', 'measured', 'none'):
             raise ValueError(f"guidance parameter crab must be 'observer', 'measured' or 'none', got {crab!r}")
         self.crab = crab
+        self._tan_max = math.tan(max(self.psi_max, self.theta_max))
+        if hold_mode not in ('loiter', 'shuttle', 'none'):
+            raise ValueError(f"guidance parameter hold_mode must be 'loiter', 'shuttle' or 'none', got {hold_mode!r}")
+        self.hold_mode = hold_mode
+        self.loiter_radius = _positive('loiter_radius', loiter_radius)
+        self.loiter_speed = _positive('loiter_speed', loiter_speed)
         self.u_hold = _positive('u_hold', u_hold, allow_zero=True)
         self.hold_band = _positive('hold_band', hold_band, allow_zero=True)
         self.reset()
 
     def reset(self) -> None:
         self._vw = (0.0, 0.0)      # warm start of the crab solve
+        self._jac = None           # its chord Jacobian (inverse), refreshed every _JAC_EVERY calls
+        self._calls = 0
         self._shuttle = 0.0        # hold shuttle direction: 0 (not holding), +1, -1
+        self._loiter_dir = 0.0     # loiter direction: 0 (not holding), +1 clockwise seen from above (NED), -1
         self.last = {}             # diagnostics of the latest call (offsets, crab velocities)
 
     def _crab_velocities(self, nu, R, u_ref, d_hat, model) -> tuple[float, float]:
-        """Sway/heave velocities where the unactuated rows balance (one damped Newton step)."""
+        """Sway/heave velocities where the unactuated rows balance: one chord-Newton step per call.
+
+        The 2x2 Jacobian of ``N_Y, N_Z`` in ``(v, w)`` (finite differences, damped by -1 N s/m because
+        the hydrodynamic slope vanishes at rest) is refreshed every ``_JAC_EVERY`` calls; the
+        residual is evaluated every call, so the iteration converges to the same balance.
+        """
         if self.crab == 'none':
             return 0.0, 0.0
         if self.crab == 'measured' or d_hat is None or model is None:
             return float(nu[1]), float(nu[2])
-        v, w = float(self._vw[0]), float(self._vw[1])
+        v, w = self._vw
         p, q, r = float(nu[3]), float(nu[4]), float(nu[5])
-        h = 1e-4
         f0 = model_N(model, (u_ref, v, w, p, q, r), R)
-        fv = model_N(model, (u_ref, v + h, w, p, q, r), R)
-        fw = model_N(model, (u_ref, v, w + h, p, q, r), R)
-        r1, r2 = f0[1] + float(d_hat[1]), f0[2] + float(d_hat[2])
-        # Damping: the hydrodynamic slope vanishes at rest (v|v| terms); -1 N s/m keeps the step finite.
-        a = (fv[1] - f0[1]) / h - 1.0
-        b = (fw[1] - f0[1]) / h
-        c = (fv[2] - f0[2]) / h
-        d = (fw[2] - f0[2]) / h - 1.0
-        det = a * d - b * c
-        if det == 0.0 or not math.isfinite(det):
+        if self._jac is None or self._calls % _JAC_EVERY == 0:
+            h = 1e-4
+            fv = model_N(model, (u_ref, v + h, w, p, q, r), R)
+            fw = model_N(model, (u_ref, v, w + h, p, q, r), R)
+            a = (fv[1] - f0[1]) / h - 1.0
+            b = (fw[1] - f0[1]) / h
+            c = (fv[2] - f0[2]) / h
+            d = (fw[2] - f0[2]) / h - 1.0
+            det = a * d - b * c
+            self._jac = (d / det, -b / det, -c / det, a / det) if det != 0.0 and math.isfinite(det) else None
+        self._calls += 1
+        if self._jac is None:
             return v, w
-        sv = (d * r1 - b * r2) / det
-        sw = (a * r2 - c * r1) / det
-        vmax = max(abs(u_ref), self.u_min) * math.tan(max(self.psi_max, self.theta_max))
-        v, w = _clip(v - sv, vmax), _clip(w - sw, vmax)
+        i00, i01, i10, i11 = self._jac
+        r1, r2 = f0[1] + float(d_hat[1]), f0[2] + float(d_hat[2])
+        vmax = max(abs(u_ref), self.u_min) * self._tan_max
+        # Steps limited to _CRAB_STEP: the v|v| terms make a full Newton step from rest overshoot wildly.
+        v = _clip(v - _clip(i00 * r1 + i01 * r2, _CRAB_STEP), vmax)
+        w = _clip(w - _clip(i10 * r1 + i11 * r2, _CRAB_STEP), vmax)
         self._vw = (v, w)
         return v, w
 
     def reference(self, g, nu, g_star, V_star, V_star_dot, d_hat=None, model=None):
-        g = np.asarray(g, dtype=float)
-        g_star = np.asarray(g_star, dtype=float)
-        R, r = g[:3, :3], g[:3, 3]
-        R_star, r_star = g_star[:3, :3], g_star[:3, 3]
-        dr = r - r_star
-        E = np.empty((4, 4))
-        E[:3, :3] = R_star.T @ R
-        E[:3, 3] = R_star.T @ dr
-        E[3] = (0.0, 0.0, 0.0, 1.0)
-        rho = se3.log_single(E)                 # xi_e = log(g*^-1 g)
-        u_star = float(V_star[0])
+        holding = not np.any(V_star) and not np.any(V_star_dot)
+        if holding and self.hold_mode == 'loiter':
+            g_t, V_t = self._loiter_target(g, g_star)
+            V_ref, V_ref_dot = self._track(g, nu, g_t, V_t, np.zeros(6), d_hat, model, shuttle=False)
+            self.last['holding'] = True
+            return V_ref, V_ref_dot
+        if not holding:
+            self._loiter_dir = 0.0
+        return self._track(g, nu, g_star, V_star, V_star_dot, d_hat, model,
+                           shuttle=holding and self.hold_mode == 'shuttle')
+
+    def _loiter_target(self, g, g_star):
+        """The point of the horizontal loiter circle around the goal nearest the vehicle, moving along it."""
+        c = g_star[:3, 3]
+        dx, dy = float(g[0, 3] - c[0]), float(g[1, 3] - c[1])
+        hx, hy = float(g[0, 0]), float(g[1, 0])         # body x axis, horizontal part
+        if dx * dx + dy * dy < 1e-12:
+            dx, dy = -hy, hx                            # on the centre: start beside the heading
+        if self._loiter_dir == 0.0:
+            # Keep turning the way the vehicle already goes round the goal.
+            self._loiter_dir = 1.0 if dx * hy - dy * hx >= 0.0 else -1.0
+        phi = math.atan2(dy, dx)
+        psi = phi + self._loiter_dir * math.pi / 2
+        cp, sp = math.cos(psi), math.sin(psi)
+        g_t = np.array([[cp, -sp, 0.0, c[0] + self.loiter_radius * math.cos(phi)],
+                        [sp, cp, 0.0, c[1] + self.loiter_radius * math.sin(phi)],
+                        [0.0, 0.0, 1.0, c[2]], [0.0, 0.0, 0.0, 1.0]])
+        yaw_rate = self._loiter_dir * self.loiter_speed / self.loiter_radius
+        V_t = np.array([self.loiter_speed, 0.0, 0.0, 0.0, 0.0, yaw_rate])
+        return g_t, V_t
+
+    def _track(self, g, nu, g_star, V_star, V_star_dot, d_hat, model, shuttle):
+        # Python floats throughout: on 3x3 matrices numpy's per-call overhead dominates.
+        G = np.asarray(g, dtype=float).tolist()
+        S = np.asarray(g_star, dtype=float).tolist()
+        Vs = np.asarray(V_star, dtype=float).tolist()
+        (a00, a01, a02, rx), (a10, a11, a12, ry), (a20, a21, a22, rz) = G[0], G[1], G[2]
+        (b00, b01, b02, sx), (b10, b11, b12, sy), (b20, b21, b22, sz) = S[0], S[1], S[2]
+        dx, dy, dz = rx - sx, ry - sy, rz - sz
+        # E = g*^-1 g: rotation R*^T R, translation R*^T (r - r*); xi_e = log(E).
+        E = [[b00 * a00 + b10 * a10 + b20 * a20, b00 * a01 + b10 * a11 + b20 * a21, b00 * a02 + b10 * a12 + b20 * a22,
+              b00 * dx + b10 * dy + b20 * dz],
+             [b01 * a00 + b11 * a10 + b21 * a20, b01 * a01 + b11 * a11 + b21 * a21, b01 * a02 + b11 * a12 + b21 * a22,
+              b01 * dx + b11 * dy + b21 * dz],
+             [b02 * a00 + b12 * a10 + b22 * a20, b02 * a01 + b12 * a11 + b22 * a21, b02 * a02 + b12 * a12 + b22 * a22,
+              b02 * dx + b12 * dy + b22 * dz]]
+        rho = se3.log_single(E)
+        u_star = Vs[0]
         sigma = -1.0 if u_star < -self.u_min else 1.0
         # Surge: the along-body position error (vehicle ahead of the reference -> slow down).
-        x_b = float(R[0, 0] * dr[0] + R[1, 0] * dr[1] + R[2, 0] * dr[2])
+        x_b = a00 * dx + a10 * dy + a20 * dz
         u_ref = u_star - _clip(self.k_x * x_b, self.du_max)
-        holding = self.u_hold > 0.0 and not np.any(V_star) and not np.any(V_star_dot)
+        holding = shuttle and self.u_hold > 0.0
         if holding:
             if self._shuttle == 0.0:
                 self._shuttle = 1.0 if nu[0] >= 0.0 else -1.0
@@ -265,20 +327,40 @@ class UnderactuatedLOS:
         dpsi_los = -sigma * math.atan2(rho[1], self.lookahead)
         dth_los = sigma * math.atan2(rho[2], self.lookahead)
         # Crab compensation: keep the course, not the heading, on the path.
-        v_s, w_s = self._crab_velocities(nu, R, u_ref, d_hat, model)
+        v_s, w_s = self._crab_velocities(nu, G, u_ref, d_hat, model)
         u_eff = sigma * max(abs(u_ref), self.u_min) if abs(u_ref) < self.u_min else u_ref
-        dpsi_c = -math.atan(v_s / u_eff)
-        dth_c = math.atan(w_s / u_eff)
-        dpsi = _clip(dpsi_los + dpsi_c, self.psi_max)
-        dth = _clip(dth_los + dth_c, self.theta_max)
-        R_d = R_star @ (_rz(dpsi) @ _ry(dth))
-        e_R = np.array(se3.so3_log_single(R_d.T @ R))
-        omega_ref = R.T @ (R_d @ np.asarray(V_star[3:], dtype=float)) - self.k_R * e_R
-        V_ref = np.array(V_star, dtype=float)
+        dpsi = _clip(dpsi_los - math.atan(v_s / u_eff), self.psi_max)
+        dth = _clip(dth_los + math.atan(w_s / u_eff), self.theta_max)
+        # R_d = R* Rz(dpsi) Ry(dth);  Rz Ry = [[cp ct, -sp, cp st], [sp ct, cp, sp st], [-st, 0, ct]].
+        cp, sp, ct, st = math.cos(dpsi), math.sin(dpsi), math.cos(dth), math.sin(dth)
+        q00, q01, q02 = cp * ct, -sp, cp * st
+        q10, q11, q12 = sp * ct, cp, sp * st
+        q20, q21, q22 = -st, 0.0, ct
+        d00 = b00 * q00 + b01 * q10 + b02 * q20
+        d01 = b00 * q01 + b01 * q11 + b02 * q21
+        d02 = b00 * q02 + b01 * q12 + b02 * q22
+        d10 = b10 * q00 + b11 * q10 + b12 * q20
+        d11 = b10 * q01 + b11 * q11 + b12 * q21
+        d12 = b10 * q02 + b11 * q12 + b12 * q22
+        d20 = b20 * q00 + b21 * q10 + b22 * q20
+        d21 = b20 * q01 + b21 * q11 + b22 * q21
+        d22 = b20 * q02 + b21 * q12 + b22 * q22
+        # F = R_d^T R (vehicle relative to the desired attitude), e_R = log(F).
+        F = [[d00 * a00 + d10 * a10 + d20 * a20, d00 * a01 + d10 * a11 + d20 * a21, d00 * a02 + d10 * a12 + d20 * a22],
+             [d01 * a00 + d11 * a10 + d21 * a20, d01 * a01 + d11 * a11 + d21 * a21, d01 * a02 + d11 * a12 + d21 * a22],
+             [d02 * a00 + d12 * a10 + d22 * a20, d02 * a01 + d12 * a11 + d22 * a21, d02 * a02 + d12 * a12 + d22 * a22]]
+        ex, ey, ez = se3.so3_log_single(F)
+        # omega_ref = F^T omega* - k_R e_R  (R^T R_d = F^T); only q and r are used.
+        wx, wy, wz = Vs[3], Vs[4], Vs[5]
+        k_R = self.k_R
+        q_ref = F[0][1] * wx + F[1][1] * wy + F[2][1] * wz - k_R * ey
+        r_ref = F[0][2] * wx + F[1][2] * wy + F[2][2] * wz - k_R * ez
+        V_ref = np.array(Vs)
         V_ref[0] = u_ref
-        V_ref[4] = omega_ref[1]
-        V_ref[5] = omega_ref[2]
-        self.last = {'dpsi': dpsi, 'dtheta': dth, 'v_crab': v_s, 'w_crab': w_s, 'x_b': x_b, 'holding': holding}
+        V_ref[4] = q_ref
+        V_ref[5] = r_ref
+        self.last = {'dpsi': dpsi, 'dtheta': dth, 'v_crab': v_s, 'w_crab': w_s, 'x_b': x_b, 'holding': holding,
+                     'attitude_error': (ex, ey, ez)}
         return V_ref, np.array(V_star_dot, dtype=float)
 
 

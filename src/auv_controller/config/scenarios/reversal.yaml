@@ -17,6 +17,6 @@ scenario:
   seed: 0
   duration: 100.0       # [s], the paper's run
   plant_dt: 0.01        # [s]
-  control_dt: 0.01      # [s]
+  control_dt: 0.05      # [s], 20 Hz (results within a few % of 100 Hz at a fifth of the work: benchmarks/mission.py)
   controller: {}        # overrides of config/controller.yaml
   model: {scale: 1.0, seed: null}   # controller model = plant model
