@@ -141,7 +141,8 @@ def test_rejects_invalid_parameters_on_set_and_keeps_running(ctx):
                                 ('reference_source', 'x', 'x')]:
         result = ctl.set_parameters([Parameter(name, value=value)])[0]
         assert not result.successful and needle in result.reason
-    assert ctl.config.K0 == 2.0 or np.allclose(ctl.config.K0, 2.0)
+    from auv_controller.core import ControllerConfig
+    assert np.allclose(ctl.config.K0, ControllerConfig.from_yaml().K0)        # unchanged
     assert ctl.set_parameters([Parameter('controller_overrides', value='{k3: 25.0}')])[0].successful
     assert ctl.config.k3 == 25.0
     assert not ctl.set_parameters([Parameter('actuation', value='full')])[0].successful    # read-only

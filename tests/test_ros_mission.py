@@ -62,7 +62,7 @@ def test_in_process_mission_reproduces_the_batch_runner(tmp_path, batch_short):
     assert set(b.metrics) - {'wall_time_s', 'realtime_factor'} <= set(summary)
     ros = summary['ros']
     assert ros['mode'] == 'in-process' and ros['unanswered_steps'] == 0 and ros['lockstep_timeouts'] == 0
-    assert ros['odom_to_wrench_latency']['samples'] == int(SHORT / 0.01)
+    assert ros['odom_to_wrench_latency']['samples'] == int(round(SHORT / load_scenario('paper').control_dt))
     # the output folder: summary, figures, logs, parameters, the bag of every contract topic
     on_disk = json.loads((out / 'summary.json').read_text())
     assert on_disk['final_position_error_m'] == pytest.approx(summary['final_position_error_m'])
@@ -74,7 +74,7 @@ def test_in_process_mission_reproduces_the_batch_runner(tmp_path, batch_short):
     for t in ('/odom', '/controller/wrench', '/clock', '/planner/reference', '/planner/path', '/sim/disturbance',
               '/controller/disturbance_estimate', '/diagnostics', '/planner/twist_ref'):
         assert t in recorded, t
-    assert info.topics['/odom'].count >= 0.9 * SHORT / 0.01
+    assert info.topics['/odom'].count >= 0.9 * SHORT / load_scenario('paper').control_dt
 
 
 def test_multi_process_mission_completes_and_agrees(tmp_path, batch_short):
@@ -208,24 +208,44 @@ def test_replanning_on_goal_pose_mid_mission_reaches_the_new_goal(tmp_path):
 def test_ctrl_c_stops_cleanly_and_keeps_the_output(tmp_path):
     out = tmp_path / 'interrupted'
     env = dict(os.environ, MPLBACKEND='Agg')
-    proc = subprocess.Popen([sys.executable, '-m', 'auv_controller.mission', '--scenario', 'paper', '--out', str(out),
-                             '--no-figures'], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    try:
-        t0 = time.monotonic()
-        while not (out / 'params' / 'sim_node.yaml').exists() and time.monotonic() - t0 < 60:
-            time.sleep(0.1)
-        time.sleep(6.0)                                          # planning, then some simulated seconds
-        proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    err_file = tmp_path / 'stderr.txt'
+    with open(err_file, 'w') as err_handle:
+        proc = subprocess.Popen([sys.executable, '-m', 'auv_controller.mission', '--scenario', 'paper', '--out',
+                                 str(out), '--no-figures', '--real-time-factor', '2'],
+                                stdout=subprocess.DEVNULL, stderr=err_handle, text=True, env=env)
+        try:
+            t0 = time.monotonic()                   # wait for the loop to run (progress lines on stderr)
+            while 'mission: 0%' not in err_file.read_text() and time.monotonic() - t0 < 120:
+                time.sleep(0.1)
+            time.sleep(2.0)                         # a few simulated seconds at twice real time
+            proc.send_signal(signal.SIGINT)
+            proc.wait(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    err = err_file.read_text()
     assert proc.returncode == 130, err
-    assert 'Traceback' not in err
+    assert 'Traceback' not in err and 'Exception' not in err, err
     summary = json.loads((out / 'summary.json').read_text())
-    assert summary['interrupted'] is True and 0 < summary['ros']['sim_time_s'] < 100.0
+    assert summary['interrupted'] is True and 1.0 < summary['ros']['sim_time_s'] < 50.0
     assert (out / 'sim_log.npz').is_file() and (out / 'bag' / 'metadata.yaml').is_file()
+
+
+def test_node_console_scripts_stop_cleanly_on_sigint(tmp_path):
+    """``python -m auv_sim.node`` (the ``sim_node`` script) with a params file: SIGINT -> exit 0, log written."""
+    log = tmp_path / 'sim.npz'
+    proc = subprocess.Popen([sys.executable, '-m', 'auv_sim.node', '--ros-args', '-p', f'log_file:={log}',
+                             '-p', 'startup_timeout:=0.2', '-p', 'lockstep_timeout:=0.05'],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    time.sleep(4.0)
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 0 and 'Traceback' not in out, out
+    assert log.is_file() and len(np.load(log)['t']) > 1
+    bad = subprocess.run([sys.executable, '-m', 'auv_sim.node', '--ros-args', '-p', 'dt:=-1.0'],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and 'dt' in bad.stderr and 'Traceback' not in bad.stderr
 
 
 def test_main_ros_rejects_bad_input_with_exit_2(capsys):

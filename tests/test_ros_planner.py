@@ -101,7 +101,7 @@ def test_plans_at_start_and_latches_the_plan_for_late_subscribers(ctx):
     ex.add_node(listener)
     assert spin_until(ex, lambda: listener.refs and listener.paths, 10.0)
     data = conversions.reference_to_arrays(listener.refs[-1], WORLD, BODY)
-    assert data.stamp_ns == T0 and data.t_ns[1] == 10_000_000
+    assert data.stamp_ns == T0 and data.t_ns[1] == int(round(node.p['reference_dt'] * 1e9))
     assert data.t[-1] >= node.plan.trajectory.T_f
     g, V, V_dot = node.plan.trajectory.sample_many(data.t)
     assert np.abs(data.poses - g).max() < 1e-12 and np.abs(data.V - V).max() < 1e-12

@@ -41,6 +41,10 @@ class MissionError(RuntimeError):
 
 
 CLOCK_START = 1.0          # the sim's first stamp [s] (time 0 means "no clock yet" to rclpy)
+# /clock every 20 ms of sim time, not with every 10 ms step: the nodes use the clock only for their
+# timers (50 Hz reference stream at most, diagnostics, the 0.5 s watchdog), never for the control
+# step (which runs on the odometry stamps), and each /clock message costs every node a callback.
+CLOCK_PERIOD = 0.02
 NODE_NAMES = ('planner_node', 'controller_node', 'sim_node')
 _MODULES = {'planner_node': 'auv_planner.node', 'controller_node': 'auv_controller.node',
             'sim_node': 'auv_sim.node'}
@@ -57,7 +61,7 @@ def _disturbance_config(scenario):
 
 
 def node_parameters(scenario, out_dir: str | Path, *, real_time_factor: float = 0.0,
-                    log_files: bool = False) -> dict[str, dict]:
+                    log_files: bool = False, clock_period: float = CLOCK_PERIOD) -> dict[str, dict]:
     """The parameters of the three nodes for ``scenario`` (the batch runner's settings, one to one).
 
     ``out_dir`` receives ``params/disturbances.yaml`` when the scenario gives its disturbances as a
@@ -103,7 +107,8 @@ def node_parameters(scenario, out_dir: str | Path, *, real_time_factor: float = 
         },
         'sim_node': {
             'use_sim_time': True, 'dt': float(sc.plant_dt), 'steps_per_command': int(ratio),
-            'clock_start': CLOCK_START, 'duration': float(sc.duration), 'lockstep': True,
+            'clock_start': CLOCK_START, 'clock_period': float(clock_period), 'duration': float(sc.duration),
+            'lockstep': True,
             'real_time_factor': float(real_time_factor), 'actuation': sc.actuation,
             'disturbances': disturbances, 'seed': int(sc.seed), 'initial_position': start_xyz,
             'initial_rpy': start_rpy, 'initial_nu': [0.0] * 6, 'log_file': logs['sim'],
@@ -239,12 +244,47 @@ def _proc_cpu_s(pid: int) -> float | None:
 # ------------------------------------------------------------------------------------------------
 # The run
 
+class _Interrupt:
+    """Ctrl-C (SIGINT) or SIGTERM while the mission runs: set :attr:`requested`; the spin loop then stops
+    between two callbacks and the mission writes what ran (no exception inside a node's callback, so no
+    traceback).  A second Ctrl-C raises ``KeyboardInterrupt`` (e.g. to abort a long planning)."""
+
+    def __init__(self):
+        self.requested = False
+        self._old = {}
+
+    def __enter__(self):
+        import threading
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        if self.requested and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def __exit__(self, *exc):
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+        return False
+
+
+def _freeze_heap() -> None:
+    """Move everything built so far (modules, models, the plan) out of the cyclic GC's reach: a full
+    collection of that heap in the middle of a step costs milliseconds of odometry->wrench latency."""
+    import gc
+    gc.collect()
+    gc.freeze()
+
+
 def _make_context():
     import rclpy
     from rclpy.signals import SignalHandlerOptions
     context = rclpy.Context()
-    # No rclpy signal handlers: Ctrl-C raises KeyboardInterrupt in the spin loop, which stops the
-    # mission cleanly (TOOLCHAIN.md: EventsExecutor.spin() would ignore it; spin_once does not).
+    # No rclpy signal handlers: _Interrupt owns Ctrl-C and the spin_once loop polls it (TOOLCHAIN.md:
+    # EventsExecutor.spin() would ignore the signal).
     rclpy.init(args=[], context=context, signal_handler_options=SignalHandlerOptions.NO)
     return context
 
@@ -259,7 +299,8 @@ def _attach_bag(context, executor, out: Path, nodes_for_clock=None):
     return node, attach_recorder(node, out / 'bag')
 
 
-def _run_in_process(sc, out: Path, params: dict, record_bag: bool, progress: _Progress, timeout_s: float | None):
+def _run_in_process(sc, out: Path, params: dict, record_bag: bool, progress: _Progress, timeout_s: float | None,
+                    intr: _Interrupt):
     from rclpy.experimental import EventsExecutor
 
     from auv_controller.node import ControllerNode
@@ -285,16 +326,15 @@ def _run_in_process(sc, out: Path, params: dict, record_bag: bool, progress: _Pr
         nodes.append(sim)
         for n in nodes:
             executor.add_node(n)
+        _freeze_heap()
         loop0 = time.perf_counter()
-        try:
-            while not sim.finished:
-                executor.spin_once(timeout_sec=0.1)
-                progress.update(sim.sim_time)
-                if timeout_s is not None and time.perf_counter() - loop0 > timeout_s:
-                    raise MissionError(f'the mission did not finish within {timeout_s} s of wall time '
-                                       f'(sim time {sim.sim_time:.2f} s)')
-        except KeyboardInterrupt:
-            info['interrupted'] = True
+        while not sim.finished and not intr.requested:
+            executor.spin_once(timeout_sec=0.1)
+            progress.update(sim.sim_time)
+            if timeout_s is not None and time.perf_counter() - loop0 > timeout_s:
+                raise MissionError(f'the mission did not finish within {timeout_s} s of wall time '
+                                   f'(sim time {sim.sim_time:.2f} s)')
+        info['interrupted'] = intr.requested
         info['loop_wall_s'] = time.perf_counter() - loop0
         progress.update(sim.sim_time, force=True)
         info['sim_time_s'] = sim.sim_time
@@ -324,7 +364,8 @@ def _run_in_process(sc, out: Path, params: dict, record_bag: bool, progress: _Pr
         context.try_shutdown()
 
 
-def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Progress, timeout_s: float | None):
+def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Progress, timeout_s: float | None,
+                   intr: _Interrupt):
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
     from rclpy.parameter import Parameter
@@ -364,22 +405,24 @@ def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Pro
                 stdout=handle, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=dict(os.environ))
         sim_log = out / 'sim_log.npz'
         loop0 = None
-        try:
-            while not sim_log.exists():
-                executor.spin_once(timeout_sec=0.05)
-                if loop0 is None and sim_t[0] > 0.0:
-                    loop0 = time.perf_counter()
-                progress.update(sim_t[0])
-                for name, p in procs.items():
-                    if p.poll() is not None:
-                        raise MissionError(f'{name} exited with status {p.returncode} '
-                                           f'(see {logs / (name + ".log")}): {_tail(logs / (name + ".log"))}')
-                if timeout_s is not None and time.perf_counter() - wall0 > timeout_s:
-                    raise MissionError(f'the mission did not finish within {timeout_s} s of wall time '
-                                       f'(sim time {sim_t[0]:.2f} s)')
+        while not sim_log.exists() and not intr.requested:
+            executor.spin_once(timeout_sec=0.05)
+            if loop0 is None and sim_t[0] > 0.0:
+                loop0 = time.perf_counter()
+            progress.update(sim_t[0])
+            for name, p in procs.items():
+                if p.poll() is not None and not intr.requested:
+                    time.sleep(0.2)                  # a Ctrl-C reaches the children too: let ours land
+                    if intr.requested:
+                        break
+                    raise MissionError(f'{name} exited with status {p.returncode} '
+                                       f'(see {logs / (name + ".log")}): {_tail(logs / (name + ".log"))}')
+            if timeout_s is not None and time.perf_counter() - wall0 > timeout_s:
+                raise MissionError(f'the mission did not finish within {timeout_s} s of wall time '
+                                   f'(sim time {sim_t[0]:.2f} s)')
+        info['interrupted'] = intr.requested
+        if not intr.requested:
             sim_t[0] = (end_ns * 1e-9) - CLOCK_START
-        except KeyboardInterrupt:
-            info['interrupted'] = True
         info['loop_wall_s'] = time.perf_counter() - (loop0 or wall0)
         info['wall_s_with_start'] = time.perf_counter() - wall0
         progress.update(sim_t[0], force=True)
@@ -481,10 +524,9 @@ def run_mission(scenario='paper', out_dir='out/mission', processes: bool = False
     _write_params_files(params, out)
     bar = _Progress(sc.duration, progress)
     try:
-        if processes:
-            sim_hist, ctl_hist, plan_doc, info = _run_processes(sc, out, params, record_bag, bar, timeout_s)
-        else:
-            sim_hist, ctl_hist, plan_doc, info = _run_in_process(sc, out, params, record_bag, bar, timeout_s)
+        with _Interrupt() as intr:
+            run = _run_processes if processes else _run_in_process
+            sim_hist, ctl_hist, plan_doc, info = run(sc, out, params, record_bag, bar, timeout_s, intr)
     finally:
         bar.close()
     series, match = build_series(sc, sim_hist, ctl_hist)

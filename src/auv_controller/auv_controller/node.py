@@ -28,19 +28,17 @@ without running the core twice.  No non-finite number is ever published.
 
 from __future__ import annotations
 
-import bisect
-import sys
 import time
 
 import numpy as np
-import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from auv_msgs_py import conversions, se3, topics
+from auv_msgs_py import conversions, topics
 from auv_msgs_py.diagnostics import ERROR, OK, WARN, DropCounter, make_array, make_status
 from auv_msgs_py.params import ParameterError, ParamSpec, declare_parameters, load_defaults
 from auv_msgs_py.paths import config_file
+from auv_planner.node import SampledReference
 
 __all__ = ['ControllerNode', 'SampledReference', 'PARAMS', 'main']
 
@@ -49,56 +47,6 @@ NODE_NAME = 'controller_node'
 
 def _nonempty(s: str) -> str | None:
     return None if s.strip() else 'must not be empty'
-
-
-class SampledReference:
-    """A planned trajectory given by samples (ROS-free): ``t_ns`` (K,) int nanoseconds after the plan's
-    start, ``g`` (K, 4, 4), ``V``, ``V_dot`` (K, 6).
-
-    :meth:`sample` follows ``auv_planner.time_law.Trajectory.sample``: before the first sample the
-    start pose at rest, after the last one its pose at rest, at a sample time that sample exactly,
-    in between ``g`` on the SE(3) geodesic and ``V``, ``V_dot`` linearly.
-    """
-
-    def __init__(self, t_ns, g, V, V_dot):
-        self.t_ns = np.asarray(t_ns, dtype=np.int64)
-        self.g = np.asarray(g, dtype=float)
-        self.V = np.asarray(V, dtype=float)
-        self.V_dot = np.asarray(V_dot, dtype=float)
-        K = self.t_ns.shape[0]
-        if K < 1 or self.g.shape != (K, 4, 4) or self.V.shape != (K, 6) or self.V_dot.shape != (K, 6):
-            raise ValueError(f'reference needs K >= 1 samples with g (K,4,4), V and V_dot (K,6); got t '
-                             f'{self.t_ns.shape}, g {self.g.shape}, V {self.V.shape}, V_dot {self.V_dot.shape}')
-        if np.any(np.diff(self.t_ns) <= 0):
-            raise ValueError('reference sample times must increase strictly')
-        self._t_list = self.t_ns.tolist()
-        self._zero = np.zeros(6)
-
-    @property
-    def T_end(self) -> float:
-        """Time of the last sample [s]."""
-        return self._t_list[-1] * 1e-9
-
-    def sample(self, t_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(g*, V*, V_dot*)`` at ``t_ns`` nanoseconds after the plan's start."""
-        ts = self._t_list
-        if t_ns <= ts[0]:
-            if t_ns == ts[0]:
-                return self.g[0], self.V[0], self.V_dot[0]
-            return self.g[0], self._zero, self._zero
-        if t_ns >= ts[-1]:
-            if t_ns == ts[-1]:
-                return self.g[-1], self.V[-1], self.V_dot[-1]
-            return self.g[-1], self._zero, self._zero
-        j = bisect.bisect_right(ts, t_ns) - 1
-        if ts[j] == t_ns:
-            return self.g[j], self.V[j], self.V_dot[j]
-        s = (t_ns - ts[j]) / (ts[j + 1] - ts[j])
-        ga, gb = self.g[j], self.g[j + 1]
-        g = ga @ se3.exp(s * se3.log(se3.inverse(ga) @ gb))
-        V = (1 - s) * self.V[j] + s * self.V[j + 1]
-        V_dot = (1 - s) * self.V_dot[j] + s * self.V_dot[j + 1]
-        return g, V, V_dot
 
 
 class _PlanOnCoreClock:
@@ -518,26 +466,8 @@ class ControllerNode(Node):
 
 def main(args=None) -> int:
     """Console script ``controller_node``: ``controller_node [--ros-args -p name:=value --params-file F]``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ControllerNode()
-        from rclpy.experimental import EventsExecutor
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except ParameterError as exc:
-        print(f'controller_node: {exc}', file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+    from auv_sim.node import run_node
+    return run_node(ControllerNode, NODE_NAME, args)
 
 
 if __name__ == '__main__':

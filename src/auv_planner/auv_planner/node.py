@@ -23,12 +23,11 @@ backwards) are dropped with a throttled warning and counted.
 
 from __future__ import annotations
 
+import bisect
 import math
-import sys
 import time
 
 import numpy as np
-import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -40,7 +39,7 @@ from auv_planner.planner import PlanningError, plan
 from auv_sim.actuators import ActuatorLimits
 from auv_sim.remus100 import Remus100, Remus100Params
 
-__all__ = ['PlannerNode', 'PARAMS', 'main', 'reference_times']
+__all__ = ['PlannerNode', 'SampledReference', 'PARAMS', 'main', 'reference_times']
 
 NODE_NAME = 'planner_node'
 _ANGLE = 2 * math.pi
@@ -100,6 +99,56 @@ def reference_times(T_f: float, dt: float) -> np.ndarray:
     return np.arange(n + 1, dtype=np.int64) * dt_ns * 1e-9
 
 
+class SampledReference:
+    """A planned trajectory given by samples (ROS-free): ``t_ns`` (K,) int nanoseconds after the plan's
+    start, ``g`` (K, 4, 4), ``V``, ``V_dot`` (K, 6).
+
+    :meth:`sample` follows ``auv_planner.time_law.Trajectory.sample``: before the first sample the
+    start pose at rest, after the last one its pose at rest, at a sample time that sample exactly,
+    in between ``g`` on the SE(3) geodesic and ``V``, ``V_dot`` linearly.
+    """
+
+    def __init__(self, t_ns, g, V, V_dot):
+        self.t_ns = np.asarray(t_ns, dtype=np.int64)
+        self.g = np.asarray(g, dtype=float)
+        self.V = np.asarray(V, dtype=float)
+        self.V_dot = np.asarray(V_dot, dtype=float)
+        K = self.t_ns.shape[0]
+        if K < 1 or self.g.shape != (K, 4, 4) or self.V.shape != (K, 6) or self.V_dot.shape != (K, 6):
+            raise ValueError(f'reference needs K >= 1 samples with g (K,4,4), V and V_dot (K,6); got t '
+                             f'{self.t_ns.shape}, g {self.g.shape}, V {self.V.shape}, V_dot {self.V_dot.shape}')
+        if np.any(np.diff(self.t_ns) <= 0):
+            raise ValueError('reference sample times must increase strictly')
+        self._t_list = self.t_ns.tolist()
+        self._zero = np.zeros(6)
+
+    @property
+    def T_end(self) -> float:
+        """Time of the last sample [s]."""
+        return self._t_list[-1] * 1e-9
+
+    def sample(self, t_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(g*, V*, V_dot*)`` at ``t_ns`` nanoseconds after the plan's start."""
+        ts = self._t_list
+        if t_ns <= ts[0]:
+            if t_ns == ts[0]:
+                return self.g[0], self.V[0], self.V_dot[0]
+            return self.g[0], self._zero, self._zero
+        if t_ns >= ts[-1]:
+            if t_ns == ts[-1]:
+                return self.g[-1], self.V[-1], self.V_dot[-1]
+            return self.g[-1], self._zero, self._zero
+        j = bisect.bisect_right(ts, t_ns) - 1
+        if ts[j] == t_ns:
+            return self.g[j], self.V[j], self.V_dot[j]
+        s = (t_ns - ts[j]) / (ts[j + 1] - ts[j])
+        ga, gb = self.g[j], self.g[j + 1]
+        g = ga @ se3.exp(s * se3.log(se3.inverse(ga) @ gb))
+        V = (1 - s) * self.V[j] + s * self.V[j + 1]
+        V_dot = (1 - s) * self.V_dot[j] + s * self.V_dot[j + 1]
+        return g, V, V_dot
+
+
 class PlannerNode(Node):
     """The planner node; ``kwargs`` go to :class:`rclpy.node.Node` (e.g. ``parameter_overrides``).
 
@@ -130,6 +179,7 @@ class PlannerNode(Node):
 
         self.plan = None
         self.plan_stamp_ns: int | None = None
+        self.sampled: SampledReference | None = None     # the published reference samples
         self.stats = {'plans': 0, 'failures': 0, 'last_error': '', 'last_plan_wall_s': 0.0}
         self._odom_pose: np.ndarray | None = None
         self._odom_stamp_ns = -1
@@ -204,6 +254,9 @@ class PlannerNode(Node):
         stamp = conversions.time_from_ns(self.plan_stamp_ns)
         t = reference_times(traj.T_f, self.p['reference_dt'])
         g, V, V_dot = traj.sample_many(t)
+        # The streamed references are looked up in the same samples (one extremal evaluation per plan).
+        self.sampled = SampledReference(np.arange(len(t), dtype=np.int64) * int(round(self.p['reference_dt'] * 1e9)),
+                                        g, V, V_dot)
         self.pub_ref.publish(conversions.reference_to_msg(t, g, V, V_dot, stamp, self.world_frame, self.body_frame))
         t_path = reference_times(traj.T_f, self.p['path_dt'])
         g_path, _, _ = traj.sample_many(t_path)
@@ -268,8 +321,7 @@ class PlannerNode(Node):
         now_ns = self.get_clock().now().nanoseconds
         if self.plan is None or now_ns == 0:
             return
-        t = (now_ns - self.plan_stamp_ns) * 1e-9
-        g, V, V_dot = self.plan.trajectory.sample(t)
+        g, V, V_dot = self.sampled.sample(now_ns - self.plan_stamp_ns)
         stamp = conversions.time_from_ns(now_ns)
         self.pub_pose.publish(conversions.pose_stamped(g, stamp, self.world_frame))
         self.pub_twist.publish(conversions.twist_stamped(V, stamp, self.body_frame))
@@ -299,26 +351,8 @@ class PlannerNode(Node):
 
 def main(args=None) -> int:
     """Console script ``planner_node``: ``planner_node [--ros-args -p name:=value --params-file F]``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PlannerNode()
-        from rclpy.experimental import EventsExecutor
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except ParameterError as exc:
-        print(f'planner_node: {exc}', file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+    from auv_sim.node import run_node
+    return run_node(PlannerNode, NODE_NAME, args)
 
 
 if __name__ == '__main__':

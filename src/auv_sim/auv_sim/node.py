@@ -46,7 +46,7 @@ from auv_sim.disturbances import DisturbanceConfig, Disturbances
 from auv_sim.plant import Plant
 from auv_sim.remus100 import Remus100, Remus100Params
 
-__all__ = ['SimNode', 'PARAMS', 'main']
+__all__ = ['SimNode', 'PARAMS', 'main', 'run_node']
 
 NODE_NAME = 'sim_node'
 
@@ -88,6 +88,9 @@ PARAMS = [
     ParamSpec('world_frame', 'string', 'frame id of the NED world frame', read_only=True, check=_nonempty),
     ParamSpec('body_frame', 'string', 'frame id of the FRD body frame', read_only=True, check=_nonempty),
     ParamSpec('publish_clock', 'bool', 'publish /clock (the sim owns time); false when another source does'),
+    ParamSpec('clock_period', 'double', 'simulated seconds between /clock messages (0: with every odometry); '
+              'the other nodes only need the clock for timers (streamed references, diagnostics, watchdog)',
+              low=0.0, high=10.0),
     ParamSpec('diagnostics_period', 'double', 'period of /diagnostics on the node clock [s]', low=0.01,
               high=3600.0, read_only=True),
     ParamSpec('log_file', 'string', "write the run history (.npz) here at the end ('' = off)", read_only=True),
@@ -146,6 +149,8 @@ class SimNode(Node):
         self.world_frame, self.body_frame = p['world_frame'], p['body_frame']
         self._t0_ns = int(round(p['clock_start'] * 1e9))
         self._dt_ns = int(round(self.dt * 1e9))
+        self._clock_period_ns = int(round(p['clock_period'] * 1e9))
+        self._clock_sent_ns = -10**18
         self.k = 0                                  # current step: the plant is at t_k
         self.finished = False
         self._cmd = np.zeros(6)                     # held command (body wrench)
@@ -197,6 +202,8 @@ class SimNode(Node):
         self.p.update(changed)
         if {'real_time_factor', 'lockstep'} & set(changed):
             self._make_step_timer()
+        if 'clock_period' in changed:
+            self._clock_period_ns = int(round(changed['clock_period'] * 1e9))
         if 'duration' in changed and not self._at_end():
             self.finished = False
 
@@ -257,11 +264,13 @@ class SimNode(Node):
         return path
 
     # ---------------------------------------------------------------- messages out
-    def _send_state(self) -> None:
-        """Publish /clock and odometry for the current step (also used for resends)."""
-        stamp = conversions.time_from_ns(self.stamp_ns())
-        if self.p['publish_clock']:
+    def _send_state(self, force_clock: bool = False) -> None:
+        """Publish /clock (every ``clock_period``, and with every resend) and the current step's odometry."""
+        now_ns = self.stamp_ns()
+        stamp = conversions.time_from_ns(now_ns)
+        if self.p['publish_clock'] and (force_clock or now_ns - self._clock_sent_ns >= self._clock_period_ns):
             self.pub_clock.publish(conversions.clock_msg(stamp))
+            self._clock_sent_ns = now_ns
         self.pub_odom.publish(self._odometry(stamp))
         self._last_send = time.monotonic()
 
@@ -330,7 +339,7 @@ class SimNode(Node):
             self._advance()
         elif now - self._last_send >= p['resend_period']:
             self.stats['resends'] += 1
-            self._send_state()
+            self._send_state(force_clock=True)
 
     def _advance(self) -> None:
         """``steps_per_command`` plant steps with the held command, then publish the new state."""
@@ -352,7 +361,7 @@ class SimNode(Node):
             if self._at_end():
                 break
         self._waiting_since = time.monotonic()
-        self._send_state()
+        self._send_state(force_clock=self._at_end())
         if self._at_end():
             self.finished = True
             self.get_logger().info(f'reached the end of the run at t = {self.stamp_ns() * 1e-9:.3f} s')
@@ -385,20 +394,36 @@ class SimNode(Node):
         return super().destroy_node()
 
 
-def main(args=None) -> int:
-    """Console script ``sim_node``: ``sim_node [--ros-args -p name:=value --params-file F]``."""
+def run_node(factory, name: str, args=None) -> int:
+    """Console-script body shared by the three nodes: build ``factory()`` and spin it until Ctrl-C or SIGTERM.
+
+    rclpy's own signal handlers are off: a first signal sets a flag that the ``spin_once`` loop polls
+    (an ``EventsExecutor`` spin would ignore it, TOOLCHAIN.md), so the node stops between callbacks,
+    writes its log and exits 0 with no traceback.  A parameter rejected at start: one line on stderr,
+    exit 2.
+    """
+    import signal
     import sys
-    rclpy.init(args=args)
+
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    stop = []
+    previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
-        node = SimNode()
-        from rclpy.experimental import EventsExecutor
+        node = factory()
+        import gc
+        gc.collect()
+        gc.freeze()                      # the start-up heap out of the cyclic GC's reach (latency)
         executor = EventsExecutor()
         executor.add_node(node)
-        while rclpy.ok():
+        while rclpy.ok() and not stop:
             executor.spin_once(timeout_sec=0.1)
     except ParameterError as exc:
-        print(f'sim_node: {exc}', file=sys.stderr)
+        print(f'{name}: {exc}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         pass
@@ -407,7 +432,14 @@ def main(args=None) -> int:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return 0
+
+
+def main(args=None) -> int:
+    """Console script ``sim_node``: ``sim_node [--ros-args -p name:=value --params-file F]``."""
+    return run_node(SimNode, NODE_NAME, args)
 
 
 if __name__ == '__main__':

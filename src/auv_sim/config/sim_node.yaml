@@ -4,7 +4,7 @@ sim_node:
   ros__parameters:
     use_sim_time: true          # the sim publishes /clock and follows it like every node
     dt: 0.01                    # plant step [s]
-    steps_per_command: 1        # plant steps per odometry message / command (control_dt / dt)
+    steps_per_command: 5        # plant steps per odometry message / command: control_dt 0.05 s (controller.yaml)
     clock_start: 1.0            # first stamp [s]; time 0 means "no clock yet" to rclpy
     duration: 0.0               # simulated seconds to run; 0 = until stopped
     lockstep: true              # step only when the wrench stamped for the step has arrived
@@ -22,5 +22,6 @@ sim_node:
     world_frame: map_ned
     body_frame: base_link_frd
     publish_clock: true
+    clock_period: 0.0           # [s] of sim time between /clock messages; 0 = with every odometry
     diagnostics_period: 1.0     # [s] of node (simulated) time
     log_file: ''                # .npz of the run history, written at the end ('' = off)
