@@ -188,3 +188,22 @@ def test_rotmat_to_quat_single_matches_the_batched_form():
     assert np.all(q[:, 3] >= 0.0)
     g = se3.make_pose(R[0], np.ones(3))
     assert se3.rotmat_to_quat_single(g) == se3.rotmat_to_quat_single(R[0])     # a pose's rotation block
+
+
+def test_a_failing_plant_step_stops_the_run_without_a_crash_or_a_nan(ctx, monkeypatch):
+    sim = make(ctx, duration=1.0, disturbances='none')
+    echo = Echo(ctx)
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(sim)
+    ex.add_node(echo)
+    assert spin_until(ex, lambda: sim.k >= 3, 10.0)
+
+    def broken(tau):
+        raise FloatingPointError('integration blew up')
+
+    monkeypatch.setattr(sim.plant, 'step', broken)
+    assert spin_until(ex, lambda: sim.finished, 10.0)
+    assert sim.diverged and sim.k < 100 and np.all(np.isfinite(sim.plant.nu))
+    ex.shutdown()
+    sim.destroy_node()
+    echo.destroy_node()

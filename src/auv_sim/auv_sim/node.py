@@ -153,6 +153,7 @@ class SimNode(Node):
         self._clock_sent_ns = -10**18
         self.k = 0                                  # current step: the plant is at t_k
         self.finished = False
+        self.diverged = False
         self._cmd = np.zeros(6)                     # held command (body wrench)
         self._cmd_stamp_ns = -1                     # stamp of the latest accepted command
         self._have_first_cmd = False
@@ -349,7 +350,13 @@ class SimNode(Node):
         h = self._hist
         for _ in range(self.p['steps_per_command']):
             k_stamp = conversions.time_from_ns(self.stamp_ns())
-            result = self.plant.step(self._cmd)
+            try:
+                result = self.plant.step(self._cmd)
+            except (ValueError, FloatingPointError) as exc:
+                self.finished = self.diverged = True
+                self.get_logger().error(f'the plant step failed at t = {self.sim_time:.3f} s: {exc}: stopping')
+                self._publish_diagnostics()
+                return
             h['tau_command'].append(self._cmd.copy())
             h['tau_applied'].append(result.tau_applied)
             h['d'].append(result.d)
@@ -358,6 +365,13 @@ class SimNode(Node):
             self.k += 1
             self.stats['steps'] += 1
             self._record_state()
+            if not (np.all(np.isfinite(self.plant.g)) and np.all(np.isfinite(self.plant.nu))):
+                # Never publish a NaN: stop the run and say so (diagnostics ERROR), do not crash.
+                self.finished = self.diverged = True
+                self.get_logger().error(f'the plant state became non-finite at t = {self.sim_time:.3f} s '
+                                        f'(command {self._cmd.tolist()}): stopping the simulation')
+                self._publish_diagnostics()
+                return
             if self._at_end():
                 break
         self._waiting_since = time.monotonic()
@@ -375,8 +389,8 @@ class SimNode(Node):
             level, message = WARN, 'running; dropped commands or lockstep timeouts'
         else:
             level, message = OK, 'finished' if self.finished else 'running'
-        if not np.all(np.isfinite(self.plant.nu)):
-            level, message = ERROR, 'plant state is not finite'
+        if self.diverged:
+            level, message = ERROR, 'stopped: the plant state became non-finite'
         values = {'sim_time': f'{self.stamp_ns() * 1e-9:.6f}', 'steps': self.stats['steps'],
                   'lockstep': self.p['lockstep'], 'lockstep_timeouts': self.stats['lockstep_timeouts'],
                   'resends': self.stats['resends'], 'real_time_factor': self.p['real_time_factor'],
