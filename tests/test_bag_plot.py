@@ -44,9 +44,12 @@ def live_run(tmp_path_factory):
     out = tmp_path_factory.mktemp('plot')
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
-    sim_over = {'duration': DURATION, 'initial_nu': [1.5, 0.0, 0.0, 0.0, 0.0, 0.0], 'seed': 3}
+    # two plant steps per command: d is averaged over the control interval
+    sim_over = {'duration': DURATION, 'initial_nu': [1.5, 0.0, 0.0, 0.0, 0.0, 0.0], 'seed': 3, 'dt': 0.01,
+                'steps_per_command': 2}
     sim = SimNode(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in sim_over.items()])
-    ctrl = ControllerNode(context=ctx, parameter_overrides=[Parameter('use_sim_time', value=True)])
+    ctrl = ControllerNode(context=ctx, parameter_overrides=[Parameter('use_sim_time', value=True),
+                                                            Parameter('controller_overrides', value='{dt: 0.02}')])
     driver = rclpy.create_node('driver', context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     custom = {'scenario': 'straight line',
@@ -90,7 +93,8 @@ def test_bag_series_equal_the_live_histories(live_run):
     data = bag_series(out / 'bag')
     S, ctrl, sim = data['series'], live['ctrl'], live['sim']
     K = len(ctrl['t_ns'])
-    assert K >= 0.9 * DURATION / live['dt']
+    assert K >= 0.9 * DURATION / (2 * live['dt'])
+    assert np.array_equal(S['t'], np.arange(K) * 0.02)
     assert np.array_equal(data['replay']['stamps_ns'], ctrl['t_ns'])
     for key in ('tau', 'tau_demand', 'd_hat', 'g_star', 'V_star', 'V_ref', 'saturated'):
         assert np.array_equal(S[key], ctrl[key]), key
@@ -99,8 +103,9 @@ def test_bag_series_equal_the_live_histories(live_run):
     assert np.array_equal(S['nu'], sim['nu'][idx]) and np.array_equal(S['g'][:, :3, 3], sim['g'][idx, :3, 3])
     # the attitude travels as a quaternion: R -> q -> R is exact to rounding only
     assert np.max(np.abs(S['g'] - sim['g'][idx])) < 1e-14
-    # d over the interval that ends at t_k is the applied d of plant step k-1 (one plant step per command)
-    assert np.array_equal(S['d'][1:], sim['d'][idx[1:] - 1]) and np.all(S['d'][0] == 0)
+    # d over the interval that ends at t_k: the mean of the applied d of its two plant steps
+    want = np.array([np.sum(sim['d'][idx[k - 1]:idx[k]], axis=0) / 2 for k in range(1, K)])
+    assert np.array_equal(S['d'][1:], want) and np.all(S['d'][0] == 0)
     # d_smooth is d's sinusoid + constant part: what is left (the random part) has mean ~0
     rest = (S['d'] - S['d_smooth'])[1:, :3]
     assert np.any(S['d_smooth'][1:, :3] != 0)
@@ -120,4 +125,4 @@ def test_plot_cli_writes_the_figures(live_run, tmp_path):
         assert (tmp_path / 'fig' / name).stat().st_size > 10_000, name
     import json
     m = json.loads((tmp_path / 'm.json').read_text())
-    assert m['rms_velocity_error'] > 0 and m['duration'] == pytest.approx(DURATION, abs=0.02)
+    assert m['rms_velocity_error'] > 0 and m['duration'] == pytest.approx(DURATION, abs=0.03)

@@ -61,8 +61,23 @@ def _wait(cond, timeout=15.0):
     return False
 
 
-def _publish_mission(ros, n=40, extra=None):
-    """Publish n wrench (reliable) and n odometry (best effort) messages; return what was sent."""
+PROBE_NS = 999_000_000_000
+
+
+def _recorded(out, topic):
+    try:
+        return [m for t, _, m in read_bag(out, [topic], recover=True)]
+    except BagError:
+        return []
+
+
+def _publish_mission(ros, out, n=40, extra=None):
+    """Publish n wrench (reliable) and n odometry (best effort) messages; return what was sent.
+
+    First probes (stamped 999 s) until they show up in the recorder's bag: a publisher may see
+    the subscription before the recorder's side of the match is complete, and a volatile sample
+    sent in between is lost.
+    """
     pw = ros.node.create_publisher(topics.WRENCH.type, topics.WRENCH.name, topics.WRENCH.qos)
     po = ros.node.create_publisher(topics.ODOM.type, topics.ODOM.name, topics.ODOM.qos)
     pubs = [pw, po]
@@ -71,7 +86,19 @@ def _publish_mission(ros, n=40, extra=None):
         pe = ros.node.create_publisher(String, extra, 10)
         pubs.append(pe)
     assert _wait(lambda: all(p.get_subscription_count() > 0 for p in pubs)), 'recorder never subscribed'
-    time.sleep(0.3)  # let the recorder's side of the match settle too
+    probe_w, probe_o = wrench(PROBE_NS, np.zeros(6)), odometry(PROBE_NS, 0)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        pw.publish(probe_w)
+        po.publish(probe_o)
+        if extra is not None:
+            from std_msgs.msg import String
+            pe.publish(String(data='probe'))
+        time.sleep(0.1)
+        if _recorded(out, WRENCH_T) and _recorded(out, ODOM_T) and (extra is None or _recorded(out, extra)):
+            break
+    else:
+        raise AssertionError('the recorder never wrote the probes')
     sent_w, sent_o = [], []
     for k in range(n):
         w = wrench(k, np.arange(6) + k)
@@ -104,8 +131,12 @@ def _signal_recorder(proc, sig):
     return proc.communicate(timeout=30)
 
 
+def _is_probe(m):
+    return hasattr(m, 'header') and m.header.stamp.sec == PROBE_NS // 1_000_000_000 or getattr(m, 'data', '') == 'probe'
+
+
 def _check_topics(path, sent_w, sent_o, recover=False):
-    got = list(read_bag(path, recover=recover))
+    got = [g for g in read_bag(path, recover=recover) if not _is_probe(g[2])]
     w = [m for t, _, m in got if t == WRENCH_T]
     o = [m for t, _, m in got if t == ODOM_T]
     assert w == sent_w  # reliable: every message, in order, intact
@@ -121,7 +152,7 @@ def test_recorder_node_records_with_contract_qos_and_closes_cleanly(tmp_path, si
     proc = _start_recorder(out, storage, topic_list=['odom', 'controller/wrench', '/extra'])
     ros = _Ros()
     try:
-        sent_w, sent_o = _publish_mission(ros, extra='/extra')
+        sent_w, sent_o = _publish_mission(ros, out, extra='/extra')
         time.sleep(0.5)
         _, err = _signal_recorder(proc, sig)
     finally:
@@ -130,7 +161,7 @@ def test_recorder_node_records_with_contract_qos_and_closes_cleanly(tmp_path, si
     info = bag_info(out)
     assert info.complete and info.storage == storage
     _check_topics(out, sent_w, sent_o)
-    extra = [m.data for t, _, m in read_bag(out, ['/extra'])]
+    extra = [m.data for t, _, m in read_bag(out, ['/extra']) if m.data != 'probe']
     assert extra == [f'extra {k}' for k in range(0, 40, 10)]  # discovered type std_msgs/msg/String
     meta = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     qos = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles'][0]
@@ -144,7 +175,7 @@ def test_sigkill_keeps_data_written_before_the_last_flush(tmp_path):
     proc = _start_recorder(out, 'mcap', flush=0.1)
     ros = _Ros()
     try:
-        sent_w, sent_o = _publish_mission(ros, n=60)
+        sent_w, sent_o = _publish_mission(ros, out, n=60)
         time.sleep(1.0)  # ten flush periods: everything received is on disk
         _signal_recorder(proc, signal.SIGKILL)
     finally:

@@ -445,9 +445,15 @@ def bag_series(path, *, params_file=None, sim_params_file=None, recover=False) -
     epoch = rep['epoch_ns']
     K = len(stamps)
     S = {k: rep[k] for k in ('g', 'nu', 'g_star', 'V_star', 'V_star_dot', 'V_ref', 'tau_demand', 'saturated')}
-    # t_k = k control_dt (the batch runner's and the mission's grid), k counted from the epoch
+    # t_k = k control_dt (the batch runner's and the mission's grid), k counted from the epoch.
+    # control_dt: the controller's dt when it is the recorded step (exactly the run's float),
+    # else the recorded step itself.
     control_dt = float(rep['_config'].dt)
     ctl_ns = int(round(control_dt * 1e9))
+    if K > 1:
+        step_ns = int(np.median(np.diff(stamps)))
+        if step_ns != ctl_ns:
+            control_dt, ctl_ns = step_ns * 1e-9, step_ns
     S['t'] = np.rint((stamps - epoch) / ctl_ns).astype(np.int64) * control_dt
     rec_w, rec_e = rep['_recorded_wrench'], rep['_recorded_estimate']
     S['tau'] = np.array([rec_w.get(int(s_), rep['tau'][i]) for i, s_ in enumerate(stamps)]).reshape(K, 6)
