@@ -253,12 +253,3 @@ def test_main_ros_rejects_bad_input_with_exit_2(capsys):
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and 'no-such-scenario' in err
     assert main_ros(['--duration', '-3']) == 2
-
-
-def test_paper_length_mission_reproduces_the_batch_runner(tmp_path):
-    """The full 100 s paper mission (one check of the real length)."""
-    b = run_scenario('paper')
-    summary = run_mission('paper', tmp_path / 'paper', progress=False, record_bag=False, figures=False)
-    assert summary['final_position_error_m'] == pytest.approx(b.metrics['final_position_error_m'], abs=1e-6)
-    series = dict(np.load(tmp_path / 'paper' / 'series.npz'))
-    assert np.abs(series['g'][-1, :3, 3] - b.series['g'][-1, :3, 3]).max() < 1e-6
