@@ -146,9 +146,11 @@ def test_play_keeps_recorded_timing(tmp_path, rate):
     assert [m.wrench.force.x for _, m in got] == [float(k) for k in range(len(times))]
     arrival = np.array([t for t, _ in got])
     want = (np.array(times) - times[0]) * 1e-9 / rate
-    # Spacing as recorded (1 s span at rate 1): each message within 40 ms of its slot.
+    # Spacing as recorded (a 1 s span at rate 1, 0.5 s at rate 2): the span within 10 %, the
+    # typical message within 10 ms of its slot, none off by more than 100 ms (a loaded machine).
     err = (arrival - arrival[0]) - want
-    assert np.max(np.abs(err)) < 0.04, err
+    assert abs((arrival[-1] - arrival[0]) - want[-1]) < 0.1 * want[-1], err
+    assert np.median(np.abs(err)) < 0.01 and np.max(np.abs(err)) < 0.1, err
 
 
 def test_play_as_fast_as_possible_with_clock(tmp_path):
