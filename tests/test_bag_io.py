@@ -438,7 +438,8 @@ def test_custom_data_round_trip_also_when_unfinished(tmp_path):
     rec.flush()
     shutil.copytree(tmp_path / 'b', tmp_path / 'dead')
     rec.close()
-    for path, recover in ((tmp_path / 'b', False), (tmp_path / 'dead', True)):
+    recover_bag(tmp_path / 'dead', tmp_path / 'fixed')
+    for path, recover in ((tmp_path / 'b', False), (tmp_path / 'dead', True), (tmp_path / 'fixed', False)):
         custom = bag_info(path, recover=recover).custom_data
         assert custom['params/controller_node'] == 'controller_node:\n  ros__parameters: {k: 1}\n'
         assert custom['writer'] == 'auv_msgs_py.bag'

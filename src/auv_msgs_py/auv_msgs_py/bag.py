@@ -786,6 +786,9 @@ def recover_bag(src: str | os.PathLike, dst: str | os.PathLike, storage: str | N
     with BagRecorder(dst, storage or opened.info.storage) as out:
         for name, t in opened.info.topics.items():
             out.add_topic(name, t.msgtype, t.qos or None)
+        for key, value in _custom_data(Path(src)).items():
+            if key != 'writer':
+                out.set_custom_data(key, value)
         for topic, t_ns, data in opened.messages(None):
             out.write(topic, data, t_ns)
     return bag_info(dst)
