@@ -93,3 +93,77 @@ def test_plot_and_replay_cli_on_the_mission_bag(mission, tmp_path):
     r = subprocess.run([*cli, 'replay-controller', str(out / 'bag'), '--check'], capture_output=True, text=True,
                        timeout=310, env=dict(os.environ))
     assert r.returncode == 0, r.stderr
+
+
+def _start_mission(out):
+    code = 'import sys; from auv_controller.mission import main_ros; sys.exit(main_ros(sys.argv[1:]))'
+    cmd = ['timeout', '-k', '5', '120', sys.executable, '-c', code, '--out', str(out), '--real-time-factor', '1',
+           '--no-figures', '--no-progress', '--duration', '30']
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ),
+                            start_new_session=True)
+
+
+def _wait_for_bag_seconds(bag, seconds, timeout=60.0):
+    import time
+
+    from auv_msgs_py.bag import BagError
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            info = bag_info(bag, recover=True)
+            if info.topics.get('/odom') and info.duration_s >= seconds:
+                return info
+        except BagError:
+            pass
+        time.sleep(0.2)
+    raise AssertionError(f'the mission bag never reached {seconds} s')
+
+
+def _python_child(proc):
+    out = subprocess.run(['pgrep', '-P', str(proc.pid)], capture_output=True, text=True).stdout.split()
+    assert out, 'mission process not found'
+    return int(out[0])
+
+
+def test_sigkilled_mission_bag_reads_up_to_its_last_flush(tmp_path):
+    import signal
+
+    from auv_msgs_py.bag import BagError
+    from auv_msgs_py.bag_cli import replay_controller
+
+    out = tmp_path / 'm'
+    proc = _start_mission(out)
+    try:
+        seen = _wait_for_bag_seconds(out / 'bag', 2.0)
+        os.kill(_python_child(proc), signal.SIGKILL)
+        proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        subprocess.run([os.path.join(os.path.dirname(sys.executable), 'fastdds'), 'shm', 'clean'],
+                       capture_output=True, timeout=30)
+    with pytest.raises(BagError, match='incomplete'):
+        bag_info(out / 'bag')
+    info = bag_info(out / 'bag', recover=True)
+    assert not info.complete and info.duration_s >= seen.duration_s  # nothing flushed before was lost
+    assert info.topics['/odom'].count >= seen.topics['/odom'].count
+    # The recovered part is a valid run: the controller replays bit for bit on it.
+    res = replay_controller(out / 'bag', recover=True)
+    assert res['steps'] >= 10 and res['bit_identical_tau'] and res['bit_identical_d_hat']
+
+
+def test_interrupted_mission_closes_its_bag(tmp_path):
+    import signal
+
+    out = tmp_path / 'm'
+    proc = _start_mission(out)
+    try:
+        _wait_for_bag_seconds(out / 'bag', 1.0)
+        os.kill(_python_child(proc), signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    info = bag_info(out / 'bag')
+    assert info.complete and info.topics['/odom'].count > 0
