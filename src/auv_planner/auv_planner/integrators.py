@@ -17,9 +17,11 @@ the Casimirs (invariant under coadjoint motions) are conserved to round-off for 
   (``J += h (L1 + 2 L2 + 2 L3 + L4) / 6``), so ``J`` is accurate to the scheme's order.
 
 The kernels below are fused, batched versions of ``auv_msgs_py.se3.exp`` and ``se3.coadjoint``
-(same closed forms, same series near ``theta = 0``; tested equal to them): numpy's per-call
-overhead dominates 3x3 work, and the shooting Jacobian integrates 7 x (starts) trajectories per
-step, so every call counts.  State layout: ``R (B, 3, 3)``, ``p (B, 3)``, ``mu (B, 6)``.
+(same closed forms; tested equal to them).  Multiple shooting integrates (starts) x (segments) x 7
+trajectories at once, and numpy's batched 3x3 matmul costs ~40 ns per product, several times an
+elementwise update, so the kernels work component-major (vectors ``(3, B)``, matrices
+``(3, 3, B)``) with explicit cross products.  The public functions take and return the usual
+row-major batches ``R (B, 3, 3)``, ``p (B, 3)``, ``mu (B, 6)``.
 """
 
 from __future__ import annotations
@@ -39,24 +41,6 @@ INTEGRATORS = ('paper', 'rkmk4')
 ORDER = {'paper': 1, 'rkmk4': 4}
 
 _SERIES_THETA = 1e-4
-_EYE3 = np.eye(3)
-
-# Linear maps from a vector to its skew matrix / a twist to its ad matrix (flattened), so that
-# ``skew`` and ``ad`` cost one matmul each on a batch.
-_SKEW = np.zeros((3, 9))
-for _i, _j, _k, _s in ((0, 1, 2, -1.0), (0, 2, 1, 1.0), (1, 0, 2, 1.0), (1, 2, 0, -1.0),
-                       (2, 0, 1, -1.0), (2, 1, 0, 1.0)):
-    _SKEW[_k, 3 * _i + _j] = _s
-_AD = np.zeros((6, 36))
-for _i in range(3):
-    for _j in range(3):
-        for _k in range(3):
-            s_ = _SKEW[_k, 3 * _i + _j]
-            if s_:
-                _AD[3 + _k, 6 * _i + _j] = s_              # skew(w) block, top-left
-                _AD[3 + _k, 6 * (3 + _i) + 3 + _j] = s_    # skew(w) block, bottom-right
-                _AD[_k, 6 * _i + 3 + _j] = s_              # skew(v) block, top-right
-
 
 class IntegratorInputError(ValueError):
     """Unknown integrator name or bad step count."""
@@ -76,93 +60,122 @@ def check_integrator(name: str, steps) -> tuple[str, int]:
     return name, n
 
 
-def _exp_parts(xi):
-    """``exp(hat(xi)) = [[E, t], [0, 1]]`` for a batch ``xi (B, 6)``: returns ``E (B,3,3), t (B,3)``."""
-    w = xi[:, 3:]
-    th2 = np.einsum('bi,bi->b', w, w)
+# ---- fused kernels, component-major: vectors (3, B), matrices (3, 3, B), costates (6, B) -------------
+
+def _cross(a, b):
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def _exp_cm(v, w):
+    """``exp(hat(v, w)) = [[E, t], [0, 1]]``: ``E (3,3,B)``, ``t = V v (3,B)`` (MATH.md closed form)."""
+    th2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
     th = np.sqrt(th2)
     # The forms below have no cancellation that matters: (t - sin t)/t^3 loses digits as t -> 0,
     # but it multiplies W^2 = O(t^2), so its error in V stays O(eps).  Only t ~ 0 needs a series.
     small = th < _SERIES_THETA
     if small.any():
-        t = np.where(small, 1.0, th)
-        s = np.sin(t)
-        A = np.where(small, 1.0 - th2 / 6.0, s / t)
-        B = np.where(small, 0.5 - th2 / 24.0, 2.0 * (np.sin(0.5 * t) / t) ** 2)
-        C = np.where(small, 1.0 / 6.0 - th2 / 120.0, (t - s) / (t * t * t))
+        t_ = np.where(small, 1.0, th)
+        s = np.sin(t_)
+        A = np.where(small, 1.0 - th2 / 6.0, s / t_)
+        B = np.where(small, 0.5 - th2 / 24.0, 2.0 * (np.sin(0.5 * t_) / t_) ** 2)
+        C = np.where(small, 1.0 / 6.0 - th2 / 120.0, (t_ - s) / (t_ * t_ * t_))
     else:
         s = np.sin(th)
         A = s / th
         B = 2.0 * (np.sin(0.5 * th) / th) ** 2
         C = (th - s) / (th2 * th)
-    W = (w @ _SKEW).reshape(-1, 3, 3)
-    W2 = W @ W
-    Bn = B[:, None, None]
-    E = _EYE3 + A[:, None, None] * W + Bn * W2
-    V = _EYE3 + Bn * W + C[:, None, None] * W2
-    t_ = (V @ xi[:, :3, None])[:, :, 0]
-    return E, t_
+    wxv = _cross(w, v)
+    t = v + B * wxv + C * _cross(w, wxv)
+    # E = cos(t) I + A W + B w w^T  (W^2 = w w^T - t^2 I)
+    E = (B * w)[:, None, :] * w[None, :, :]
+    c = 1.0 - B * th2
+    Aw = A * w
+    E[0, 0] += c
+    E[1, 1] += c
+    E[2, 2] += c
+    E[0, 1] -= Aw[2]
+    E[0, 2] += Aw[1]
+    E[1, 0] += Aw[2]
+    E[1, 2] -= Aw[0]
+    E[2, 0] -= Aw[1]
+    E[2, 1] += Aw[0]
+    return E, t
 
 
-def _coadjoint(E, t, mu):
-    """``Ad_F^T mu`` for ``F = [[E, t], [0, 1]]``: ``(E^T mu_v, E^T (mu_w + mu_v x t))``."""
-    X = mu.reshape(-1, 2, 3).copy()
-    T = (t @ _SKEW).reshape(-1, 3, 3)
-    X[:, 1] += (X[:, 0:1] @ T)[:, 0]
-    return (X @ E).reshape(-1, 6)
+def _coad_cm(E, t, mu):
+    """``Ad_F^T mu = (E^T mu_v, E^T (mu_w + mu_v x t))`` for ``F = [[E, t], [0, 1]]``; ``mu (6, B)``."""
+    X = np.concatenate([mu[:3], mu[3:] + _cross(mu[:3], t)]).reshape(2, 3, 1, -1)
+    return (E[None] * X).sum(axis=1).reshape(6, -1)
+
+
+def _bracket_cm(a, b):
+    """``[a, b] = ad_a b = (w_a x v_b + v_a x w_b, w_a x w_b)`` on twists ``(6, B)``."""
+    return np.concatenate([_cross(a[3:], b[:3]) + _cross(a[:3], b[3:]), _cross(a[3:], b[3:])])
 
 
 def _dexpinv_neg(u, f):
-    """``f + [u, f]/2 + [u, [u, f]]/12`` (``dexp^-1_{-u} f`` to third order), batched ``(B, 6)``."""
-    adu = (u @ _AD).reshape(-1, 6, 6)
-    a1 = (adu @ f[:, :, None])
-    a2 = (adu @ a1)
-    return f + 0.5 * a1[:, :, 0] + a2[:, :, 0] / 12.0
+    """``f + [u, f]/2 + [u, [u, f]]/12`` (``dexp^-1_{-u} f`` to third order), twists ``(6, B)``."""
+    a1 = _bracket_cm(u, f)
+    return f + 0.5 * a1 + _bracket_cm(u, a1) / 12.0
 
 
-def _flat(h):
-    return h if np.ndim(h) == 0 else np.reshape(h, -1)
+def _exp_parts(xi):
+    """Row-major wrapper of the fused exponential: ``xi (B, 6) -> E (B,3,3), t (B,3)``."""
+    xi = np.asarray(xi, dtype=float).T
+    E, t = _exp_cm(xi[:3], xi[3:])
+    return np.moveaxis(E, -1, 0), t.T
+
+
+def _coadjoint(E, t, mu):
+    """Row-major wrapper of the fused coadjoint action: ``(B,3,3), (B,3), (B,6) -> (B,6)``."""
+    return _coad_cm(np.moveaxis(E, 0, -1), t.T, np.asarray(mu, dtype=float).T).T
+
+
+def _advance(R, p, E, t):
+    """``g <- g F``: ``p += R t``, ``R <- R E`` for ``R (3,3,B)``, ``p (3,B)``."""
+    p = p + (R * t[None]).sum(axis=1)
+    R = (R[:, :, None, :] * E[None]).sum(axis=1)
+    return R, p
 
 
 def _step_paper(R, p, mu, cinv, h):
     xi = mu * cinv
-    L = np.einsum('bi,bi->b', xi, mu)            # 2 H = sum c u^2
-    E, t = _exp_parts(h * xi)
-    p = p + (R @ t[:, :, None])[:, :, 0]
-    R = R @ E
-    mu = _coadjoint(E, t, mu)
-    return R, p, mu, _flat(h) * L
+    L = (xi * mu).sum(axis=0)                    # 2 H = sum c u^2
+    hx = h * xi
+    E, t = _exp_cm(hx[:3], hx[3:])
+    R, p = _advance(R, p, E, t)
+    return R, p, _coad_cm(E, t, mu), h * L
+
+
+def _stage(mu, cinv, u):
+    E, t = _exp_cm(u[:3], u[3:])
+    m = _coad_cm(E, t, mu)
+    f = m * cinv
+    return _dexpinv_neg(u, f), (f * m).sum(axis=0)
 
 
 def _step_rkmk4(R, p, mu, cinv, h):
     k1 = mu * cinv
-    L1 = np.einsum('bi,bi->b', k1, mu)
-    u = 0.5 * h * k1
-    E, t = _exp_parts(u)
-    m2 = _coadjoint(E, t, mu)
-    f = m2 * cinv
-    L2 = np.einsum('bi,bi->b', f, m2)
-    k2 = _dexpinv_neg(u, f)
-    u = 0.5 * h * k2
-    E, t = _exp_parts(u)
-    m3 = _coadjoint(E, t, mu)
-    f = m3 * cinv
-    L3 = np.einsum('bi,bi->b', f, m3)
-    k3 = _dexpinv_neg(u, f)
-    u = h * k3
-    E, t = _exp_parts(u)
-    m4 = _coadjoint(E, t, mu)
-    f = m4 * cinv
-    L4 = np.einsum('bi,bi->b', f, m4)
-    k4 = _dexpinv_neg(u, f)
-    E, t = _exp_parts((h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4))
-    p = p + (R @ t[:, :, None])[:, :, 0]
-    R = R @ E
-    mu = _coadjoint(E, t, mu)
-    return R, p, mu, (_flat(h) / 6.0) * (L1 + 2.0 * (L2 + L3) + L4)
+    L1 = (k1 * mu).sum(axis=0)
+    k2, L2 = _stage(mu, cinv, (0.5 * h) * k1)
+    k3, L3 = _stage(mu, cinv, (0.5 * h) * k2)
+    k4, L4 = _stage(mu, cinv, h * k3)
+    v = (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+    E, t = _exp_cm(v[:3], v[3:])
+    R, p = _advance(R, p, E, t)
+    return R, p, _coad_cm(E, t, mu), (h / 6.0) * (L1 + 2.0 * (L2 + L3) + L4)
 
 
 _STEPS = {'paper': _step_paper, 'rkmk4': _step_rkmk4}
+
+
+def _cm_inputs(mu, cinv, h):
+    mu = np.asarray(mu, dtype=float).reshape(-1, 6).T.copy()
+    cinv = np.asarray(cinv, dtype=float)
+    cinv = cinv[:, None] if cinv.ndim == 1 else cinv.T
+    if h is not None and np.ndim(h):
+        h = np.asarray(h, dtype=float).reshape(-1)
+    return mu, cinv, h
 
 
 def propagate(mu0: np.ndarray, cinv: np.ndarray, steps: int, integrator: str = 'rkmk4',
@@ -170,19 +183,21 @@ def propagate(mu0: np.ndarray, cinv: np.ndarray, steps: int, integrator: str = '
     """Integrate the extremal from ``g(0) = I`` over ``s in [0, 1]`` for a batch of costates.
 
     ``mu0 (B, 6)`` initial costates (body frame at the start), ``cinv (6,)`` or ``(B, 6)``
-    inverse weights (see :func:`extremals.inverse_weights`), ``steps`` N (h = 1/N).  Left
-    invariance: the trajectory from ``g0`` is ``g0`` times this one.
+    inverse weights (see :func:`extremals.inverse_weights`), ``steps`` N; step size ``h = 1/N``
+    unless ``h`` (scalar or ``(B,)``, per trajectory) is given, in which case each trajectory
+    covers ``N h`` of virtual time.  Left invariance: the trajectory from ``g0`` is ``g0`` times
+    this one.
 
-    Returns ``(R (B,3,3), p (B,3), mu (B,6), J (B,))`` at ``s = 1``; with ``record=True`` the
-    node arrays ``R (N+1,B,3,3)``, ``p (N+1,B,3)``, ``mu (N+1,B,6)`` and ``J`` instead.
+    Returns ``(R (B,3,3), p (B,3), mu (B,6), J (B,))`` at the end; with ``record=True`` the node
+    arrays ``R (N+1,B,3,3)``, ``p (N+1,B,3)``, ``mu (N+1,B,6)`` and ``J`` instead.
     """
     step = _STEPS[integrator]
-    mu = np.array(mu0, dtype=float).reshape(-1, 6)
-    B = mu.shape[0]
-    R = np.broadcast_to(_EYE3, (B, 3, 3)).copy()
-    p = np.zeros((B, 3))
+    mu, cinv, h = _cm_inputs(mu0, cinv, 1.0 / steps if h is None else h)
+    B = mu.shape[1]
+    R = np.zeros((3, 3, B))
+    R[0, 0] = R[1, 1] = R[2, 2] = 1.0
+    p = np.zeros((3, B))
     J = np.zeros(B)
-    h = 1.0 / steps if h is None else (np.asarray(h, dtype=float).reshape(-1, 1) if np.ndim(h) else float(h))
     if record:
         Rs, ps, mus = [R], [p], [mu]
     for _ in range(steps):
@@ -193,18 +208,23 @@ def propagate(mu0: np.ndarray, cinv: np.ndarray, steps: int, integrator: str = '
             ps.append(p)
             mus.append(mu)
     if record:
-        return np.stack(Rs), np.stack(ps), np.stack(mus), J
-    return R, p, mu, J
+        return (np.moveaxis(np.stack(Rs), -1, 1), np.swapaxes(np.stack(ps), 1, 2),
+                np.swapaxes(np.stack(mus), 1, 2), J)
+    return np.moveaxis(R, -1, 0), p.T, mu.T, J
 
 
 def substep(R, p, mu, cinv, h, integrator: str):
-    """One step of ``integrator`` of size ``h`` (scalar or ``(B, 1)``) from node states ``(B, ...)``.
+    """One step of ``integrator`` of size ``h`` (scalar, ``(B,)`` or ``(B, 1)``) from node states
+    ``R (B,3,3), p (B,3), mu (B,6)``.
 
     This is the scheme's own continuous extension: with ``h`` a fraction of the step it gives the
     state inside a step, and at the full step it reproduces the next node exactly.
     """
-    R, p, mu, _ = _STEPS[integrator](R, p, mu, cinv, h)
-    return R, p, mu
+    mu_c, cinv_c, h_c = _cm_inputs(mu, cinv, h)
+    Rc = np.moveaxis(np.asarray(R, dtype=float), 0, -1)
+    pc = np.asarray(p, dtype=float).T
+    Rn, pn, mun, _ = _STEPS[integrator](Rc, pc, mu_c, cinv_c, h_c)
+    return np.moveaxis(Rn, -1, 0), pn.T, mun.T
 
 
 @dataclass(frozen=True)

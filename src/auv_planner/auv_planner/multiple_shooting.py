@@ -59,11 +59,16 @@ def _jr_inv(r):
 
 
 def _evaluate(m, joints, cinv, seg_steps, integrator, seg_h):
-    """Residuals (S, K, 6), Jacobian (S, 6K, 6K) and cost (S,) of the multiple-shooting system."""
+    """Residuals ``r (S, K, 6)``, Jacobian blocks and cost ``(S,)`` of the multiple-shooting system.
+
+    Blocks (all ``(S, K, 6, 6)``): ``dm[j] = dr_j/dm``, ``dgj[j] = dr_j/dg_j``, ``dgn[j] = dr_j/dg_{j+1}``
+    (``dgj[0]`` and ``dgn[K-1]`` belong to the fixed end poses and are not used).
+    """
     S, Kp1 = joints.shape[:2]
     K = Kp1 - 1
     gj = joints[:, :K]                                                   # (S, K, 4, 4)
-    mu = np.einsum('skba,sb->ska', se3.Ad(gj), m)                       # Ad_{g_j}^T m
+    Adg = se3.Ad(gj)
+    mu = np.einsum('skba,sb->ska', Adg, m)                               # Ad_{g_j}^T m
     delta = _FD_REL * (1.0 + np.abs(mu))                                 # (S, K, 6)
     pts = np.repeat(mu[:, :, None, :], 7, axis=2)                        # (S, K, 7, 6)
     idx = np.arange(6)
@@ -73,26 +78,70 @@ def _evaluate(m, joints, cinv, seg_steps, integrator, seg_h):
     R, p, _, J = propagate(pts.reshape(-1, 6), cb, seg_steps, integrator, h=hb)
     h = se3.make_pose(R, p).reshape(S, K, 7, 4, 4)
     nxt_inv = se3.inverse(joints[:, 1:])                                # (S, K, 4, 4)
-    E = nxt_inv[:, :, None] @ gj[:, :, None] @ h                         # (S, K, 7, 4, 4)
+    E = (nxt_inv @ gj)[:, :, None] @ h                                   # (S, K, 7, 4, 4)
     res = se3.log(E)                                                     # (S, K, 7, 6)
     r = res[:, :, 0]
     G = np.swapaxes((res[:, :, 1:] - r[:, :, None]) / delta[:, :, :, None], 2, 3)   # (S, K, 6, 6)
     h0, E0 = h[:, :, 0], E[:, :, 0]
     Jri = _jr_inv(r)
-    jac = np.zeros((S, 6 * K, 6 * K))
-    AdT = np.swapaxes(se3.Ad(gj), -1, -2)
-    dm = G @ AdT                                                          # (S, K, 6, 6)
+    dm = G @ np.swapaxes(Adg, -1, -2)
     dgj = G @ _kmat(mu) + Jri @ se3.Ad(se3.inverse(h0))
     dgn = -Jri @ se3.Ad(se3.inverse(E0))
-    for j in range(K):
-        rows = slice(6 * j, 6 * j + 6)
-        jac[:, rows, 0:6] = dm[:, j]
-        if j >= 1:
-            jac[:, rows, 6 * j:6 * j + 6] = dgj[:, j]
-        if j + 1 <= K - 1:
-            jac[:, rows, 6 * (j + 1):6 * (j + 1) + 6] = dgn[:, j]
     cost = J.reshape(S, K, 7)[:, :, 0].sum(axis=1)
-    return r.reshape(S, 6 * K), jac, cost
+    return r, (dm, dgj, dgn), cost
+
+
+def _normal_blocks(r, blocks):
+    """Blocks of ``A = J^T J`` and ``b = -J^T r`` (arrowhead: block-tridiagonal in the joints,
+    dense border for ``m``).  Returns ``Tdiag (S,K-1,6,6)``, ``Toff (S,K-2,6,6)`` (joint j, j+1),
+    ``C (S,K-1,6,6)`` (joint, m), ``Amm (S,6,6)``, ``by (S,K-1,6)``, ``bm (S,6)``."""
+    dm, dgj, dgn = blocks
+    tr = lambda X: np.swapaxes(X, -1, -2)  # noqa: E731
+    Amm = np.einsum('skia,skib->sab', dm, dm)
+    bm = -np.einsum('skia,ski->sa', dm, r)
+    # joint j (1..K-1) appears in residual j (as dgj[j]) and residual j-1 (as dgn[j-1])
+    Tdiag = tr(dgj[:, 1:]) @ dgj[:, 1:] + tr(dgn[:, :-1]) @ dgn[:, :-1]
+    Toff = tr(dgj[:, 1:-1]) @ dgn[:, 1:-1]
+    C = tr(dgj[:, 1:]) @ dm[:, 1:] + tr(dgn[:, :-1]) @ dm[:, :-1]
+    by = -(np.einsum('skia,ski->ska', dgj[:, 1:], r[:, 1:]) + np.einsum('skia,ski->ska', dgn[:, :-1], r[:, :-1]))
+    return Tdiag, Toff, C, Amm, by, bm
+
+
+def _solve_arrow(Tdiag, Toff, C, Amm, by, bm, lam):
+    """Solve the damped normal equations ``(A + lam diag(A)) x = b`` by block-tridiagonal
+    elimination of the joints (block Cholesky-like, stable for the SPD damped system) and a 6x6
+    Schur complement for ``m``: O(K) small solves instead of one dense (6K)^3 solve."""
+    S, n = Tdiag.shape[:2]
+    eye = np.eye(6)
+    lam = lam[:, None, None]
+
+    def damp(A):
+        d = np.einsum('...ii->...i', A)
+        lm = lam[..., None] if A.ndim == 4 else lam
+        return A + lm * (eye * (d[..., None, :] + 1e-12 * (1.0 + d.max(-1))[..., None, None]))
+
+    Amm_d = damp(Amm)
+    if n == 0:
+        return np.zeros((S, 0)), np.linalg.solve(Amm_d, bm[..., None])[..., 0]
+    Td = damp(Tdiag)
+    rhs = np.concatenate([by[..., None], C], axis=-1)                    # (S, n, 6, 7)
+    Dp = [Td[:, 0]]
+    Rp = [rhs[:, 0]]
+    for j in range(1, n):
+        U = Toff[:, j - 1]                                              # block (j-1, j)
+        L = np.swapaxes(np.linalg.solve(Dp[-1], U), -1, -2)             # U^T D^-1 (D symmetric)
+        Dp.append(Td[:, j] - L @ U)
+        Rp.append(rhs[:, j] - L @ Rp[-1])
+    X = [None] * n
+    X[n - 1] = np.linalg.solve(Dp[n - 1], Rp[n - 1])
+    for j in range(n - 2, -1, -1):
+        X[j] = np.linalg.solve(Dp[j], Rp[j] - Toff[:, j] @ X[j + 1])
+    X = np.stack(X, axis=1)                                              # (S, n, 6, 7) = T^-1 [by, C]
+    Ty, TC = X[..., 0], X[..., 1:]
+    schur = Amm_d - np.einsum('snia,snib->sab', C, TC)
+    zm = np.linalg.solve(schur, (bm - np.einsum('snia,sni->sa', C, Ty))[..., None])[..., 0]
+    y = Ty - np.einsum('snab,sb->sna', TC, zm)
+    return y.reshape(S, -1), zm
 
 
 def _apply(m, joints, step):
@@ -114,6 +163,9 @@ def solve_multiple(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_st
     ``joints0[:, 0] = I`` and ``joints0[:, K] = D``; ``seg_steps`` integrator steps per segment;
     ``s_joints (K+1,)`` the virtual times of the joints (0 ... 1; segment j takes ``seg_steps``
     equal steps of ``(s_{j+1} - s_j) / seg_steps``); ``tol`` on the 2-norm of the stacked residual.
+    ``patience``: once a first start has converged after ``k`` iterations, the others get at most
+    ``patience * k + 10`` iterations in all (they are there to find other local optima, not to hold
+    up the answer); ``None`` disables it.
     """
     seg_h = np.diff(np.asarray(s_joints, dtype=float)) / seg_steps
     m = np.array(m0, dtype=float).reshape(-1, 6)
@@ -122,13 +174,11 @@ def solve_multiple(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_st
     cinv = np.asarray(cinv, dtype=float)
     per_start = cinv.ndim == 2
     with np.errstate(all='ignore'):
-        r, jac, cost = _evaluate(m, joints, cinv, seg_steps, integrator, seg_h)
-    nrm = np.linalg.norm(r, axis=1)
+        r, blocks, cost = _evaluate(m, joints, cinv, seg_steps, integrator, seg_h)
+    nrm = np.linalg.norm(r.reshape(S, -1), axis=1)
     nrm = np.where(np.isfinite(nrm), nrm, np.inf)
     lam = np.full(S, lam0)
     iters = np.zeros(S, dtype=int)
-    n = jac.shape[-1]
-    eye = np.eye(n)
     limit = max_iter
     for it in range(max_iter):
         if it >= limit:
@@ -137,22 +187,23 @@ def solve_multiple(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_st
         if not active.any():
             break
         a = np.flatnonzero(active)
-        Ja, ra = jac[a], r[a]
-        A = np.swapaxes(Ja, 1, 2) @ Ja
-        g = np.swapaxes(Ja, 1, 2) @ ra[:, :, None]
-        dA = np.einsum('sii->si', A)
-        damp = lam[a, None, None] * (eye * (dA[:, None, :] + 1e-12 * (1.0 + dA.max(axis=1))[:, None, None]))
-        try:
-            step = -np.linalg.solve(A + damp, g)[:, :, 0]
-        except np.linalg.LinAlgError:
-            step = -(np.linalg.pinv(A + damp) @ g)[:, :, 0]
-        mt, jt = _apply(m[a], joints[a], step)
         with np.errstate(all='ignore'):
-            rt, Jt, ct = _evaluate(mt, jt, cinv[a] if per_start else cinv, seg_steps, integrator, seg_h)
-        nt = np.linalg.norm(rt, axis=1)
-        ok = np.isfinite(nt) & (nt < nrm[a]) & np.all(np.isfinite(Jt), axis=(1, 2))
+            nb = _normal_blocks(r[a], tuple(B[a] for B in blocks))
+            try:
+                dy, dmm = _solve_arrow(*nb, lam[a])
+            except np.linalg.LinAlgError:
+                lam[a] *= 8.0
+                iters[a] += 1
+                continue
+            step = np.concatenate([dmm, dy], axis=1)
+            mt, jt = _apply(m[a], joints[a], step)
+            rt, bt, ct = _evaluate(mt, jt, cinv[a] if per_start else cinv, seg_steps, integrator, seg_h)
+        nt = np.linalg.norm(rt.reshape(len(a), -1), axis=1)
+        ok = np.isfinite(nt) & (nt < nrm[a]) & np.all([np.all(np.isfinite(B), axis=(1, 2, 3)) for B in bt], axis=0)
         acc = a[ok]
-        m[acc], joints[acc], r[acc], jac[acc], cost[acc], nrm[acc] = mt[ok], jt[ok], rt[ok], Jt[ok], ct[ok], nt[ok]
+        m[acc], joints[acc], r[acc], cost[acc], nrm[acc] = mt[ok], jt[ok], rt[ok], ct[ok], nt[ok]
+        for B, Bt in zip(blocks, bt):
+            B[acc] = Bt[ok]
         lam[acc] = np.maximum(lam[acc] * 0.2, 1e-12)
         lam[a[~ok]] *= 8.0
         iters[a] += 1

@@ -21,6 +21,7 @@ precision: single shooting cannot even represent the answer to 1e-9.  On ``K`` s
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -55,6 +56,11 @@ DEFAULTS = {
 
 def load_defaults() -> dict:
     """Defaults from ``config/planner.yaml`` of ``auv_planner`` (falls back to :data:`DEFAULTS`)."""
+    return dict(_load_defaults())
+
+
+@functools.lru_cache(maxsize=1)
+def _load_defaults() -> dict:
     out = dict(DEFAULTS)
     try:
         import yaml
@@ -243,7 +249,7 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
         prev_K = K
         n = steps // K
         s_j = joint_times(K, lam, graded=(mesh == 'graded'))
-        names, m0, G0 = initial_guesses(D, c, actuation, s_j)
+        names, m0, G0 = initial_guesses(D, c, actuation, s_j, extra=attempt > 0)
         n_coarse = min(n, int(cfg['coarse_steps_per_segment']))
         res = solve_multiple(m0, G0, cinv, n_coarse, integrator, s_j, tol=tol if n_coarse == n else 1e-7,
                              max_iter=max_iter * (1 + attempt))
