@@ -91,14 +91,17 @@ def _timing(repeats: int) -> dict:
         plant = Plant(pm, lim, Disturbances(DisturbanceConfig.preset('paper'), seed=sc.seed, dt=sc.plant_dt),
                       dt=sc.plant_dt, g0=sc.g0)
         taus = res.series['tau'].tolist()
+        ratio = sc.control_ratio
         w0, c0 = time.perf_counter(), time.process_time()
         for tau in taus:
-            plant.step(tau)
+            for _ in range(ratio):
+                plant.step(tau)
         plant_walls.append(time.perf_counter() - w0)
         plant_cpus.append(time.process_time() - c0)
     wall, cpu = statistics.median(walls), statistics.median(cpus)
     pw, pc = statistics.median(plant_walls), statistics.median(plant_cpus)
-    return {'duration_s': sc.duration, 'repeats': repeats, 'closed_loop_wall_s': wall, 'closed_loop_cpu_s': cpu,
+    return {'duration_s': sc.duration, 'repeats': repeats, 'control_dt': sc.control_dt, 'plant_dt': sc.plant_dt,
+            'closed_loop_wall_s': wall, 'closed_loop_cpu_s': cpu,
             'realtime_factor_wall': sc.duration / wall, 'realtime_factor_cpu': sc.duration / cpu,
             'plant_alone_wall_s': pw, 'plant_alone_cpu_s': pc,
             'plant_alone_realtime_factor_cpu': sc.duration / pc,

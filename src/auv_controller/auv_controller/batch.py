@@ -203,13 +203,10 @@ def run_scenario(scenario: Scenario | str, *, variant: str = 'full', seed: int |
     for k in ('nu', 'V_star', 'V_star_dot', 'V_ref', 'd_hat', 'd', 'd_smooth', 'tau', 'tau_demand'):
         S[k] = np.empty((n_ctl, 6))
     S['saturated'] = np.empty((n_ctl, 6), dtype=bool)
-    d_sum = np.zeros(6)
-    s_sum = np.zeros(6)
     wall0 = time.perf_counter()
     for k in range(n_ctl):
-        t = times[k]
         g, nu = plant.g, plant.nu
-        out = core.step(t, g, nu)
+        out = core.step(times[k], g, nu)
         S['g'][k] = g
         S['nu'][k] = nu
         S['g_star'][k] = out.g_star
@@ -220,18 +217,22 @@ def run_scenario(scenario: Scenario | str, *, variant: str = 'full', seed: int |
         S['tau'][k] = out.tau
         S['tau_demand'][k] = out.tau_demand
         S['saturated'][k] = out.saturated
-        # The disturbance over the interval that ended at t (what d_hat_k estimates); 0 at k = 0.
-        S['d'][k] = d_sum / ratio if k else 0.0
-        S['d_smooth'][k] = s_sum / ratio if k else 0.0
-        d_sum[:] = 0.0
-        s_sum[:] = 0.0
         tau = out.tau.tolist()
         for _ in range(ratio):
-            ts = plant.t
-            res = plant.step(tau)
-            d_sum += res.d
-            s_sum += dist.smooth_tuple(ts)
+            plant.step(tau)
     wall = time.perf_counter() - wall0
+    # Diagnostics, after the timed loop: the disturbance the plant applied over each control
+    # interval (a pure function of the seed and the plant's step times t0 + j h, so recomputing it
+    # gives the plant's values exactly), and its smooth part; sample k describes the interval that
+    # ended at t_k, which is what d_hat_k estimates (0 at k = 0).
+    n_plant = n_ctl * ratio
+    t_plant = [plant.t0 + j * plant.dt for j in range(n_plant)]
+    d_all = np.array([dist.force_tuple(tj) for tj in t_plant]).reshape(n_ctl, ratio, 6).mean(axis=1)
+    s_all = np.array([dist.smooth_tuple(tj) for tj in t_plant]).reshape(n_ctl, ratio, 6).mean(axis=1)
+    S['d'][0] = 0.0
+    S['d'][1:] = d_all[:-1]
+    S['d_smooth'][0] = 0.0
+    S['d_smooth'][1:] = s_all[:-1]
     if not (np.all(np.isfinite(S['nu'])) and np.all(np.isfinite(S['g']))):
         raise FloatingPointError(f'scenario {scenario.name}: the closed loop diverged (non-finite state)')
     S['t'] = times

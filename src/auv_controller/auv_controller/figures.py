@@ -82,7 +82,7 @@ def save_figures(result, out_dir: str | Path, limits=None) -> list[Path]:
     # 2. Applied vs estimated disturbances (paper Fig. 2).
     fig, axs = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
     for i, ax in enumerate(axs.T.ravel()):
-        ax.plot(t, S['d'][:, i], color='0.75', lw=0.4, label='applied d')
+        ax.plot(t, S['d'][:, i], color='0.75', lw=0.4, label='applied d (mean over each control step)')
         ax.plot(t, S['d_smooth'][:, i], 'C0', lw=1.2, label='smooth part of d')
         ax.plot(t, S['d_hat'][:, i], 'C3', lw=1.0, label='estimate d_hat')
         ax.set_ylabel(f'{_AXES[i]} [{_UNITS[i]}]')

@@ -87,17 +87,17 @@ _CRAB_STEP = 0.02     # m/s, largest change of the crab velocities per control s
 
 
 def model_N(model, nu, R) -> list[float]:
-    """``N(nu, eta)`` of one state as 6 floats: ``nu`` 6 numbers, ``R`` (3, 3) attitude.
+    """``N(nu, eta)`` of one state as 6 floats: ``nu`` 6 numbers, ``R`` (3, 3) attitude (array or nested).
 
-    Uses the model's unchecked float path when it has one (``Remus100._N0`` on ``R^T e3``, ~20x
-    faster than the checked, batched ``N``; the same arithmetic, so the same bits), else ``model.N``.
+    Uses the model's unchecked float path when it has one (``Remus100.N_single`` on ``k = R^T e3``,
+    ~20x faster than the checked, batched ``N``; the same arithmetic, so the same bits), else
+    ``model.N``.
     """
-    fast = getattr(model, '_N0', None)
+    fast = getattr(model, 'N_single', None)
     if fast is not None:
         k = R[2]
-        return list(fast(*(float(x) for x in nu), float(k[0]), float(k[1]), float(k[2])))
-    R = np.asarray(R, dtype=float)
-    return np.asarray(model.N(np.asarray(nu, dtype=float), R), dtype=float).tolist()
+        return list(fast([float(x) for x in nu], (float(k[0]), float(k[1]), float(k[2]))))
+    return np.asarray(model.N(np.asarray(nu, dtype=float), np.asarray(R, dtype=float)), dtype=float).tolist()
 
 
 def _positive(name: str, value, allow_zero: bool = False) -> float:
@@ -188,7 +188,7 @@ class UnderactuatedLOS:
 
     name = 'los'
 
-    def __init__(self, lookahead: float = 3.0, k_x: float = 0.4, du_max: float = 0.6, k_R: float = 1.0,
+    def __init__(self, lookahead: float = 1.5, k_x: float = 0.4, du_max: float = 0.6, k_R: float = 1.0,
                  psi_max: float = math.radians(60.0), theta_max: float = math.radians(35.0), u_min: float = 0.3,
                  crab: str = 'observer', hold_mode: str = 'loiter', u_hold: float = 0.3, hold_band: float = 0.3,
                  loiter_radius: float = 1.0, loiter_speed: float = 0.2):

@@ -62,7 +62,7 @@ def compute_metrics(series: dict, gd: np.ndarray, T_f: float, control_dt: float,
     smooth_mag = np.linalg.norm(series['d_smooth'], axis=1)[after]
     smooth_rms = _rms(smooth_mag)
     ratio = None if not smooth_rms else _rms(smooth_err) / smooth_rms
-    sat_time = (np.sum(series['saturated'], axis=0) * control_dt).tolist()
+    sat_time = [round(float(c) * control_dt, 9) for c in np.sum(series['saturated'], axis=0)]
     out = {
         'T_f': float(T_f),
         'duration': float(len(t) * control_dt if duration is None else duration),

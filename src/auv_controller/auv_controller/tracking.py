@@ -66,6 +66,7 @@ class OuterLoop:
         self.limits = limits
         if limits is not None and not callable(getattr(limits, 'saturate', None)):
             raise ValueError(f'limits must provide saturate(tau), got {type(limits).__name__}')
+        self._single = getattr(limits, 'saturate_single', None)
         self._diag_k3 = np.allclose(self.k3, np.diag(np.diag(self.k3)))
         self._k3_diag = np.diag(self.k3).copy()
 
@@ -88,5 +89,8 @@ class OuterLoop:
             raise FloatingPointError(f'outer loop produced a non-finite force {tau!r} (nu={nu!r}, V_ref={V_ref!r})')
         if self.limits is None:
             return OuterLoopOutput(tau, tau.copy(), np.zeros(6, dtype=bool))
-        applied, mask = self.limits.saturate(tau)
-        return OuterLoopOutput(tau, np.asarray(applied, dtype=float), np.asarray(mask, dtype=bool))
+        if self._single is not None:
+            applied, mask, _ = self._single(tau.tolist())       # float path, same clipping
+        else:
+            applied, mask = self.limits.saturate(tau)
+        return OuterLoopOutput(tau, np.array(applied, dtype=float), np.array(mask, dtype=bool))
