@@ -445,3 +445,37 @@ def test_custom_data_round_trip_also_when_unfinished(tmp_path):
         assert custom['writer'] == 'auv_msgs_py.bag'
     with pytest.raises(BagError, match='string'):
         BagRecorder(tmp_path / 'c').set_custom_data('k', 1)
+
+
+def test_split_and_compressed_bags_as_ros2_bag_writes_them(tmp_path):
+    """Bags from a real `ros2 bag record`: split into several files, or zstd-compressed."""
+    from rclpy.serialization import serialize_message
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+
+    msgs = [wrench(i, np.full(6, float(i))) for i in range(20)]
+    for part, rng in (('a', range(0, 10)), ('b', range(10, 20))):
+        with BagRecorder(tmp_path / part) as rec:
+            rec.add_topic(*WRENCH)
+            for i in rng:
+                rec.write(WRENCH[0], msgs[i], i)
+    (tmp_path / 'b' / 'b.mcap').rename(tmp_path / 'a' / 'a_1.mcap')
+    meta_path = tmp_path / 'a' / 'metadata.yaml'
+    doc = yaml.safe_load(meta_path.read_text())
+    info = doc['rosbag2_bagfile_information']
+    info['relative_file_paths'] = ['a.mcap', 'a_1.mcap']
+    info['message_count'] = 20
+    info['topics_with_message_count'][0]['message_count'] = 20
+    info['duration'] = {'nanoseconds': 19}
+    info['files'] = [dict(info['files'][0]), dict(info['files'][0], path='a_1.mcap')]
+    meta_path.write_text(yaml.safe_dump(doc))
+    assert [m for _, _, m in read_bag(tmp_path / 'a')] == msgs
+    assert bag_info(tmp_path / 'a').message_count == 20
+
+    w = Writer(tmp_path / 'z', version=9, storage_plugin=StoragePlugin.MCAP)
+    w.set_compression(CompressionMode.FILE, CompressionFormat.ZSTD)
+    w.open()
+    conn = w.add_connection(WRENCH[0], WRENCH[1], typestore=bag._typestore())
+    for i, m in enumerate(msgs):
+        w.write(conn, i, serialize_message(m))
+    w.close()
+    assert [m for _, _, m in read_bag(tmp_path / 'z')] == msgs

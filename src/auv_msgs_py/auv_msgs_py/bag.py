@@ -455,35 +455,37 @@ class _Opened:
     messages: Any  # callable(topics: set[str] | None) -> iterator of (topic, t_ns, bytes)
 
 
-def _storage_file(path: Path) -> tuple[str, Path]:
-    """(storage id, storage file) of a bag directory or a bare ``.mcap`` / ``.db3`` file."""
+def _storage_file(path: Path) -> tuple[str, list[Path], bool]:
+    """(storage id, storage files, compressed) of a bag directory or a bare ``.mcap`` / ``.db3`` file."""
     if not path.exists():
         raise BagError(f'{path}: no such bag')
     if path.is_file():
         kinds = {'.mcap': 'mcap', '.db3': 'sqlite3'}
         if path.suffix not in kinds:
             raise BagError(f'{path}: not a bag (expected a directory, a .mcap or a .db3 file)')
-        return kinds[path.suffix], path
+        return kinds[path.suffix], [path], False
     meta = path / 'metadata.yaml'
     if meta.is_file():
         try:
             info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
             storage = info['storage_identifier']
             files = [path / Path(p).name for p in info['relative_file_paths']]
+            compressed = bool(info.get('compression_mode')) and str(info.get('compression_mode')).lower() != 'none'
         except Exception as exc:  # noqa: BLE001 - yaml errors, wrong layout
             raise BagError(f'{meta}: not a rosbag2 metadata file ({type(exc).__name__}: {exc})'.splitlines()[0]) \
                 from None
         if storage not in STORAGES:
             raise BagError(f'{path}: storage {storage!r} is not supported (only {", ".join(STORAGES)})')
-        if len(files) != 1:
-            raise BagError(f'{path}: bags split into {len(files)} files are not supported')
-        if not files[0].is_file():
-            raise BagError(f'{path}: storage file {files[0].name} is missing')
-        return storage, files[0]
+        if not files:
+            raise BagError(f'{path}: metadata.yaml lists no storage file')
+        missing = [f.name for f in files if not f.is_file()]
+        if missing:
+            raise BagError(f'{path}: storage file {missing[0]} is missing')
+        return storage, files, compressed
     found = sorted(path.glob('*.mcap')) + sorted(path.glob('*.db3'))
     if len(found) != 1:
         raise BagError(f'{path}: not a bag (no metadata.yaml and {len(found)} storage files)')
-    return ('mcap' if found[0].suffix == '.mcap' else 'sqlite3'), found[0]
+    return ('mcap' if found[0].suffix == '.mcap' else 'sqlite3'), found, False
 
 
 def _mcap_complete(file: Path) -> bool:
@@ -689,33 +691,50 @@ def _open(path: str | os.PathLike, recover: bool) -> _Opened:
 
 
 def _open_storage(path: Path, recover: bool) -> _Opened:
-    storage, file = _storage_file(path)
-    if storage == 'mcap':
-        try:
-            with file.open('rb') as f:
-                head = f.read(8)
-        except OSError as exc:
-            raise BagError(f'{path}: cannot open {file.name}: {exc.strerror}') from None
-        if head != _MCAP_MAGIC:
-            raise BagError(f'{path}: {file.name} is not an MCAP file (bad magic {head!r})')
-        complete = _mcap_complete(file)
-    else:
-        complete = _sqlite_complete(path, file)
+    storage, files, compressed = _storage_file(path)
+    if compressed:
+        # zstd-compressed bags (ros2 bag record --compression-mode): rosbags reads them; no recovery.
+        return _open_complete(path, storage, files[0])
+    complete = True
+    for file in files:
+        if storage == 'mcap':
+            try:
+                with file.open('rb') as f:
+                    head = f.read(8)
+            except OSError as exc:
+                raise BagError(f'{path}: cannot open {file.name}: {exc.strerror}') from None
+            if head != _MCAP_MAGIC:
+                raise BagError(f'{path}: {file.name} is not an MCAP file (bad magic {head!r})')
+            complete = complete and _mcap_complete(file)
+        else:
+            complete = _sqlite_complete(path, file) and complete
     if complete:
         try:
-            return _open_complete(path, storage, file)
+            return _open_complete(path, storage, files[0])
         except BagError:
             if not recover:
                 raise
     elif not recover:
         what = 'has no MCAP footer' if storage == 'mcap' else 'was never closed'
-        raise BagError(f'{path}: bag is incomplete or truncated ({file.name} {what}: the recorder stopped '
+        raise BagError(f'{path}: bag is incomplete or truncated ({files[-1].name} {what}: the recorder stopped '
                        f'without closing it, or the file was cut); read what is intact with recover=True '
                        f'or `auv-bag recover {path}`')
-    topics, msgs, note = (_recover_mcap if storage == 'mcap' else _recover_sqlite)(path, file)
+    topics: dict[str, TopicInfo] = {}
+    msgs: list = []
+    notes = []
+    for file in files:
+        t, m, note = (_recover_mcap if storage == 'mcap' else _recover_sqlite)(path, file)
+        for name, ti in t.items():
+            old = topics.get(name)
+            topics[name] = ti if old is None else TopicInfo(name, ti.msgtype, old.count + ti.count, old.qos,
+                                                           old.type_hash)
+        msgs.extend(m)
+        if note:
+            notes.append(f'{file.name}: {note}' if len(files) > 1 else note)
+    msgs.sort(key=lambda x: x[0])
     count = len(msgs)
     info = BagInfo(path, storage, False, topics, count, msgs[0][0] if msgs else 0, msgs[-1][0] if msgs else 0,
-                   note or 'recovered')
+                   '; '.join(notes) or 'recovered')
 
     def messages(wanted):
         for t_ns, topic, data in msgs:
