@@ -268,5 +268,13 @@ def test_uses_the_streamed_reference_when_asked(ctx):
     world.tick(T0)
     assert spin_until(ex, lambda: world.answers(T0), 5.0)
     assert ctl._last_source == 'stream'
+    # auto: the streams are subscribed only until a trajectory arrives; stream: always
+    assert len(ctl._stream_subs) == 3
+    assert ctl.set_parameters([Parameter('reference_source', value='trajectory')])[0].successful
+    assert ctl._stream_subs == []
+    assert ctl.set_parameters([Parameter('reference_source', value='auto')])[0].successful
+    assert len(ctl._stream_subs) == 3
+    world.publish_reference()
+    assert spin_until(ex, lambda: ctl._reference is not None) and ctl._stream_subs == []
     assert conversions.wrench_to_array(world.answers(T0)[0], BODY)[0] > 0.0   # behind the reference: push
     teardown(ex, ctl, world)

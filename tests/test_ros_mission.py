@@ -115,10 +115,10 @@ def test_qos_of_every_endpoint_matches_the_contract(tmp_path):
                          'planner/path': 'planner_node', 'planner/reference': 'planner_node',
                          'planner/twist_ref': 'planner_node', 'planner/accel_ref': 'planner_node',
                          'planner/pose_ref': 'planner_node', '/diagnostics': 'sim_node'}
+        # (the mission's controller samples planner/reference; it subscribes the streamed references only
+        # with reference_source stream/auto: tests/test_ros_controller.py)
         expected_subs = {'odom': {'controller_node', 'planner_node'}, 'controller/wrench': {'sim_node'},
-                         'planner/reference': {'controller_node'}, 'planner/pose_ref': {'controller_node'},
-                         'planner/twist_ref': {'controller_node'}, 'planner/accel_ref': {'controller_node'},
-                         'goal_pose': {'planner_node'}}
+                         'planner/reference': {'controller_node'}, 'goal_pose': {'planner_node'}}
 
         def endpoints(name, kind):
             fn = probe.get_publishers_info_by_topic if kind == 'pub' else probe.get_subscriptions_info_by_topic

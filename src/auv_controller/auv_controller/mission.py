@@ -41,10 +41,12 @@ class MissionError(RuntimeError):
 
 
 CLOCK_START = 1.0          # the sim's first stamp [s] (time 0 means "no clock yet" to rclpy)
-# /clock every 20 ms of sim time, not with every 10 ms step: the nodes use the clock only for their
-# timers (50 Hz reference stream at most, diagnostics, the 0.5 s watchdog), never for the control
-# step (which runs on the odometry stamps), and each /clock message costs every node a callback.
-CLOCK_PERIOD = 0.02
+# /clock every 0.1 s of sim time, not with every step: the nodes use the clock only for their timers
+# (the planner's reference stream, diagnostics, the 0.5 s watchdog), never for the control step (which
+# runs on the odometry stamps), and each /clock message costs every node a callback plus the timers it
+# makes due, all in the odometry->wrench chain of a one-process run (measured: benchmarks/ros.py).
+CLOCK_PERIOD = 0.1
+REFERENCE_RATE = 10.0      # [Hz] of the planner's streamed references in the mission (= 1 / CLOCK_PERIOD)
 NODE_NAMES = ('planner_node', 'controller_node', 'sim_node')
 _MODULES = {'planner_node': 'auv_planner.node', 'controller_node': 'auv_controller.node',
             'sim_node': 'auv_sim.node'}
@@ -95,7 +97,8 @@ def node_parameters(scenario, out_dir: str | Path, *, real_time_factor: float = 
             'goal_position': goal_xyz, 'goal_rpy': goal_rpy, 'weights': [float(w) for w in pl['weights']],
             'actuation': sc.actuation, 'steps': int(pl['steps']), 'integrator': pl['integrator'],
             'time_law': pl['time_law'], 'limit_fraction': float(pl['limit_fraction']),
-            'reference_dt': float(sc.control_dt), 'start_time': CLOCK_START, 'plan_on_start': True,
+            'reference_dt': float(sc.control_dt), 'reference_rate': REFERENCE_RATE, 'start_time': CLOCK_START,
+            'plan_on_start': True,
             'log_file': logs['planner'],
         },
         'controller_node': {

@@ -180,11 +180,8 @@ class ControllerNode(Node):
         self.create_subscription(topics.ODOM.type, topics.ODOM.name, self._on_odom, topics.ODOM.qos)
         self.create_subscription(topics.REFERENCE.type, topics.REFERENCE.name, self._on_reference,
                                  topics.REFERENCE.qos)
-        self.create_subscription(topics.POSE_REF.type, topics.POSE_REF.name, self._on_pose_ref, topics.POSE_REF.qos)
-        self.create_subscription(topics.TWIST_REF.type, topics.TWIST_REF.name, self._on_twist_ref,
-                                 topics.TWIST_REF.qos)
-        self.create_subscription(topics.ACCEL_REF.type, topics.ACCEL_REF.name, self._on_accel_ref,
-                                 topics.ACCEL_REF.qos)
+        self._stream_subs: list = []
+        self._update_stream_subscriptions()
         self._watchdog_timer = self.create_timer(p['watchdog_timeout'] / 4.0, self._watchdog)
         self.create_timer(p['diagnostics_period'], self._publish_diagnostics)
 
@@ -231,6 +228,8 @@ class ControllerNode(Node):
                 self.core = self._new_core(self.core.trajectory)
             self.get_logger().info(f'controller settings changed: {changed["controller_overrides"]}; '
                                    'observer restarted')
+        if 'reference_source' in changed:
+            self._update_stream_subscriptions()
         if 'watchdog_timeout' in changed:
             self.destroy_timer(self._watchdog_timer)
             self._watchdog_timer = self.create_timer(changed['watchdog_timeout'] / 4.0, self._watchdog)
@@ -238,6 +237,24 @@ class ControllerNode(Node):
     def _new_core(self, trajectory):
         from auv_controller.core import ControllerCore
         return ControllerCore(trajectory, self.model, self.limits, self.config, actuation=self.p['actuation'])
+
+    def _update_stream_subscriptions(self) -> None:
+        """Subscribe the streamed references only while they can be used: ``stream``, or ``auto`` before
+        the first trajectory (three callbacks at the planner's rate that a trajectory run never reads)."""
+        source = self.p['reference_source']
+        wanted = source == 'stream' or (source == 'auto' and self._reference is None)
+        if wanted and not self._stream_subs:
+            self._stream_subs = [
+                self.create_subscription(topics.POSE_REF.type, topics.POSE_REF.name, self._on_pose_ref,
+                                         topics.POSE_REF.qos),
+                self.create_subscription(topics.TWIST_REF.type, topics.TWIST_REF.name, self._on_twist_ref,
+                                         topics.TWIST_REF.qos),
+                self.create_subscription(topics.ACCEL_REF.type, topics.ACCEL_REF.name, self._on_accel_ref,
+                                         topics.ACCEL_REF.qos)]
+        elif not wanted and self._stream_subs:
+            for sub in self._stream_subs:
+                self.destroy_subscription(sub)
+            self._stream_subs = []
 
     # ---------------------------------------------------------------- references in
     def _on_reference(self, msg) -> None:
@@ -255,6 +272,7 @@ class ControllerNode(Node):
         self._reference = reference
         self._reference_stamp_ns = stamp_ns
         self._plan_adapter = None
+        self._update_stream_subscriptions()
         self.get_logger().info(f'new reference: {len(reference.t_ns)} samples, {reference.T_end:.2f} s, '
                                f'starting at t = {stamp_ns * 1e-9:.3f} s')
 

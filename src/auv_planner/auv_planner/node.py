@@ -323,7 +323,9 @@ class PlannerNode(Node):
             return
         g, V, V_dot = self.sampled.sample(now_ns - self.plan_stamp_ns)
         stamp = conversions.time_from_ns(now_ns)
-        self.pub_pose.publish(conversions.pose_stamped(g, stamp, self.world_frame))
+        pose = topics.POSE_REF.type(header=conversions.header_msg(stamp, self.world_frame))
+        pose.pose = conversions.pose_msg_from_pq(g[:3, 3], se3.rotmat_to_quat_single(g))   # per-tick fast path
+        self.pub_pose.publish(pose)
         self.pub_twist.publish(conversions.twist_stamped(V, stamp, self.body_frame))
         self.pub_accel.publish(conversions.accel_stamped(V_dot, stamp, self.body_frame))
 
