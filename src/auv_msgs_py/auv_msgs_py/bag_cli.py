@@ -1,12 +1,24 @@
 """``auv-bag``: look into, replay, repair and analyse rosbag2 bags without the ROS command line.
 
-    auv-bag info BAG [--json] [--recover]
-    auv-bag play BAG [--rate R] [--topics T ...] [--clock] [--delay S] [--wait-for-subscribers]
+    auv-bag info BAG [--json] [--check] [--recover]
+    auv-bag play BAG [--rate R] [--topics T ...] [--clock] [--delay S] [--wait-for-subscribers S]
     auv-bag recover BAG [--out NEW] [--storage mcap|sqlite3]
+    auv-bag plot BAG --out DIR [--params F] [--sim-params F] [--metrics FILE.json]
+    auv-bag replay-controller BAG [--params F] [--overrides YAML] [--epoch-ns N] [--out F.npz] [--check]
 
 ``play`` publishes the recorded CDR bytes unchanged with the recorded QoS, spaced as recorded
 (divided by ``--rate``; ``--rate 0`` = as fast as possible); ``--clock`` publishes
 ``/clock`` from the bag's time before each message (and leaves out a recorded ``/clock``).
+
+``replay-controller`` feeds the recorded odometry and plan through
+``auv_controller.core.ControllerCore`` built as ``controller_node`` builds it and compares its
+wrench and disturbance estimate with the recorded ones (bit for bit with the run's parameters;
+``--overrides "{k3: 25.0}"`` tries new gains on old data).  ``plot`` rebuilds the mission's
+time series (``auv_controller.metrics`` layout) from the bag and draws
+``auv_controller.figures``.  Node parameters come from the bag's ``custom_data``
+(``params/<node>``, ``controller_config``), else from the mission's ``params/`` folder beside
+the bag, else from the package defaults.
+
 A bag that is not a bag, or is truncated or corrupt, gives a one-line error and exit status 2;
 ``--recover`` reads what is intact (up to the last flush of a killed recorder).
 """
