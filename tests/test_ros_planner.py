@@ -179,11 +179,30 @@ def test_bad_goals_are_dropped_and_counted(ctx):
     nan.pose.position.x = math.nan
     nonunit = conversions.pose_stamped(np.eye(4), stamp, WORLD)
     nonunit.pose.orientation.w = 2.0
-    wrong = conversions.pose_stamped(np.eye(4), stamp, 'map')
+    wrong = conversions.pose_stamped(np.eye(4), stamp, 'odom')
     for m in (nan, nonunit, wrong):
         listener.goal.publish(m)
     assert spin_until(ex, lambda: node.drops.total == 3, 10.0)
     assert node.stats['plans'] == 1
+    ex.shutdown()
+    node.destroy_node()
+    listener.destroy_node()
+
+
+def test_a_rep105_goal_in_map_enu_is_converted_once(ctx):
+    from auv_msgs_py import frames
+    node = make(ctx)
+    listener = Listener(ctx)
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(node)
+    ex.add_node(listener)
+    assert spin_until(ex, lambda: listener.goal.get_subscription_count() > 0 and listener.refs, 10.0)
+    goal_ned = se3.make_pose(se3.rpy_to_rotmat(np.array([0.0, 0.0, 0.3])), np.array([5.0, 1.0, 0.0]))
+    goal_enu = frames.ned_to_enu_pose(goal_ned)              # what RViz sends in 'map'
+    assert np.allclose(goal_enu[:3, 3], [1.0, 5.0, 0.0])
+    listener.goal.publish(conversions.pose_stamped(goal_enu, conversions.time_from_ns(T0), 'map'))
+    assert spin_until(ex, lambda: node.stats['plans'] == 2, 20.0)
+    assert np.abs(se3.log(se3.inverse(goal_ned) @ node.plan.gd)).max() < 1e-12
     ex.shutdown()
     node.destroy_node()
     listener.destroy_node()

@@ -4,7 +4,8 @@ A thin shell around :func:`auv_planner.planner.plan`:
 
 * plans from its parameters (start, goal, weights, actuation, steps, integrator, time law) at
   start, and again on every ``goal_pose`` message, starting from the latest ``odom`` pose (a
-  goal before any odometry plans from the ``start_*`` parameters);
+  goal before any odometry plans from the ``start_*`` parameters); a goal in ``world_frame`` (NED) is
+  used as is, one in its REP-105 twin (``map``, ENU/FLU, e.g. from RViz) is converted once;
 * publishes, once per plan, ``planner/reference`` (the whole trajectory ``g*, V*, V_dot*`` sampled
   every ``reference_dt`` seconds, stamped with the simulated time at which the plan's ``t = 0``
   falls) and ``planner/path`` (its poses), both transient local so late joiners get them;
@@ -31,7 +32,7 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from auv_msgs_py import conversions, se3, topics
+from auv_msgs_py import conversions, frames, se3, topics
 from auv_msgs_py.diagnostics import ERROR, OK, WARN, DropCounter, make_array, make_status
 from auv_msgs_py.params import ParameterError, ParamSpec, declare_parameters, load_defaults
 from auv_msgs_py.paths import config_file
@@ -176,6 +177,10 @@ class PlannerNode(Node):
         self.model = Remus100(vehicle)
         self._vehicle = vehicle
         self.world_frame, self.body_frame = self.p['world_frame'], self.p['body_frame']
+        try:
+            self._enu_world_frame = frames.ned_to_enu_frame_id(self.world_frame)   # 'map' for 'map_ned'
+        except frames.FrameConversionError:
+            self._enu_world_frame = None
 
         self.plan = None
         self.plan_stamp_ns: int | None = None
@@ -302,8 +307,12 @@ class PlannerNode(Node):
 
     def _on_goal(self, msg) -> None:
         try:
-            gd = conversions.pose_stamped_to_pose(msg, frame_id=self.world_frame)
-        except conversions.ConversionError as exc:
+            if msg.header.frame_id == self._enu_world_frame:
+                # A REP-105 goal (RViz's "2D Goal Pose" in ``map``, ENU/FLU): converted once, here.
+                gd = frames.enu_to_ned_pose(conversions.pose_stamped_to_pose(msg, frame_id=self._enu_world_frame))
+            else:
+                gd = conversions.pose_stamped_to_pose(msg, frame_id=self.world_frame)
+        except (conversions.ConversionError, frames.FrameConversionError) as exc:
             self.drops.drop(topics.GOAL_POSE.name, str(exc))
             return
         latest = self._latest_odometry()
