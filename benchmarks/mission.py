@@ -39,7 +39,8 @@ def _row(res) -> dict:
     m = res.metrics
     row = {k: m[k] for k in SUMMARY_KEYS if k != 'scenario'}
     for k in ('manoeuvre_rms_velocity_error', 'manoeuvre_max_velocity_error', 'rms_velocity_error_axes',
-              'rms_position_error_m', 'max_attitude_error_rad', 'hold_rms_position_error_m', 'wall_time_s'):
+              'rms_position_error_m', 'max_attitude_error_rad', 'hold_rms_position_error_m', 'wall_time_s',
+              'rms_reference_tracking_error'):
         row[k] = m[k]
     return row
 
@@ -58,6 +59,8 @@ def _scenario_block(name: str) -> dict:
     on_m = block['full']['manoeuvre_rms_velocity_error']
     off_m = block['no-observer']['manoeuvre_rms_velocity_error']
     block['manoeuvre_velocity_error_ratio_no_observer'] = off_m / on_m if on_m else None
+    on_r, off_r = block['full']['rms_reference_tracking_error'], block['no-observer']['rms_reference_tracking_error']
+    block['reference_tracking_error_ratio_no_observer'] = off_r / on_r if on_r else None
     return block
 
 
@@ -131,7 +134,8 @@ def main(argv=None) -> int:
                 'observer_rms_error_smooth_ratio': {'aim': '<= 0.3', 'reached': f['observer_rms_error_smooth_ratio']},
                 'velocity_error_ratio_no_observer': {
                     'aim': '>= 3', 'reached': p['velocity_error_ratio_no_observer'],
-                    'manoeuvre_phase': p['manoeuvre_velocity_error_ratio_no_observer']},
+                    'manoeuvre_phase': p['manoeuvre_velocity_error_ratio_no_observer'],
+                    'outer_loop_tracking_of_V_ref': p['reference_tracking_error_ratio_no_observer']},
                 'realtime_factor': {'aim': '>= 200', 'reached_wall': out['timing']['realtime_factor_wall'],
                                     'reached_cpu': out['timing']['realtime_factor_cpu']},
             }

@@ -236,7 +236,8 @@ def run_scenario(scenario: Scenario | str, *, variant: str = 'full', seed: int |
     if not (np.all(np.isfinite(S['nu'])) and np.all(np.isfinite(S['g']))):
         raise FloatingPointError(f'scenario {scenario.name}: the closed loop diverged (non-finite state)')
     S['t'] = times
-    metrics = compute_metrics(S, scenario.gd, T_f, scenario.control_dt, duration=scenario.duration)
+    metrics = compute_metrics(S, scenario.gd, T_f, scenario.control_dt, duration=scenario.duration,
+                              actuated=limits.actuated)
     metrics['wall_time_s'] = wall
     metrics['realtime_factor'] = scenario.duration / wall if wall > 0 else None
     metrics['variant'] = variant

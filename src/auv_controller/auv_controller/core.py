@@ -205,7 +205,7 @@ class ControllerCore:
         """One control step at time ``t`` [s] with pose ``g`` (4, 4) and body twist ``nu`` (6,)."""
         g = np.asarray(g, dtype=float)
         nu = np.asarray(nu, dtype=float)
-        if g.shape != (4, 4) or nu.shape != (6,) or not (np.all(np.isfinite(g)) and np.all(np.isfinite(nu))):
+        if g.shape != (4, 4) or nu.shape != (6,) or not (np.isfinite(g).all() and np.isfinite(nu).all()):
             raise ValueError(f'controller step needs a finite pose (4, 4) and twist (6,), got {g.shape}, {nu.shape}')
         R = g[:3, :3]
         N_now = np.array(model_N(self.model, nu, R))

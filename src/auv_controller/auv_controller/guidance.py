@@ -259,7 +259,7 @@ class UnderactuatedLOS:
         return v, w
 
     def reference(self, g, nu, g_star, V_star, V_star_dot, d_hat=None, model=None):
-        holding = not np.any(V_star) and not np.any(V_star_dot)
+        holding = not np.asarray(V_star).any() and not np.asarray(V_star_dot).any()
         if holding and self.hold_mode == 'loiter':
             g_t, V_t = self._loiter_target(g, g_star)
             V_ref, V_ref_dot = self._track(g, nu, g_t, V_t, np.zeros(6), d_hat, model, shuttle=False)

@@ -16,7 +16,10 @@ Definitions:
 * observer error ``|d_hat - d|`` for ``t >= 5 s``; its smooth-part ratio
   ``RMS|d_hat - d_smooth| / RMS|d_smooth|`` (the random part is white at the plant step and
   cannot be estimated; ``NaN``-free: 0/0 is reported as ``None``);
-* saturation time per axis [s] (control samples with the axis clipped x control step).
+* saturation time per axis [s] (control samples with the axis clipped x control step);
+* ``rms_reference_tracking_error``: RMS of ``|nu - V_ref|`` over the actuated axes for ``t >= 5 s``:
+  how well the outer loop (22) tracks what it is asked to (the guidance's corrected reference),
+  the quantity the observer acts on directly.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ def _max(x: np.ndarray) -> float | None:
 
 
 def compute_metrics(series: dict, gd: np.ndarray, T_f: float, control_dt: float, t_skip: float = 5.0,
-                    duration: float | None = None) -> dict:
+                    duration: float | None = None, actuated=None) -> dict:
     """The metrics dict of a run (module docstring); plain floats, lists and None only (JSON-ready)."""
     t = series['t']
     g, g_star = series['g'], series['g_star']
@@ -51,6 +54,8 @@ def compute_metrics(series: dict, gd: np.ndarray, T_f: float, control_dt: float,
     att_err = se3.rotation_angle(se3.so3_log(np.swapaxes(g_star[:, :3, :3], -1, -2) @ g[:, :3, :3]))
     vel_err_axes = series['nu'] - series['V_star']
     vel_err = np.linalg.norm(vel_err_axes, axis=1)
+    act = np.ones(6, dtype=bool) if actuated is None else np.asarray(actuated, dtype=bool)
+    ref_err = np.linalg.norm((series['nu'] - series['V_ref'])[:, act], axis=1) if 'V_ref' in series else None
     man = (t >= t_skip) & (t <= T_f)
     hold = t >= T_f
     after = t >= t_skip
@@ -81,6 +86,7 @@ def compute_metrics(series: dict, gd: np.ndarray, T_f: float, control_dt: float,
         'max_velocity_error_axes': np.max(np.abs(vel_err_axes), axis=0).tolist(),
         'manoeuvre_rms_velocity_error': _rms(vel_err[man]),
         'manoeuvre_max_velocity_error': _max(vel_err[man]),
+        'rms_reference_tracking_error': None if ref_err is None else _rms(ref_err[after]),
         'observer_rms_error': _rms(obs_err),
         'observer_rms_error_smooth': _rms(smooth_err),
         'observer_rms_error_smooth_ratio': ratio,

@@ -85,7 +85,7 @@ class OuterLoop:
         tau = -fb + self.M @ V_ref_dot - N_now
         if d_hat is not None:
             tau = tau - d_hat
-        if not np.all(np.isfinite(tau)):
+        if not np.isfinite(tau).all():
             raise FloatingPointError(f'outer loop produced a non-finite force {tau!r} (nu={nu!r}, V_ref={V_ref!r})')
         if self.limits is None:
             return OuterLoopOutput(tau, tau.copy(), np.zeros(6, dtype=bool))
