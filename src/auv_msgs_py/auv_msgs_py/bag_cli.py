@@ -391,6 +391,9 @@ def replay_controller(path, *, params_file=None, overrides=None, epoch_ns=None, 
         out[f'compared_{label}'] = len(common)
         out[f'max_abs_diff_{label}'] = diff.max(axis=0).tolist() if common else None
         out[f'bit_identical_{label}'] = bool(common) and bool(np.array_equal(series[common], rec))
+    if not (out['bit_identical_tau'] and out['bit_identical_d_hat']) and not overrides and not stored:
+        out['hint'] = ('the bag stores no controller_config, so the replay used the controller.yaml installed now; '
+                       'if it changed since the run, give the run\'s settings with --params / --overrides')
     return out
 
 
