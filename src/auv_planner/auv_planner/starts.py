@@ -67,8 +67,30 @@ def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return se3.so3_exp(ax / sn * np.arctan2(sn, cs))
 
 
-def layer_path(D: np.ndarray, s: np.ndarray, sigma: float, tau: float, long_roll: bool = False) -> np.ndarray:
-    """Turn / run along the chord / turn, sampled at ``s``; ``(K+1, 4, 4)``.  See module doc."""
+def _roll_by_turns(phi: float, a: float, via: str) -> np.ndarray:
+    """A roll ``Rx(phi)`` made of turns the vehicle can do: pitch (or yaw) by 90 deg, yaw (pitch) by
+    ``+-phi``, turn back (``Ry(b) Rz(phi) Ry(-b) = Rx(phi)`` for ``b = 90 deg``); ``a in [0, 1]``."""
+    b = np.pi / 2
+    e1, e2 = (np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])) if via.startswith('pitch') else \
+        (np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0]))
+    sgn = 1.0 if via.endswith('+') else -1.0
+    # Ry(b) e_z = e_x, Ry(-b) e_z = -e_x, Rz(b) e_y = -e_x, Rz(-b) e_y = e_x
+    turn = sgn * phi * (1.0 if via.startswith('pitch') else -1.0)
+    x = 3.0 * a
+    if x <= 1.0:
+        return se3.so3_exp(sgn * b * x * e1)
+    if x <= 2.0:
+        return se3.so3_exp(sgn * b * e1) @ se3.so3_exp(turn * (x - 1.0) * e2)
+    return se3.so3_exp(sgn * b * e1) @ se3.so3_exp(turn * e2) @ se3.so3_exp(-sgn * b * (x - 2.0) * e1)
+
+
+def layer_path(D: np.ndarray, s: np.ndarray, sigma: float, tau: float, long_roll: bool = False,
+               roll_via: str | None = None) -> np.ndarray:
+    """Turn / run along the chord / turn, sampled at ``s``; ``(K+1, 4, 4)``.  See module doc.
+
+    ``roll_via`` (``'pitch+'``, ``'pitch-'``, ``'yaw+'``, ``'yaw-'``) makes the roll change about
+    the chord out of pitch and yaw turns (the unactuated roll is reached through the bracket of
+    pitch and yaw) instead of a pure roll."""
     dr = D[:3, 3]
     L = np.linalg.norm(dr)
     d = dr / L
@@ -89,7 +111,13 @@ def layer_path(D: np.ndarray, s: np.ndarray, sigma: float, tau: float, long_roll
             R, pos = Rb @ se3.so3_exp((si - 1.0 + tau) / tau * wb), dr
         else:
             a = (si - tau) / (1.0 - 2.0 * tau)
-            R, pos = Ra @ se3.so3_exp(a * w_mid), a * dr
+            if roll_via is None:
+                R = Ra @ se3.so3_exp(a * w_mid)
+            else:
+                R = Ra @ _roll_by_turns(float(w_mid[0] if abs(w_mid[0]) >= np.linalg.norm(w_mid[1:]) else
+                                               np.sign(w_mid @ [1, 0, 0] + 1e-300) * np.linalg.norm(w_mid)),
+                                        a, roll_via)
+            pos = a * dr
         out[i] = se3.make_pose(R, pos)
     return out
 
