@@ -219,8 +219,9 @@ def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
 def scenario_dirs() -> list[Path]:
     """Folders searched for scenarios by name, in order (module docstring)."""
     out = []
-    repo = Path(__file__).resolve().parents[3] / 'scenarios'      # <repo>/src/auv_controller/auv_controller
-    if repo.is_dir():
+    root = Path(__file__).resolve().parents[3]                   # <repo>/src/auv_controller/auv_controller
+    repo = root / 'scenarios'
+    if repo.is_dir() and (root / 'src' / 'auv_controller').is_dir():   # a source checkout, not site-packages
         out.append(repo)
     try:
         from auv_msgs_py.paths import config_dir
