@@ -74,7 +74,7 @@ def test_los_sign_follows_a_backwards_plan():
 def test_observer_crab_solves_the_sway_balance():
     # A steady 20 N sway force at u = 1 m/s: the crab velocity is where N_Y(nu) + d_Y = 0.
     model = Remus100()
-    law = UnderactuatedLOS(crab='observer')
+    law = UnderactuatedLOS(crab='observer', crab_time_constant=0.0)
     V = np.array([1.0, 0, 0, 0, 0, 0])
     d_hat = np.array([0.0, 20.0, 0.0, 0, 0, 0])
     for _ in range(60):                 # one chord-Newton step per call, warm started
@@ -82,6 +82,14 @@ def test_observer_crab_solves_the_sway_balance():
     v = law.last['v_crab']
     assert abs(model.N(np.array([1.0, v, law.last['w_crab'], 0, 0, 0]), np.eye(3))[1] + 20.0) < 1e-6
     assert law.last['dpsi'] == pytest.approx(-np.arctan(v / 1.0), abs=1e-9)
+    # Low-passed (time constant 1 s at dt = 0.05 s): the same balance, reached ~exp(-t / 1 s).
+    slow = UnderactuatedLOS(crab='observer', crab_time_constant=1.0, dt=0.05)
+    for _ in range(20):
+        slow.reference(np.eye(4), V, np.eye(4), V, np.zeros(6), d_hat, model)
+    assert 0.3 * v < slow.last['v_crab'] < 0.8 * v
+    for _ in range(400):
+        slow.reference(np.eye(4), V, np.eye(4), V, np.zeros(6), d_hat, model)
+    assert slow.last['v_crab'] == pytest.approx(v, rel=1e-6)
 
 
 def test_hold_shuttles_along_the_goal_axis():

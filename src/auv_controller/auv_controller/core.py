@@ -178,8 +178,11 @@ class ControllerCore:
         self.observer = (DisturbanceObserver(model.M, model.N, config.K0, config.dt, hold=config.observer_hold)
                          if config.observer else None)
         law = config.guidance_law(actuation)
+        params = dict(config.guidance_params.get(law, {}))
+        if law == 'los':
+            params['dt'] = config.dt
         try:
-            self.guidance = make_guidance(law, **config.guidance_params.get(law, {}))
+            self.guidance = make_guidance(law, **params)
         except TypeError as exc:
             raise ConfigError(f'guidance_params.{law}: {exc}') from None
         except ValueError as exc:

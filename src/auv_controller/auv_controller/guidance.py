@@ -180,6 +180,10 @@ class UnderactuatedLOS:
         What the vehicle does while the reference holds the goal (class docstring).
     loiter_radius, loiter_speed : float
         Loiter circle around the goal [m] and the speed along it [m/s].
+    crab_time_constant : float
+        Low-pass time constant of the observer-based crab velocities [s] (0: none).
+    dt : float
+        Control step [s] (the core passes its own).
     u_hold : float
         Shuttle speed while holding the goal [m/s] (0: no shuttle, surge on the position error only).
     hold_band : float
@@ -191,7 +195,8 @@ class UnderactuatedLOS:
     def __init__(self, lookahead: float = 1.5, k_x: float = 0.4, du_max: float = 0.6, k_R: float = 1.0,
                  psi_max: float = math.radians(60.0), theta_max: float = math.radians(35.0), u_min: float = 0.3,
                  crab: str = 'observer', hold_mode: str = 'loiter', u_hold: float = 0.3, hold_band: float = 0.3,
-                 loiter_radius: float = 1.0, loiter_speed: float = 0.2):
+                 loiter_radius: float = 1.0, loiter_speed: float = 0.2, crab_time_constant: float = 1.0,
+                 dt: float = 0.05):
         self.lookahead = _positive('lookahead', lookahead)
         self.k_x = _positive('k_x', k_x, allow_zero=True)
         self.du_max = _positive('du_max', du_max, allow_zero=True)
@@ -210,12 +215,16 @@ class UnderactuatedLOS:
         self.hold_mode = hold_mode
         self.loiter_radius = _positive('loiter_radius', loiter_radius)
         self.loiter_speed = _positive('loiter_speed', loiter_speed)
+        self.crab_time_constant = _positive('crab_time_constant', crab_time_constant, allow_zero=True)
+        self.dt = _positive('dt', dt)
+        self._crab_alpha = 1.0 if self.crab_time_constant == 0.0 else 1.0 - math.exp(-self.dt / self.crab_time_constant)
         self.u_hold = _positive('u_hold', u_hold, allow_zero=True)
         self.hold_band = _positive('hold_band', hold_band, allow_zero=True)
         self.reset()
 
     def reset(self) -> None:
         self._vw = (0.0, 0.0)      # warm start of the crab solve
+        self._crab_f = (0.0, 0.0)  # its low-passed value
         self._jac = None           # its chord Jacobian (inverse), refreshed every _JAC_EVERY calls
         self._calls = 0
         self._shuttle = 0.0        # hold shuttle direction: 0 (not holding), +1, -1
@@ -328,6 +337,13 @@ class UnderactuatedLOS:
         dth_los = sigma * math.atan2(rho[2], self.lookahead)
         # Crab compensation: keep the course, not the heading, on the path.
         v_s, w_s = self._crab_velocities(nu, G, u_ref, d_hat, model)
+        if self.crab == 'observer' and self._crab_alpha < 1.0:
+            # Low-pass the balance velocities: d_hat carries the white random part of d (K0 trades
+            # lag for noise), which would otherwise shake the attitude reference.
+            vf, wf = self._crab_f
+            a = self._crab_alpha
+            v_s, w_s = vf + a * (v_s - vf), wf + a * (w_s - wf)
+            self._crab_f = (v_s, w_s)
         u_eff = sigma * max(abs(u_ref), self.u_min) if abs(u_ref) < self.u_min else u_ref
         dpsi = _clip(dpsi_los - math.atan(v_s / u_eff), self.psi_max)
         dth = _clip(dth_los + math.atan(w_s / u_eff), self.theta_max)

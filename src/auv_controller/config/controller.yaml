@@ -15,5 +15,6 @@ controller:
   guidance_params:
     los: {lookahead: 1.5, k_x: 0.4, du_max: 0.6, k_R: 1.0, psi_max: 1.0471975511965976,
           theta_max: 0.6108652381980153, u_min: 0.3, crab: observer,
-          hold_mode: loiter, loiter_radius: 1.0, loiter_speed: 0.2, u_hold: 0.3, hold_band: 0.3}
+          hold_mode: loiter, loiter_radius: 1.0, loiter_speed: 0.2, u_hold: 0.3, hold_band: 0.3,
+          crab_time_constant: 1.0}
     pose-full: {k_p: 0.5}
