@@ -11,8 +11,9 @@ machine hits all of them alike); the numbers are medians over ``--repeats`` roun
 * ``in_process_bag``: the same recording every contract topic and ``/clock`` into an MCAP bag;
 * ``processes``: one OS process per node over DDS (Fast DDS, localhost), lockstep.
 
-Per set-up: ``realtime_factor`` (simulated seconds per wall second of the stepping loop: planning and
-start-up excluded in every set-up, as in the batch runner's own figure), ``wall_s``; for the ROS
+Per set-up: ``realtime_factor`` (simulated seconds per wall second of the stepping: for the ROS runs
+from the sim's first step to its last, timed inside the sim; planning and start-up excluded in every
+set-up, as in the batch runner's own figure), ``wall_s``; for the ROS
 runs ``latency_ms`` (odometry published by the sim -> the wrench for that stamp received by the sim:
 both DDS hops, the controller's deserialisation, core and serialisation; median and p99 over all
 steps), ``cpu_s`` (in one process: wall time spent in each node's step callbacks; with processes:

@@ -338,7 +338,7 @@ def _run_in_process(sc, out: Path, params: dict, record_bag: bool, progress: _Pr
                 raise MissionError(f'the mission did not finish within {timeout_s} s of wall time '
                                    f'(sim time {sim.sim_time:.2f} s)')
         info['interrupted'] = intr.requested
-        info['loop_wall_s'] = time.perf_counter() - loop0
+        info['loop_wall_s'] = sim.stepping_wall_s or (time.perf_counter() - loop0)
         progress.update(sim.sim_time, force=True)
         info['sim_time_s'] = sim.sim_time
         info['latency'] = _latency_stats(sim.latencies)
@@ -448,6 +448,9 @@ def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Pro
     except (OSError, ValueError) as exc:
         raise MissionError(f'a node did not leave its log in {out}: {exc}') from None
     info['sim_time_s'] = float(sim_npz['t'][-1]) if len(sim_npz['t']) else 0.0
+    stepping = float(sim_npz.get('stepping_wall_s', np.nan))
+    if np.isfinite(stepping):
+        info['loop_wall_s'] = stepping                 # the sim's own first step -> last step
     info['latency'] = _latency_stats(sim_npz.get('latencies', []))
     info['cpu_s']['sim_node_callbacks'] = float(sim_npz.get('cpu_s', np.nan))
     info['cpu_s']['controller_node_callbacks'] = float(ctl_npz.get('cpu_s', np.nan))

@@ -154,6 +154,8 @@ class SimNode(Node):
         self.k = 0                                  # current step: the plant is at t_k
         self.finished = False
         self.diverged = False
+        self._wall_first_step: float | None = None  # perf_counter at the first step
+        self.stepping_wall_s: float | None = None   # wall time from the first step to the end of the run
         self._cmd = np.zeros(6)                     # held command (body wrench)
         self._cmd_stamp_ns = -1                     # stamp of the latest accepted command
         self._have_first_cmd = False
@@ -259,7 +261,8 @@ class SimNode(Node):
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix('.tmp.npz')
         np.savez(tmp, **self.history(), clock_start=self.p['clock_start'], dt=self.dt,
-                 latencies=np.array(self.latencies), cpu_s=self.stats['cpu_s'])
+                 latencies=np.array(self.latencies), cpu_s=self.stats['cpu_s'],
+                 stepping_wall_s=np.nan if self.stepping_wall_s is None else self.stepping_wall_s)
         tmp.replace(path)
         self._log_written = True
         return path
@@ -347,6 +350,8 @@ class SimNode(Node):
         if self.finished:
             return
         cpu0 = time.perf_counter()
+        if self._wall_first_step is None:
+            self._wall_first_step = cpu0
         h = self._hist
         for _ in range(self.p['steps_per_command']):
             k_stamp = conversions.time_from_ns(self.stamp_ns())
@@ -378,6 +383,7 @@ class SimNode(Node):
         self._send_state(force_clock=self._at_end())
         if self._at_end():
             self.finished = True
+            self.stepping_wall_s = time.perf_counter() - self._wall_first_step
             self.get_logger().info(f'reached the end of the run at t = {self.stamp_ns() * 1e-9:.3f} s')
             if self.p['log_file']:
                 self.write_log()
