@@ -14,8 +14,9 @@ Prints one JSON object:
   range of ``K0`` (the random part is white at the plant step: a larger K0 lags less and passes
   more noise);
 * ``timing``: on ``paper`` (full controller), medians over ``--repeats`` of the wall and CPU time
-  of the 100 s closed loop, its real-time factors, and the plant alone (same steps, the recorded
-  commands replayed) measured in the same process;
+  of the whole ``run_scenario`` call (set-up, loop, diagnostics, metrics), of the simulation loop
+  alone (``realtime_factor_loop_only``, the ``realtime_factor`` of the metrics), and of the plant
+  alone (same steps, the recorded commands replayed), measured in the same process;
 * ``aims``: the issue's aims for ``paper`` next to the values reached.
 """
 
@@ -83,12 +84,13 @@ def _timing(repeats: int) -> dict:
     from auv_sim.plant import Plant
     sc = load_scenario('paper')
     plan = make_plan(sc)
-    walls, cpus, plant_walls, plant_cpus = [], [], [], []
+    walls, cpus, plant_walls, plant_cpus, loops = [], [], [], [], []
     for _ in range(repeats):
         w0, c0 = time.perf_counter(), time.process_time()
         res = run_scenario(sc, plan_result=plan)
         walls.append(time.perf_counter() - w0)
         cpus.append(time.process_time() - c0)
+        loops.append(res.metrics['wall_time_s'])
         # The plant alone, same number of steps, replaying the recorded commands.
         pm, _, lim = make_models(sc)
         plant = Plant(pm, lim, Disturbances(DisturbanceConfig.preset('paper'), seed=sc.seed, dt=sc.plant_dt),
@@ -105,6 +107,8 @@ def _timing(repeats: int) -> dict:
     pw, pc = statistics.median(plant_walls), statistics.median(plant_cpus)
     return {'duration_s': sc.duration, 'repeats': repeats, 'control_dt': sc.control_dt, 'plant_dt': sc.plant_dt,
             'closed_loop_wall_s': wall, 'closed_loop_cpu_s': cpu,
+            'loop_only_wall_s': statistics.median(loops),
+            'realtime_factor_loop_only': sc.duration / statistics.median(loops),
             'realtime_factor_wall': sc.duration / wall, 'realtime_factor_cpu': sc.duration / cpu,
             'plant_alone_wall_s': pw, 'plant_alone_cpu_s': pc,
             'plant_alone_realtime_factor_cpu': sc.duration / pc,
@@ -136,8 +140,9 @@ def main(argv=None) -> int:
                     'aim': '>= 3', 'reached': p['velocity_error_ratio_no_observer'],
                     'manoeuvre_phase': p['manoeuvre_velocity_error_ratio_no_observer'],
                     'outer_loop_tracking_of_V_ref': p['reference_tracking_error_ratio_no_observer']},
-                'realtime_factor': {'aim': '>= 200', 'reached_wall': out['timing']['realtime_factor_wall'],
-                                    'reached_cpu': out['timing']['realtime_factor_cpu']},
+                'realtime_factor': {'aim': '>= 200', 'reached_loop_only': out['timing']['realtime_factor_loop_only'],
+                                    'reached_whole_call_wall': out['timing']['realtime_factor_wall'],
+                                    'reached_whole_call_cpu': out['timing']['realtime_factor_cpu']},
             }
         }
     out['benchmark_wall_s'] = time.perf_counter() - t0

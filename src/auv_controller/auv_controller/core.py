@@ -126,7 +126,7 @@ class ControllerConfig:
         return 'pose-full' if actuation == 'full' else 'los'
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ControlStep:
     """Output of one :meth:`ControllerCore.step`.
 

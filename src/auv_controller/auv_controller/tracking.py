@@ -29,7 +29,7 @@ from .observer import as_gain_matrix
 __all__ = ['OuterLoop', 'OuterLoopOutput']
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class OuterLoopOutput:
     """One evaluation of (22).
 
@@ -91,6 +91,6 @@ class OuterLoop:
             return OuterLoopOutput(tau, tau.copy(), np.zeros(6, dtype=bool))
         if self._single is not None:
             applied, mask, _ = self._single(tau.tolist())       # float path, same clipping
-        else:
-            applied, mask = self.limits.saturate(tau)
-        return OuterLoopOutput(tau, np.array(applied, dtype=float), np.array(mask, dtype=bool))
+            return OuterLoopOutput(tau, np.array(applied), np.array(mask))
+        applied, mask = self.limits.saturate(tau)
+        return OuterLoopOutput(tau, np.asarray(applied, dtype=float), np.asarray(mask, dtype=bool))
