@@ -125,17 +125,20 @@ def _solve_arrow(Tdiag, Toff, C, Amm, by, bm, lam):
         return np.zeros((S, 0)), np.linalg.solve(Amm_d, bm[..., None])[..., 0]
     Td = damp(Tdiag)
     rhs = np.concatenate([by[..., None], C], axis=-1)                    # (S, n, 6, 7)
-    Dp = [Td[:, 0]]
+    # Block LDL^T sweep: Dinv_j = (T_jj - U^T Dinv_{j-1} U)^-1, one 6x6 inverse per joint.
+    Dinv = [np.linalg.inv(Td[:, 0])]
     Rp = [rhs[:, 0]]
+    Ls = []
     for j in range(1, n):
         U = Toff[:, j - 1]                                              # block (j-1, j)
-        L = np.swapaxes(np.linalg.solve(Dp[-1], U), -1, -2)             # U^T D^-1 (D symmetric)
-        Dp.append(Td[:, j] - L @ U)
+        L = np.swapaxes(U, -1, -2) @ Dinv[-1]                           # U^T D^-1 (D symmetric)
+        Ls.append(L)
+        Dinv.append(np.linalg.inv(Td[:, j] - L @ U))
         Rp.append(rhs[:, j] - L @ Rp[-1])
     X = [None] * n
-    X[n - 1] = np.linalg.solve(Dp[n - 1], Rp[n - 1])
+    X[n - 1] = Dinv[n - 1] @ Rp[n - 1]
     for j in range(n - 2, -1, -1):
-        X[j] = np.linalg.solve(Dp[j], Rp[j] - Toff[:, j] @ X[j + 1])
+        X[j] = Dinv[j] @ (Rp[j] - Toff[:, j] @ X[j + 1])
     X = np.stack(X, axis=1)                                              # (S, n, 6, 7) = T^-1 [by, C]
     Ty, TC = X[..., 0], X[..., 1:]
     schur = Amm_d - np.einsum('snia,snib->sab', C, TC)

@@ -250,7 +250,8 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
         n = steps // K
         s_j = joint_times(K, lam, graded=(mesh == 'graded'))
         names, m0, G0 = initial_guesses(D, c, actuation, s_j, extra=attempt > 0)
-        n_coarse = min(n, int(cfg['coarse_steps_per_segment']))
+        # coarse first pass (cheap), but never fewer than 32 steps over the horizon
+        n_coarse = min(n, max(int(cfg['coarse_steps_per_segment']), -(-32 // K)))
         res = solve_multiple(m0, G0, cinv, n_coarse, integrator, s_j, tol=tol if n_coarse == n else 1e-7,
                              max_iter=max_iter * (1 + attempt))
         iters = res.iterations.copy()
@@ -274,6 +275,13 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
             res.cost[keep], res.converged[keep]
         it_f = iters[keep]
     okf = np.flatnonzero(conv_f)
+    if okf.size == 0 and n_coarse != n:
+        # the coarse optima did not survive refinement: solve at full resolution from the starts
+        ref = solve_multiple(m0, G0, cinv, n, integrator, s_j, tol=tol, max_iter=max_iter)
+        keep = np.arange(len(names))
+        m_f, G_f, nrm_f, cost_f, conv_f = ref.m, ref.joints, ref.residual_norm, ref.cost, ref.converged
+        it_f = iters + ref.iterations
+        okf = np.flatnonzero(conv_f)
     if okf.size == 0:
         raise PlanningError(
             f'no start converged for goal xyz={np.round(gd[:3, 3], 6).tolist()} after refinement '

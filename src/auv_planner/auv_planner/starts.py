@@ -139,8 +139,8 @@ def fit_momentum(G: np.ndarray, s: np.ndarray, weights: np.ndarray, mask: np.nda
 def initial_guesses(D: np.ndarray, weights: np.ndarray, actuation: str, s: np.ndarray, extra: bool = False):
     """Starts for :func:`multiple_shooting.solve_multiple`: ``(names, m0 (S,6), joints0 (S,K+1,4,4))``.
 
-    ``extra`` adds the long-roll variants (used when the first attempt fails: in 100 random goals
-    they never gave the lowest cost, but they widen the net).
+    ``extra`` adds the long-roll and roll-by-turns variants (used when the first attempt fails: in
+    100 random goals they never gave the lowest cost, but they widen the net).
     """
     mask = np.ones(6, dtype=bool) if actuation == 'full' else np.array([1, 0, 0, 0, 1, 1], dtype=bool)
     names, ms, Gs = [], [], []
@@ -158,10 +158,14 @@ def initial_guesses(D: np.ndarray, weights: np.ndarray, actuation: str, s: np.nd
         d = D[:3, 3] / L
         U = L / (1.0 - tau)
         for sigma, tag in ((1.0, 'forward'), (-1.0, 'backward')):
-            for long_roll in ((False, True) if extra else (False,)):
-                names.append(f'{tag}{"-long-roll" if long_roll else ""}')
+            variants = [('', {})]
+            if extra:
+                variants += [('-long-roll', {'long_roll': True})] + [
+                    (f'-roll-via-{v}', {'roll_via': v}) for v in ('pitch+', 'pitch-', 'yaw+', 'yaw-')]
+            for suffix, kw in variants:
+                names.append(tag + suffix)
                 ms.append(np.concatenate([weights[0] * U * d, np.zeros(3)]))
-                Gs.append(layer_path(D, s, sigma, tau, long_roll))
+                Gs.append(layer_path(D, s, sigma, tau, **kw))
     names.append('full')
     ms.append(fit_momentum(G, s, weights, mask))
     Gs.append(G)

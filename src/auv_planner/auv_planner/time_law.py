@@ -119,7 +119,8 @@ class Trajectory:
         y = self._ymax(x, lambda xx: self._beta(xx, self.rho, exact=True))
         if not np.isfinite(y) or y <= 0.0:
             raise TimeLawError('time law: no finite T_f keeps the forces within the limits')
-        self.T_f = float(1.0 / np.sqrt(y))
+        # 1e-10 of head room so that round-off never puts a peak above its limit
+        self.T_f = float(1.0 / np.sqrt(y * (1.0 - 1e-10)))
         tt = np.linspace(0.0, self.T_f, 4001)
         tau = self.tau_star(tt)
         peak = np.max(np.abs(tau), axis=0)
