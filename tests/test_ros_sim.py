@@ -57,7 +57,7 @@ class Echo(Node):
 
 
 def make(ctx, **params):
-    params = {'steps_per_command': 1, **params}          # one odometry per 10 ms plant step
+    params = {'steps_per_command': 1, 'keep_history': True, **params}    # one odometry per 10 ms plant step
     return SimNode(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
 
 

@@ -106,7 +106,7 @@ def node_parameters(scenario, out_dir: str | Path, *, real_time_factor: float = 
                                                                          default_flow_style=True).strip(),
             'actuation': sc.actuation, 'model_scale': float(sc.model_scale),
             'model_seed': -1 if sc.model_seed is None else int(sc.model_seed), 'reference_source': 'trajectory',
-            'log_file': logs['controller'],
+            'keep_history': True, 'log_file': logs['controller'],
         },
         'sim_node': {
             'use_sim_time': True, 'dt': float(sc.plant_dt), 'steps_per_command': int(ratio),
@@ -114,7 +114,7 @@ def node_parameters(scenario, out_dir: str | Path, *, real_time_factor: float = 
             'lockstep': True,
             'real_time_factor': float(real_time_factor), 'actuation': sc.actuation,
             'disturbances': disturbances, 'seed': int(sc.seed), 'initial_position': start_xyz,
-            'initial_rpy': start_rpy, 'initial_nu': [0.0] * 6, 'log_file': logs['sim'],
+            'initial_rpy': start_rpy, 'initial_nu': [0.0] * 6, 'keep_history': True, 'log_file': logs['sim'],
         },
     }
 
@@ -513,6 +513,7 @@ def run_mission(scenario='paper', out_dir='out/mission', processes: bool = False
         ``ros`` entry (mode, latency, CPU per node, drops, outputs) and ``interrupted``.  The same
         object is written to ``out_dir/summary.json``.
     """
+    from auv_controller.batch import make_models
     from auv_controller.metrics import compute_metrics
     from auv_controller.scenarios import load_scenario
 
@@ -539,7 +540,11 @@ def run_mission(scenario='paper', out_dir='out/mission', processes: bool = False
     T_f = float(plan_doc['T_f'])
     summary: dict = {'scenario': sc.name}
     if match['control_samples'] >= 2:
-        summary.update(compute_metrics(series, sc.gd, T_f, sc.control_dt))
+        # exactly the batch runner's call (auv_controller.batch.run_scenario), on the ROS run's series
+        _, _, limits = make_models(sc)
+        ran = None if info.get('interrupted') else sc.duration        # interrupted: the samples that ran
+        summary.update(compute_metrics(series, sc.gd, T_f, sc.control_dt, duration=ran,
+                                       actuated=limits.actuated))
     else:
         summary['T_f'] = T_f
     wall = info.get('loop_wall_s') or float('nan')

@@ -112,6 +112,8 @@ PARAMS = [
     ParamSpec('body_frame', 'string', 'frame id of the FRD body frame', read_only=True, check=_nonempty),
     ParamSpec('diagnostics_period', 'double', 'period of /diagnostics on the node clock [s]', low=0.01,
               high=3600.0, read_only=True),
+    ParamSpec('keep_history', 'bool', 'keep the control history in memory (the main job reads it); implied by '
+              'log_file; off for an open-ended run', read_only=True),
     ParamSpec('log_file', 'string', "write the control history (.npz) here when the node stops ('' = off)",
               read_only=True),
 ]
@@ -170,6 +172,7 @@ class ControllerNode(Node):
         self._hist: dict[str, list] = {k: [] for k in ('t', 'tau', 'tau_demand', 'saturated', 'd_hat', 'g_star',
                                                        'V_star', 'V_star_dot', 'V_ref')}
         self._log_written = False
+        self._keep = p['keep_history'] or bool(p['log_file'])
         self.drops = DropCounter(self)
 
         self.pub_wrench = self.create_publisher(topics.WRENCH.type, topics.WRENCH.name, topics.WRENCH.qos)
@@ -383,6 +386,8 @@ class ControllerNode(Node):
         self._last_step, self._last_source, self._last_age = step, source, age
         self.stats['steps'] += 1
         self._sat_count += step.saturated
+        if not self._keep:
+            return
         h = self._hist
         h['t'].append(stamp_ns)
         h['tau'].append(step.tau)

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -93,6 +94,8 @@ PARAMS = [
               low=0.0, high=10.0),
     ParamSpec('diagnostics_period', 'double', 'period of /diagnostics on the node clock [s]', low=0.01,
               high=3600.0, read_only=True),
+    ParamSpec('keep_history', 'bool', 'keep the run history in memory (the main job reads it); implied by '
+              'log_file; off for an open-ended run', read_only=True),
     ParamSpec('log_file', 'string', "write the run history (.npz) here at the end ('' = off)", read_only=True),
 ]
 
@@ -164,7 +167,9 @@ class SimNode(Node):
         self._last_send = 0.0
         self._pace_origin: tuple[float, int] | None = None   # (wall, k) when pacing started
         self.stats = {'steps': 0, 'lockstep_timeouts': 0, 'resends': 0, 'cpu_s': 0.0}
-        self.latencies: list[float] = []            # wall s from odometry sent to its wrench received
+        self._keep = p['keep_history'] or bool(p['log_file'])
+        # wall s from odometry sent to its wrench received (all of them with the history, else the latest)
+        self.latencies = [] if self._keep else deque(maxlen=2000)
         self._hist: dict[str, list] = {k: [] for k in ('t', 'g', 'nu', 'tau_command', 'tau_applied', 'd',
                                                        'saturated')}
         self._log_written = False
@@ -236,6 +241,8 @@ class SimNode(Node):
         return duration > 0.0 and self.stamp_ns() >= self._t0_ns + int(round(duration * 1e9))
 
     def _record_state(self) -> None:
+        if not self._keep:
+            return
         h = self._hist
         h['t'].append(self.sim_time)
         h['g'].append(np.array(self.plant.g, dtype=float))
@@ -362,10 +369,11 @@ class SimNode(Node):
                 self.get_logger().error(f'the plant step failed at t = {self.sim_time:.3f} s: {exc}: stopping')
                 self._publish_diagnostics()
                 return
-            h['tau_command'].append(self._cmd.copy())
-            h['tau_applied'].append(result.tau_applied)
-            h['d'].append(result.d)
-            h['saturated'].append(result.saturated)
+            if self._keep:
+                h['tau_command'].append(self._cmd.copy())
+                h['tau_applied'].append(result.tau_applied)
+                h['d'].append(result.d)
+                h['saturated'].append(result.saturated)
             self.pub_dist.publish(conversions.wrench_stamped(result.d, k_stamp, self.body_frame))
             self.k += 1
             self.stats['steps'] += 1
@@ -401,6 +409,10 @@ class SimNode(Node):
                   'lockstep': self.p['lockstep'], 'lockstep_timeouts': self.stats['lockstep_timeouts'],
                   'resends': self.stats['resends'], 'real_time_factor': self.p['real_time_factor'],
                   'finished': self.finished, 'command': np.array2string(self._cmd, precision=4)}
+        if self.latencies:
+            recent = np.array(list(self.latencies)[-2000:]) * 1e3
+            values['odom_to_wrench_ms_median'] = f'{np.median(recent):.3f}'
+            values['odom_to_wrench_ms_p99'] = f'{np.percentile(recent, 99):.3f}'
         values.update(self.drops.as_values())
         status = make_status(f'{self.get_name()}: simulator', level, message, values)
         self.pub_diag.publish(make_array(conversions.time_from_ns(self.stamp_ns()), [status]))
