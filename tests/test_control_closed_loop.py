@@ -92,7 +92,7 @@ def test_ablation_without_observer_errors_are_clearly_larger(plans):
     on = run_scenario(sc, plan_result=plan).metrics
     off = run_scenario(sc, plan_result=plan, variant='no-observer').metrics
     assert off['rms_velocity_error'] > 1.8 * on['rms_velocity_error']
-    assert off['rms_reference_tracking_error'] > 3.0 * on['rms_reference_tracking_error']
+    assert off['rms_reference_tracking_error'] > 2.5 * on['rms_reference_tracking_error']
     assert off['max_position_error_m'] > 1.2 * on['max_position_error_m']
     sc_u, plan_u = plans['paper']
     sc_u = sc_u.with_changes(duration=40.0)
