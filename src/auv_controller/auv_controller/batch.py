@@ -12,10 +12,12 @@ How ``T_f`` relates to the limits.  The plan is timed against a *fraction* of th
 outer loop's authority to cancel disturbances and correct errors.  At the full limits (the
 paper's own tuning of ``T_f``) the surge thruster is already at 7 N for the plan alone, the
 paper's surge disturbance (1 N + 6 N sinusoid + 8 N random) then saturates it for most of the
-manoeuvre, and the error grows without bound while it does.  Half the range covers the smooth
-part of the disturbance (7 N peak) only in part, so the choice is a compromise between speed
-(``T_f`` grows as ``1/sqrt(fraction)`` for drag-bound motion) and authority; the benchmark
-shows both ends (``paper`` vs ``paper-uniform``).
+manoeuvre, and the error grows while it does.  Half the range covers the smooth part of the
+disturbance (7 N peak) only in part, so the choice is a compromise between speed (``T_f`` grows
+as ``1/sqrt(fraction)`` for drag-bound motion) and authority.  For the underactuated vehicle a
+slow plan is not free either: REMUS holds depth through hull lift, which fades with speed.
+Measured on ``paper``: fraction 0.3 / 0.5 / 0.7 / 1.0 gives ``T_f`` = 50.8 / 39.3 / 33.2 / 27.8 s
+and a manoeuvre-phase max position error of 0.69 / 0.52 / 0.64 / 1.21 m.
 
 Ablations (``variant=``): ``'full'`` (the defaults), ``'no-observer'`` (``d_hat = 0``; the guidance's
 crab compensation falls back to the measured sway/heave velocities), ``'no-pose-feedback'``
