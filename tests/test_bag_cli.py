@@ -148,8 +148,9 @@ def test_play_keeps_recorded_timing(tmp_path, rate):
     want = (np.array(times) - times[0]) * 1e-9 / rate
     # Spacing as recorded (a 1 s span at rate 1, 0.5 s at rate 2): the span within 10 %, the
     # typical message within 10 ms of its slot, none off by more than 100 ms (a loaded machine).
-    err = (arrival - arrival[0]) - want
-    assert abs((arrival[-1] - arrival[0]) - want[-1]) < 0.1 * want[-1], err
+    # (aligned on the median offset: the first sample over a new connection may come late)
+    err = (arrival - want) - np.median(arrival - want)
+    assert abs((arrival[-1] - arrival[1]) - (want[-1] - want[1])) < 0.1 * want[-1], err
     assert np.median(np.abs(err)) < 0.01 and np.max(np.abs(err)) < 0.1, err
 
 
