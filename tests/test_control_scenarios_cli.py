@@ -74,9 +74,16 @@ def test_cli_json_has_exactly_the_issue_keys(tmp_path, capsys):
         assert (tmp_path / name).stat().st_size > 1000
 
 
-def test_cli_without_batch_notes_the_ros_mode(capsys):
-    assert main(['--scenario', 'calm', '--duration', '2', '--json']) == 0
-    assert 'not wired' in capsys.readouterr().err
+def test_cli_without_batch_runs_the_ros_node_suite(tmp_path):
+    argv = ['--scenario', 'calm', '--duration', '2', '--json', '--no-progress', '--no-figures', '--no-bag',
+            '--out', str(tmp_path)]
+    proc = subprocess.run([sys.executable, '-m', 'auv_controller.cli', *argv], capture_output=True, text=True,
+                          timeout=240)
+    assert proc.returncode == 0, proc.stderr
+    obj = json.loads(proc.stdout)
+    assert obj['ros']['mode'] == 'in-process' and obj['scenario'] == 'calm'
+    assert set(SUMMARY_KEYS) <= set(obj)
+    assert json.loads((tmp_path / 'summary.json').read_text())['scenario'] == 'calm'
 
 
 @pytest.mark.parametrize('argv', [['--batch', '--scenario', 'nope'], ['--batch', '--seed', '-3'],

@@ -9,9 +9,11 @@
 controller core + plant.  ``--json`` prints one JSON object with the keys of
 ``metrics.SUMMARY_KEYS``; ``--out DIR`` writes ``summary.json`` (that object plus the full metrics
 under ``"details"``), ``series.npz`` (the time series) and the figures (``figures.py``).
-Without ``--batch`` (the ROS mode, wired by the node-suite issue) the batch mode runs too, with a
-note on stderr.  Exit status: 0 success, 2 bad input (one line on stderr naming it), 3 when the
-planner finds no plan, 1 when the closed loop diverges.
+Without ``--batch`` it is the main job: the three ROS 2 nodes (planner, controller, simulator) in one
+process with rclpy executors, sim time, lockstep (``auv_controller.mission.main_ros``; ``--processes``
+runs each node as its own OS process over DDS).  Exit status: 0 success, 2 bad input (one line on
+stderr naming it), 3 when the planner finds no plan, 1 when the closed loop diverges, 130 when
+interrupted (after writing what ran).
 """
 
 from __future__ import annotations
@@ -34,7 +36,10 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     from .batch import VARIANTS
-    p = _Parser(prog='auv-mission', description="The paper's closed-loop mission (planner, controller, REMUS 100).")
+    p = _Parser(prog='auv-mission', description="The paper's closed-loop mission (planner, controller, REMUS 100).",
+                epilog='Without --batch: the ROS 2 node suite in one process (sim time, lockstep), with the '
+                       'further options --processes, --no-bag, --no-figures, --no-progress, '
+                       '--real-time-factor R and --timeout S.')
     p.add_argument('--batch', action='store_true', help='run the ROS-free batch loop')
     p.add_argument('--scenario', default='paper', help='scenario name or YAML file (default: paper)')
     p.add_argument('--seed', type=int, default=None, help='disturbance seed (default: the scenario\'s)')
@@ -57,6 +62,10 @@ def _jsonable(x):
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if '--batch' not in argv and not {'-h', '--help'} & set(argv):
+        from .mission import main_ros
+        return main_ros(argv)
     args = build_parser().parse_args(argv)
     from auv_planner.planner import PlanInputError, PlanningError
 
@@ -64,9 +73,6 @@ def main(argv=None) -> int:
     from .core import ConfigError
     from .metrics import summary
 
-    if not args.batch:
-        sys.stderr.write('auv-mission: note: the ROS 2 node suite is not wired into this command yet; '
-                         'running the batch (ROS-free) closed loop\n')
     if args.seed is not None and args.seed < 0:
         sys.stderr.write(f'auv-mission: error: --seed must be >= 0, got {args.seed}\n')
         return 2
