@@ -203,6 +203,7 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
     """
     t_start = time.perf_counter()
     cfg = load_defaults()
+    auto_steps = steps is None
     steps = cfg['steps'] if steps is None else steps
     integrator = cfg['integrator'] if integrator is None else integrator
     time_law = cfg['time_law'] if time_law == 'default' else time_law
@@ -242,8 +243,18 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
     # Attempts: the configured segmentation, then twice as many segments (shorter segments are
     # better conditioned: the sensitivity per segment is about exp(lambda / K)).
     best_nrm = np.inf
-    for attempt, want in enumerate((seg_wanted, 2 * seg_wanted, 4 * seg_wanted)):
-        K = _choose_segments(steps, want)
+    base_steps = steps
+    # Stiff goals (large lambda: long, heavy surge weight, light turning weights) need more
+    # segments (sensitivity ~ exp(lambda / K) per segment) and, when the step count is not given,
+    # more steps (>= 4 per segment, boundary layers of width ~ 1/lambda).
+    seg0 = max(seg_wanted, int(min(256, math.ceil(lam / 2.0)))) if auto_steps else seg_wanted
+    for attempt, want in enumerate((seg0, 2 * seg0, 4 * seg0)):
+        if auto_steps:
+            K = want
+            steps = max(base_steps, 4 * K)
+            steps = -(-steps // K) * K
+        else:
+            K = _choose_segments(steps, want)
         if attempt > 0 and K == prev_K:
             continue
         prev_K = K
