@@ -23,6 +23,8 @@ import numpy as np
 
 from auv_msgs_py import se3
 
+_WIDE_TURN = np.radians(150.0)
+
 __all__ = ['stiffness', 'joint_times', 'full_path', 'layer_path', 'fit_momentum', 'initial_guesses']
 
 
@@ -84,8 +86,21 @@ def _roll_by_turns(phi: float, a: float, via: str) -> np.ndarray:
     return se3.so3_exp(sgn * b * e1) @ se3.so3_exp(turn * e2) @ se3.so3_exp(-sgn * b * (x - 2.0) * e1)
 
 
+def _long_way(w: np.ndarray) -> np.ndarray:
+    """The same rotation as ``exp(w)`` taken the other way round its axis (angle - 2 pi)."""
+    ang = np.linalg.norm(w)
+    return w * (ang - 2.0 * np.pi) / ang if ang > 1e-9 else w
+
+
+def turn_angles(D: np.ndarray, sigma: float) -> tuple[float, float]:
+    """Heading change at the start and at the end of the ``sigma`` layer path (rad)."""
+    d = D[:3, 3] / np.linalg.norm(D[:3, 3])
+    return (float(np.arccos(np.clip(sigma * d[0], -1.0, 1.0))),
+            float(np.arccos(np.clip(sigma * d @ D[:3, 0], -1.0, 1.0))))
+
+
 def layer_path(D: np.ndarray, s: np.ndarray, sigma: float, tau: float, long_roll: bool = False,
-               roll_via: str | None = None) -> np.ndarray:
+               roll_via: str | None = None, long_start: bool = False, long_end: bool = False) -> np.ndarray:
     """Turn / run along the chord / turn, sampled at ``s``; ``(K+1, 4, 4)``.  See module doc.
 
     ``roll_via`` (``'pitch+'``, ``'pitch-'``, ``'yaw+'``, ``'yaw-'``) makes the roll change about
@@ -103,6 +118,10 @@ def layer_path(D: np.ndarray, s: np.ndarray, sigma: float, tau: float, long_roll
         axis = w_mid / ang if ang > 1e-9 else np.array([1.0, 0.0, 0.0])
         w_mid = axis * (ang - 2.0 * np.pi)
     wa, wb = se3.so3_log(Ra), se3.so3_log(Rb.T @ Rd)
+    if long_start:      # turn towards the chord the other way round (left instead of right, ...)
+        wa = _long_way(wa)
+    if long_end:
+        wb = _long_way(wb)
     out = np.empty((len(s), 4, 4))
     for i, si in enumerate(s):
         if si <= tau:
@@ -160,6 +179,13 @@ def initial_guesses(D: np.ndarray, weights: np.ndarray, actuation: str, s: np.nd
         for sigma, tag in ((1.0, 'forward'), (-1.0, 'backward')):
             variants = [('', {})]
             if extra:
+                # near-reversal turns: the other way round is a competing family (in 60 random
+                # goals it never beat the first attempt's optimum, so only in the fallback)
+                th0, th1 = turn_angles(D, sigma)
+                if th0 > _WIDE_TURN:
+                    variants.append(('-other-way-start', {'long_start': True}))
+                if th1 > _WIDE_TURN:
+                    variants.append(('-other-way-end', {'long_end': True}))
                 variants += [('-long-roll', {'long_roll': True})] + [
                     (f'-roll-via-{v}', {'roll_via': v}) for v in ('pitch+', 'pitch-', 'yaw+', 'yaw-')]
             for suffix, kw in variants:
