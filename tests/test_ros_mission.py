@@ -57,15 +57,18 @@ def test_in_process_mission_reproduces_the_batch_runner(tmp_path, batch_short):
     assert np.abs(series['g'][-1, :3, 3] - b.series['g'][-1, :3, 3]).max() < 1e-6
     assert np.abs(series['tau'] - b.series['tau']).max() < 1e-6
     for key in COMPARED:
-        assert summary[key] == pytest.approx(b.metrics[key], rel=1e-6, abs=1e-9), key
+        assert summary['details'][key] == pytest.approx(b.metrics[key], rel=1e-6, abs=1e-9), key
     assert summary['T_f'] == pytest.approx(b.metrics['T_f'], rel=1e-12)
-    assert set(b.metrics) - {'wall_time_s', 'realtime_factor'} <= set(summary)
+    assert set(b.metrics) <= set(summary['details'])
+    from auv_controller.metrics import SUMMARY_KEYS
+    assert set(SUMMARY_KEYS) <= set(summary) and summary['variant'] == 'full'
     ros = summary['ros']
     assert ros['mode'] == 'in-process' and ros['unanswered_steps'] == 0 and ros['lockstep_timeouts'] == 0
     assert ros['odom_to_wrench_latency']['samples'] == int(round(SHORT / load_scenario('paper').control_dt))
     # the output folder: summary, figures, logs, parameters, the bag of every contract topic
     on_disk = json.loads((out / 'summary.json').read_text())
     assert on_disk['final_position_error_m'] == pytest.approx(summary['final_position_error_m'])
+    assert on_disk['details']['rms_velocity_error'] == pytest.approx(summary['details']['rms_velocity_error'])
     for name in ('manoeuvre_3d.png', 'disturbances.png', 'velocity_error.png', 'sim_log.npz', 'controller_log.npz',
                  'params/sim_node.yaml', 'params/planner_node.yaml', 'params/controller_node.yaml'):
         assert (out / name).is_file(), name
@@ -82,7 +85,7 @@ def test_multi_process_mission_completes_and_agrees(tmp_path, batch_short):
                           record_bag=False, figures=False, timeout_s=240.0)
     assert summary['ros']['mode'] == 'processes' and not summary['interrupted']
     for key in COMPARED:
-        assert summary[key] == pytest.approx(batch_short.metrics[key], rel=0.01, abs=1e-6), key
+        assert summary['details'][key] == pytest.approx(batch_short.metrics[key], rel=0.01, abs=1e-6), key
     cpu = summary['ros']['cpu_s']
     assert all(cpu[n] is not None and cpu[n] > 0 for n in ('sim_node', 'controller_node', 'planner_node'))
 
@@ -253,3 +256,26 @@ def test_main_ros_rejects_bad_input_with_exit_2(capsys):
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and 'no-such-scenario' in err
     assert main_ros(['--duration', '-3']) == 2
+
+
+def test_main_ros_reports_a_failed_plan_with_exit_3(tmp_path, monkeypatch, capsys):
+    import auv_planner.node as planner_node
+    from auv_planner.planner import PlanningError
+
+    def failing(*args, **kwargs):
+        raise PlanningError('no start converged for the goal [20, 0, 0] (residual 0.4)')
+
+    monkeypatch.setattr(planner_node, 'plan', failing)
+    assert main_ros(['--scenario', 'paper', '--out', str(tmp_path / 'x'), '--no-progress', '--no-bag']) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith('auv-mission: planning failed:') and 'residual 0.4' in err[-1]
+
+
+def test_main_ros_json_has_the_batch_summary_keys(tmp_path, capsys):
+    from auv_controller.metrics import SUMMARY_KEYS
+    code = main_ros(['--scenario', 'calm', '--duration', '5', '--out', str(tmp_path / 'j'), '--json', '--no-progress',
+                     '--no-bag', '--no-figures'])
+    assert code == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert list(doc)[:len(SUMMARY_KEYS)] == list(SUMMARY_KEYS) and doc['scenario'] == 'calm'
+    assert doc['ros']['mode'] == 'in-process' and doc['duration'] == pytest.approx(5.0)

@@ -22,9 +22,9 @@ def test_paper_mission_main_job_leaves_figures_summary_and_bag_and_matches_the_b
     for key, value in b.metrics.items():
         if key in ('wall_time_s', 'realtime_factor'):
             continue
-        assert key in summary, key
+        assert key in summary['details'], key
         if isinstance(value, float):
-            assert summary[key] == pytest.approx(value, rel=1e-6, abs=1e-9), key
+            assert summary['details'][key] == pytest.approx(value, rel=1e-6, abs=1e-9), key
     series = dict(np.load(out / 'series.npz'))
     assert np.abs(series['g'][-1, :3, 3] - b.series['g'][-1, :3, 3]).max() < 1e-6
     for name in ('manoeuvre_3d.png', 'disturbances.png', 'velocity_error.png', 'position_error.png',

@@ -22,6 +22,7 @@ mission stops cleanly, keeps what was written and writes the summary of the part
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import signal
@@ -304,22 +305,21 @@ def _attach_bag(context, executor, out: Path, nodes_for_clock=None):
 
 def _run_in_process(sc, out: Path, params: dict, record_bag: bool, progress: _Progress, timeout_s: float | None,
                     intr: _Interrupt):
-    from rclpy.experimental import EventsExecutor
-
     from auv_controller.node import ControllerNode
     from auv_planner.node import PlannerNode
-    from auv_sim.node import SimNode
+    from auv_sim.node import SimNode, make_executor
 
     context = _make_context()
     nodes, bag, rec_node, executor = [], None, None, None
     info = {'interrupted': False}
     try:
-        executor = EventsExecutor(context=context)
+        executor = make_executor(context)
         wall0 = time.perf_counter()
         planner = PlannerNode(context=context, parameter_overrides=_overrides(params['planner_node']))
         nodes.append(planner)
         if planner.plan is None:
-            raise MissionError(f'planning failed: {planner.stats["last_error"]}')
+            from auv_planner.planner import PlanningError
+            raise PlanningError(planner.stats['last_error'] or 'no plan')
         info['plan_wall_s'] = time.perf_counter() - wall0
         controller = ControllerNode(context=context, parameter_overrides=_overrides(params['controller_node']))
         nodes.append(controller)
@@ -346,6 +346,7 @@ def _run_in_process(sc, out: Path, params: dict, record_bag: bool, progress: _Pr
                          'planner_node': planner.stats['last_plan_wall_s'],
                          'process_total': time.process_time()}
         info['lockstep_timeouts'] = sim.stats['lockstep_timeouts']
+        info['diverged'] = sim.diverged
         info['dropped_messages'] = {'sim_node': sim.drops.total, 'controller_node': controller.drops.total}
         sim_hist, ctl_hist = sim.history(), controller.history()
         sim.write_log(out / 'sim_log.npz')
@@ -369,11 +370,11 @@ def _run_in_process(sc, out: Path, params: dict, record_bag: bool, progress: _Pr
 
 def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Progress, timeout_s: float | None,
                    intr: _Interrupt):
-    from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
     from rclpy.parameter import Parameter
 
     from auv_msgs_py import conversions, topics
+    from auv_sim.node import make_executor
 
     files = _write_params_files(params, out)
     for key in ('sim_log.npz', 'controller_log.npz', 'plan.json'):
@@ -388,13 +389,22 @@ def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Pro
     sim_t = [0.0]
     end_ns = int(round((CLOCK_START + sc.duration) * 1e9))
     try:
-        executor = EventsExecutor(context=context)
+        executor = make_executor(context)
         monitor = Node('mission_monitor', context=context, parameter_overrides=[Parameter('use_sim_time', value=True)])
 
         def on_clock(msg):
             sim_t[0] = conversions.stamp_to_ns(msg.clock) * 1e-9 - CLOCK_START
 
+        planner_error = []
+
+        def on_diagnostics(msg):
+            for st in msg.status:
+                values = {kv.key: kv.value for kv in st.values}
+                if 'planner' in st.name and values.get('plans') == '0' and values.get('failures', '0') != '0':
+                    planner_error.append(values.get('last_error') or st.message)
+
         topics.create_subscription(monitor, topics.CLOCK, on_clock)
+        topics.create_subscription(monitor, topics.DIAGNOSTICS, on_diagnostics)
         executor.add_node(monitor)
         if record_bag:
             from auv_msgs_py.recorder import attach_recorder
@@ -413,6 +423,9 @@ def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Pro
             if loop0 is None and sim_t[0] > 0.0:
                 loop0 = time.perf_counter()
             progress.update(sim_t[0])
+            if planner_error:
+                from auv_planner.planner import PlanningError
+                raise PlanningError(planner_error[-1])
             for name, p in procs.items():
                 if p.poll() is not None and not intr.requested:
                     time.sleep(0.2)                  # a Ctrl-C reaches the children too: let ours land
@@ -452,6 +465,7 @@ def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Pro
     if np.isfinite(stepping):
         info['loop_wall_s'] = stepping                 # the sim's own first step -> last step
     info['latency'] = _latency_stats(sim_npz.get('latencies', []))
+    info['diverged'] = bool(sim_npz.get('diverged', False))
     info['cpu_s']['sim_node_callbacks'] = float(sim_npz.get('cpu_s', np.nan))
     info['cpu_s']['controller_node_callbacks'] = float(ctl_npz.get('cpu_s', np.nan))
     return sim_npz, ctl_npz, plan_doc, info
@@ -514,7 +528,7 @@ def run_mission(scenario='paper', out_dir='out/mission', processes: bool = False
         object is written to ``out_dir/summary.json``.
     """
     from auv_controller.batch import make_models
-    from auv_controller.metrics import compute_metrics
+    from auv_controller.metrics import SUMMARY_KEYS, compute_metrics
     from auv_controller.scenarios import load_scenario
 
     sc = load_scenario(scenario)
@@ -538,22 +552,27 @@ def run_mission(scenario='paper', out_dir='out/mission', processes: bool = False
         bar.close()
     series, match = build_series(sc, sim_hist, ctl_hist)
     T_f = float(plan_doc['T_f'])
-    summary: dict = {'scenario': sc.name}
-    if match['control_samples'] >= 2:
-        # exactly the batch runner's call (auv_controller.batch.run_scenario), on the ROS run's series
-        _, _, limits = make_models(sc)
-        ran = None if info.get('interrupted') else sc.duration        # interrupted: the samples that ran
-        summary.update(compute_metrics(series, sc.gd, T_f, sc.control_dt, duration=ran,
-                                       actuated=limits.actuated))
-    else:
-        summary['T_f'] = T_f
+    _, _, limits = make_models(sc)
     wall = info.get('loop_wall_s') or float('nan')
     sim_s = info.get('sim_time_s', 0.0)
-    summary.update({'wall_time_s': wall, 'realtime_factor': sim_s / wall if wall and wall > 0 else None,
-                    'variant': 'full', 'seed': sc.seed,
-                    'tau_unactuated_peak': plan_doc.get('tau_unactuated_peak'),
-                    'interrupted': bool(info.get('interrupted'))})
-    summary['ros'] = {
+    metrics: dict = {'T_f': T_f}
+    diverged = bool(info.get('diverged'))
+    if match['control_samples'] >= 2 and not diverged:
+        # exactly the batch runner's call (auv_controller.batch.run_scenario), on the ROS run's series
+        ran = None if info.get('interrupted') else sc.duration        # interrupted: the samples that ran
+        try:
+            metrics = compute_metrics(series, sc.gd, T_f, sc.control_dt, duration=ran, actuated=limits.actuated)
+        except FloatingPointError:
+            diverged = True
+            metrics = {'T_f': T_f}
+    metrics.update({'wall_time_s': wall, 'realtime_factor': sim_s / wall if wall and wall > 0 else None,
+                    'variant': 'full', 'seed': sc.seed, 'tau_unactuated_peak': plan_doc.get('tau_unactuated_peak')})
+    # summary.json as the batch command writes it (metrics.summary keys, variant, seed, details) + ROS facts
+    doc = {k: metrics.get(k) for k in SUMMARY_KEYS}
+    doc['scenario'] = sc.name
+    doc.update(variant='full', seed=sc.seed, details=metrics, interrupted=bool(info.get('interrupted')),
+               diverged=diverged)
+    doc['ros'] = {
         'mode': 'processes' if processes else 'in-process', 'lockstep': True,
         'real_time_factor_setting': real_time_factor, 'sim_time_s': sim_s,
         'odom_to_wrench_latency': info.get('latency'), 'cpu_s': info.get('cpu_s'),
@@ -564,10 +583,10 @@ def run_mission(scenario='paper', out_dir='out/mission', processes: bool = False
         'bag': str(out / 'bag') if record_bag else None,
     }
     np.savez(out / 'series.npz', **series)
-    if figures and match['control_samples'] >= 2:
-        summary['ros']['figures'] = _figures(sc, series, summary, out)
-    (out / 'summary.json').write_text(json.dumps(_jsonable(summary), indent=1))
-    return summary
+    if figures and match['control_samples'] >= 2 and not diverged:
+        doc['ros']['figures'] = _figures(sc, series, metrics, limits, out)
+    (out / 'summary.json').write_text(json.dumps(_jsonable(doc), indent=1) + '\n')
+    return doc
 
 
 class _SeriesTrajectory:
@@ -582,13 +601,13 @@ class _SeriesTrajectory:
         return self.g_star[idx], None, None
 
 
-def _figures(sc, series: dict, metrics: dict, out: Path) -> list[str]:
+def _figures(sc, series: dict, metrics: dict, limits, out: Path) -> list[str]:
     from types import SimpleNamespace
 
     from auv_controller.figures import save_figures
     result = SimpleNamespace(scenario=sc, variant='full (ROS)', series=series, metrics=metrics,
                              trajectory=_SeriesTrajectory(series['t'], series['g_star'], metrics['T_f']))
-    return [str(p) for p in save_figures(result, out)]
+    return [str(p) for p in save_figures(result, out, limits=limits)]
 
 
 def _jsonable(x):
@@ -607,15 +626,24 @@ def _jsonable(x):
     return x
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):            # one line, exit 2 (as the batch command)
+        sys.stderr.write(f'auv-mission: error: {message}\n')
+        raise SystemExit(2)
+
+
 def main_ros(argv=None) -> int:
-    """``auv-mission`` without ``--batch``: the mission with the ROS 2 nodes (exit 0; 2 on bad input;
-    130 when interrupted, after writing what ran)."""
-    import argparse
+    """``auv-mission`` without ``--batch``: the mission with the ROS 2 nodes.
 
+    Exit status: 0 success; 2 bad input (one line on stderr naming it); 3 no plan; 1 the closed loop
+    diverged or the mission could not run; 130 interrupted (after writing what ran).
+    """
     from auv_controller.core import ConfigError
+    from auv_controller.metrics import SUMMARY_KEYS
+    from auv_planner.planner import PlanInputError, PlanningError
 
-    ap = argparse.ArgumentParser(prog='auv-mission', description='Run the closed-loop mission with the ROS 2 '
-                                 'planner, controller and simulator nodes (lockstep, sim time).')
+    ap = _Parser(prog='auv-mission', description='Run the closed-loop mission with the ROS 2 planner, controller '
+                 'and simulator nodes (lockstep, sim time); --batch (auv_controller.cli) runs it without ROS.')
     ap.add_argument('--scenario', default='paper', help='scenario name or YAML file (default: paper)')
     ap.add_argument('--out', default='out/mission', help='output folder (default: out/mission)')
     ap.add_argument('--processes', action='store_true', help='one OS process per node over DDS')
@@ -633,32 +661,49 @@ def main_ros(argv=None) -> int:
     except SystemExit as exc:
         return int(exc.code or 0)
     if args.duration is not None and not (np.isfinite(args.duration) and args.duration > 0):
-        print(f'auv-mission: --duration must be > 0, got {args.duration}', file=sys.stderr)
+        print(f'auv-mission: error: --duration must be a positive number of seconds, got {args.duration}',
+              file=sys.stderr)
+        return 2
+    if args.seed is not None and args.seed < 0:
+        print(f'auv-mission: error: --seed must be >= 0, got {args.seed}', file=sys.stderr)
         return 2
     if not (np.isfinite(args.real_time_factor) and args.real_time_factor >= 0):
-        print(f'auv-mission: --real-time-factor must be >= 0, got {args.real_time_factor}', file=sys.stderr)
+        print(f'auv-mission: error: --real-time-factor must be >= 0, got {args.real_time_factor}', file=sys.stderr)
+        return 2
+    if args.timeout is not None and not (np.isfinite(args.timeout) and args.timeout > 0):
+        print(f'auv-mission: error: --timeout must be > 0, got {args.timeout}', file=sys.stderr)
         return 2
     try:
         summary = run_mission(args.scenario, args.out, processes=args.processes, record_bag=not args.no_bag,
                               progress=not args.no_progress, duration=args.duration, seed=args.seed,
                               real_time_factor=args.real_time_factor, timeout_s=args.timeout,
                               figures=not args.no_figures)
-    except (ConfigError, ValueError) as exc:
-        print(f'auv-mission: {exc}', file=sys.stderr)
+    except PlanningError as exc:
+        print(f'auv-mission: planning failed: {exc}'.splitlines()[0], file=sys.stderr)
+        return 3
+    except (ConfigError, PlanInputError, ValueError) as exc:
+        print(f'auv-mission: error: {str(exc).splitlines()[0]}', file=sys.stderr)
         return 2
-    except MissionError as exc:
-        print(f'auv-mission: {exc}', file=sys.stderr)
+    except (MissionError, OSError) as exc:
+        print(f'auv-mission: {str(exc).splitlines()[0]}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print('auv-mission: interrupted', file=sys.stderr)
         return 130
     if args.json:
-        print(json.dumps(_jsonable(summary), indent=1))
+        print(json.dumps(_jsonable(dict({k: summary.get(k) for k in SUMMARY_KEYS}, ros=summary['ros']))))
     else:
         m = summary
-        print(f'{m["scenario"]}: final position error {m.get("final_position_error_m", float("nan")):.3f} m, '
-              f'T_f {m["T_f"]:.1f} s, {m["ros"]["sim_time_s"]:.1f} s simulated at '
-              f'{(m["realtime_factor"] or 0):.1f}x real time; wrote {args.out}/summary.json', file=sys.stderr)
+
+        def f(key, nd=3):
+            v = m.get(key)
+            return 'n/a' if v is None else f'{v:.{nd}f}'
+        print(f'{m["scenario"]} (ROS 2, {m["ros"]["mode"]}, seed {m["seed"]}): T_f = {f("T_f", 2)} s; '
+              f'max position error {f("max_position_error_m")} m (5 s..T_f), final {f("final_position_error_m")} m; '
+              f'{m["ros"]["sim_time_s"]:.1f} s simulated at {f("realtime_factor", 1)}x real time; wrote {args.out}')
+    if summary.get('diverged'):
+        print('auv-mission: the closed loop diverged (non-finite state)', file=sys.stderr)
+        return 1
     return 130 if summary.get('interrupted') else 0
 
 

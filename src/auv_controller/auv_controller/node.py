@@ -112,8 +112,8 @@ PARAMS = [
     ParamSpec('body_frame', 'string', 'frame id of the FRD body frame', read_only=True, check=_nonempty),
     ParamSpec('diagnostics_period', 'double', 'period of /diagnostics on the node clock [s]', low=0.01,
               high=3600.0, read_only=True),
-    ParamSpec('keep_history', 'bool', 'keep the control history in memory (the main job reads it); implied by '
-              'log_file; off for an open-ended run', read_only=True),
+    ParamSpec('keep_history', 'bool', 'keep the control history in memory (the main job reads it; about 1 kB '
+              'a step: turn it off for an open-ended run); implied by log_file', read_only=True),
     ParamSpec('log_file', 'string', "write the control history (.npz) here when the node stops ('' = off)",
               read_only=True),
 ]

@@ -15,5 +15,5 @@ controller_node:
     world_frame: map_ned
     body_frame: base_link_frd
     diagnostics_period: 1.0
-    keep_history: false         # the run history in memory (the main job turns it on; log_file implies it)
+    keep_history: true          # the run history in memory (about 1 kB per step: false for open-ended runs)
     log_file: ''

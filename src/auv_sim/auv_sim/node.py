@@ -47,7 +47,7 @@ from auv_sim.disturbances import DisturbanceConfig, Disturbances
 from auv_sim.plant import Plant
 from auv_sim.remus100 import Remus100, Remus100Params
 
-__all__ = ['SimNode', 'PARAMS', 'main', 'run_node']
+__all__ = ['SimNode', 'PARAMS', 'main', 'run_node', 'make_executor']
 
 NODE_NAME = 'sim_node'
 
@@ -94,8 +94,8 @@ PARAMS = [
               low=0.0, high=10.0),
     ParamSpec('diagnostics_period', 'double', 'period of /diagnostics on the node clock [s]', low=0.01,
               high=3600.0, read_only=True),
-    ParamSpec('keep_history', 'bool', 'keep the run history in memory (the main job reads it); implied by '
-              'log_file; off for an open-ended run', read_only=True),
+    ParamSpec('keep_history', 'bool', 'keep the run history in memory (the main job reads it; about 1 kB a '
+              'step: turn it off for an open-ended run); implied by log_file', read_only=True),
     ParamSpec('log_file', 'string', "write the run history (.npz) here at the end ('' = off)", read_only=True),
 ]
 
@@ -269,7 +269,8 @@ class SimNode(Node):
         tmp = path.with_suffix('.tmp.npz')
         np.savez(tmp, **self.history(), clock_start=self.p['clock_start'], dt=self.dt,
                  latencies=np.array(self.latencies), cpu_s=self.stats['cpu_s'],
-                 stepping_wall_s=np.nan if self.stepping_wall_s is None else self.stepping_wall_s)
+                 stepping_wall_s=np.nan if self.stepping_wall_s is None else self.stepping_wall_s,
+                 diverged=self.diverged)
         tmp.replace(path)
         self._log_written = True
         return path
@@ -321,6 +322,12 @@ class SimNode(Node):
         if self.p['lockstep'] and self.p['real_time_factor'] <= 0.0:
             self._advance()
 
+    def _stop_stepping(self) -> None:
+        if self._wall_first_step is not None:
+            self.stepping_wall_s = time.perf_counter() - self._wall_first_step
+        if self.p['log_file']:
+            self.write_log()
+
     def _have_cmd_for_step(self) -> bool:
         return self._cmd_stamp_ns == self.stamp_ns()
 
@@ -368,6 +375,7 @@ class SimNode(Node):
                 self.finished = self.diverged = True
                 self.get_logger().error(f'the plant step failed at t = {self.sim_time:.3f} s: {exc}: stopping')
                 self._publish_diagnostics()
+                self._stop_stepping()
                 return
             if self._keep:
                 h['tau_command'].append(self._cmd.copy())
@@ -384,6 +392,7 @@ class SimNode(Node):
                 self.get_logger().error(f'the plant state became non-finite at t = {self.sim_time:.3f} s '
                                         f'(command {self._cmd.tolist()}): stopping the simulation')
                 self._publish_diagnostics()
+                self._stop_stepping()
                 return
             if self._at_end():
                 break
@@ -391,10 +400,8 @@ class SimNode(Node):
         self._send_state(force_clock=self._at_end())
         if self._at_end():
             self.finished = True
-            self.stepping_wall_s = time.perf_counter() - self._wall_first_step
             self.get_logger().info(f'reached the end of the run at t = {self.stamp_ns() * 1e-9:.3f} s')
-            if self.p['log_file']:
-                self.write_log()
+            self._stop_stepping()
         self.stats['cpu_s'] += time.perf_counter() - cpu0
 
     # ---------------------------------------------------------------- diagnostics
@@ -426,6 +433,24 @@ class SimNode(Node):
         return super().destroy_node()
 
 
+def make_executor(context=None):
+    """rclpy's ``EventsExecutor`` (TOOLCHAIN.md: 2-3x the throughput of the single-threaded one; poll it
+    with ``spin_once``).  Its constructor calls ``faulthandler.enable()``, which needs a stderr with a file
+    descriptor: under a replaced ``sys.stderr`` (pytest's capture, an IDE) the process's own is used."""
+    import io
+    import sys
+
+    from rclpy.experimental import EventsExecutor
+    try:
+        return EventsExecutor(context=context)
+    except io.UnsupportedOperation:
+        saved, sys.stderr = sys.stderr, sys.__stderr__
+        try:
+            return EventsExecutor(context=context)
+        finally:
+            sys.stderr = saved
+
+
 def run_node(factory, name: str, args=None) -> int:
     """Console-script body shared by the three nodes: build ``factory()`` and spin it until Ctrl-C or SIGTERM.
 
@@ -437,7 +462,6 @@ def run_node(factory, name: str, args=None) -> int:
     import signal
     import sys
 
-    from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
 
     stop = []
@@ -450,7 +474,7 @@ def run_node(factory, name: str, args=None) -> int:
         import gc
         gc.collect()
         gc.freeze()                      # the start-up heap out of the cyclic GC's reach (latency)
-        executor = EventsExecutor()
+        executor = make_executor()
         executor.add_node(node)
         while rclpy.ok() and not stop:
             executor.spin_once(timeout_sec=0.1)

@@ -24,5 +24,5 @@ sim_node:
     publish_clock: true
     clock_period: 0.0           # [s] of sim time between /clock messages; 0 = with every odometry
     diagnostics_period: 1.0     # [s] of node (simulated) time
-    keep_history: false         # the run history in memory (the main job turns it on; log_file implies it)
+    keep_history: true          # the run history in memory (about 1 kB per step: false for open-ended runs)
     log_file: ''                # .npz of the run history, written at the end ('' = off)
