@@ -49,7 +49,7 @@ def _mission(scenario, duration, processes, bag, out):
                     duration=duration, timeout_s=900.0)
     series = np.load(Path(out) / 'series.npz')
     ros = s['ros']
-    return {'realtime_factor': s['realtime_factor'], 'wall_s': s['wall_time_s'],
+    return {'realtime_factor': s['realtime_factor'], 'wall_s': s['details']['wall_time_s'],
             'latency_median_ms': ros['odom_to_wrench_latency']['median_ms'],
             'latency_p99_ms': ros['odom_to_wrench_latency']['p99_ms'],
             'cpu_s': ros['cpu_s'], 'unanswered_steps': ros['unanswered_steps'],
