@@ -278,3 +278,29 @@ def test_uses_the_streamed_reference_when_asked(ctx):
     assert spin_until(ex, lambda: ctl._reference is not None) and ctl._stream_subs == []
     assert conversions.wrench_to_array(world.answers(T0)[0], BODY)[0] > 0.0   # behind the reference: push
     teardown(ex, ctl, world)
+
+
+def test_bad_references_are_dropped_and_the_diagnostics_report_the_loop(ctx):
+    ctl, world, ex = setup(ctx)
+    t, g, V, V_dot = straight_reference(T=2.0)
+    bad = conversions.reference_to_msg(t, g, V, V_dot, conversions.time_from_ns(T0), WORLD, BODY)
+    bad.points[3].velocities[0].linear.x = math.nan
+    wrong = conversions.reference_to_msg(t, g, V, V_dot, conversions.time_from_ns(T0), 'map', BODY)
+    world.ref.publish(bad)                                      # (depth 1, latched: one at a time)
+    assert spin_until(ex, lambda: ctl.drops.total >= 1, 10.0)
+    world.ref.publish(wrong)
+    assert spin_until(ex, lambda: ctl.drops.total >= 2, 10.0)
+    assert ctl._reference is None
+    world.publish_reference()
+    assert spin_until(ex, lambda: ctl._reference is not None)
+    for k in range(10):
+        world.tick(T0 + k * DT)
+        assert spin_until(ex, lambda k=k: world.answers(T0 + k * DT), 5.0)
+    ctl._publish_diagnostics()
+    assert spin_until(ex, lambda: (s := world.controller_status()) is not None and s.values, 5.0)
+    values = {kv.key: kv.value for kv in world.controller_status().values}
+    for key in ('state', 'saturated_fraction[X]', 'saturated_fraction[M]', 'd_hat', 'reference_source',
+                'reference_age_s', 'dropped_messages', 'plan_duration_s'):
+        assert key in values, key
+    assert values['state'] == 'ok' and values['dropped_messages'] == '2' and values['reference_source'] == 'trajectory'
+    teardown(ex, ctl, world)
