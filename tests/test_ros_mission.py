@@ -78,6 +78,11 @@ def test_in_process_mission_reproduces_the_batch_runner(tmp_path, batch_short):
               '/controller/disturbance_estimate', '/diagnostics', '/planner/twist_ref'):
         assert t in recorded, t
     assert info.topics['/odom'].count >= 0.9 * SHORT / load_scenario('paper').control_dt
+    # the bag carries what it takes to rebuild the run: the controller replays on it bit for bit
+    assert {'scenario', 'controller_config', 'params/sim_node', 'params/controller_node'} <= set(info.custom_data)
+    from auv_msgs_py.bag_cli import replay_controller
+    replay = replay_controller(out / 'bag')
+    assert replay['bit_identical_tau'] and replay['bit_identical_d_hat']
 
 
 def test_multi_process_mission_completes_and_agrees(tmp_path, batch_short):

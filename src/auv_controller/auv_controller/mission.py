@@ -293,14 +293,30 @@ def _make_context():
     return context
 
 
-def _attach_bag(context, executor, out: Path, nodes_for_clock=None):
+def _bag_custom_data(sc, params: dict) -> dict[str, str]:
+    """What ``auv-bag plot`` / ``replay-controller`` need to rebuild the run from the bag alone: the
+    scenario name, each node's parameters (params-file YAML) and the controller's effective settings."""
+    import dataclasses
+
+    from auv_controller.core import ControllerConfig
+    ctl = params['controller_node']
+    config = ControllerConfig.from_yaml(ctl.get('controller_file') or None).merged(
+        yaml.safe_load(ctl['controller_overrides']) or {}, origin='controller_overrides')
+    data = {'scenario': sc.name,
+            'controller_config': yaml.safe_dump(_jsonable(dataclasses.asdict(config)), sort_keys=False)}
+    for name, values in params.items():
+        data[f'params/{name}'] = yaml.safe_dump({name: {'ros__parameters': values}}, sort_keys=False)
+    return data
+
+
+def _attach_bag(context, executor, out: Path, custom_data: dict[str, str]):
     from rclpy.node import Node
     from rclpy.parameter import Parameter
 
     from auv_msgs_py.recorder import attach_recorder
     node = Node('mission_recorder', context=context, parameter_overrides=[Parameter('use_sim_time', value=True)])
     executor.add_node(node)
-    return node, attach_recorder(node, out / 'bag')
+    return node, attach_recorder(node, out / 'bag', custom_data=custom_data)
 
 
 def _run_in_process(sc, out: Path, params: dict, record_bag: bool, progress: _Progress, timeout_s: float | None,
@@ -324,7 +340,7 @@ def _run_in_process(sc, out: Path, params: dict, record_bag: bool, progress: _Pr
         controller = ControllerNode(context=context, parameter_overrides=_overrides(params['controller_node']))
         nodes.append(controller)
         if record_bag:
-            rec_node, bag = _attach_bag(context, executor, out)
+            rec_node, bag = _attach_bag(context, executor, out, _bag_custom_data(sc, params))
         sim = SimNode(context=context, parameter_overrides=_overrides(params['sim_node']))
         nodes.append(sim)
         for n in nodes:
@@ -356,6 +372,8 @@ def _run_in_process(sc, out: Path, params: dict, record_bag: bool, progress: _Pr
         (out / 'plan.json').write_text(json.dumps(dict(plan_doc, plan_start_ns=planner.plan_stamp_ns), indent=1))
         return sim_hist, ctl_hist, plan_doc, info
     finally:
+        import gc
+        gc.unfreeze()
         if bag is not None:
             bag.close()
         for n in nodes + ([rec_node] if rec_node is not None else []):
@@ -408,7 +426,7 @@ def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Pro
         executor.add_node(monitor)
         if record_bag:
             from auv_msgs_py.recorder import attach_recorder
-            bag = attach_recorder(monitor, out / 'bag')
+            bag = attach_recorder(monitor, out / 'bag', custom_data=_bag_custom_data(sc, params))
         wall0 = time.perf_counter()
         for name in NODE_NAMES:                      # planner first: its latched plan waits for the others
             handle = open(logs / f'{name}.log', 'w')
