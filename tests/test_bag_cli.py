@@ -16,6 +16,11 @@ from test_bag_io import WRENCH, _abandon, mission_stream, qos_for, wrench, write
 from auv_msgs_py.bag import BagRecorder, bag_info, read_bag
 
 CLI = [sys.executable, '-m', 'auv_msgs_py.bag_cli']
+# Play tests publish on topics of their own: another test's node still alive in this process's
+# ROS domain cannot add messages to what the listener counts.
+NS = f'/bag_cli_{os.getpid()}'
+PLAYED = (f'{NS}/controller/wrench', WRENCH[1])
+CLOCK_T = f'{NS}/clock'
 
 
 def run_cli(*args, timeout=60):
@@ -100,8 +105,8 @@ class _Listener:
         self.node = rclpy.create_node('listener', context=self.context)
         self.got = {t: [] for t, _ in topics}
         for name, msgtype in topics:
-            cls = Clock if name == '/clock' else message_class(msgtype)
-            qos = qos_for(name) if name != '/clock' else QoSProfile(depth=10)
+            cls = Clock if name == CLOCK_T else message_class(msgtype)
+            qos = qos_for(WRENCH[0]) if name != CLOCK_T else QoSProfile(depth=10)
             if depth:
                 qos = QoSProfile(depth=depth, reliability=qos.reliability, durability=qos.durability)
             self.node.create_subscription(cls, name, lambda m, n=name: self.got[n].append((time.monotonic(), m)),
@@ -125,24 +130,24 @@ class _Listener:
 
 def _timed_bag(path, n=21, dt_ns=50_000_000, t0=5_000_000_000):
     with BagRecorder(path) as rec:
-        rec.add_topic(*WRENCH, qos_for(WRENCH[0]))
+        rec.add_topic(*PLAYED, qos_for(WRENCH[0]))
         for k in range(n):
-            rec.write(WRENCH[0], wrench(t0 + k * dt_ns, np.full(6, float(k))), t0 + k * dt_ns)
+            rec.write(PLAYED[0], wrench(t0 + k * dt_ns, np.full(6, float(k))), t0 + k * dt_ns)
     return [t0 + k * dt_ns for k in range(n)]
 
 
 @pytest.mark.parametrize('rate', [1.0, 2.0])
 def test_play_keeps_recorded_timing(tmp_path, rate):
     times = _timed_bag(tmp_path / 'b')
-    listener = _Listener([WRENCH])
+    listener = _Listener([PLAYED])
     try:
         r = run_cli('play', tmp_path / 'b', '--rate', rate, '--wait-for-subscribers', 10, '--delay', 0.2, '--json')
         time.sleep(0.2)
     finally:
         listener.close()
     assert r.returncode == 0, r.stderr
-    assert json.loads(r.stdout.strip().splitlines()[-1]) == {WRENCH[0]: len(times)}
-    got = listener.got[WRENCH[0]]
+    assert json.loads(r.stdout.strip().splitlines()[-1]) == {PLAYED[0]: len(times)}
+    got = listener.got[PLAYED[0]]
     assert [m.wrench.force.x for _, m in got] == [float(k) for k in range(len(times))]
     arrival = np.array([t for t, _ in got])
     want = (np.array(times) - times[0]) * 1e-9 / rate
@@ -158,16 +163,17 @@ def test_play_as_fast_as_possible_with_clock(tmp_path):
     times = _timed_bag(tmp_path / 'b', n=11, dt_ns=1_000_000_000)  # 10 s recorded
     # A burst of 11: the reader's history must hold them all until its callback runs (a
     # keep-last-10 reader drops the oldest, as with `ros2 bag play`).
-    listener = _Listener([WRENCH, ('/clock', 'rosgraph_msgs/msg/Clock')], depth=100)
+    listener = _Listener([PLAYED, (CLOCK_T, 'rosgraph_msgs/msg/Clock')], depth=100)
     try:
         t_start = time.monotonic()
-        r = run_cli('play', tmp_path / 'b', '--rate', 0, '--clock', '--wait-for-subscribers', 10, '--delay', 0.2)
+        r = run_cli('play', tmp_path / 'b', '--rate', 0, '--clock', '--clock-topic', CLOCK_T,
+                    '--wait-for-subscribers', 10, '--delay', 0.2)
         elapsed = time.monotonic() - t_start
         time.sleep(0.2)
     finally:
         listener.close()
     assert r.returncode == 0, r.stderr
     assert elapsed < 8.0  # far less than the 10 s recorded
-    clocks = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for _, m in listener.got['/clock']]
+    clocks = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for _, m in listener.got[CLOCK_T]]
     assert clocks == times
-    assert len(listener.got[WRENCH[0]]) == len(times)
+    assert len(listener.got[PLAYED[0]]) == len(times)

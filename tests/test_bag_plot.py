@@ -23,6 +23,9 @@ from auv_msgs_py.bag_cli import bag_series
 from auv_msgs_py.recorder import attach_recorder
 
 DURATION = 2.0
+# Own namespace and /clock (see test_bag_replay): no other test's node can join this closed loop.
+NS = f'/bag_plot_{os.getpid()}'
+NODE_KW = {'namespace': NS, 'cli_args': ['--ros-args', '-r', f'/clock:={NS}/clock'], 'use_global_arguments': False}
 
 
 def _reference_msg(stamp_ns):
@@ -47,14 +50,17 @@ def live_run(tmp_path_factory):
     # two plant steps per command: d is averaged over the control interval
     sim_over = {'duration': DURATION, 'initial_nu': [1.5, 0.0, 0.0, 0.0, 0.0, 0.0], 'seed': 3, 'dt': 0.01,
                 'steps_per_command': 2}
-    sim = SimNode(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in sim_over.items()])
+    sim = SimNode(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in sim_over.items()], **NODE_KW)
     ctrl = ControllerNode(context=ctx, parameter_overrides=[Parameter('use_sim_time', value=True),
-                                                            Parameter('controller_overrides', value='{dt: 0.02}')])
-    driver = rclpy.create_node('driver', context=ctx)
+                                                            Parameter('controller_overrides', value='{dt: 0.02}')],
+                          **NODE_KW)
+    driver = rclpy.create_node('driver', context=ctx, **NODE_KW)
     ex = SingleThreadedExecutor(context=ctx)
     custom = {'scenario': 'straight line',
-              'params/sim_node': yaml.safe_dump({'sim_node': {'ros__parameters': dict(sim.p)}})}
-    session = attach_recorder(ex, out / 'bag', use_sim_time=True, custom_data=custom, flush_period_s=0.2)
+              'params/sim_node': yaml.safe_dump({'sim_node': {'ros__parameters': dict(sim.p)}}),
+              'params/controller_node': yaml.safe_dump({'controller_node': {'ros__parameters': dict(ctrl.p)}})}
+    session = attach_recorder(ex, out / 'bag', use_sim_time=True, custom_data=custom, flush_period_s=0.2,
+                              node_kwargs=NODE_KW)
     # The recorder subscribes before the sim starts: add the nodes after it.
     p_ref = topics.create_publisher(driver, topics.REFERENCE)
     for node in (driver, ctrl, sim):

@@ -18,8 +18,13 @@ from auv_msgs_py import topics
 from auv_msgs_py.bag import BagError, bag_info, read_bag
 from auv_msgs_py.recorder import attach_recorder, contract_topics
 
-WRENCH_T = '/' + topics.WRENCH.name.lstrip('/')
-ODOM_T = '/' + topics.ODOM.name.lstrip('/')
+# Own namespace (and /clock) for this module: another test's node still alive in this process's
+# ROS domain cannot publish into what we record.
+NS = f'/bag_rec_{os.getpid()}'
+NODE_KW = {'namespace': NS, 'cli_args': ['--ros-args', '-r', f'/clock:={NS}/clock'], 'use_global_arguments': False}
+WRENCH_T = f'{NS}/{topics.WRENCH.name}'
+ODOM_T = f'{NS}/{topics.ODOM.name}'
+EXTRA_T = f'{NS}/extra'
 
 
 class _Ros:
@@ -31,7 +36,7 @@ class _Ros:
 
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
-        self.node = rclpy.create_node('bag_test_pub', context=self.context)
+        self.node = rclpy.create_node('bag_test_pub', context=self.context, **NODE_KW)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = False
@@ -95,7 +100,7 @@ def _publish_mission(ros, out, n=40, extra=None):
             from std_msgs.msg import String
             pe.publish(String(data='probe'))
         time.sleep(0.1)
-        if _recorded(out, WRENCH_T) and _recorded(out, ODOM_T) and (extra is None or _recorded(out, extra)):
+        if _recorded(out, WRENCH_T) and _recorded(out, ODOM_T) and (extra is None or _recorded(out, EXTRA_T)):
             break
     else:
         raise AssertionError('the recorder never wrote the probes')
@@ -117,6 +122,7 @@ def _publish_mission(ros, out, n=40, extra=None):
 def _start_recorder(out, storage='mcap', flush=0.2, topic_list=None):
     topic_list = topic_list or ['odom', 'controller/wrench']
     cmd = ['timeout', '-k', '5', '60', sys.executable, '-m', 'auv_msgs_py.recorder', '--ros-args',
+           '-r', f'__ns:={NS}', '-r', f'/clock:={NS}/clock',
            '-p', f'output:={out}', '-p', f'storage:={storage}', '-p', f'flush_period:={flush}',
            '-p', 'topics:=[' + ', '.join(topic_list) + ']']
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ),
@@ -149,10 +155,10 @@ def _check_topics(path, sent_w, sent_o, recover=False):
 @pytest.mark.parametrize('sig,storage', [(signal.SIGINT, 'mcap'), (signal.SIGTERM, 'sqlite3')])
 def test_recorder_node_records_with_contract_qos_and_closes_cleanly(tmp_path, sig, storage):
     out = tmp_path / 'bag'
-    proc = _start_recorder(out, storage, topic_list=['odom', 'controller/wrench', '/extra'])
+    proc = _start_recorder(out, storage, topic_list=['odom', 'controller/wrench', 'extra'])
     ros = _Ros()
     try:
-        sent_w, sent_o = _publish_mission(ros, out, extra='/extra')
+        sent_w, sent_o = _publish_mission(ros, out, extra='extra')
         time.sleep(0.5)
         _, err = _signal_recorder(proc, sig)
     finally:
@@ -161,7 +167,7 @@ def test_recorder_node_records_with_contract_qos_and_closes_cleanly(tmp_path, si
     info = bag_info(out)
     assert info.complete and info.storage == storage
     _check_topics(out, sent_w, sent_o)
-    extra = [m.data for t, _, m in read_bag(out, ['/extra']) if m.data != 'probe']
+    extra = [m.data for t, _, m in read_bag(out, [EXTRA_T]) if m.data != 'probe']
     assert extra == [f'extra {k}' for k in range(0, 40, 10)]  # discovered type std_msgs/msg/String
     meta = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     qos = {t['topic_metadata']['name']: t['topic_metadata']['offered_qos_profiles'][0]
@@ -205,7 +211,7 @@ def test_attach_recorder_to_executor_stamps_with_sim_time(tmp_path):
     ros = _Ros()
     try:
         session = attach_recorder(ros.executor, tmp_path / 'bag', ['controller/wrench'], use_sim_time=True,
-                                  flush_period_s=0.1)
+                                  flush_period_s=0.1, node_kwargs=NODE_KW)
         pc = ros.node.create_publisher(Clock, '/clock', QoSProfile(depth=10))
         pw = ros.node.create_publisher(topics.WRENCH.type, topics.WRENCH.name, topics.WRENCH.qos)
         assert _wait(lambda: pw.get_subscription_count() > 0 and pc.get_subscription_count() > 0)
@@ -234,7 +240,7 @@ def test_attach_recorder_to_node_default_topics_are_the_contract(tmp_path):
     try:
         session = attach_recorder(ros.node, tmp_path / 'bag', custom_data={'scenario': 'paper'})
         expected = {ros.node.resolve_topic_name(n) for n in contract_topics()}
-        assert set(session.topics) == expected and '/clock' in expected
+        assert set(session.topics) == expected and f'{NS}/clock' in expected
         assert session.node is ros.node
         session.close()
         session.close()  # idempotent

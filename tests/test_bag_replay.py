@@ -24,6 +24,10 @@ from auv_msgs_py.bag import bag_info
 from auv_msgs_py.bag_cli import replay_controller
 from auv_msgs_py.recorder import attach_recorder
 
+# Own namespace (and /clock) for this module's nodes: another test's node that is still alive in
+# this process's ROS domain cannot answer our odometry or drive our clock.
+NS = f'/bag_replay_{os.getpid()}'
+NODE_KW = {'namespace': NS, 'cli_args': ['--ros-args', '-r', f'/clock:={NS}/clock'], 'use_global_arguments': False}
 T0_NS = 1_000_000_000
 DT_NS = 10_000_000
 STEPS = 150
@@ -59,13 +63,13 @@ def controller_run(tmp_path_factory):
     rclpy.init(context=ctx)
     # No /clock is published: the node's sim time stays 0, so its wall-clock-free watchdog never
     # fires and every odometry message is answered by the core.
-    ctrl = ControllerNode(context=ctx, parameter_overrides=[Parameter('use_sim_time', value=True)])
-    driver = rclpy.create_node('driver', context=ctx)
+    ctrl = ControllerNode(context=ctx, parameter_overrides=[Parameter('use_sim_time', value=True)], **NODE_KW)
+    driver = rclpy.create_node('driver', context=ctx, **NODE_KW)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(ctrl)
     ex.add_node(driver)
     session = attach_recorder(ex, bag, [topics.ODOM.name, topics.REFERENCE.name, topics.WRENCH.name,
-                                        topics.DISTURBANCE_ESTIMATE.name], flush_period_s=0.2)
+                                        topics.DISTURBANCE_ESTIMATE.name], flush_period_s=0.2, node_kwargs=NODE_KW)
     answered = {}
     driver.create_subscription(topics.WRENCH.type, topics.WRENCH.name,
                                lambda m: answered.__setitem__(conversions.stamp_to_ns(m.header.stamp), m),
@@ -117,7 +121,7 @@ def controller_run(tmp_path_factory):
 def test_replay_reproduces_recorded_wrench_bit_for_bit(controller_run):
     out, bag, history = controller_run
     info = bag_info(bag)
-    assert info.topics['/controller/wrench'].count >= STEPS
+    assert info.topics[f'{NS}/controller/wrench'].count >= STEPS
     res = replay_controller(bag)
     assert res['steps'] == len(history['t_ns'])
     assert res['compared_tau'] == res['steps'] and res['compared_d_hat'] == res['steps']

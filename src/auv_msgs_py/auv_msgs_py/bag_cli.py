@@ -80,7 +80,7 @@ def _info_dict(info: BagInfo) -> dict:
 
 def play_bag(path, *, rate: float = 1.0, topics=None, clock: bool = False, delay_s: float = 0.5,
              wait_for_subscribers: float = 0.0, recover: bool = False, node=None, linger_s: float = 0.5,
-             log=None) -> dict[str, int]:
+             log=None, clock_topic: str = '/clock') -> dict[str, int]:
     """Publish a bag's messages; return the number published per topic.
 
     ``rate``: time scale (1 = as recorded, 2 = twice as fast, 0 = as fast as possible).
@@ -97,7 +97,7 @@ def play_bag(path, *, rate: float = 1.0, topics=None, clock: bool = False, delay
     info = bag_info(path, recover=recover)
     selected = _select(info, topics) if topics is not None else set(info.topics)
     if clock:
-        selected.discard('/clock')  # the bag's time drives /clock instead
+        selected.discard(clock_topic)  # the bag's time drives the clock instead
     messages = read_bag_raw(path, sorted(selected), recover=recover) if selected else iter(())
     own = node is None
     node = node or Node('bag_player')
@@ -116,7 +116,7 @@ def play_bag(path, *, rate: float = 1.0, topics=None, clock: bool = False, delay
         clock_pub = None
         if clock:
             from rosgraph_msgs.msg import Clock
-            clock_pub = node.create_publisher(Clock, '/clock', 10)
+            clock_pub = node.create_publisher(Clock, clock_topic, 10)
         deadline = time.monotonic() + wait_for_subscribers
         while wait_for_subscribers and time.monotonic() < deadline:
             if all(p.get_subscription_count() > 0 for p in pubs.values()):
@@ -600,7 +600,7 @@ def _cmd_play(args) -> int:
     try:
         counts = play_bag(args.bag, rate=args.rate, topics=args.topics, clock=args.clock, delay_s=args.delay,
                           wait_for_subscribers=args.wait_for_subscribers, recover=args.recover,
-                          log=lambda s: print(s, file=sys.stderr))
+                          log=lambda s: print(s, file=sys.stderr), clock_topic=args.clock_topic)
     except KeyboardInterrupt:
         return 130
     finally:
@@ -634,6 +634,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument('--rate', type=float, default=1.0, help='time scale; 0 = as fast as possible (default 1)')
     s.add_argument('--topics', nargs='+', default=None, help='only these topics')
     s.add_argument('--clock', action='store_true', help='publish /clock from the bag time')
+    s.add_argument('--clock-topic', default='/clock', help='topic for --clock (default /clock)')
     s.add_argument('--delay', type=float, default=0.5, help='wall seconds to wait before the first message')
     s.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
                    help='wait up to S seconds until every topic has a subscriber')

@@ -217,12 +217,14 @@ class BagSubscriber:
 
 def attach_recorder(node_or_executor, out_dir: str | Path, topics: Sequence[str] | None = None, *,
                     storage: str = 'mcap', flush_period_s: float = 1.0, node_name: str = 'bag_recorder',
-                    use_sim_time: bool | None = None, custom_data: dict[str, str] | None = None) -> BagSubscriber:
+                    use_sim_time: bool | None = None, custom_data: dict[str, str] | None = None,
+                    node_kwargs: dict | None = None) -> BagSubscriber:
     """Start recording ``topics`` (default: every contract topic and ``/clock``) into bag ``out_dir``.
 
     ``node_or_executor``: an rclpy ``Node`` (its subscriptions and clock are used; spin it as
     usual) or an ``Executor`` (a node ``node_name`` is created in the executor's context and
-    added to it; ``use_sim_time`` sets its clock).  ``custom_data`` (strings) goes into the bag's
+    added to it; ``use_sim_time`` sets its clock, ``node_kwargs`` go to its ``Node``, e.g.
+    ``namespace``).  ``custom_data`` (strings) goes into the bag's
     ``metadata.yaml``, e.g. ``{'scenario': 'paper', 'params/controller_node': <params-file text>}``
     (``auv-bag plot`` and ``replay-controller`` use ``params/<node>`` entries).  Returns the
     :class:`BagSubscriber`; call its ``close()`` before shutting rclpy down to finish the bag.
@@ -243,7 +245,8 @@ def attach_recorder(node_or_executor, out_dir: str | Path, topics: Sequence[str]
             recorder.set_custom_data(key, value)
         if is_executor:
             overrides = [] if use_sim_time is None else [Parameter('use_sim_time', value=bool(use_sim_time))]
-            node = Node(node_name, context=node_or_executor.context, parameter_overrides=overrides)
+            node = Node(node_name, context=node_or_executor.context, parameter_overrides=overrides,
+                        **(node_kwargs or {}))
             node_or_executor.add_node(node)
             return BagSubscriber(node, recorder, list(topics) if topics is not None else [ALL],
                                  flush_period_s=flush_period_s, owns_node=True, executor=node_or_executor)
