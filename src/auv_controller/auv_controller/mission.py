@@ -540,10 +540,16 @@ def run_mission(scenario='paper', out_dir='out/mission', processes: bool = False
     Returns
     -------
     dict
-        The batch runner's metrics (``auv_controller.metrics.compute_metrics`` plus ``wall_time_s``,
-        ``realtime_factor``, ``variant``, ``seed``, ``tau_unactuated_peak``) and ``scenario``, with a
-        ``ros`` entry (mode, latency, CPU per node, drops, outputs) and ``interrupted``.  The same
-        object is written to ``out_dir/summary.json``.
+        What ``auv-mission --batch --out`` writes as ``summary.json``, for the ROS run: the
+        ``auv_controller.metrics.SUMMARY_KEYS`` (``scenario``, ``T_f``, ``final_position_error_m``, ...,
+        ``realtime_factor``), ``variant``, ``seed``, ``details`` (the batch runner's full metrics dict:
+        ``compute_metrics`` plus ``wall_time_s``, ``realtime_factor``, ``tau_unactuated_peak``, ...), and
+        ``interrupted``, ``diverged``, ``ros`` (mode, odometry->wrench latency, CPU per node, drops,
+        lockstep timeouts, the plan, the bag, the figures).  The same object is written to
+        ``out_dir/summary.json``.
+
+    Raises ``auv_planner.planner.PlanningError`` (no plan), ``ScenarioError`` / ``ParameterError``
+    (bad input), :class:`MissionError` (a node process died, the timeout).
     """
     from auv_controller.batch import make_models
     from auv_controller.metrics import SUMMARY_KEYS, compute_metrics
