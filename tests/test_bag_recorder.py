@@ -202,6 +202,24 @@ def test_recorder_node_rejects_bad_parameters(tmp_path):
                        capture_output=True, text=True, timeout=70)
     assert r.returncode == 2 and 'storage' in r.stderr and 'Traceback' not in r.stderr, r.stderr
     assert not (tmp_path / 'b').exists()
+    for topic_list, message in (('[odom, "bad name!"]', 'not a valid topic name'),
+                                ('[x=nav_msgs/msg/Nope]', 'not installed')):
+        r = subprocess.run(['timeout', '-k', '5', '60', sys.executable, '-m', 'auv_msgs_py.recorder', '--ros-args',
+                            '-p', f'output:={tmp_path / "c"}', '-p', f'topics:={topic_list}'],
+                           capture_output=True, text=True, timeout=70)
+        assert r.returncode == 2 and message in r.stderr and 'Traceback' not in r.stderr, r.stderr
+        assert not (tmp_path / 'c').exists()  # a start that failed leaves no empty bag behind
+
+
+def test_explicit_type_for_a_topic_without_publishers(tmp_path):
+    ros = _Ros()
+    try:
+        session = attach_recorder(ros.node, tmp_path / 'bag', ['typed=std_msgs/msg/String', 'untyped'])
+        assert session.topics == [f'{NS}/typed'] and session.pending == [f'{NS}/untyped']
+        session.close()
+    finally:
+        ros.close()
+    assert bag_info(tmp_path / 'bag').topics[f'{NS}/typed'].msgtype == 'std_msgs/msg/String'
 
 
 def test_attach_recorder_to_executor_stamps_with_sim_time(tmp_path):

@@ -78,7 +78,8 @@ class BagSubscriber:
     node : an rclpy ``Node`` that is (or will be) spun; its clock stamps the messages.
     recorder : an open :class:`BagRecorder`; closed by :meth:`close`.
     topic_names : names (relative ones resolve in the node's namespace; ``'all'`` = every
-        contract topic); a ``'name:pkg/msg/Type'`` entry gives the type of a non-contract topic.
+        contract topic); a ``'name=pkg/msg/Type'`` (or ``name:pkg/msg/Type``) entry gives the type
+        of a topic outside the contract (else it is discovered from its publishers).
     flush_period_s : wall seconds between flushes.
     owns_node : remove ``node`` from ``executor`` and destroy it in :meth:`close` (set by
         :func:`attach_recorder`).
@@ -105,7 +106,8 @@ class BagSubscriber:
         if not topic_names:
             raise BagError('topics: the list of topics to record is empty')
         for entry in _expand(topic_names):
-            name, _, explicit = entry.partition(':')
+            sep = '=' if '=' in entry else ':'
+            name, _, explicit = entry.partition(sep)
             if not name:
                 raise BagError(f'topics: {entry!r} has no topic name')
             try:
@@ -254,6 +256,7 @@ def attach_recorder(node_or_executor, out_dir: str | Path, topics: Sequence[str]
                              flush_period_s=flush_period_s)
     except BaseException:
         recorder.close()
+        _remove_empty_bag(Path(out_dir))
         if node is not None:
             node_or_executor.remove_node(node)
             node.destroy_node()
@@ -262,12 +265,25 @@ def attach_recorder(node_or_executor, out_dir: str | Path, topics: Sequence[str]
 
 PARAMS = [
     ParamSpec('topics', 'string_array', "topics to record; 'all' = every contract topic and /clock; "
-              "'name:pkg/msg/Type' for a topic outside the contract", read_only=True),
+              "'name=pkg/msg/Type' for a topic outside the contract (else its type is discovered)",
+              read_only=True),
     ParamSpec('output', 'string', "bag folder to create ('' = ./bag_<UTC date>_<time>)", read_only=True),
     ParamSpec('storage', 'string', 'rosbag2 storage plugin', choices=STORAGES, read_only=True),
     ParamSpec('flush_period', 'double', 'wall seconds between flushes (data at risk on SIGKILL)',
               low=0.01, high=3600.0, read_only=True),
 ]
+
+
+def _remove_empty_bag(path: Path) -> None:
+    """Remove a bag this module has just created and never written to (a start that failed)."""
+    import shutil
+
+    from auv_msgs_py.bag import bag_info
+    try:
+        if bag_info(path).message_count == 0:
+            shutil.rmtree(path)
+    except (BagError, OSError):
+        pass
 
 
 class RecorderNode(Node):
@@ -285,6 +301,7 @@ class RecorderNode(Node):
                                          flush_period_s=self.params['flush_period'])
         except BaseException:
             recorder.close()
+            _remove_empty_bag(self.bag_path)
             raise
         self.get_logger().info(f'recording {", ".join(self.session.topics + self.session.pending)} '
                                f'into {self.bag_path} ({self.params["storage"]})')
@@ -305,7 +322,11 @@ def main(args=None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # noqa: BLE001 - rclpy raises RCLError on bad --ros-args
+        print(f'{NODE_NAME}: bad ROS arguments ({str(exc).splitlines()[0]})', file=sys.stderr)
+        return 2
     node = None
     try:
         node = RecorderNode()
