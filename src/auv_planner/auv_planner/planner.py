@@ -34,7 +34,7 @@ from .extremals import ExtremalInputError, actuated_mask, check_weights
 from .integrators import Extremal, IntegratorInputError, check_integrator, propagate
 from .multiple_shooting import solve_multiple
 from .shooting import euler_error
-from .starts import initial_guesses, joint_times, stiffness
+from .starts import initial_guesses, isotropic, joint_times, stiffness
 from .time_law import TimeLawError, Trajectory, check_time_law
 
 __all__ = ['plan', 'Plan', 'PlanningError', 'PlanInputError', 'load_defaults', 'DEFAULTS']
@@ -177,6 +177,38 @@ def _assemble(g0, m, joints, cinv, s_j, n, integrator) -> Extremal:
                     mu=mu_nodes, cost=float(J.sum()))
 
 
+def _concat(a, b):
+    """Join two :class:`MultipleShootingResult` along the starts."""
+    return type(a)(**{f: np.concatenate([getattr(a, f), getattr(b, f)]) for f in
+                      ('m', 'joints', 'residual_norm', 'cost', 'iterations', 'converged')})
+
+
+def _weight_homotopy(D, c, s_j, n, integrator, tol, max_iter):
+    """Fully actuated, anisotropic weights: continue from the product-metric optimum (weights
+    ``(a,a,a,b,b,b)``, geometric means; exact closed form) to ``c`` along ``c_t = c_iso^(1-t) c^t``,
+    warm-starting multiple shooting at each step (step in t halved on failure, grown on success)."""
+    a, b = np.exp(np.mean(np.log(c[:3]))), np.exp(np.mean(np.log(c[3:])))
+    c_iso = np.array([a, a, a, b, b, b])
+    _, m, G = initial_guesses(D, c_iso, 'full', s_j)
+    t, dt, its = 0.0, 0.25, 0
+    res = None
+    while t < 1.0:
+        t_new = min(1.0, t + dt)
+        c_t = c_iso ** (1.0 - t_new) * c ** t_new
+        r = solve_multiple(m, G, 1.0 / c_t, n, integrator, s_j, tol=tol if t_new == 1.0 else 1e-6,
+                           max_iter=max(20, max_iter // 3))
+        its += int(r.iterations[0])
+        if r.converged[0]:
+            t, m, G, res = t_new, r.m, r.joints, r
+            dt *= 1.5
+        else:
+            dt *= 0.5
+            if dt < 1.0 / 128:
+                return None
+    res.iterations = np.array([its])
+    return res
+
+
 def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated', steps=None,
          integrator: str | None = None, time_law: str | None = 'default', model=None, limits=None,
          margin=None, segments=None, mesh=None, tol=None, max_iter=None) -> Plan:
@@ -263,8 +295,13 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
         names, m0, G0 = initial_guesses(D, c, actuation, s_j, extra=attempt > 0)
         # coarse first pass (cheap), but never fewer than 32 steps over the horizon
         n_coarse = min(n, max(int(cfg['coarse_steps_per_segment']), -(-32 // K)))
-        res = solve_multiple(m0, G0, cinv, n_coarse, integrator, s_j, tol=tol if n_coarse == n else 1e-7,
-                             max_iter=max_iter * (1 + attempt))
+        tol_c = tol if n_coarse == n else 1e-7
+        res = solve_multiple(m0, G0, cinv, n_coarse, integrator, s_j, tol=tol_c, max_iter=max_iter * (1 + attempt))
+        if actuation == 'full' and not isotropic(c):
+            hom = _weight_homotopy(D, c, s_j, n_coarse, integrator, tol_c, max_iter)
+            if hom is not None:
+                names = names + ['full-weight-homotopy']
+                res = _concat(res, hom)
         iters = res.iterations.copy()
         ok = np.flatnonzero(res.converged)
         if ok.size:

@@ -25,15 +25,27 @@ from auv_msgs_py import se3
 
 _WIDE_TURN = np.radians(150.0)
 
-__all__ = ['stiffness', 'joint_times', 'full_path', 'layer_path', 'fit_momentum', 'initial_guesses']
+__all__ = ['isotropic', 'stiffness', 'joint_times', 'full_path', 'layer_path', 'fit_momentum', 'initial_guesses']
+
+
+def isotropic(weights: np.ndarray) -> bool:
+    """Weights ``(a, a, a, b, b, b)``: the fully actuated cost is then the product metric."""
+    w = np.asarray(weights, dtype=float)
+    return bool(np.allclose(w[:3], w[0], rtol=1e-12) and np.allclose(w[3:], w[3], rtol=1e-12))
 
 
 def stiffness(D: np.ndarray, weights: np.ndarray, actuation: str) -> float:
-    """Estimated saddle rate ``lambda = |dr| sqrt(c_u / min(c_q, c_r))`` (1 when fully actuated)."""
-    if actuation == 'full':
+    """Estimated saddle rate ``lambda = |dr| sqrt(c_u / min(c_turn))``.
+
+    Underactuated: turning weights ``c_q, c_r``.  Fully actuated with isotropic weights: 1 (the
+    product metric has no saddle).  Fully actuated otherwise: the same estimate over ``c_p, c_q,
+    c_r`` (costly sway or heave make the vehicle behave like the underactuated one).
+    """
+    if actuation == 'full' and isotropic(weights):
         return 1.0
     L = float(np.linalg.norm(D[:3, 3]))
-    return max(1.0, L * np.sqrt(weights[0] / min(weights[4], weights[5])))
+    turn = min(weights[4], weights[5]) if actuation != 'full' else min(weights[3:])
+    return max(1.0, L * np.sqrt(weights[0] / turn))
 
 
 def joint_times(K: int, lam: float, graded: bool = True) -> np.ndarray:
@@ -164,7 +176,7 @@ def initial_guesses(D: np.ndarray, weights: np.ndarray, actuation: str, s: np.nd
     mask = np.ones(6, dtype=bool) if actuation == 'full' else np.array([1, 0, 0, 0, 1, 1], dtype=bool)
     names, ms, Gs = [], [], []
     G = full_path(D, s)
-    if actuation == 'full':
+    if actuation == 'full' and isotropic(weights):
         w = se3.so3_log(D[:3, :3])
         names.append('full')
         ms.append(weights * np.concatenate([D[:3, 3], w]))   # exact m for isotropic weights
