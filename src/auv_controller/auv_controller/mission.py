@@ -322,8 +322,9 @@ def _attach_bag(context, executor, out: Path, custom_data: dict[str, str]):
 def _run_in_process(sc, out: Path, params: dict, record_bag: bool, progress: _Progress, timeout_s: float | None,
                     intr: _Interrupt):
     from auv_controller.node import ControllerNode
+    from auv_msgs_py.nodes import make_executor
     from auv_planner.node import PlannerNode
-    from auv_sim.node import SimNode, make_executor
+    from auv_sim.node import SimNode
 
     context = _make_context()
     nodes, bag, rec_node, executor = [], None, None, None
@@ -392,7 +393,7 @@ def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Pro
     from rclpy.parameter import Parameter
 
     from auv_msgs_py import conversions, topics
-    from auv_sim.node import make_executor
+    from auv_msgs_py.nodes import make_executor
 
     files = _write_params_files(params, out)
     for key in ('sim_log.npz', 'controller_log.npz', 'plan.json'):

@@ -31,13 +31,11 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from rclpy.node import Node
-from rclpy.parameter import Parameter
 
 from auv_msgs_py import conversions, topics
 from auv_msgs_py.diagnostics import ERROR, OK, WARN, DropCounter, make_array, make_status
-from auv_msgs_py.params import ParameterError, ParamSpec, declare_parameters, load_defaults
-from auv_msgs_py.paths import config_file
+from auv_msgs_py.nodes import ConfiguredNode, run_node
+from auv_msgs_py.params import ParameterError, ParamSpec
 from auv_planner.node import SampledReference
 
 __all__ = ['ControllerNode', 'SampledReference', 'PARAMS', 'main']
@@ -119,14 +117,9 @@ PARAMS = [
 ]
 
 
-def _apply_sim_time_default(node: Node, defaults: dict) -> None:
-    """Give ``use_sim_time`` the config default unless the caller or the command line set it."""
-    overrides = getattr(node, '_parameter_overrides', {})
-    if 'use_sim_time' in defaults and 'use_sim_time' not in overrides:
-        node.set_parameters([Parameter('use_sim_time', value=bool(defaults['use_sim_time']))])
 
 
-class ControllerNode(Node):
+class ControllerNode(ConfiguredNode):
     """The controller node; ``kwargs`` go to :class:`rclpy.node.Node` (e.g. ``parameter_overrides``).
 
     Raises :class:`auv_msgs_py.params.ParameterError` when a parameter is invalid at start.
@@ -135,17 +128,9 @@ class ControllerNode(Node):
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs):
         super().__init__(node_name, **kwargs)
-        try:
-            self._setup()
-        except BaseException:
-            # A node that cannot start must not linger in the context (e.g. a test that goes on).
-            super().destroy_node()
-            raise
 
     def _setup(self) -> None:
-        defaults = load_defaults(config_file('auv_controller', 'controller_node.yaml'), NODE_NAME)
-        _apply_sim_time_default(self, defaults)
-        self.p = declare_parameters(self, PARAMS, defaults, on_change=self._on_params)
+        self.p = self.declare_from_config('auv_controller', NODE_NAME, PARAMS, on_change=self._on_params)
         self.config = self._make_config(self.p['controller_overrides'])
         self.add_on_set_parameters_callback(self._check_set)
         p = self.p
@@ -489,7 +474,6 @@ class ControllerNode(Node):
 
 def main(args=None) -> int:
     """Console script ``controller_node``: ``controller_node [--ros-args -p name:=value --params-file F]``."""
-    from auv_sim.node import run_node
     return run_node(ControllerNode, NODE_NAME, args)
 
 

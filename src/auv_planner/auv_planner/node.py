@@ -29,13 +29,11 @@ import math
 import time
 
 import numpy as np
-from rclpy.node import Node
-from rclpy.parameter import Parameter
 
 from auv_msgs_py import conversions, frames, se3, topics
 from auv_msgs_py.diagnostics import ERROR, OK, WARN, DropCounter, make_array, make_status
-from auv_msgs_py.params import ParameterError, ParamSpec, declare_parameters, load_defaults
-from auv_msgs_py.paths import config_file
+from auv_msgs_py.nodes import ConfiguredNode, run_node
+from auv_msgs_py.params import ParameterError, ParamSpec
 from auv_planner.planner import PlanningError, plan
 from auv_sim.actuators import ActuatorLimits
 from auv_sim.remus100 import Remus100, Remus100Params
@@ -84,11 +82,6 @@ PARAMS = [
 ]
 
 
-def _apply_sim_time_default(node: Node, defaults: dict) -> None:
-    """Give ``use_sim_time`` the config default unless the caller or the command line set it."""
-    overrides = getattr(node, '_parameter_overrides', {})
-    if 'use_sim_time' in defaults and 'use_sim_time' not in overrides:
-        node.set_parameters([Parameter('use_sim_time', value=bool(defaults['use_sim_time']))])
 
 
 def reference_times(T_f: float, dt: float) -> np.ndarray:
@@ -150,7 +143,7 @@ class SampledReference:
         return g, V, V_dot
 
 
-class PlannerNode(Node):
+class PlannerNode(ConfiguredNode):
     """The planner node; ``kwargs`` go to :class:`rclpy.node.Node` (e.g. ``parameter_overrides``).
 
     Raises :class:`auv_msgs_py.params.ParameterError` when a parameter is invalid at start.
@@ -159,17 +152,9 @@ class PlannerNode(Node):
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs):
         super().__init__(node_name, **kwargs)
-        try:
-            self._setup()
-        except BaseException:
-            # A node that cannot start must not linger in the context (e.g. a test that goes on).
-            super().destroy_node()
-            raise
 
     def _setup(self) -> None:
-        defaults = load_defaults(config_file('auv_planner', 'planner_node.yaml'), NODE_NAME)
-        _apply_sim_time_default(self, defaults)
-        self.p = declare_parameters(self, PARAMS, defaults, on_change=self._on_params)
+        self.p = self.declare_from_config('auv_planner', NODE_NAME, PARAMS, on_change=self._on_params)
         try:
             vehicle = Remus100Params.from_yaml(self.p['vehicle_file'] or None)
         except (OSError, ValueError) as exc:
@@ -362,7 +347,6 @@ class PlannerNode(Node):
 
 def main(args=None) -> int:
     """Console script ``planner_node``: ``planner_node [--ros-args -p name:=value --params-file F]``."""
-    from auv_sim.node import run_node
     return run_node(PlannerNode, NODE_NAME, args)
 
 

@@ -33,21 +33,18 @@ from collections import deque
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
-from rclpy.parameter import Parameter
 
 from auv_msgs_py import conversions, se3, topics
 from auv_msgs_py.diagnostics import ERROR, OK, WARN, DropCounter, make_array, make_status
-from auv_msgs_py.params import ParameterError, ParamSpec, declare_parameters, load_defaults
-from auv_msgs_py.paths import config_file
+from auv_msgs_py.nodes import ConfiguredNode, run_node
+from auv_msgs_py.params import ParameterError, ParamSpec
 from auv_sim.actuators import ActuatorLimits
 from auv_sim.disturbances import DisturbanceConfig, Disturbances
 from auv_sim.plant import Plant
 from auv_sim.remus100 import Remus100, Remus100Params
 
-__all__ = ['SimNode', 'PARAMS', 'main', 'run_node', 'make_executor']
+__all__ = ['SimNode', 'PARAMS', 'main']
 
 NODE_NAME = 'sim_node'
 
@@ -100,14 +97,9 @@ PARAMS = [
 ]
 
 
-def _apply_sim_time_default(node: Node, defaults: dict) -> None:
-    """Give ``use_sim_time`` the config default unless the caller or the command line set it."""
-    overrides = getattr(node, '_parameter_overrides', {})
-    if 'use_sim_time' in defaults and 'use_sim_time' not in overrides:
-        node.set_parameters([Parameter('use_sim_time', value=bool(defaults['use_sim_time']))])
 
 
-class SimNode(Node):
+class SimNode(ConfiguredNode):
     """The simulator node; ``kwargs`` go to :class:`rclpy.node.Node` (e.g. ``parameter_overrides``).
 
     Raises :class:`auv_msgs_py.params.ParameterError` when a parameter is invalid at start.
@@ -115,17 +107,9 @@ class SimNode(Node):
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs):
         super().__init__(node_name, **kwargs)
-        try:
-            self._setup()
-        except BaseException:
-            # A node that cannot start must not linger in the context (e.g. a test that goes on).
-            super().destroy_node()
-            raise
 
     def _setup(self) -> None:
-        defaults = load_defaults(config_file('auv_sim', 'sim_node.yaml'), NODE_NAME)
-        _apply_sim_time_default(self, defaults)
-        self.p = declare_parameters(self, PARAMS, defaults, on_change=self._on_params)
+        self.p = self.declare_from_config('auv_sim', NODE_NAME, PARAMS, on_change=self._on_params)
         self._check_combination(self.p)
         self.add_on_set_parameters_callback(self._check_set)
 
@@ -431,66 +415,6 @@ class SimNode(Node):
             except OSError as exc:
                 self.get_logger().error(f'cannot write {self.p["log_file"]}: {exc}')
         return super().destroy_node()
-
-
-def make_executor(context=None):
-    """rclpy's ``EventsExecutor`` (TOOLCHAIN.md: 2-3x the throughput of the single-threaded one; poll it
-    with ``spin_once``).  Its constructor calls ``faulthandler.enable()``, which needs a stderr with a file
-    descriptor: under a replaced ``sys.stderr`` (pytest's capture, an IDE) the process's own is used."""
-    import io
-    import sys
-
-    from rclpy.experimental import EventsExecutor
-    try:
-        return EventsExecutor(context=context)
-    except io.UnsupportedOperation:
-        saved, sys.stderr = sys.stderr, sys.__stderr__
-        try:
-            return EventsExecutor(context=context)
-        finally:
-            sys.stderr = saved
-
-
-def run_node(factory, name: str, args=None) -> int:
-    """Console-script body shared by the three nodes: build ``factory()`` and spin it until Ctrl-C or SIGTERM.
-
-    rclpy's own signal handlers are off: a first signal sets a flag that the ``spin_once`` loop polls
-    (an ``EventsExecutor`` spin would ignore it, TOOLCHAIN.md), so the node stops between callbacks,
-    writes its log and exits 0 with no traceback.  A parameter rejected at start: one line on stderr,
-    exit 2.
-    """
-    import signal
-    import sys
-
-    from rclpy.signals import SignalHandlerOptions
-
-    stop = []
-    previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    try:
-        node = factory()
-        import gc
-        gc.collect()
-        gc.freeze()                      # the start-up heap out of the cyclic GC's reach (latency)
-        executor = make_executor()
-        executor.add_node(node)
-        while rclpy.ok() and not stop:
-            executor.spin_once(timeout_sec=0.1)
-    except ParameterError as exc:
-        print(f'{name}: {exc}', file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-    return 0
 
 
 def main(args=None) -> int:

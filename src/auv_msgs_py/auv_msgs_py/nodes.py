@@ -1,0 +1,115 @@
+"""Plumbing shared by every node of the suite: start-up, executors and the console-script body.
+
+Each node is a thin adapter (ARCHITECTURE.md); what they all do the same way lives here once:
+
+* :class:`ConfiguredNode` declares the node's parameters from its ``config/<node>.yaml`` defaults
+  (:mod:`auv_msgs_py.params`) and removes a node that fails to start from its context.
+* :func:`make_executor` builds rclpy's ``EventsExecutor`` (TOOLCHAIN.md: 2-3x the throughput of the
+  single-threaded one), polled with ``spin_once``.
+* :func:`run_node` is the body of the ``sim_node`` / ``planner_node`` / ``controller_node`` scripts.
+"""
+
+from __future__ import annotations
+
+import gc
+import io
+import signal
+import sys
+from collections.abc import Callable, Sequence
+
+import rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from auv_msgs_py.params import ParameterError, ParamSpec, declare_parameters, load_defaults
+from auv_msgs_py.paths import config_file
+
+__all__ = ['ConfiguredNode', 'apply_sim_time_default', 'make_executor', 'run_node']
+
+
+def apply_sim_time_default(node: Node, defaults: dict) -> None:
+    """Give ``use_sim_time`` the config default unless the caller or the command line set it."""
+    overrides = getattr(node, '_parameter_overrides', {})
+    if 'use_sim_time' in defaults and 'use_sim_time' not in overrides:
+        node.set_parameters([Parameter('use_sim_time', value=bool(defaults['use_sim_time']))])
+
+
+class ConfiguredNode(Node):
+    """A node whose ``_setup()`` runs after ``Node.__init__``; ``kwargs`` go to :class:`rclpy.node.Node`.
+
+    A node that cannot start (e.g. :class:`~auv_msgs_py.params.ParameterError`) is destroyed before
+    the error propagates, so it does not linger in the context (a test that goes on, an embedded run).
+    """
+
+    def __init__(self, node_name: str, **kwargs):
+        super().__init__(node_name, **kwargs)
+        try:
+            self._setup()
+        except BaseException:
+            Node.destroy_node(self)
+            raise
+
+    def _setup(self) -> None:
+        raise NotImplementedError
+
+    def declare_from_config(self, package: str, node_name: str, specs: Sequence[ParamSpec],
+                            on_change: Callable[[dict], None] | None = None) -> dict:
+        """Declare ``specs`` with the defaults of ``<package>/config/<node_name>.yaml``; return the values."""
+        defaults = load_defaults(config_file(package, f'{node_name}.yaml'), node_name)
+        apply_sim_time_default(self, defaults)
+        return declare_parameters(self, specs, defaults, on_change=on_change)
+
+
+def make_executor(context=None):
+    """rclpy's ``EventsExecutor``, to be polled with ``spin_once`` (its ``spin()`` ignores SIGINT).
+
+    Its constructor calls ``faulthandler.enable()``, which needs a stderr with a file descriptor:
+    under a replaced ``sys.stderr`` (pytest's capture, an IDE, a notebook) the process's own is used.
+    """
+    from rclpy.experimental import EventsExecutor
+    try:
+        return EventsExecutor(context=context)
+    except io.UnsupportedOperation:
+        saved, sys.stderr = sys.stderr, sys.__stderr__
+        try:
+            return EventsExecutor(context=context)
+        finally:
+            sys.stderr = saved
+
+
+def run_node(factory, name: str, args=None) -> int:
+    """Console-script body shared by the nodes: build ``factory()`` and spin it until Ctrl-C or SIGTERM.
+
+    rclpy's own signal handlers are off: a first signal sets a flag that the ``spin_once`` loop polls
+    (an ``EventsExecutor`` spin would ignore it, TOOLCHAIN.md), so the node stops between callbacks,
+    writes its log and exits 0 with no traceback.  A parameter rejected at start: one line on stderr,
+    exit 2.
+    """
+    from rclpy.signals import SignalHandlerOptions
+
+    stop = []
+    previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    try:
+        node = factory()
+        gc.collect()
+        gc.freeze()                      # the start-up heap out of the cyclic GC's reach (latency)
+        executor = make_executor()
+        executor.add_node(node)
+        while rclpy.ok() and not stop:
+            executor.spin_once(timeout_sec=0.1)
+    except ParameterError as exc:
+        print(f'{name}: {exc}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return 0
