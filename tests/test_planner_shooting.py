@@ -186,3 +186,17 @@ def test_discrete_extremal_integrate_matches_plan_nodes():
     p = plan(None, GD_TURN, steps=64, segments=1, mesh='uniform', time_law=None)
     ex = I.integrate(np.eye(4), p.costate0, p.extremal.cinv, 64, 'rkmk4')
     assert np.max(np.abs(ex.g - p.extremal.g)) < 1e-6
+
+
+@pytest.mark.parametrize('weights', [(2.0, 1.0, 1.0, 1.0, 0.5, 3.0), (0.5, 3.0, 2.0, 1.0, 0.3, 2.0)])
+def test_anisotropic_weights_both_modes(weights):
+    """Any positive weights: both modes converge, and (fewer admissible controls) the underactuated
+    optimum costs at least the fully actuated one."""
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        gd = _goal(rng)
+        pu = plan(None, gd, weights=weights, time_law=None)
+        pf = plan(None, gd, weights=weights, actuation='full', time_law=None)
+        assert pu.residual_norm <= 1e-9 and pf.residual_norm <= 1e-9
+        assert pu.cost >= pf.cost * (1 - 1e-9)
+        assert np.all(pu.extremal.xi[:, [1, 2, 3]] == 0.0)

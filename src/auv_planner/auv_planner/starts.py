@@ -112,7 +112,8 @@ def turn_angles(D: np.ndarray, sigma: float) -> tuple[float, float]:
 
 
 def layer_path(D: np.ndarray, s: np.ndarray, sigma: float, tau: float, long_roll: bool = False,
-               roll_via: str | None = None, long_start: bool = False, long_end: bool = False) -> np.ndarray:
+               roll_via: str | None = None, long_start: bool = False, long_end: bool = False,
+               axis: int = 0) -> np.ndarray:
     """Turn / run along the chord / turn, sampled at ``s``; ``(K+1, 4, 4)``.  See module doc.
 
     ``roll_via`` (``'pitch+'``, ``'pitch-'``, ``'yaw+'``, ``'yaw-'``) makes the roll change about
@@ -122,8 +123,10 @@ def layer_path(D: np.ndarray, s: np.ndarray, sigma: float, tau: float, long_roll
     L = np.linalg.norm(dr)
     d = dr / L
     Rd = D[:3, :3]
-    Ra = _align(np.array([1.0, 0.0, 0.0]), sigma * d)
-    Rb = _align(Rd[:, 0], sigma * d) @ Rd
+    # ``axis``: the body axis run along the chord (0 = surge; fully actuated vehicles with costly
+    # surge prefer to move along their cheapest axis)
+    Ra = _align(np.eye(3)[axis], sigma * d)
+    Rb = _align(Rd[:, axis], sigma * d) @ Rd
     w_mid = se3.so3_log(Ra.T @ Rb)            # a rotation about body x (both x-axes are sigma d)
     if long_roll:
         ang = np.linalg.norm(w_mid)
@@ -204,6 +207,11 @@ def initial_guesses(D: np.ndarray, weights: np.ndarray, actuation: str, s: np.nd
                 names.append(tag + suffix)
                 ms.append(np.concatenate([weights[0] * U * d, np.zeros(3)]))
                 Gs.append(layer_path(D, s, sigma, tau, **kw))
+            if actuation == 'full':
+                for axis, ax_name in ((1, 'sway'), (2, 'heave')):
+                    names.append(f'{tag}-{ax_name}')
+                    ms.append(np.concatenate([weights[axis] * U * d, np.zeros(3)]))
+                    Gs.append(layer_path(D, s, sigma, tau, axis=axis))
     names.append('full')
     ms.append(fit_momentum(G, s, weights, mask))
     Gs.append(G)
