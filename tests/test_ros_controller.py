@@ -2,15 +2,13 @@
 watchdog, bad messages, lockstep resends.  A test node plays the sim and the planner."""
 
 import math
-import time
 
 import numpy as np
 import pytest
-import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
+from ros_helpers import spin_until
 
 from auv_controller.node import ControllerNode, SampledReference
 from auv_msgs_py import conversions, se3, topics
@@ -20,23 +18,6 @@ from auv_msgs_py.params import ParameterError
 WORLD, BODY = 'map_ned', 'base_link_frd'
 T0 = 1_000_000_000
 DT = 10_000_000
-
-
-@pytest.fixture
-def ctx():
-    context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    yield context
-    context.try_shutdown()
-
-
-def spin_until(executor, cond, timeout=10.0):
-    t0 = time.monotonic()
-    while not cond():
-        if time.monotonic() - t0 > timeout:
-            return False
-        executor.spin_once(timeout_sec=0.02)
-    return True
 
 
 def straight_reference(T=20.0, dt=0.01):

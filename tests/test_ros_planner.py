@@ -3,15 +3,13 @@ failed plans, streamed references, bad messages."""
 
 import math
 import re
-import time
 
 import numpy as np
 import pytest
-import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
+from ros_helpers import spin_until
 
 import auv_planner.node as planner_node
 from auv_msgs_py import conversions, se3, topics
@@ -23,23 +21,6 @@ from auv_planner.planner import PlanningError
 WORLD, BODY = 'map_ned', 'base_link_frd'
 T0 = 1_000_000_000
 FAST = {'goal_position': [6.0, 0.0, 0.0], 'steps': 64}
-
-
-@pytest.fixture
-def ctx():
-    context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    yield context
-    context.try_shutdown()
-
-
-def spin_until(executor, cond, timeout=10.0):
-    t0 = time.monotonic()
-    while not cond():
-        if time.monotonic() - t0 > timeout:
-            return False
-        executor.spin_once(timeout_sec=0.02)
-    return True
 
 
 def make(ctx, **params):

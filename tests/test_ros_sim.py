@@ -9,34 +9,16 @@ import time
 
 import numpy as np
 import pytest
-import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
+from ros_helpers import spin_until
 
 from auv_msgs_py import conversions, topics
 from auv_msgs_py.params import ParameterError
 from auv_sim.node import SimNode
 
 BODY = 'base_link_frd'
-
-
-@pytest.fixture
-def ctx():
-    context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    yield context
-    context.try_shutdown()
-
-
-def spin_until(executor, cond, timeout=10.0):
-    t0 = time.monotonic()
-    while not cond():
-        if time.monotonic() - t0 > timeout:
-            return False
-        executor.spin_once(timeout_sec=0.02)
-    return True
 
 
 class Echo(Node):
