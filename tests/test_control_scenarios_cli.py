@@ -49,6 +49,7 @@ def test_search_order_and_files_by_path(tmp_path):
     ({'planner': {'weights': [1, 1, 1, 1, 1, 0]}}, 'weights'), ({'goal': {'xyz': [1, 2]}}, 'goal.xyz'),
     ({'disturbances': 'storm'}, 'disturbances'), ({'wind': 3}, 'wind'), ({'planner': {'time_law': 'fast'}}, 'time_law'),
     ({'disturbances': {'sinusoid': {'amplitude': [1, 2]}}}, 'amplitude'), ({'model': {'scale': -1}}, 'model.scale'),
+    ({'duration': 0.01}, 'duration'),   # shorter than one control step (0.05 s): nothing would run
 ])
 def test_bad_scenarios_name_the_field(change, field):
     d = dict(load_scenario('paper').to_dict(), **change)
@@ -86,8 +87,19 @@ def test_cli_without_batch_runs_the_ros_node_suite(tmp_path):
     assert json.loads((tmp_path / 'summary.json').read_text())['scenario'] == 'calm'
 
 
+def test_cli_without_batch_out_is_a_file_exits_2(tmp_path):
+    target = tmp_path / 'a_file'
+    target.write_text('x')
+    proc = subprocess.run([sys.executable, '-m', 'auv_controller.cli', '--duration', '1', '--no-progress',
+                           '--no-bag', '--no-figures', '--out', str(target)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and '--out' in proc.stderr and str(target) in proc.stderr
+
+
 @pytest.mark.parametrize('argv', [['--batch', '--scenario', 'nope'], ['--batch', '--seed', '-3'],
-                                  ['--batch', '--duration', 'nan'], ['--batch', '--variant', 'x']])
+                                  ['--batch', '--duration', 'nan'], ['--batch', '--variant', 'x'],
+                                  ['--batch', '--duration', '1e-9']])
 def test_cli_bad_input_exits_2_with_one_line(argv):
     proc = subprocess.run([sys.executable, '-m', 'auv_controller.cli', *argv], capture_output=True, text=True,
                           timeout=60)

@@ -565,7 +565,10 @@ def run_mission(scenario='paper', out_dir='out/mission', processes: bool = False
     if changes:
         sc = sc.with_changes(**changes)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:       # bad input (e.g. an existing file): exit 2 in the CLI, not 1
+        raise ValueError(f'out_dir (--out) {str(out)!r}: cannot create the folder ({exc.strerror})') from None
     params = node_parameters(sc, out, real_time_factor=real_time_factor, log_files=processes)
     _write_params_files(params, out)
     bar = _Progress(sc.duration, progress)

@@ -198,6 +198,9 @@ def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
     ratio = control_dt / plant_dt
     if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
         raise ScenarioError(f'{where}: control_dt ({control_dt}) must be an integer multiple of plant_dt ({plant_dt})')
+    if duration < control_dt * (1.0 - 1e-9):    # less than one control step: nothing would run
+        raise ScenarioError(f'{where}: duration ({duration} s) must be at least one control step '
+                            f'(control_dt = {control_dt} s)')
     ctl = d.get('controller') or {}
     if not isinstance(ctl, dict):
         raise ScenarioError(f'{where}: controller must be a mapping of controller settings, got {ctl!r}')
