@@ -78,6 +78,16 @@ def test_bad_bags_give_one_line_and_exit_2(tmp_path, mission_bag):
     assert "no topic 'nope'" in _one_line_error(run_cli('play', mission_bag, '--topics', 'nope'))
 
 
+def test_unwritable_outputs_give_one_line_and_exit_2(tmp_path, mission_bag):
+    a_file = tmp_path / 'a_file'
+    a_file.write_text('x')
+    missing = tmp_path / 'no' / 'such' / 'dir'
+    assert str(a_file) in _one_line_error(run_cli('plot', mission_bag, '--out', a_file))
+    assert str(missing) in _one_line_error(run_cli('plot', mission_bag, '--out', tmp_path / 'figs',
+                                                   '--metrics', missing / 'm.json'))
+    assert str(missing) in _one_line_error(run_cli('replay-controller', mission_bag, '--out', missing / 'r.npz'))
+
+
 def test_info_and_recover_of_killed_bag(tmp_path):
     dead, msgs = _abandon(tmp_path / 'k', 'sqlite3', 120, 7)
     r = run_cli('info', dead, '--recover')

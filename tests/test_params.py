@@ -82,3 +82,12 @@ def test_load_defaults(tmp_path):
     assert load_defaults(f, 'my_node') == {'k3': 2.0}
     with pytest.raises(ParameterError, match='no "other'):
         load_defaults(f, 'other')
+
+
+def test_load_defaults_malformed_yaml_is_one_line(tmp_path):
+    # CLIs print this message as their one-line error (e.g. auv-bag replay-controller --params).
+    f = tmp_path / 'bad.yaml'
+    f.write_text('my_node: [1, 2\n')
+    with pytest.raises(ParameterError, match='bad.yaml: cannot read parameters file') as info:
+        load_defaults(f, 'my_node')
+    assert len(str(info.value).splitlines()) == 1, str(info.value)

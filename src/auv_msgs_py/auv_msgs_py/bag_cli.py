@@ -686,6 +686,10 @@ def main(argv=None) -> int:
         return 2
     except BrokenPipeError:  # `auv-bag info | head`
         return 0
+    except OSError as exc:  # an output that cannot be written (--out, --metrics): bad input, one line
+        print(f'auv-bag: {exc.filename}: {exc.strerror or exc}' if exc.filename else f'auv-bag: {exc}',
+              file=sys.stderr)
+        return 2
 
 
 if __name__ == '__main__':

@@ -59,7 +59,8 @@ def load_defaults(path: str | Path, node_name: str) -> dict[str, Any]:
     try:
         data = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as exc:
-        raise ParameterError(f'{path}: cannot read parameters file: {exc}') from None
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__   # YAML errors span lines
+        raise ParameterError(f'{path}: cannot read parameters file: {first}') from None
     if not isinstance(data, dict):
         raise ParameterError(f'{path}: expected a mapping of node names, got {type(data).__name__}')
     for key in (node_name, '/' + node_name, '/**', '**'):
