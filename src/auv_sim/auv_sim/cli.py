@@ -118,7 +118,7 @@ def _parser() -> argparse.ArgumentParser:
 def _finite(name: str, values) -> None:
     for v in np.atleast_1d(values):
         if not math.isfinite(v):
-            raise InputError(f'{name} must be finite, got {v!r}')
+            raise InputError(f'{name} must be finite, got {float(v)!r}')
 
 
 def run(args: argparse.Namespace) -> str:
