@@ -200,3 +200,17 @@ def test_anisotropic_weights_both_modes(weights):
         assert pu.residual_norm <= 1e-9 and pf.residual_norm <= 1e-9
         assert pu.cost >= pf.cost * (1 - 1e-9)
         assert np.all(pu.extremal.xi[:, [1, 2, 3]] == 0.0)
+
+
+def test_single_shooting_solver_on_a_well_conditioned_goal():
+    """shooting.solve (single shooting, batched LM) from a perturbed start: the fully actuated
+    equal-weight goal is well conditioned, and the root is the closed-form costate."""
+    from auv_planner.extremals import inverse_weights
+    from auv_planner.shooting import solve
+    gd = se3.make_pose(se3.rpy_to_rotmat([0.2, -0.3, 0.9]), [8.0, -5.0, 3.0])
+    mu_cf, J_cf = closed_form_full(np.eye(4), gd)
+    starts = np.stack([mu_cf * 1.2 + 0.5, mu_cf * 0.8 - 0.3])
+    res = solve(starts, inverse_weights(np.ones(6), 'full'), gd, 256, 'rkmk4', tol=1e-11)
+    assert np.all(res.converged)
+    assert np.allclose(res.mu0, mu_cf, atol=1e-6 * np.linalg.norm(mu_cf))
+    assert np.allclose(res.cost, J_cf, rtol=1e-7)
