@@ -35,6 +35,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from operator import add as _add
 from pathlib import Path
 
 import numpy as np
@@ -253,6 +254,12 @@ class Disturbances:
         self._omega = 2.0 * math.pi * c.sinusoid_frequency_hz
         self._sin = ([(i, c.sinusoid_amplitude[i], c.sinusoid_phase_rad[i]) for i in range(6)
                       if c.sinusoid_amplitude[i] != 0.0] if c.sinusoid_enabled else [])
+        # The same sinusoids grouped by phase: axes that share one (the paper's surge and sway) share
+        # one sin evaluation (the same value, so the same bits).
+        groups: dict[float, list] = {}
+        for i, a, ph in self._sin:
+            groups.setdefault(ph, []).append((i, a))
+        self._sin_groups = tuple((ph, tuple(axes)) for ph, axes in groups.items())
         self._const = tuple(c.constant_value) if c.constant_enabled else (0.0,) * 6
         self._amp = np.array(c.random_amplitude) if c.random_enabled else np.zeros(6)
         self._random_on = bool(c.random_enabled and np.any(self._amp > 0))
@@ -278,8 +285,11 @@ class Disturbances:
     # -- the force -------------------------------------------------------------------------------
     def smooth_tuple(self, t: float) -> list[float]:
         out = list(self._const)
-        for i, a, ph in self._sin:
-            out[i] += a * math.sin(self._omega * t + ph)
+        omega = self._omega
+        for ph, axes in self._sin_groups:
+            s = math.sin(omega * t + ph)
+            for i, a in axes:
+                out[i] += a * s
         return out
 
     def random_tuple(self, t: float) -> list[float]:
@@ -289,18 +299,34 @@ class Disturbances:
         b, j = divmod(k, _BLOCK)
         blk = self._blocks.get(b)
         if blk is None:
-            if len(self._blocks) > 4:
-                self._blocks.clear()
-            blk = self._blocks[b] = (_block_uniform(self.seed, _STREAM_RANDOM, b, 6) * self._amp).tolist()
+            blk = self._random_block(b)
         return list(blk[j])
+
+    def _random_block(self, b: int) -> list:
+        """Block ``b`` of the held random part (1024 rows of 6 floats), kept in a small cache."""
+        if len(self._blocks) > 4:
+            self._blocks.clear()
+        blk = self._blocks[b] = (_block_uniform(self.seed, _STREAM_RANDOM, b, 6) * self._amp).tolist()
+        return blk
 
     def force_tuple(self, t: float) -> list[float]:
         """:meth:`force` as 6 Python floats (the plant's inner loop)."""
-        s = self.smooth_tuple(t)
-        if self._random_on:
-            r = self.random_tuple(t)
-            return [s[i] + r[i] for i in range(6)]
-        return s
+        # smooth_tuple + random_tuple, inlined (the same operations: the plant calls this every step).
+        s = list(self._const)
+        omega = self._omega
+        for ph, axes in self._sin_groups:
+            sn = math.sin(omega * t + ph)
+            for i, a in axes:
+                s[i] += a * sn
+        if not self._random_on:
+            return s
+        if not t >= 0.0:
+            raise ValueError(f'disturbance time t must be >= 0, got {t!r}')
+        b, j = divmod(int(math.floor(t / self.random_hold_time + 1e-9)), _BLOCK)     # _index
+        blk = self._blocks.get(b)
+        if blk is None:
+            blk = self._random_block(b)
+        return list(map(_add, s, blk[j]))
 
     def smooth(self, t: float) -> np.ndarray:
         """Sinusoid + constant part at ``t`` (6,): the deterministic, smooth part of ``d``."""

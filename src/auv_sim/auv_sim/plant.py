@@ -21,6 +21,7 @@ loop that step the same times see the same disturbance samples.
 from __future__ import annotations
 
 import math
+from operator import add as _add
 
 import numpy as np
 
@@ -187,15 +188,15 @@ class Plant:
         RKMK4 step.  Returns the :class:`StepResult` of the step that started at the old ``t``.
         """
         try:
-            cmd = [float(x) for x in tau_command]
+            cmd = list(map(float, tau_command))
         except (TypeError, ValueError):
             raise ValueError(f'tau_command must be 6 numbers, got {tau_command!r}') from None
         if len(cmd) != 6:
             raise ValueError(f'tau_command must be 6 numbers, got {len(cmd)}')
         applied, sat, dropped = self.limits.saturate_single(cmd)
-        t = self.t
-        d = self.disturbance_at(t)
-        force = [applied[i] + d[i] for i in range(6)]
+        t = self.t0 + self.steps * self.dt             # self.t, inlined
+        d = self.disturbances.force_tuple(t) if self.disturbances is not None else [0.0] * 6
+        force = list(map(_add, applied, d))
         v_c_ned = self.disturbances.current_ned(t).tolist() if self._has_current else None
         self._advance(force, v_c_ned)
         self.saturation.record(cmd, sat, dropped, self.dt)
@@ -207,6 +208,10 @@ class Plant:
 
     def _advance(self, f, v_c_ned) -> None:
         """One RKMK4 step with the generalised force ``f = tau + d`` (6 floats) held."""
+        fast = self.model._nu_dot_fast
+        if v_c_ned is None and fast is not None:
+            self._advance_fast(fast, f)
+            return
         h = self.dt
         rhs = self.model.nu_dot_single
         g = self.g
@@ -245,6 +250,48 @@ class Plant:
         h6 = h / 6.0
         theta = [h6 * (k1 + 2.0 * (k2 + k3) + k4) for k1, k2, k3, k4 in zip(K1, K2, K3, K4)]
         self._nu = [x + h6 * (b1 + 2.0 * (b2 + b3) + b4) for x, b1, b2, b3, b4 in zip(nu0, a1, a2, a3, a4)]
+        self.g = g @ se3.exp_single(theta)
+        self.steps += 1
+
+    def _advance_fast(self, acc, f) -> None:
+        """:meth:`_advance` without current on scalars: the same RKMK4 stages, the same operations in the
+        same order (so the same bits, tested), without building and indexing lists of 6 in between.
+        ``acc`` is the model's fused ``nu'`` (``Remus100._nu_dot_fast``)."""
+        h = self.dt
+        h2 = 0.5 * h
+        g = self.g
+        k_row = g[2, :3].tolist()                       # R^T e3 = row 2 of R
+        k0, k1, k2 = k_row
+        f0, f1, f2, f3, f4, f5 = f
+        u, v, w, p, q, r = self._nu
+        rotate = se3.so3_rotate_single
+        # Stage 1 at Theta = 0: K1 = nu0.
+        a10, a11, a12, a13, a14, a15 = acc(u, v, w, p, q, r, k0, k1, k2, f0, f1, f2, f3, f4, f5)
+        # Stage 2: Theta = h/2 K1, nu = nu0 + h/2 a1.
+        t0, t1, t2, t3, t4, t5 = h2 * u, h2 * v, h2 * w, h2 * p, h2 * q, h2 * r
+        n0, n1, n2, n3, n4, n5 = u + h2 * a10, v + h2 * a11, w + h2 * a12, p + h2 * a13, q + h2 * a14, r + h2 * a15
+        j0, j1, j2 = rotate((-t3, -t4, -t5), k_row)
+        a20, a21, a22, a23, a24, a25 = acc(n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
+        K20, K21, K22, K23, K24, K25 = _dexpinv_s(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
+        # Stage 3: Theta = h/2 K2, nu = nu0 + h/2 a2.
+        t0, t1, t2, t3, t4, t5 = h2 * K20, h2 * K21, h2 * K22, h2 * K23, h2 * K24, h2 * K25
+        n0, n1, n2, n3, n4, n5 = u + h2 * a20, v + h2 * a21, w + h2 * a22, p + h2 * a23, q + h2 * a24, r + h2 * a25
+        j0, j1, j2 = rotate((-t3, -t4, -t5), k_row)
+        a30, a31, a32, a33, a34, a35 = acc(n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
+        K30, K31, K32, K33, K34, K35 = _dexpinv_s(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
+        # Stage 4: Theta = h K3, nu = nu0 + h a3.
+        t0, t1, t2, t3, t4, t5 = h * K30, h * K31, h * K32, h * K33, h * K34, h * K35
+        n0, n1, n2, n3, n4, n5 = u + h * a30, v + h * a31, w + h * a32, p + h * a33, q + h * a34, r + h * a35
+        j0, j1, j2 = rotate((-t3, -t4, -t5), k_row)
+        a40, a41, a42, a43, a44, a45 = acc(n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
+        K40, K41, K42, K43, K44, K45 = _dexpinv_s(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
+        h6 = h / 6.0
+        theta = (h6 * (u + 2.0 * (K20 + K30) + K40), h6 * (v + 2.0 * (K21 + K31) + K41),
+                 h6 * (w + 2.0 * (K22 + K32) + K42), h6 * (p + 2.0 * (K23 + K33) + K43),
+                 h6 * (q + 2.0 * (K24 + K34) + K44), h6 * (r + 2.0 * (K25 + K35) + K45))
+        self._nu = [u + h6 * (a10 + 2.0 * (a20 + a30) + a40), v + h6 * (a11 + 2.0 * (a21 + a31) + a41),
+                    w + h6 * (a12 + 2.0 * (a22 + a32) + a42), p + h6 * (a13 + 2.0 * (a23 + a33) + a43),
+                    q + h6 * (a14 + 2.0 * (a24 + a34) + a44), r + h6 * (a15 + 2.0 * (a25 + a35) + a45)]
         self.g = g @ se3.exp_single(theta)
         self.steps += 1
 
@@ -309,3 +356,23 @@ def _dexpinv(theta, xi):
     return [xi[0] + 0.5 * b1[0] + b2[0] / 12.0, xi[1] + 0.5 * b1[1] + b2[1] / 12.0,
             xi[2] + 0.5 * b1[2] + b2[2] / 12.0, xi[3] + 0.5 * b1[3] + b2[3] / 12.0,
             xi[4] + 0.5 * b1[4] + b2[4] / 12.0, xi[5] + 0.5 * b1[5] + b2[5] / 12.0]
+
+
+def _dexpinv_s(t0, t1, t2, t3, t4, t5, x0, x1, x2, x3, x4, x5):
+    """:func:`_dexpinv` on 12 scalars (``theta``, ``xi``) -> 6-tuple; the same operations in the same order."""
+    # b = [theta, xi] (_bracket with a = theta: v = t0..t2, w = t3..t5)
+    b0 = t4 * x2 - t5 * x1 + t1 * x5 - t2 * x4
+    b1 = t5 * x0 - t3 * x2 + t2 * x3 - t0 * x5
+    b2 = t3 * x1 - t4 * x0 + t0 * x4 - t1 * x3
+    b3 = t4 * x5 - t5 * x4
+    b4 = t5 * x3 - t3 * x5
+    b5 = t3 * x4 - t4 * x3
+    # c = [theta, b]
+    c0 = t4 * b2 - t5 * b1 + t1 * b5 - t2 * b4
+    c1 = t5 * b0 - t3 * b2 + t2 * b3 - t0 * b5
+    c2 = t3 * b1 - t4 * b0 + t0 * b4 - t1 * b3
+    c3 = t4 * b5 - t5 * b4
+    c4 = t5 * b3 - t3 * b5
+    c5 = t3 * b4 - t4 * b3
+    return (x0 + 0.5 * b0 + c0 / 12.0, x1 + 0.5 * b1 + c1 / 12.0, x2 + 0.5 * b2 + c2 / 12.0,
+            x3 + 0.5 * b3 + c3 / 12.0, x4 + 0.5 * b4 + c4 / 12.0, x5 + 0.5 * b5 + c5 / 12.0)

@@ -317,6 +317,8 @@ class Remus100:
                           p.z_G * p.W, p.Mww, p.Mqq, p.Mrp - (p.Ixx - p.Izz), p.Muq, p.Muw, p.Mvp,
                           p.Nvv, p.Nrr, p.Nuv, p.Npq - (p.Iyy - p.Ixx), p.Nwp, p.Nur)
         self._N0 = self._N0_prestero if prestero_form else self._N0_general
+        # The plant's inner loop: N0 and the block M^-1 product fused (REMUS: Prestero's form, M decoupled).
+        self._nu_dot_fast = self._make_nu_dot_fast() if prestero_form and self._decoupled else None
         self._rigid = (m, p.x_G, p.y_G, p.z_G, p.Ixx, p.Iyy, p.Izz,
                        p.W - p.B, p.W * p.x_G - p.B * p.x_B, p.W * p.y_G - p.B * p.y_B,
                        p.W * p.z_G - p.B * p.z_B)
@@ -440,6 +442,33 @@ class Remus100:
         N = Nvv * v * abs(v) + Nrr * r * abs(r) + Nuv * u * v + Npq_I * p * q + Nwp * w * p + Nur * u * r
         return X, Y, Z, K, M, N
 
+    def _make_nu_dot_fast(self):
+        """``nu' = M^-1 (f + N0(nu, k))`` without current as one closure of 15 floats
+        ``(u, v, w, p, q, r, k1, k2, k3, f0, ..., f5) -> list of 6``: :meth:`_N0_prestero` and the
+        decoupled branch of :meth:`nu_dot_single` inlined, the same operations in the same order, so
+        the same bits (tested), without the per-call tuple unpacking of ~70 coefficients."""
+        (WmB, Xuu, Xwq_m, Xqq, Xvr_m, Xrr, mzg, Yvv, Yrr, Yuv, Ywp_m, Yur_m, Ypq, Zww, Zqq, Zuw, Zuq_m, Zvp_m, Zrp,
+         Kg, Kpp, Kqr, Mg, Mww, Mqq, Mrp_I, Muq, Muw, Mvp, Nvv, Nrr, Nuv, Npq_I, Nwp, Nur) = self._prestero
+        (m00, _, m02, _, m04, _, _, m11, _, m13, _, m15, m20, _, m22, _, m24, _,
+         _, m31, _, m33, _, m35, m40, _, m42, _, m44, _, _, m51, _, m53, _, m55) = self._Mi
+
+        def nu_dot(u, v, w, p, q, r, k1, k2, k3, f0, f1, f2, f3, f4, f5):
+            av, aw, aq, ar = abs(v), abs(w), abs(q), abs(r)
+            a0 = f0 + (WmB * k1 + Xuu * u * abs(u) + Xwq_m * w * q + Xqq * q * q + Xvr_m * v * r + Xrr * r * r
+                       - mzg * p * r)
+            a1 = f1 + (WmB * k2 + Yvv * v * av + Yrr * r * ar + Yuv * u * v + Ywp_m * w * p + Yur_m * u * r
+                       - mzg * q * r + Ypq * p * q)
+            a2 = f2 + (WmB * k3 + Zww * w * aw + Zqq * q * aq + Zuw * u * w + Zuq_m * u * q + Zvp_m * v * p
+                       + mzg * (p * p + q * q) + Zrp * r * p)
+            a3 = f3 + (Kg * k2 + Kpp * p * abs(p) + Kqr * q * r + mzg * (u * r - w * p))
+            a4 = f4 + (Mg * k1 + Mww * w * aw + Mqq * q * aq + Mrp_I * r * p + mzg * (v * r - w * q)
+                       + Muq * u * q + Muw * u * w + Mvp * v * p)
+            a5 = f5 + (Nvv * v * av + Nrr * r * ar + Nuv * u * v + Npq_I * p * q + Nwp * w * p + Nur * u * r)
+            return [m00 * a0 + m02 * a2 + m04 * a4, m11 * a1 + m13 * a3 + m15 * a5, m20 * a0 + m22 * a2 + m24 * a4,
+                    m31 * a1 + m33 * a3 + m35 * a5, m40 * a0 + m42 * a2 + m44 * a4, m51 * a1 + m53 * a3 + m55 * a5]
+
+        return nu_dot
+
     def N(self, nu, R, nu_c=None) -> np.ndarray:
         """``N(nu, eta) = -C(nu) nu - D(nu) nu - g(eta)`` (paper (6)); (..., 6), (..., 3, 3) -> (..., 6).
 
@@ -502,6 +531,9 @@ class Remus100:
         """
         u, v, w, p, q, r = nu
         if v_c is None:
+            fast = self._nu_dot_fast
+            if fast is not None:
+                return fast(u, v, w, p, q, r, k[0], k[1], k[2], f[0], f[1], f[2], f[3], f[4], f[5])
             n0 = self._N0(u, v, w, p, q, r, k[0], k[1], k[2])
             a = [f[i] + n0[i] for i in range(6)]
             cd = None
