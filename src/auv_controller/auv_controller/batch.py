@@ -92,6 +92,11 @@ class SampledTrajectory:
         return self._traj.sample(t)
 
 
+def _stack(rows: list, shape: tuple, dtype=float) -> np.ndarray:
+    """``rows`` (K arrays or sequences) stacked as one array of ``shape`` (K, ...) and ``dtype``."""
+    return np.array(rows, dtype=dtype).reshape(shape)
+
+
 def make_models(scenario: Scenario):
     """``(plant_model, controller_model, limits)`` of a scenario (the controller's model mismatch)."""
     from auv_sim.actuators import ActuatorLimits
@@ -201,28 +206,27 @@ def run_scenario(scenario: Scenario | str, *, variant: str = 'full', seed: int |
     plant = Plant(plant_model, limits, dist, dt=h, g0=scenario.g0)
     core = ControllerCore(traj, ctl_model, limits, cfg, actuation=scenario.actuation)
 
-    S = {k: np.empty((n_ctl, 4, 4)) for k in ('g', 'g_star')}
-    for k in ('nu', 'V_star', 'V_star_dot', 'V_ref', 'd_hat', 'd', 'd_smooth', 'tau', 'tau_demand'):
-        S[k] = np.empty((n_ctl, 6))
-    S['saturated'] = np.empty((n_ctl, 6), dtype=bool)
+    # The loop keeps references (the plant replaces g and builds nu anew every step, the core returns
+    # fresh arrays) and stacks them after the timed loop.
+    gs, nus, outs = [], [], []
+    step, plant_step = core.step, plant.step
     wall0 = time.perf_counter()
-    for k in range(n_ctl):
+    for t_k in times.tolist():
         g, nu = plant.g, plant.nu
-        out = core.step(times[k], g, nu)
-        S['g'][k] = g
-        S['nu'][k] = nu
-        S['g_star'][k] = out.g_star
-        S['V_star'][k] = out.V_star
-        S['V_star_dot'][k] = out.V_star_dot
-        S['V_ref'][k] = out.V_ref
-        S['d_hat'][k] = out.d_hat
-        S['tau'][k] = out.tau
-        S['tau_demand'][k] = out.tau_demand
-        S['saturated'][k] = out.saturated
+        out = step(t_k, g, nu)
+        gs.append(g)
+        nus.append(nu)
+        outs.append(out)
         tau = out.tau.tolist()
         for _ in range(ratio):
-            plant.step(tau)
+            plant_step(tau)
     wall = time.perf_counter() - wall0
+    S = {'g': _stack(gs, (n_ctl, 4, 4)), 'g_star': _stack([o.g_star for o in outs], (n_ctl, 4, 4)),
+         'nu': _stack(nus, (n_ctl, 6))}
+    for key in ('V_star', 'V_star_dot', 'V_ref', 'd_hat', 'd', 'd_smooth', 'tau', 'tau_demand'):
+        S[key] = np.empty((n_ctl, 6)) if key in ('d', 'd_smooth') else _stack([getattr(o, key) for o in outs],
+                                                                                (n_ctl, 6))
+    S['saturated'] = _stack([o.saturated for o in outs], (n_ctl, 6), dtype=bool)
     # Diagnostics, after the timed loop: the disturbance the plant applied over each control
     # interval (a pure function of the seed and the plant's step times t0 + j h, so recomputing it
     # gives the plant's values exactly), and its smooth part; sample k describes the interval that

@@ -96,7 +96,9 @@ def model_N(model, nu, R) -> list[float]:
     fast = getattr(model, 'N_single', None)
     if fast is not None:
         k = R[2]
-        return list(fast([float(x) for x in nu], (float(k[0]), float(k[1]), float(k[2]))))
+        # tolist() gives the same Python floats as float() on each element, without a numpy scalar each.
+        nu_f = nu.tolist() if type(nu) is np.ndarray and nu.dtype == np.float64 else [float(x) for x in nu]
+        return list(fast(nu_f, (float(k[0]), float(k[1]), float(k[2]))))
     return np.asarray(model.N(np.asarray(nu, dtype=float), np.asarray(R, dtype=float)), dtype=float).tolist()
 
 
