@@ -256,6 +256,21 @@ def test_node_console_scripts_stop_cleanly_on_sigint(tmp_path):
     assert bad.returncode == 2 and 'dt' in bad.stderr and 'Traceback' not in bad.stderr
 
 
+@pytest.mark.parametrize('module', ['auv_sim.node', 'auv_controller.node', 'auv_planner.node'])
+def test_node_console_scripts_reject_a_bad_params_file_in_one_line(tmp_path, module):
+    # rclpy.init refuses a malformed or missing --params-file (RCLError): our one line, exit 2 (rcl itself
+    # logs one '[ERROR] ... Failed to parse global arguments' line before it, from C).
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('a: [1, 2\n')
+    for f in (bad, tmp_path / 'missing.yaml'):
+        r = subprocess.run([sys.executable, '-m', module, '--ros-args', '--params-file', str(f)],
+                           capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2, (module, f, r.stderr)
+        lines = [ln for ln in r.stderr.strip().splitlines() if '[rcl]' not in ln]
+        assert len(lines) == 1 and 'bad ROS arguments' in lines[0] and str(f) in lines[0], r.stderr
+        assert 'Traceback' not in r.stderr
+
+
 def test_main_ros_rejects_bad_input_with_exit_2(capsys):
     assert main_ros(['--scenario', 'no-such-scenario', '--no-progress']) == 2
     err = capsys.readouterr().err

@@ -82,15 +82,21 @@ def run_node(factory, name: str, args=None) -> int:
 
     rclpy's own signal handlers are off: a first signal sets a flag that the ``spin_once`` loop polls
     (an ``EventsExecutor`` spin would ignore it, TOOLCHAIN.md), so the node stops between callbacks,
-    writes its log and exits 0 with no traceback.  A parameter rejected at start: one line on stderr,
-    exit 2.
+    writes its log and exits 0 with no traceback.  A parameter rejected at start, or ROS arguments
+    that rclpy refuses (a malformed or missing ``--params-file``): one line on stderr, exit 2.
     """
     from rclpy.signals import SignalHandlerOptions
 
     stop = []
     previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
                 for sig in (signal.SIGINT, signal.SIGTERM)}
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # noqa: BLE001 - rclpy raises RCLError on bad --ros-args (e.g. a malformed --params-file)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        print(f'{name}: bad ROS arguments ({str(exc).splitlines()[0]})', file=sys.stderr)
+        return 2
     node = None
     try:
         node = factory()
