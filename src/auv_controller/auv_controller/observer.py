@@ -13,11 +13,13 @@ Discretisation over one control step ``h`` (the step from sample ``k`` to ``k+1`
 ``Phi = expm(-K0 h)`` is computed once.  Two holds for the sampled signals ``N`` and ``K0 M nu``:
 
 * ``hold='foh'`` (default): ``nu`` and ``N`` linear between the samples ``k`` and ``k+1``
-  (first-order hold; both samples are known when the update runs).  The exact solution of (17)
-  is then, in closed form,
+  (first-order hold; both samples are known when the update runs).  Integrating (17) over the
+  step with the ``M nu'`` term exact and ``N`` by its two-sample average gives, in closed form,
   ``d_hat_{k+1} = Phi d_hat_k + (I - Phi) (M (nu_{k+1} - nu_k) / h - (N_k + N_{k+1}) / 2 - tau_k)``:
-  the exact sampled filter ``d_hat' = K0 (d - d_hat)`` driven by the step-average disturbance,
-  with unit DC gain for every ``K0 h`` and an O(h^2) error from the holds.
+  the sampled filter ``d_hat' = K0 (d - d_hat)`` driven by the step-average disturbance, with unit
+  DC gain for every ``K0 h`` (exact for a constant ``d``).  For ``N`` linear over the step the exact
+  weight of ``N_{k+1} - N_k`` is ``I - (K0 h)^-1 (I - Phi)``, not ``(I - Phi) / 2``: the difference is
+  about ``(K0 h)^2 / 12`` of that increment (2 % of the step's update at ``K0 h = 0.25``).
 * ``hold='zoh'``: ``nu`` held at ``nu_k`` too (MATH.md read literally):
   ``q_{k+1} = Phi q_k + (Phi - I) (N_k + tau_k + K0 M nu_k)``.  In quasi-steady state it errs by
   ``(K0 h (I - Phi)^-1 - I) M nu'`` (about ``K0 h / 2`` of the momentum rate: 5 % at ``K0 h = 0.1``),
