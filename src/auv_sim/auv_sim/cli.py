@@ -152,7 +152,11 @@ def run(args: argparse.Namespace) -> str:
     plant = Plant(model, ActuatorLimits.for_mode(args.actuation, params), dist, dt=args.dt, g0=g0,
                   nu0=np.array(args.init_nu))
     steps = int(math.ceil(args.duration / args.dt - 1e-9))
-    out = np.empty((steps + 1, len(STATE_COLUMNS)))
+    try:
+        out = np.empty((steps + 1, len(STATE_COLUMNS)))
+    except MemoryError:     # e.g. a typo in --dt: say so instead of numpy's traceback
+        raise InputError(f'--duration {args.duration!r} / --dt {args.dt!r}: too many steps ({steps}) '
+                         'to hold the output in memory') from None
     for n in range(steps + 1):
         t = plant.t
         g = plant.g
