@@ -187,7 +187,7 @@ class Remus100Params:
             path = config_file('auv_sim', 'remus100.yaml')
         path = Path(path)
         try:
-            doc = yaml.safe_load(path.read_text())
+            doc = _safe_load(path.read_text())
         except OSError as exc:
             raise ParameterError(f'{path}: cannot read vehicle file ({exc.strerror})') from None
         except yaml.YAMLError as exc:
@@ -236,6 +236,19 @@ class Remus100Params:
     @property
     def r_B(self) -> np.ndarray:
         return np.array([self.x_B, self.y_B, self.z_B])
+
+
+def _safe_load(text: str):
+    """``yaml.safe_load`` through libyaml's parser when PyYAML has it (the same constructor and
+    resolver, so the same document; ~5x faster on the commented vehicle file, which every run loads).
+    A document libyaml rejects is re-read by the pure-Python parser, so errors read as usual."""
+    loader = getattr(yaml, 'CSafeLoader', None)
+    if loader is not None:
+        try:
+            return yaml.load(text, Loader=loader)
+        except yaml.YAMLError:
+            pass
+    return yaml.safe_load(text)
 
 
 def _check(name: str, a, tail: tuple[int, ...]) -> np.ndarray:
