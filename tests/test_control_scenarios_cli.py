@@ -99,7 +99,7 @@ def test_cli_without_batch_out_is_a_file_exits_2(tmp_path):
 
 @pytest.mark.parametrize('argv', [['--batch', '--scenario', 'nope'], ['--batch', '--seed', '-3'],
                                   ['--batch', '--duration', 'nan'], ['--batch', '--variant', 'x'],
-                                  ['--batch', '--duration', '1e-9']])
+                                  ['--batch', '--duration', '1e-9'], ['--batch', '--duration', '1e12']])
 def test_cli_bad_input_exits_2_with_one_line(argv):
     proc = subprocess.run([sys.executable, '-m', 'auv_controller.cli', *argv], capture_output=True, text=True,
                           timeout=60)

@@ -90,6 +90,10 @@ def main(argv=None) -> int:
     except FloatingPointError as exc:
         sys.stderr.write(f'auv-mission: the closed loop failed: {exc}\n')
         return 1
+    except MemoryError:     # the time series of an absurd --duration: bad input, not a numpy traceback
+        what = f'--duration {args.duration}' if args.duration is not None else f'{args.scenario}: duration'
+        sys.stderr.write(f'auv-mission: error: {what}: too long to hold the time series in memory\n')
+        return 2
     except ValueError as exc:
         sys.stderr.write(f'auv-mission: error: {str(exc).splitlines()[0]}\n')
         return 2
