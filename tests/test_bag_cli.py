@@ -75,6 +75,9 @@ def test_bad_bags_give_one_line_and_exit_2(tmp_path, mission_bag):
     assert run_cli('info', mission_bag, '--check').returncode == 0
     assert 'invalid choice' in _one_line_error(run_cli('nope'))
     assert '--rate' in _one_line_error(run_cli('play', mission_bag, '--rate', '-1'))
+    assert '--delay' in _one_line_error(run_cli('play', mission_bag, '--rate', '0', '--delay', 'inf'))
+    assert '--delay' in _one_line_error(run_cli('play', mission_bag, '--rate', '0', '--delay', 'nan'))
+    assert '--wait-for-subscribers' in _one_line_error(run_cli('play', mission_bag, '--wait-for-subscribers', 'nan'))
     assert "no topic 'nope'" in _one_line_error(run_cli('play', mission_bag, '--topics', 'nope'))
 
 

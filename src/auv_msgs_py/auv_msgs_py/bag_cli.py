@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -676,9 +677,11 @@ def main(argv=None) -> int:
     from auv_msgs_py.params import ParameterError
 
     args = build_parser().parse_args(argv)
-    if getattr(args, 'rate', 0.0) < 0 or getattr(args, 'delay', 0.0) < 0:
-        print('auv-bag: --rate and --delay must be >= 0', file=sys.stderr)
-        return 2
+    for flag in ('rate', 'delay', 'wait_for_subscribers'):     # play's numbers: finite and >= 0
+        value = getattr(args, flag, 0.0)
+        if not (math.isfinite(value) and value >= 0):
+            print(f"auv-bag: --{flag.replace('_', '-')} must be a finite number >= 0, got {value}", file=sys.stderr)
+            return 2
     try:
         return args.func(args)
     except (BagError, ParameterError) as exc:
