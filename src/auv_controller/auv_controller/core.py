@@ -17,6 +17,7 @@ Order of work inside a step at time ``t`` with the measured pose ``g`` and twist
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
+from math import isfinite as _isfinite
 from pathlib import Path
 
 import numpy as np
@@ -208,7 +209,9 @@ class ControllerCore:
         """One control step at time ``t`` [s] with pose ``g`` (4, 4) and body twist ``nu`` (6,)."""
         g = np.asarray(g, dtype=float)
         nu = np.asarray(nu, dtype=float)
-        if g.shape != (4, 4) or nu.shape != (6,) or not (np.isfinite(g).all() and np.isfinite(nu).all()):
+        # math.isfinite on the floats: the same test as np.isfinite(...).all(), without numpy's reductions.
+        if g.shape != (4, 4) or nu.shape != (6,) or not (all(map(_isfinite, g.ravel().tolist()))
+                                                         and all(map(_isfinite, nu.tolist()))):
             raise ValueError(f'controller step needs a finite pose (4, 4) and twist (6,), got {g.shape}, {nu.shape}')
         R = g[:3, :3]
         N_now = np.array(model_N(self.model, nu, R))

@@ -270,7 +270,8 @@ class UnderactuatedLOS:
         return v, w
 
     def reference(self, g, nu, g_star, V_star, V_star_dot, d_hat=None, model=None):
-        holding = not np.asarray(V_star).any() and not np.asarray(V_star_dot).any()
+        # any() of the floats: the same test as np.any (NaN counts as nonzero), without numpy's reduction.
+        holding = not any(np.asarray(V_star).tolist()) and not any(np.asarray(V_star_dot).tolist())
         if holding and self.hold_mode == 'loiter':
             g_t, V_t = self._loiter_target(g, g_star)
             V_ref, V_ref_dot = self._track(g, nu, g_t, V_t, np.zeros(6), d_hat, model, shuttle=False)
