@@ -86,3 +86,11 @@ def test_shipped_controller_defaults_load():
     cfg = ControllerConfig.from_yaml()
     assert cfg.guidance_law('underactuated') == 'los' and cfg.guidance_law('full') == 'pose-full'
     assert np.all(np.asarray(cfg.k3) > 0.5)
+
+
+def test_malformed_controller_file_is_one_named_error(tmp_path):
+    bad = tmp_path / 'controller.yaml'
+    bad.write_text('controller: {k3: [1, 2\n')
+    with pytest.raises(ConfigError, match='controller.yaml: not valid YAML') as info:
+        ControllerConfig.from_yaml(bad)
+    assert len(str(info.value).splitlines()) == 1

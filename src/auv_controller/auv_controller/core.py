@@ -78,6 +78,8 @@ class ControllerConfig:
             doc = yaml.safe_load(Path(path).read_text())
         except OSError as exc:
             raise ConfigError(f'{path}: cannot read controller file ({exc.strerror})') from None
+        except yaml.YAMLError as exc:
+            raise ConfigError(f'{path}: not valid YAML ({str(exc).splitlines()[0]})') from None
         if not isinstance(doc, dict) or 'controller' not in doc:
             raise ConfigError(f'{path}: missing top-level key "controller"')
         return cls.from_dict(doc['controller'], origin=str(path))
