@@ -119,3 +119,17 @@ def test_console_script_exit_status(tmp_path):
                            str(tmp_path / 'o.csv')], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.strip().count('\n') == 0 and "missing column 'N'" in proc.stderr
+
+
+def test_spreadsheet_csv_with_bom_and_crlf_reads_like_plain(tmp_path):
+    # Spreadsheets save UTF-8 CSV with a byte-order mark and CRLF line ends.
+    plain = _write(tmp_path / 'plain.csv', 't,X,Y,Z,K,M,N\n0,3.86,0,0,0,0.5,0\n2,0,0,0,0,0,0\n')
+    sheet = tmp_path / 'sheet.csv'
+    sheet.write_bytes(b'\xef\xbb\xbft,X,Y,Z,K,M,N\r\n0,3.86,0,0,0,0.5,0\r\n2,0,0,0,0,0,0\r\n')
+    a, b = tmp_path / 'a.csv', tmp_path / 'b.csv'
+    assert main(['--tau', plain, '--duration', '3', '--out', str(a)]) == 0
+    assert main(['--tau', str(sheet), '--duration', '3', '--out', str(b)]) == 0
+    assert a.read_text() == b.read_text()
+    binary = tmp_path / 'binary.csv'
+    binary.write_bytes(b't,X\xff\xfe\x00')
+    assert main(['--tau', str(binary), '--duration', '3', '--out', str(b)]) == 2

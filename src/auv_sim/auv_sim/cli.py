@@ -59,9 +59,11 @@ def read_tau_csv(path: str | Path) -> TauTable:
     """Read and check ``tau.csv``; raise :class:`InputError` naming the row and the column."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding='utf-8-sig')   # a spreadsheet's byte-order mark is not part of 't'
     except OSError as exc:
         raise InputError(f'{path}: cannot read ({exc.strerror})') from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f'{path}: not a text CSV file (byte {exc.start} is not UTF-8)') from None
     rows = list(csv.reader(line for line in text.splitlines() if line.strip() and not line.lstrip().startswith('#')))
     if not rows:
         raise InputError(f'{path}: empty file (expected a header {",".join(TAU_COLUMNS)})')
