@@ -57,6 +57,13 @@ def test_bad_scenarios_name_the_field(change, field):
         scenario_from_dict(d, origin='test.yaml')
 
 
+def test_binary_scenario_file_is_named(tmp_path):
+    f = tmp_path / 'bin.yaml'
+    f.write_bytes(b'scenario: \xff\xfe\n')
+    with pytest.raises(ScenarioError, match='bin.yaml: not a text file'):
+        load_scenario(str(f))
+
+
 def test_unknown_scenario_lists_the_known_ones():
     with pytest.raises(ScenarioError, match='paper'):
         load_scenario('no-such-scenario')

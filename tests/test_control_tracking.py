@@ -94,3 +94,6 @@ def test_malformed_controller_file_is_one_named_error(tmp_path):
     with pytest.raises(ConfigError, match='controller.yaml: not valid YAML') as info:
         ControllerConfig.from_yaml(bad)
     assert len(str(info.value).splitlines()) == 1
+    bad.write_bytes(b'controller: \xff\xfe\n')
+    with pytest.raises(ConfigError, match='controller.yaml: not a text file'):
+        ControllerConfig.from_yaml(bad)

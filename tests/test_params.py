@@ -91,3 +91,10 @@ def test_load_defaults_malformed_yaml_is_one_line(tmp_path):
     with pytest.raises(ParameterError, match='bad.yaml: cannot read parameters file') as info:
         load_defaults(f, 'my_node')
     assert len(str(info.value).splitlines()) == 1, str(info.value)
+
+
+def test_load_defaults_binary_file_is_a_parameter_error(tmp_path):
+    f = tmp_path / 'bin.yaml'
+    f.write_bytes(b'my_node:\xff\xfe\n')
+    with pytest.raises(ParameterError, match='bin.yaml: cannot read parameters file'):
+        load_defaults(f, 'my_node')

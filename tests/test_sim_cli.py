@@ -133,3 +133,5 @@ def test_spreadsheet_csv_with_bom_and_crlf_reads_like_plain(tmp_path):
     binary = tmp_path / 'binary.csv'
     binary.write_bytes(b't,X\xff\xfe\x00')
     assert main(['--tau', str(binary), '--duration', '3', '--out', str(b)]) == 2
+    for flag in ('--params', '--disturbance'):     # the YAML files too
+        assert main(['--tau', plain, '--duration', '3', '--out', str(b), flag, str(binary)]) == 2

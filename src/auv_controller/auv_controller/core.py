@@ -80,6 +80,8 @@ class ControllerConfig:
             raise ConfigError(f'{path}: cannot read controller file ({exc.strerror})') from None
         except yaml.YAMLError as exc:
             raise ConfigError(f'{path}: not valid YAML ({str(exc).splitlines()[0]})') from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f'{path}: not a text file (byte {exc.start} is not UTF-8)') from None
         if not isinstance(doc, dict) or 'controller' not in doc:
             raise ConfigError(f'{path}: missing top-level key "controller"')
         return cls.from_dict(doc['controller'], origin=str(path))

@@ -266,6 +266,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         raise ScenarioError(f'{path}: cannot read scenario file ({exc.strerror})') from None
     except yaml.YAMLError as exc:
         raise ScenarioError(f'{path}: not valid YAML ({str(exc).splitlines()[0]})') from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f'{path}: not a text file (byte {exc.start} is not UTF-8)') from None
     if not isinstance(doc, dict) or 'scenario' not in doc:
         raise ScenarioError(f'{path}: missing top-level key "scenario"')
     return scenario_from_dict(doc['scenario'], origin=str(path))

@@ -58,7 +58,7 @@ def load_defaults(path: str | Path, node_name: str) -> dict[str, Any]:
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
+    except (OSError, yaml.YAMLError, UnicodeDecodeError) as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__   # YAML errors span lines
         raise ParameterError(f'{path}: cannot read parameters file: {first}') from None
     if not isinstance(data, dict):

@@ -142,6 +142,8 @@ def run(args: argparse.Namespace) -> str:
         model = Remus100(params)
     except ParameterError as exc:
         raise InputError(f'--params: {exc}') from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f'--params: {args.params}: not a text file (byte {exc.start} is not UTF-8)') from None
     try:
         if args.disturbance in ('paper', 'none'):
             cfg = DisturbanceConfig.preset(args.disturbance)
@@ -149,6 +151,9 @@ def run(args: argparse.Namespace) -> str:
             cfg = DisturbanceConfig.from_yaml(args.disturbance)
     except DisturbanceConfigError as exc:
         raise InputError(f'--disturbance: {exc}') from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f'--disturbance: {args.disturbance}: not a text file '
+                         f'(byte {exc.start} is not UTF-8)') from None
     dist = Disturbances(cfg, seed=args.seed, dt=args.dt)
     g0 = se3.make_pose(se3.rpy_to_rotmat(np.radians(np.array(args.init_rpy_deg))), np.array(args.init_xyz))
     plant = Plant(model, ActuatorLimits.for_mode(args.actuation, params), dist, dt=args.dt, g0=g0,
