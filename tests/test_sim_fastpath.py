@@ -99,3 +99,30 @@ def test_force_tuple_is_smooth_plus_random_per_axis_bit_for_bit():
     assert Disturbances(DisturbanceConfig.preset('none')).force_tuple(1.0) == [0.0] * 6
     with pytest.raises(ValueError, match='>= 0'):
         dist.force_tuple(-1.0)
+
+
+def test_overridden_dynamics_are_not_bypassed_by_the_fast_path():
+    class Heavier(Remus100):
+        def nu_dot_single(self, nu, k, f, v_c=None):
+            return [0.5 * a for a in super().nu_dot_single(nu, k, f, v_c)]
+
+    assert Heavier(MODEL.params)._nu_dot_fast is None        # a subclass takes the general path
+    tau = [5.0, 0.0, 0.0, 0.0, 0.3, -0.2]
+    ref = Plant(Remus100(MODEL.params), dt=0.01)
+    sub = Plant(Heavier(MODEL.params), dt=0.01)
+    patched_model = Remus100(MODEL.params)
+    calls = []
+
+    def counting(nu, k, f, v_c=None):
+        calls.append(1)
+        return Remus100.nu_dot_single(patched_model, nu, k, f, v_c)
+
+    patched_model.nu_dot_single = counting                    # an instance override is honoured too
+    patched = Plant(patched_model, dt=0.01)
+    for _ in range(50):
+        ref.step(tau)
+        sub.step(tau)
+        patched.step(tau)
+    assert len(calls) == 4 * 50
+    assert np.array_equal(patched.nu, ref.nu) and np.array_equal(patched.g, ref.g)
+    assert sub.nu[0] < ref.nu[0]                               # the subclass's own dynamics were used

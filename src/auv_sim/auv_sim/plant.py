@@ -208,8 +208,10 @@ class Plant:
 
     def _advance(self, f, v_c_ned) -> None:
         """One RKMK4 step with the generalised force ``f = tau + d`` (6 floats) held."""
-        fast = self.model._nu_dot_fast
-        if v_c_ned is None and fast is not None:
+        model = self.model
+        fast = model._nu_dot_fast
+        if v_c_ned is None and fast is not None and 'nu_dot_single' not in model.__dict__:
+            # (an instance whose nu_dot_single was replaced keeps being integrated through it)
             self._advance_fast(fast, f)
             return
         h = self.dt

@@ -331,7 +331,9 @@ class Remus100:
                           p.Nvv, p.Nrr, p.Nuv, p.Npq - (p.Iyy - p.Ixx), p.Nwp, p.Nur)
         self._N0 = self._N0_prestero if prestero_form else self._N0_general
         # The plant's inner loop: N0 and the block M^-1 product fused (REMUS: Prestero's form, M decoupled).
-        self._nu_dot_fast = self._make_nu_dot_fast() if prestero_form and self._decoupled else None
+        # Not for subclasses: one that overrides the dynamics must be integrated through its own methods.
+        self._nu_dot_fast = (self._make_nu_dot_fast() if prestero_form and self._decoupled and type(self) is Remus100
+                             else None)
         self._rigid = (m, p.x_G, p.y_G, p.z_G, p.Ixx, p.Iyy, p.Izz,
                        p.W - p.B, p.W * p.x_G - p.B * p.x_B, p.W * p.y_G - p.B * p.y_B,
                        p.W * p.z_G - p.B * p.z_B)
