@@ -94,6 +94,11 @@ def main(argv=None) -> int:
     except PlanningError as e:
         sys.stderr.write(f'auv-plan: no plan: {e}\n')
         return EXIT_NO_PLAN
+    except Exception as e:  # noqa: BLE001 - never a traceback: any other failure is "no plan", on one line
+        msg = ' '.join(str(e).split())
+        sys.stderr.write(f'auv-plan: no plan: goal xyz={list(args.goal_xyz)} rpy_deg={list(args.goal_rpy_deg)}: '
+                         f'{type(e).__name__}: {msg}\n')
+        return EXIT_NO_PLAN
     if args.out:
         try:
             _save(args.out, result)

@@ -41,6 +41,8 @@ INTEGRATORS = ('paper', 'rkmk4')
 ORDER = {'paper': 1, 'rkmk4': 4}
 
 _SERIES_THETA = 1e-4
+# far beyond any useful resolution (RKMK4 is at round-off by ~1e3 steps); also bounds memory and time
+MAX_STEPS = 1_000_000
 
 class IntegratorInputError(ValueError):
     """Unknown integrator name or bad step count."""
@@ -57,6 +59,8 @@ def check_integrator(name: str, steps) -> tuple[str, int]:
         ok = False
     if not ok or n < 1:
         raise IntegratorInputError(f'steps: must be an integer >= 1, got {steps!r}')
+    if n > MAX_STEPS:
+        raise IntegratorInputError(f'steps: at most {MAX_STEPS}, got {steps!r}')
     return name, n
 
 

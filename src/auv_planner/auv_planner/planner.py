@@ -140,6 +140,8 @@ def _check_pose(name: str, g) -> np.ndarray:
         raise PlanInputError(f'{name}: expected a 4x4 pose matrix, got shape {g.shape}')
     if not np.all(np.isfinite(g)):
         raise PlanInputError(f'{name}: contains NaN or infinite values: {g.tolist()}')
+    if np.max(np.abs(g[:3, 3])) > _MAX_POSITION:
+        raise PlanInputError(f'{name}: position beyond {_MAX_POSITION:.0e} m: {g[:3, 3].tolist()}')
     R = g[:3, :3]
     if np.max(np.abs(R.T @ R - np.eye(3))) > 1e-6 or np.linalg.det(R) < 0.0:
         raise PlanInputError(f'{name}: rotation block is not a rotation matrix')
@@ -209,6 +211,43 @@ def _weight_homotopy(D, c, s_j, n, integrator, tol, max_iter):
     return res
 
 
+# |log(g0^-1 gd)| below which the goal is the start (round-off of g0^-1 gd is ~1e-16)
+_AT_GOAL = 1e-12
+_MAX_SEGMENTS = 4096
+_MAX_POSITION = 1e6    # m; beyond any vehicle's range, and keeps the shooting arithmetic finite
+
+
+def _time_law(extremal, actuation, time_law, model, limits, margin):
+    if time_law is None:
+        return None
+    if model is None:
+        from auv_sim.remus100 import Remus100
+        model = Remus100()
+    if limits is None:
+        from auv_sim.actuators import ActuatorLimits
+        limits = ActuatorLimits.for_mode(actuation)
+    try:
+        return Trajectory(extremal, model, limits, time_law=time_law, margin=margin)
+    except TimeLawError as e:
+        raise PlanningError(f'time law {time_law!r} on goal xyz={np.round(extremal.g[-1][:3, 3], 6).tolist()}: '
+                            f'{e}') from None
+
+
+def _trivial_plan(g0, gd, c, cinv, actuation, integrator, steps, rest, time_law, model, limits, margin,
+                  t_start) -> Plan:
+    """The goal is the start: the rest extremal (``mu = 0``, cost 0, ``T_f = 0``)."""
+    extremal = Extremal(g0=g0, mu0=np.zeros(6), cinv=cinv, integrator=integrator, s=np.array([0.0, 1.0]),
+                        g=np.stack([g0, g0]), mu=np.zeros((2, 6)), cost=0.0)
+    solve_time = time.perf_counter() - t_start
+    trajectory = _time_law(extremal, actuation, time_law, model, limits, margin)
+    return Plan(converged=True, cost=0.0, residual_norm=rest, endpoint_error=rest, euler_error=euler_error(g0, gd),
+                costate0=np.zeros(6), iterations=0, local_optima_seen=1, solve_time_s=solve_time,
+                extremal=extremal, trajectory=trajectory, g0=g0, gd=gd, weights=c, actuation=actuation,
+                integrator=integrator, steps=steps, segments=1, start='at-goal', energy_drift=0.0,
+                casimir_drift=0.0, momentum_drift=0.0,
+                candidates=[{'start': 'at-goal', 'cost': 0.0, 'converged': True}])
+
+
 def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated', steps=None,
          integrator: str | None = None, time_law: str | None = 'default', model=None, limits=None,
          margin=None, segments=None, mesh=None, tol=None, max_iter=None) -> Plan:
@@ -261,15 +300,19 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
         raise PlanInputError(f"mesh: unknown name {mesh!r} (expected 'graded' or 'uniform')")
     try:
         seg_wanted = int(segments)
-        if seg_wanted < 1 or seg_wanted != float(segments):
+        if seg_wanted < 1 or seg_wanted != float(segments) or seg_wanted > _MAX_SEGMENTS:
             raise ValueError
-    except (TypeError, ValueError):
-        raise PlanInputError(f'segments: must be an integer >= 1, got {segments!r}') from None
+    except (TypeError, ValueError, OverflowError):
+        raise PlanInputError(f'segments: must be an integer in [1, {_MAX_SEGMENTS}], got {segments!r}') from None
     if not (np.isfinite(tol) and tol > 0.0):
         raise PlanInputError(f'tol: must be a positive number, got {tol!r}')
 
     cinv = np.where(mask, 1.0 / c, 0.0)
     D = se3.inverse(g0) @ gd
+    rest = float(np.linalg.norm(se3.log(D)))
+    if rest <= _AT_GOAL:
+        return _trivial_plan(g0, gd, c, cinv, actuation, integrator, steps, rest, time_law, model, limits,
+                             margin, t_start)
     lam = stiffness(D, c, actuation)
     prev_K = None
     # Attempts: the configured segmentation, then twice as many segments (shorter segments are
@@ -343,15 +386,7 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
     endpoint = float(np.linalg.norm(se3.log(se3.inverse(gd) @ g_end)))
     diag = extremal.diagnostics()
     solve_time = time.perf_counter() - t_start
-    trajectory = None
-    if time_law is not None:
-        if model is None:
-            from auv_sim.remus100 import Remus100
-            model = Remus100()
-        if limits is None:
-            from auv_sim.actuators import ActuatorLimits
-            limits = ActuatorLimits.for_mode(actuation)
-        trajectory = Trajectory(extremal, model, limits, time_law=time_law, margin=margin)
+    trajectory = _time_law(extremal, actuation, time_law, model, limits, margin)
     return Plan(converged=True, cost=float(cost_f[i]), residual_norm=float(nrm_f[i]), endpoint_error=endpoint,
                 euler_error=euler_error(g_end, gd), costate0=m_f[i].copy(), iterations=int(it_f[i]),
                 local_optima_seen=len(distinct), solve_time_s=solve_time, extremal=extremal,

@@ -108,6 +108,9 @@ class Trajectory:
         self.tau_limit = np.where(self.actuated, self.margin * np.asarray(limits.tau_max, dtype=float), 0.0)
         g_end = extremal.g[-1]
         self.g_start, self.g_end = extremal.g[0], g_end
+        if not np.any(extremal.xi):
+            self._at_rest()
+            return
         x = np.linspace(0.0, 1.0, _GRID)
         self._table = (x,) + self._abc(x)
         self._feasible_limits(self._table[3])
@@ -126,6 +129,16 @@ class Trajectory:
         peak = np.max(np.abs(tau), axis=0)
         self.tau_peak = peak
         self.tau_unactuated_peak = np.where(self.actuated, 0.0, peak)
+
+    def _at_rest(self):
+        """The extremal does not move (goal = start): ``T_f = 0``, the pose is held at rest for every
+        ``t`` and the only force is the hydrostatic one (``tau_peak = |c|`` at that pose)."""
+        self.rho = None
+        self.T_f = 0.0
+        c = self.model.tau_required(np.zeros((1, 6)), np.zeros((1, 6)), self.g_start[None, :3, :3])
+        self._feasible_limits(c)
+        self.tau_peak = np.abs(c[0])
+        self.tau_unactuated_peak = np.where(self.actuated, 0.0, self.tau_peak)
 
     # -- the force decomposition tau* = a s'' + b s'^2 + c -------------------------------------------
     def _abc(self, s):
@@ -208,6 +221,8 @@ class Trajectory:
     def s_of_t(self, t):
         """``s, s', s''`` at real times ``t (K,)`` (clamped outside ``[0, T_f]`` with zero rates)."""
         t = np.asarray(t, dtype=float).reshape(-1)
+        if self.T_f == 0.0:          # at rest (goal = start): s = 1 from t = 0 on, no motion
+            return np.where(t >= 0.0, 1.0, 0.0), np.zeros_like(t), np.zeros_like(t)
         x = t / self.T_f
         sig, d1, d2 = self._shape(x)
         inside = (t >= 0.0) & (t <= self.T_f)
