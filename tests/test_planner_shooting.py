@@ -214,3 +214,36 @@ def test_single_shooting_solver_on_a_well_conditioned_goal():
     assert np.all(res.converged)
     assert np.allclose(res.mu0, mu_cf, atol=1e-6 * np.linalg.norm(mu_cf))
     assert np.allclose(res.cost, J_cf, rtol=1e-7)
+
+
+@pytest.mark.parametrize('roll_deg', [20.0, 45.0, -30.0])
+def test_pure_roll_in_place_is_the_sub_riemannian_loop(roll_deg):
+    """Roll in place, underactuated (was: no start converged, residual 3e-2).  With u = 0 and
+    c_q = c_r the optimum is the SO(3) loop of starts.rotation_loops, cost c |phi| (4 pi - |phi|)
+    in closed form (the discrete RKMK4 cost is within 1e-8 of it)."""
+    from auv_planner.planner import plan
+    phi = np.radians(roll_deg)
+    gd = se3.make_pose(se3.rpy_to_rotmat(np.array([phi, 0.0, 0.0])), np.zeros(3))
+    p = plan(None, gd, time_law=None)
+    assert p.converged and p.residual_norm <= 1e-9 and p.endpoint_error <= 1e-9
+    assert p.cost == pytest.approx(abs(phi) * (4 * np.pi - abs(phi)), rel=1e-8)
+    assert np.max(np.abs(p.costate0[:3])) < 1e-9          # no surge: the attitude does not need it
+
+
+@pytest.mark.parametrize('xyz,rpy', [([1e-3, 0.0, 0.0], [20.0, 0.0, 0.0]), ([0.0, 0.0, 0.0], [20.0, 30.0, 40.0]),
+                                     ([0.0, 1e-3, 0.0], [0.0, 0.0, 90.0])])
+def test_near_in_place_goals_converge(xyz, rpy):
+    from auv_planner.planner import plan
+    gd = se3.make_pose(se3.rpy_to_rotmat(np.radians(rpy)), np.array(xyz))
+    p = plan(None, gd, time_law=None)
+    assert p.residual_norm <= 1e-9 and p.endpoint_error <= 1e-9
+
+
+def test_rotation_loops_reach_the_goal():
+    from auv_planner.starts import loop_path, rotation_loops
+    for rpy in ([20.0, 0.0, 0.0], [-179.0, 0.0, 0.0], [10.0, -20.0, 70.0]):
+        Rd = se3.rpy_to_rotmat(np.radians(rpy))
+        sols = rotation_loops(Rd)
+        assert sols
+        for z in sols:
+            assert np.max(np.abs(loop_path(z, np.zeros(3), np.array([1.0]))[0, :3, :3] - Rd)) < 1e-10

@@ -16,8 +16,9 @@ the Casimirs (invariant under coadjoint motions) are conserved to round-off for 
   Cost: the running cost ``2 H`` integrated by the same tableau at the stage points
   (``J += h (L1 + 2 L2 + 2 L3 + L4) / 6``), so ``J`` is accurate to the scheme's order.
 
-The kernels below are fused, batched versions of ``auv_msgs_py.se3.exp`` and ``se3.coadjoint``
-(same closed forms; tested equal to them).  Multiple shooting integrates (starts) x (segments) x 7
+The kernels are the component-major batched ``se3.exp_cm`` / ``se3.coadjoint_cm`` /
+``se3.bracket_cm`` / ``se3.compose_cm`` of ``auv_msgs_py.se3`` (same closed forms as ``se3.exp`` and
+``se3.coadjoint``; tested equal to them).  Multiple shooting integrates (starts) x (segments) x 7
 trajectories at once, and numpy's batched 3x3 matmul costs ~40 ns per product, several times an
 elementwise update, so the kernels work component-major (vectors ``(3, B)``, matrices
 ``(3, 3, B)``) with explicit cross products.  The public functions take and return the usual
@@ -40,7 +41,6 @@ __all__ = ['INTEGRATORS', 'ORDER', 'check_integrator', 'propagate', 'integrate',
 INTEGRATORS = ('paper', 'rkmk4')
 ORDER = {'paper': 1, 'rkmk4': 4}
 
-_SERIES_THETA = 1e-4
 # far beyond any useful resolution (RKMK4 is at round-off by ~1e3 steps); also bounds memory and time
 MAX_STEPS = 1_000_000
 
@@ -64,82 +64,20 @@ def check_integrator(name: str, steps) -> tuple[str, int]:
     return name, n
 
 
-# ---- fused kernels, component-major: vectors (3, B), matrices (3, 3, B), costates (6, B) -------------
+# ---- kernels: auv_msgs_py.se3's component-major ones (vectors (3, B), matrices (3, 3, B), costates (6, B))
 
-def _cross(a, b):
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
-def _exp_cm(v, w):
-    """``exp(hat(v, w)) = [[E, t], [0, 1]]``: ``E (3,3,B)``, ``t = V v (3,B)`` (MATH.md closed form)."""
-    th2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
-    th = np.sqrt(th2)
-    # The forms below have no cancellation that matters: (t - sin t)/t^3 loses digits as t -> 0,
-    # but it multiplies W^2 = O(t^2), so its error in V stays O(eps).  Only t ~ 0 needs a series.
-    small = th < _SERIES_THETA
-    if small.any():
-        t_ = np.where(small, 1.0, th)
-        s = np.sin(t_)
-        A = np.where(small, 1.0 - th2 / 6.0, s / t_)
-        B = np.where(small, 0.5 - th2 / 24.0, 2.0 * (np.sin(0.5 * t_) / t_) ** 2)
-        C = np.where(small, 1.0 / 6.0 - th2 / 120.0, (t_ - s) / (t_ * t_ * t_))
-    else:
-        s = np.sin(th)
-        A = s / th
-        B = 2.0 * (np.sin(0.5 * th) / th) ** 2
-        C = (th - s) / (th2 * th)
-    wxv = _cross(w, v)
-    t = v + B * wxv + C * _cross(w, wxv)
-    # E = cos(t) I + A W + B w w^T  (W^2 = w w^T - t^2 I)
-    E = (B * w)[:, None, :] * w[None, :, :]
-    c = 1.0 - B * th2
-    Aw = A * w
-    E[0, 0] += c
-    E[1, 1] += c
-    E[2, 2] += c
-    E[0, 1] -= Aw[2]
-    E[0, 2] += Aw[1]
-    E[1, 0] += Aw[2]
-    E[1, 2] -= Aw[0]
-    E[2, 0] -= Aw[1]
-    E[2, 1] += Aw[0]
-    return E, t
-
-
-def _coad_cm(E, t, mu):
-    """``Ad_F^T mu = (E^T mu_v, E^T (mu_w + mu_v x t))`` for ``F = [[E, t], [0, 1]]``; ``mu (6, B)``."""
-    X = np.concatenate([mu[:3], mu[3:] + _cross(mu[:3], t)]).reshape(2, 3, 1, -1)
-    return (E[None] * X).sum(axis=1).reshape(6, -1)
-
-
-def _bracket_cm(a, b):
-    """``[a, b] = ad_a b = (w_a x v_b + v_a x w_b, w_a x w_b)`` on twists ``(6, B)``."""
-    return np.concatenate([_cross(a[3:], b[:3]) + _cross(a[:3], b[3:]), _cross(a[3:], b[3:])])
+_exp_cm = se3.exp_cm
+_coad_cm = se3.coadjoint_cm
+_bracket_cm = se3.bracket_cm
+_advance = se3.compose_cm          # g <- g F: p += R t, R <- R E
+_exp_parts = se3.exp_parts
+_coadjoint = se3.coadjoint_parts
 
 
 def _dexpinv_neg(u, f):
     """``f + [u, f]/2 + [u, [u, f]]/12`` (``dexp^-1_{-u} f`` to third order), twists ``(6, B)``."""
     a1 = _bracket_cm(u, f)
     return f + 0.5 * a1 + _bracket_cm(u, a1) / 12.0
-
-
-def _exp_parts(xi):
-    """Row-major wrapper of the fused exponential: ``xi (B, 6) -> E (B,3,3), t (B,3)``."""
-    xi = np.asarray(xi, dtype=float).T
-    E, t = _exp_cm(xi[:3], xi[3:])
-    return np.moveaxis(E, -1, 0), t.T
-
-
-def _coadjoint(E, t, mu):
-    """Row-major wrapper of the fused coadjoint action: ``(B,3,3), (B,3), (B,6) -> (B,6)``."""
-    return _coad_cm(np.moveaxis(E, 0, -1), t.T, np.asarray(mu, dtype=float).T).T
-
-
-def _advance(R, p, E, t):
-    """``g <- g F``: ``p += R t``, ``R <- R E`` for ``R (3,3,B)``, ``p (3,B)``."""
-    p = p + (R * t[None]).sum(axis=1)
-    R = (R[:, :, None, :] * E[None]).sum(axis=1)
-    return R, p
 
 
 def _step_paper(R, p, mu, cinv, h):

@@ -233,6 +233,16 @@ def _time_law(extremal, actuation, time_law, model, limits, margin):
                             f'{e}') from None
 
 
+def _x_symmetric(D, c, actuation, eps=1e-3) -> bool:
+    """Underactuated, ``c_q = c_r`` and ``D`` (nearly) invariant under conjugation by ``Rx``."""
+    if actuation == 'full' or not np.isclose(c[4], c[5], rtol=1e-9, atol=0.0):
+        return False
+    w = se3.so3_log(D[:3, :3])
+    # no roll at all: the extremal is a fixed point of the symmetry (straight run), not an orbit
+    return bool(abs(w[0]) > eps and np.linalg.norm(w[1:]) <= eps
+                and np.linalg.norm(D[1:3, 3]) <= eps * (1.0 + abs(D[0, 3])))
+
+
 def _trivial_plan(g0, gd, c, cinv, actuation, integrator, steps, rest, time_law, model, limits, margin,
                   t_start) -> Plan:
     """The goal is the start: the rest extremal (``mu = 0``, cost 0, ``T_f = 0``)."""
@@ -323,10 +333,17 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
     # segments (sensitivity ~ exp(lambda / K) per segment) and, when the step count is not given,
     # more steps (>= 4 per segment, boundary layers of width ~ 1/lambda).
     seg0 = max(seg_wanted, int(min(256, math.ceil(lam / 2.0)))) if auto_steps else seg_wanted
+    # Goals symmetric about body x (rotation Rx(phi), translation along x) with c_q = c_r: every
+    # rotation of an extremal about x is again one, the shooting Jacobian is singular along that
+    # orbit and the discrete system has a residual floor of the size of the discretisation error
+    # (measured, rkmk4, roll 20 deg in place: 5.8e-10 at 4 steps per segment, 1.8e-11 at 8), so
+    # when the step count is ours, take 8 steps per segment there.
+    x_sym = _x_symmetric(D, c, actuation)
+    per_seg = 8 if auto_steps and x_sym else 4
     for attempt, want in enumerate((seg0, 2 * seg0, 4 * seg0)):
         if auto_steps:
             K = want
-            steps = max(base_steps, 4 * K)
+            steps = max(base_steps, per_seg * K)
             steps = -(-steps // K) * K
         else:
             K = _choose_segments(steps, want)
@@ -335,7 +352,7 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
         prev_K = K
         n = steps // K
         s_j = joint_times(K, lam, graded=(mesh == 'graded'))
-        names, m0, G0 = initial_guesses(D, c, actuation, s_j, extra=attempt > 0)
+        names, m0, G0 = initial_guesses(D, c, actuation, s_j, extra=attempt > 0, loop_first=x_sym)
         # coarse first pass (cheap), but never fewer than 32 steps over the horizon
         n_coarse = min(n, max(int(cfg['coarse_steps_per_segment']), -(-32 // K)))
         tol_c = tol if n_coarse == n else 1e-7

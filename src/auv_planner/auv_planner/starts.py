@@ -24,6 +24,8 @@ import numpy as np
 from auv_msgs_py import se3
 
 _WIDE_TURN = np.radians(150.0)
+# goals shorter than this (m) also get the rotation-loop starts in the first attempt
+_LOOP_LENGTH = 1.0
 
 __all__ = ['isotropic', 'stiffness', 'joint_times', 'full_path', 'layer_path', 'fit_momentum', 'initial_guesses']
 
@@ -113,12 +115,14 @@ def turn_angles(D: np.ndarray, sigma: float) -> tuple[float, float]:
 
 def layer_path(D: np.ndarray, s: np.ndarray, sigma: float, tau: float, long_roll: bool = False,
                roll_via: str | None = None, long_start: bool = False, long_end: bool = False,
-               axis: int = 0) -> np.ndarray:
+               axis: int = 0, loop_roll: bool = False) -> np.ndarray:
     """Turn / run along the chord / turn, sampled at ``s``; ``(K+1, 4, 4)``.  See module doc.
 
     ``roll_via`` (``'pitch+'``, ``'pitch-'``, ``'yaw+'``, ``'yaw-'``) makes the roll change about
     the chord out of pitch and yaw turns (the unactuated roll is reached through the bracket of
-    pitch and yaw) instead of a pure roll."""
+    pitch and yaw) instead of a pure roll.  ``loop_roll``: make that roll first, in place, by the
+    cheapest :func:`rotation_loops` loop (time share ``sqrt(J_loop) / (sqrt(J_loop) + |dr|)``, the
+    optimal split of two manoeuvres done one after the other), then run."""
     dr = D[:3, 3]
     L = np.linalg.norm(dr)
     d = dr / L
@@ -137,6 +141,12 @@ def layer_path(D: np.ndarray, s: np.ndarray, sigma: float, tau: float, long_roll
         wa = _long_way(wa)
     if long_end:
         wb = _long_way(wb)
+    loop, f = None, 0.0
+    if loop_roll:
+        sols = rotation_loops(se3.so3_exp(w_mid))
+        if sols:
+            loop = sols[0]
+            f = float(np.sqrt(loop[0] ** 2 + loop[1] ** 2) / (np.sqrt(loop[0] ** 2 + loop[1] ** 2) + L))
     out = np.empty((len(s), 4, 4))
     for i, si in enumerate(s):
         if si <= tau:
@@ -145,6 +155,13 @@ def layer_path(D: np.ndarray, s: np.ndarray, sigma: float, tau: float, long_roll
             R, pos = Rb @ se3.so3_exp((si - 1.0 + tau) / tau * wb), dr
         else:
             a = (si - tau) / (1.0 - 2.0 * tau)
+            if loop is not None:
+                if a < f:
+                    out[i] = se3.make_pose(Ra @ loop_path(loop, np.zeros(3), np.array([a / f]))[0, :3, :3],
+                                           np.zeros(3))
+                else:
+                    out[i] = se3.make_pose(Ra @ se3.so3_exp(w_mid), (a - f) / (1.0 - f) * dr)
+                continue
             if roll_via is None:
                 R = Ra @ se3.so3_exp(a * w_mid)
             else:
@@ -170,11 +187,13 @@ def fit_momentum(G: np.ndarray, s: np.ndarray, weights: np.ndarray, mask: np.nda
     return np.linalg.solve(A.T @ A + ridge * sc * np.eye(6), A.T @ b)
 
 
-def initial_guesses(D: np.ndarray, weights: np.ndarray, actuation: str, s: np.ndarray, extra: bool = False):
+def initial_guesses(D: np.ndarray, weights: np.ndarray, actuation: str, s: np.ndarray, extra: bool = False,
+                    loop_first: bool = False):
     """Starts for :func:`multiple_shooting.solve_multiple`: ``(names, m0 (S,6), joints0 (S,K+1,4,4))``.
 
     ``extra`` adds the long-roll and roll-by-turns variants (used when the first attempt fails: in
-    100 random goals they never gave the lowest cost, but they widen the net).
+    100 random goals they never gave the lowest cost, but they widen the net).  ``loop_first`` adds
+    the roll-loop-then-run layer paths to the first attempt (goals symmetric about x).
     """
     mask = np.ones(6, dtype=bool) if actuation == 'full' else np.array([1, 0, 0, 0, 1, 1], dtype=bool)
     names, ms, Gs = [], [], []
@@ -207,12 +226,86 @@ def initial_guesses(D: np.ndarray, weights: np.ndarray, actuation: str, s: np.nd
                 names.append(tag + suffix)
                 ms.append(np.concatenate([weights[0] * U * d, np.zeros(3)]))
                 Gs.append(layer_path(D, s, sigma, tau, **kw))
+            if actuation != 'full' and (extra or loop_first):
+                Gl = layer_path(D, s, sigma, tau, loop_roll=True)
+                names.append(tag + '-loop-roll')
+                ms.append(fit_momentum(Gl, s, weights, mask))
+                Gs.append(Gl)
             if actuation == 'full':
                 for axis, ax_name in ((1, 'sway'), (2, 'heave')):
                     names.append(f'{tag}-{ax_name}')
                     ms.append(np.concatenate([weights[axis] * U * d, np.zeros(3)]))
                     Gs.append(layer_path(D, s, sigma, tau, axis=axis))
+    if actuation != 'full' and (L < _LOOP_LENGTH or extra):
+        # rotation loops (pitch/yaw only, roll through their bracket): the optimum of an in-place
+        # rotation has u = 0, since the attitude does not depend on the surge; no layer path exists
+        # then, and the product-metric path rolls, which the vehicle cannot do
+        cbar = np.sqrt(weights[4] * weights[5])
+        for i, z in enumerate(rotation_loops(D[:3, :3])):
+            names.append(f'loop-{i}')
+            ms.append(np.concatenate([weights[0] * D[:3, 3], [cbar * z[2], weights[4] * z[0], weights[5] * z[1]]]))
+            Gs.append(loop_path(z, D[:3, 3], s))
     names.append('full')
     ms.append(fit_momentum(G, s, weights, mask))
     Gs.append(G)
     return names, np.array(ms), np.array(Gs)
+
+
+def _loop_residual(z, Rd):
+    w = np.array([z[2], z[0], z[1]])
+    return se3.so3_log(Rd.T @ se3.so3_exp(w) @ se3.so3_exp(np.array([-z[2], 0.0, 0.0])))
+
+
+def rotation_loops(Rd: np.ndarray, max_count: int = 4) -> list[np.ndarray]:
+    """Sub-Riemannian extremals on SO(3) reaching ``Rd`` with pitch and yaw only (``c_q = c_r``).
+
+    With ``u = 0`` (no translation) and ``c_q = c_r = c`` the costate's roll component ``a`` is
+    constant and the turn rate ``omega = (0, q, r)`` rotates about body x at the rate ``a / c``, so
+    ``R(s) = exp(s (omega0 + k e_x)) Rx(-k s)``, ``k = a / c``, cost ``c |omega0|^2``.  A pure roll
+    ``Rx(phi)`` is then a loop: ``k = +-2 pi - phi``, ``|omega0|^2 = 4 pi^2 - k^2`` (cost
+    ``c |phi| (4 pi - |phi|)``), in any direction ``omega0`` of the y-z plane (the goal is symmetric
+    about x).  Solves ``R(1) = Rd`` for ``z = (q0, r0, k)`` by Newton from pitch/yaw guesses and from
+    loops in four directions; returns up to ``max_count`` distinct solutions, cheapest first.
+    """
+    ell = se3.so3_log(Rd)
+    phi = float(ell[0])
+    guesses = [np.array([ell[1], ell[2], 0.0])]
+    for k in (np.copysign(2.0 * np.pi, phi if phi != 0.0 else 1.0) - phi,
+              -np.copysign(2.0 * np.pi, phi if phi != 0.0 else 1.0) - phi):
+        rad = np.sqrt(max(4.0 * np.pi ** 2 - k * k, 0.0))
+        for a in (0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi):
+            guesses.append(np.array([ell[1] + rad * np.cos(a), ell[2] + rad * np.sin(a), k]))
+    sols: list[np.ndarray] = []
+    for z in guesses:
+        f = _loop_residual(z, Rd)
+        for _ in range(40):
+            nf = float(np.linalg.norm(f))
+            if nf < 1e-13:
+                break
+            Jm = np.empty((3, 3))
+            for i in range(3):
+                dz = np.zeros(3)
+                dz[i] = 1e-7
+                Jm[:, i] = (_loop_residual(z + dz, Rd) - f) / 1e-7
+            step = np.linalg.lstsq(Jm, -f, rcond=1e-10)[0]
+            t = 1.0
+            while t > 1e-3:
+                zt = z + t * step
+                ft = _loop_residual(zt, Rd)
+                if np.linalg.norm(ft) < nf:
+                    z, f = zt, ft
+                    break
+                t *= 0.5
+            else:
+                break
+        if np.linalg.norm(f) < 1e-8 and not any(np.linalg.norm(z - y) < 1e-6 for y in sols):
+            sols.append(z)
+    sols.sort(key=lambda z: z[0] ** 2 + z[1] ** 2)
+    return sols[:max_count]
+
+
+def loop_path(z: np.ndarray, dr: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Joint poses ``(exp(s (omega0 + k e_x)) Rx(-k s), s dr)`` of a :func:`rotation_loops` solution."""
+    w = np.array([z[2], z[0], z[1]])
+    R = se3.so3_exp(s[:, None] * w) @ se3.so3_exp(s[:, None] * np.array([-z[2], 0.0, 0.0]))
+    return se3.make_pose(R, s[:, None] * dr)
