@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from auv_msgs_py.cli_support import cli_main
+
 __all__ = ['main', 'build_parser']
 
 
@@ -61,6 +63,7 @@ def _jsonable(x):
     return x
 
 
+@cli_main
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if '--batch' not in argv and not {'-h', '--help'} & set(argv):

@@ -34,6 +34,7 @@ from pathlib import Path
 
 from auv_msgs_py.bag import BagError, BagInfo, bag_info, message_class, qos_from_rosbags, read_bag_raw, recover_bag
 from auv_msgs_py.bag import select_topics as _select
+from auv_msgs_py.cli_support import cli_main
 
 __all__ = ['main', 'play_bag', 'format_info']
 
@@ -673,6 +674,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+@cli_main
 def main(argv=None) -> int:
     from auv_msgs_py.params import ParameterError
 

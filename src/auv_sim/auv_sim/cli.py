@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from auv_msgs_py import se3
+from auv_msgs_py.cli_support import cli_main
 
 from .actuators import MODES, ActuatorLimits
 from .disturbances import DisturbanceConfig, DisturbanceConfigError, Disturbances
@@ -187,6 +188,7 @@ def run(args: argparse.Namespace) -> str:
     return plant.saturation_report()
 
 
+@cli_main
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
