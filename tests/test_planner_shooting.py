@@ -247,3 +247,15 @@ def test_rotation_loops_reach_the_goal():
         assert sols
         for z in sols:
             assert np.max(np.abs(loop_path(z, np.zeros(3), np.array([1.0]))[0, :3, :3] - Rd)) < 1e-10
+
+
+def test_run_along_x_with_roll_takes_the_loop_family():
+    """10 m along x with 30 deg roll (symmetric about x): was 196.4 (or 337.6) from the layer paths;
+    doing the roll loop first and then the run bounds the optimum by (10 + sqrt(J_loop))^2 = 156.5,
+    and the loop-then-run start converges to an extremal of cost 122.1."""
+    from auv_planner.planner import plan
+    phi = np.radians(30.0)
+    gd = se3.make_pose(se3.rpy_to_rotmat(np.array([phi, 0.0, 0.0])), np.array([10.0, 0.0, 0.0]))
+    p = plan(None, gd, time_law=None)
+    assert p.residual_norm <= 1e-9 and p.endpoint_error <= 1e-9
+    assert p.cost <= (10.0 + np.sqrt(phi * (4 * np.pi - phi))) ** 2 and p.cost == pytest.approx(122.1375, abs=1e-3)

@@ -260,7 +260,7 @@ def _trivial_plan(g0, gd, c, cinv, actuation, integrator, steps, rest, time_law,
 
 def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated', steps=None,
          integrator: str | None = None, time_law: str | None = 'default', model=None, limits=None,
-         margin=None, segments=None, mesh=None, tol=None, max_iter=None) -> Plan:
+         margin=None, segments=None, mesh=None, tol=None, max_iter=None, _x_sym_mode: bool = True) -> Plan:
     """Energy-optimal manoeuvre from ``g0`` to ``gd`` (paper (8), (9), Steps 1-4).
 
     Parameters
@@ -278,6 +278,7 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
     mesh : ``'graded'`` (joints clustered at the ends, where the boundary layers are) or
         ``'uniform'`` (h = 1/N, the paper's grid).
     tol : convergence tolerance on the residual 2-norm.
+    _x_sym_mode : internal (``False``: skip the settings for goals symmetric about body x).
 
     Returns a :class:`Plan`; raises :class:`PlanInputError` on bad input and
     :class:`PlanningError` when no start converges.
@@ -329,6 +330,7 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
     # better conditioned: the sensitivity per segment is about exp(lambda / K)).
     best_nrm = np.inf
     base_steps = steps
+    ok = okf = np.zeros(0, dtype=int)
     # Stiff goals (large lambda: long, heavy surge weight, light turning weights) need more
     # segments (sensitivity ~ exp(lambda / K) per segment) and, when the step count is not given,
     # more steps (>= 4 per segment, boundary layers of width ~ 1/lambda).
@@ -337,9 +339,23 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
     # rotation of an extremal about x is again one, the shooting Jacobian is singular along that
     # orbit and the discrete system has a residual floor of the size of the discretisation error
     # (measured, rkmk4, roll 20 deg in place: 5.8e-10 at 4 steps per segment, 1.8e-11 at 8), so
-    # when the step count is ours, take 8 steps per segment there.
-    x_sym = _x_symmetric(D, c, actuation)
-    per_seg = 8 if auto_steps and x_sym else 4
+    # when the step count is ours, take more steps per segment there.
+    x_sym = _x_sym_mode and _x_symmetric(D, c, actuation)
+
+    def no_plan(msg):
+        # the symmetric-goal settings failed: the general settings, as a last resort
+        if x_sym:
+            p = plan(g0, gd, weights=c, actuation=actuation, steps=None if auto_steps else base_steps,
+                     integrator=integrator, time_law=time_law, model=model, limits=limits, margin=margin,
+                     segments=seg_wanted, mesh=mesh, tol=tol, max_iter=max_iter, _x_sym_mode=False)
+            p.solve_time_s = time.perf_counter() - t_start
+            return p
+        raise PlanningError(msg)
+
+    per_seg = 4
+    if auto_steps and x_sym:
+        # with a run along x the floor is larger (roll 30 deg, 10 m: 3.8e-8, 1.2e-9 at 8, 16 steps)
+        per_seg = 8 if np.linalg.norm(D[:3, 3]) < 0.05 else 32
     for attempt, want in enumerate((seg0, 2 * seg0, 4 * seg0)):
         if auto_steps:
             K = want
@@ -353,9 +369,10 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
         n = steps // K
         s_j = joint_times(K, lam, graded=(mesh == 'graded'))
         names, m0, G0 = initial_guesses(D, c, actuation, s_j, extra=attempt > 0, loop_first=x_sym)
-        # coarse first pass (cheap), but never fewer than 32 steps over the horizon
-        n_coarse = min(n, max(int(cfg['coarse_steps_per_segment']), -(-32 // K)))
-        tol_c = tol if n_coarse == n else 1e-7
+        # coarse first pass (cheap), but never fewer than 32 steps over the horizon; x-symmetric
+        # goals: the coarse steps' residual floor (~1e-6) is above the usual coarse tolerance
+        n_coarse = min(n, max(int(cfg['coarse_steps_per_segment']) * (2 if x_sym else 1), -(-32 // K)))
+        tol_c = tol if n_coarse == n else (1e-6 if x_sym else 1e-7)
         res = solve_multiple(m0, G0, cinv, n_coarse, integrator, s_j, tol=tol_c, max_iter=max_iter * (1 + attempt))
         if actuation == 'full' and not isotropic(c):
             hom = _weight_homotopy(D, c, s_j, n_coarse, integrator, tol_c, max_iter)
@@ -364,36 +381,41 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
                 res = _concat(res, hom)
         iters = res.iterations.copy()
         ok = np.flatnonzero(res.converged)
-        if ok.size:
+        if ok.size == 0:
+            finite = np.where(np.isfinite(res.residual_norm), res.residual_norm, np.inf)
+            best_nrm = min(best_nrm, float(np.min(finite)))
+            continue
+        keep = ok[_distinct(res.m[ok], res.cost[ok])]
+        if n_coarse != n:
+            ref = solve_multiple(res.m[keep], res.joints[keep], cinv, n, integrator, s_j, tol=tol, max_iter=max_iter)
+            m_f, G_f, nrm_f, cost_f, conv_f = ref.m, ref.joints, ref.residual_norm, ref.cost, ref.converged
+            it_f = iters[keep] + ref.iterations
+        else:
+            m_f, G_f, nrm_f, cost_f, conv_f = res.m[keep], res.joints[keep], res.residual_norm[keep], \
+                res.cost[keep], res.converged[keep]
+            it_f = iters[keep]
+        okf = np.flatnonzero(conv_f)
+        if okf.size == 0 and n_coarse != n and not x_sym:
+            # the coarse optima did not survive refinement: solve at full resolution from the starts
+            ref = solve_multiple(m0, G0, cinv, n, integrator, s_j, tol=tol, max_iter=max_iter)
+            keep = np.arange(len(names))
+            m_f, G_f, nrm_f, cost_f, conv_f = ref.m, ref.joints, ref.residual_norm, ref.cost, ref.converged
+            it_f = iters + ref.iterations
+            okf = np.flatnonzero(conv_f)
+        if okf.size:
             break
-        finite = np.where(np.isfinite(res.residual_norm), res.residual_norm, np.inf)
-        best_nrm = min(best_nrm, float(np.min(finite)))
+        refined_fail = (steps, float(np.nanmin(nrm_f)))
+        if not x_sym:
+            break
     if ok.size == 0:
-        raise PlanningError(
+        return no_plan(
             f'no start converged for goal xyz={np.round(gd[:3, 3], 6).tolist()} '
             f'rpy_deg={np.round(np.degrees(se3.rotmat_to_rpy(gd[:3, :3])), 4).tolist()}: '
             f'best residual {best_nrm:.3e} > tol {tol:.1e}')
-    keep = ok[_distinct(res.m[ok], res.cost[ok])]
-    if n_coarse != n:
-        ref = solve_multiple(res.m[keep], res.joints[keep], cinv, n, integrator, s_j, tol=tol, max_iter=max_iter)
-        m_f, G_f, nrm_f, cost_f, conv_f = ref.m, ref.joints, ref.residual_norm, ref.cost, ref.converged
-        it_f = iters[keep] + ref.iterations
-    else:
-        m_f, G_f, nrm_f, cost_f, conv_f = res.m[keep], res.joints[keep], res.residual_norm[keep], \
-            res.cost[keep], res.converged[keep]
-        it_f = iters[keep]
-    okf = np.flatnonzero(conv_f)
-    if okf.size == 0 and n_coarse != n:
-        # the coarse optima did not survive refinement: solve at full resolution from the starts
-        ref = solve_multiple(m0, G0, cinv, n, integrator, s_j, tol=tol, max_iter=max_iter)
-        keep = np.arange(len(names))
-        m_f, G_f, nrm_f, cost_f, conv_f = ref.m, ref.joints, ref.residual_norm, ref.cost, ref.converged
-        it_f = iters + ref.iterations
-        okf = np.flatnonzero(conv_f)
     if okf.size == 0:
-        raise PlanningError(
+        return no_plan(
             f'no start converged for goal xyz={np.round(gd[:3, 3], 6).tolist()} after refinement '
-            f'to {steps} steps: best residual {np.nanmin(nrm_f):.3e} > tol {tol:.1e}')
+            f'to {refined_fail[0]} steps: best residual {refined_fail[1]:.3e} > tol {tol:.1e}')
     distinct = _distinct(m_f[okf], cost_f[okf])
     i = int(okf[np.argmin(cost_f[okf])])
     candidates = [{'start': names[int(keep[j])], 'cost': float(cost_f[j]), 'converged': bool(conv_f[j])}
