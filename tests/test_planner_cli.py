@@ -134,3 +134,9 @@ def test_out_of_range_sizes_exit_2(args, name, capsys):
     assert cli.main(['--goal-xyz', '1', '0', '0', '--goal-rpy-deg', '0', '0', '0'] + args) == 2
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and name in err, err
+
+
+def test_closed_stdout_pipe_is_not_a_traceback():
+    r = subprocess.run(f'{sys.executable} -m auv_planner.cli --goal-xyz 5 0 0 --goal-rpy-deg 0 0 0 | head -c 1',
+                       shell=True, capture_output=True, text=True, timeout=120)
+    assert 'Traceback' not in r.stderr, r.stderr

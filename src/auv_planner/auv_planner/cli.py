@@ -18,6 +18,7 @@ import sys
 import numpy as np
 
 from auv_msgs_py import se3
+from auv_msgs_py.cli_support import cli_main
 
 from .integrators import INTEGRATORS
 from .planner import PlanInputError, PlanningError, plan
@@ -79,6 +80,7 @@ def _save(path: str, result) -> None:
     np.savez(path, **data)
 
 
+@cli_main
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
