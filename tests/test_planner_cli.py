@@ -137,6 +137,6 @@ def test_out_of_range_sizes_exit_2(args, name, capsys):
 
 
 def test_closed_stdout_pipe_is_not_a_traceback():
-    r = subprocess.run(f'{sys.executable} -m auv_planner.cli --goal-xyz 5 0 0 --goal-rpy-deg 0 0 0 | head -c 1',
+    r = subprocess.run(f'{sys.executable} -m auv_planner.cli --goal-xyz 5 0 0 --goal-rpy-deg 0 0 0 | true',
                        shell=True, capture_output=True, text=True, timeout=120)
     assert 'Traceback' not in r.stderr, r.stderr
