@@ -259,3 +259,9 @@ def test_run_along_x_with_roll_takes_the_loop_family():
     p = plan(None, gd, time_law=None)
     assert p.residual_norm <= 1e-9 and p.endpoint_error <= 1e-9
     assert p.cost <= (10.0 + np.sqrt(phi * (4 * np.pi - phi))) ** 2 and p.cost == pytest.approx(122.1375, abs=1e-3)
+
+
+def test_symmetric_goal_at_a_coarse_given_step_count_says_why():
+    gd = se3.make_pose(se3.rpy_to_rotmat(np.radians([30.0, 0.0, 0.0])), np.zeros(3))
+    with pytest.raises(PlanningError, match='symmetric about body x'):
+        plan(None, gd, steps=64, time_law=None)

@@ -350,6 +350,9 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
                      segments=seg_wanted, mesh=mesh, tol=tol, max_iter=max_iter, _x_sym_mode=False)
             p.solve_time_s = time.perf_counter() - t_start
             return p
+        if _x_symmetric(D, c, actuation):
+            msg += ('; the goal is symmetric about body x (its residual floor is the discretisation error: '
+                    "use 'rkmk4' and the default step count, or more steps)")
         raise PlanningError(msg)
 
     per_seg = 4
