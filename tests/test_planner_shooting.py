@@ -265,3 +265,17 @@ def test_symmetric_goal_at_a_coarse_given_step_count_says_why():
     gd = se3.make_pose(se3.rpy_to_rotmat(np.radians([30.0, 0.0, 0.0])), np.zeros(3))
     with pytest.raises(PlanningError, match='symmetric about body x'):
         plan(None, gd, steps=64, time_law=None)
+
+
+def test_a_mission_length_goal_plans_without_numpy_warnings():
+    """2 km ahead (saddle rate lambda ~ 2000): the first segmentation already resolves it (it used to
+    start at 256 segments and grind through failing attempts for minutes), and diverged trial steps of
+    the Levenberg-Marquardt loop are rejected without an overflow warning on stderr."""
+    import warnings
+
+    gd = se3.make_pose(se3.rpy_to_rotmat([0.0, 0.0, 0.3]), [2000.0, 100.0, 0.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter('error', RuntimeWarning)
+        p = plan(np.eye(4), gd, time_law=None)
+    assert p.converged and p.residual_norm <= 1e-9
+    assert p.segments >= 1000

@@ -201,7 +201,7 @@ def solve_multiple(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_st
             step = np.concatenate([dmm, dy], axis=1)
             mt, jt = _apply(m[a], joints[a], step)
             rt, bt, ct = _evaluate(mt, jt, cinv[a] if per_start else cinv, seg_steps, integrator, seg_h)
-        nt = np.linalg.norm(rt.reshape(len(a), -1), axis=1)
+            nt = np.linalg.norm(rt.reshape(len(a), -1), axis=1)      # a diverged trial step: inf, rejected
         ok = np.isfinite(nt) & (nt < nrm[a]) & np.all([np.all(np.isfinite(B), axis=(1, 2, 3)) for B in bt], axis=0)
         acc = a[ok]
         m[acc], joints[acc], r[acc], cost[acc], nrm[acc] = mt[ok], jt[ok], rt[ok], ct[ok], nt[ok]

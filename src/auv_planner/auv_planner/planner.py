@@ -334,7 +334,9 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
     # Stiff goals (large lambda: long, heavy surge weight, light turning weights) need more
     # segments (sensitivity ~ exp(lambda / K) per segment) and, when the step count is not given,
     # more steps (>= 4 per segment, boundary layers of width ~ 1/lambda).
-    seg0 = max(seg_wanted, int(min(256, math.ceil(lam / 2.0)))) if auto_steps else seg_wanted
+    # (Capped so that the doubling attempts stay within _MAX_SEGMENTS: a 2 km goal, lambda ~ 2000,
+    # plans in about 2 s with K ~ lambda / 2 at the first attempt; a cap of 256 took minutes.)
+    seg0 = max(seg_wanted, int(min(_MAX_SEGMENTS // 2, math.ceil(lam / 2.0)))) if auto_steps else seg_wanted
     # Goals symmetric about body x (rotation Rx(phi), translation along x) with c_q = c_r: every
     # rotation of an extremal about x is again one, the shooting Jacobian is singular along that
     # orbit and the discrete system has a residual floor of the size of the discretisation error
@@ -359,7 +361,7 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
     if auto_steps and x_sym:
         # with a run along x the floor is larger (roll 30 deg, 10 m: 3.8e-8, 1.2e-9 at 8, 16 steps)
         per_seg = 8 if np.linalg.norm(D[:3, 3]) < 0.05 else 32
-    for attempt, want in enumerate((seg0, 2 * seg0, 4 * seg0)):
+    for attempt, want in enumerate(sorted({min(_MAX_SEGMENTS, f * seg0) for f in (1, 2, 4)})):
         if auto_steps:
             K = want
             steps = max(base_steps, per_seg * K)
