@@ -88,7 +88,7 @@ def test_load_defaults_malformed_yaml_is_one_line(tmp_path):
     # CLIs print this message as their one-line error (e.g. auv-bag replay-controller --params).
     f = tmp_path / 'bad.yaml'
     f.write_text('my_node: [1, 2\n')
-    with pytest.raises(ParameterError, match='bad.yaml: cannot read parameters file') as info:
+    with pytest.raises(ParameterError, match='bad.yaml: not valid YAML.*parameters file') as info:
         load_defaults(f, 'my_node')
     assert len(str(info.value).splitlines()) == 1, str(info.value)
 
@@ -96,5 +96,5 @@ def test_load_defaults_malformed_yaml_is_one_line(tmp_path):
 def test_load_defaults_binary_file_is_a_parameter_error(tmp_path):
     f = tmp_path / 'bin.yaml'
     f.write_bytes(b'my_node:\xff\xfe\n')
-    with pytest.raises(ParameterError, match='bin.yaml: cannot read parameters file'):
+    with pytest.raises(ParameterError, match='bin.yaml: not a text file.*parameters file'):
         load_defaults(f, 'my_node')

@@ -21,7 +21,8 @@ from math import isfinite as _isfinite
 from pathlib import Path
 
 import numpy as np
-import yaml
+
+from auv_msgs_py.yaml_files import load_yaml
 
 from .guidance import GUIDANCE_NAMES, make_guidance, model_N
 from .observer import DisturbanceObserver, as_gain_matrix
@@ -74,14 +75,7 @@ class ControllerConfig:
         if path is None:
             from auv_msgs_py.paths import config_file
             path = config_file('auv_controller', 'controller.yaml')
-        try:
-            doc = yaml.safe_load(Path(path).read_text())
-        except OSError as exc:
-            raise ConfigError(f'{path}: cannot read controller file ({exc.strerror})') from None
-        except yaml.YAMLError as exc:
-            raise ConfigError(f'{path}: not valid YAML ({str(exc).splitlines()[0]})') from None
-        except UnicodeDecodeError as exc:
-            raise ConfigError(f'{path}: not a text file (byte {exc.start} is not UTF-8)') from None
+        doc = load_yaml(path, 'controller file', ConfigError)
         if not isinstance(doc, dict) or 'controller' not in doc:
             raise ConfigError(f'{path}: missing top-level key "controller"')
         return cls.from_dict(doc['controller'], origin=str(path))

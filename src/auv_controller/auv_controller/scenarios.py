@@ -46,9 +46,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from auv_msgs_py import se3
+from auv_msgs_py.yaml_files import load_yaml
 
 from .core import ConfigError
 
@@ -260,14 +260,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         if path is None:
             known = ', '.join(list_scenarios()) or 'none found'
             raise ScenarioError(f'unknown scenario {text!r} (known: {known})')
-    try:
-        doc = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ScenarioError(f'{path}: cannot read scenario file ({exc.strerror})') from None
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f'{path}: not valid YAML ({str(exc).splitlines()[0]})') from None
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f'{path}: not a text file (byte {exc.start} is not UTF-8)') from None
+    doc = load_yaml(path, 'scenario file', ScenarioError)
     if not isinstance(doc, dict) or 'scenario' not in doc:
         raise ScenarioError(f'{path}: missing top-level key "scenario"')
     return scenario_from_dict(doc['scenario'], origin=str(path))

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
+from auv_msgs_py.yaml_files import load_yaml
 
 __all__ = ['ParamSpec', 'ParameterError', 'load_defaults', 'validate_value', 'declare_parameters']
 
@@ -56,11 +56,7 @@ _KINDS = ('double', 'int', 'bool', 'string', 'double_array', 'string_array')
 def load_defaults(path: str | Path, node_name: str) -> dict[str, Any]:
     """Read ``<node_name>.ros__parameters`` (or ``/**.ros__parameters``) from a params file."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError, UnicodeDecodeError) as exc:
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__   # YAML errors span lines
-        raise ParameterError(f'{path}: cannot read parameters file: {first}') from None
+    data = load_yaml(path, 'parameters file', ParameterError)
     if not isinstance(data, dict):
         raise ParameterError(f'{path}: expected a mapping of node names, got {type(data).__name__}')
     for key in (node_name, '/' + node_name, '/**', '**'):

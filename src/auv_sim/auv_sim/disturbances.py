@@ -39,7 +39,8 @@ from operator import add as _add
 from pathlib import Path
 
 import numpy as np
-import yaml
+
+from auv_msgs_py.yaml_files import load_yaml
 
 __all__ = ['DisturbanceConfig', 'Disturbances', 'GaussMarkovProcessConfig', 'DisturbanceConfigError']
 
@@ -157,12 +158,7 @@ class DisturbanceConfig:
     def from_yaml(cls, path: str | Path, name: str | None = None) -> DisturbanceConfig:
         """Read a file whose top level is ``disturbances:`` (a scenario file) or the mapping itself."""
         path = Path(path)
-        try:
-            doc = yaml.safe_load(path.read_text())
-        except OSError as exc:
-            raise DisturbanceConfigError(f'{path}: cannot read disturbance file ({exc.strerror})') from None
-        except yaml.YAMLError as exc:
-            raise DisturbanceConfigError(f'{path}: not valid YAML ({str(exc).splitlines()[0]})') from None
+        doc = load_yaml(path, 'disturbance file', DisturbanceConfigError)
         if isinstance(doc, Mapping) and 'disturbances' in doc:
             doc = doc['disturbances']
         try:

@@ -37,9 +37,9 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from auv_msgs_py.se3 import skew
+from auv_msgs_py.yaml_files import load_yaml
 
 __all__ = ['Remus100Params', 'Remus100', 'ParameterError', 'HYDRO_FIELDS', 'ADDED_MASS_FIELDS']
 
@@ -186,12 +186,7 @@ class Remus100Params:
             from auv_msgs_py.paths import config_file
             path = config_file('auv_sim', 'remus100.yaml')
         path = Path(path)
-        try:
-            doc = _safe_load(path.read_text())
-        except OSError as exc:
-            raise ParameterError(f'{path}: cannot read vehicle file ({exc.strerror})') from None
-        except yaml.YAMLError as exc:
-            raise ParameterError(f'{path}: not valid YAML ({str(exc).splitlines()[0]})') from None
+        doc = load_yaml(path, 'vehicle file', ParameterError)
         if not isinstance(doc, Mapping) or 'parameters' not in doc:
             raise ParameterError(f'{path}: missing top-level key "parameters"')
         return cls.from_dict(doc['parameters'], origin=str(path))
@@ -238,17 +233,6 @@ class Remus100Params:
         return np.array([self.x_B, self.y_B, self.z_B])
 
 
-def _safe_load(text: str):
-    """``yaml.safe_load`` through libyaml's parser when PyYAML has it (the same constructor and
-    resolver, so the same document; ~5x faster on the commented vehicle file, which every run loads).
-    A document libyaml rejects is re-read by the pure-Python parser, so errors read as usual."""
-    loader = getattr(yaml, 'CSafeLoader', None)
-    if loader is not None:
-        try:
-            return yaml.load(text, Loader=loader)
-        except yaml.YAMLError:
-            pass
-    return yaml.safe_load(text)
 
 
 def _check(name: str, a, tail: tuple[int, ...]) -> np.ndarray:
