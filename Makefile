@@ -8,6 +8,10 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 PKGS   := auv_msgs_py auv_sim auv_planner auv_controller
+# pip itself is pinned: the venv's bundled pip (23.x) installs these setup.py packages in the legacy
+# "develop" mode, which honours setup.cfg's ament script_dir and hides the console scripts in
+# .venv/lib/<pkg>/; a current pip makes PEP 660 editable installs with the scripts in .venv/bin.
+PIP_VERSION := 26.3
 OUT    ?= out/mission
 
 export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
@@ -32,6 +36,7 @@ venv: $(STAMP)
 
 $(STAMP): requirements.lock $(foreach p,$(PKGS),src/$(p)/setup.py src/$(p)/package.xml)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check pip==$(PIP_VERSION)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.lock
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation $(foreach p,$(PKGS),-e src/$(p))
 	touch $(STAMP)

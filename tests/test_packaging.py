@@ -142,3 +142,12 @@ def test_console_scripts_parser_reads_the_declared_entries(tmp_path):
     assert console_scripts(setup_py) == ['a-b', 'c']
     total = sum(len(console_scripts(SRC / p / 'setup.py')) for p in PACKAGES)
     assert total >= 1, 'no console_scripts declared in any package'
+
+
+@pytest.mark.parametrize('pkg', PACKAGES)
+def test_console_scripts_are_on_the_venv_path(pkg):
+    """The README's commands (auv-plan, auv-mission, ..., the nodes) are in the venv's bin/: the
+    Makefile's editable install must not follow setup.cfg's ament script_dir into lib/<pkg>/."""
+    for name in console_scripts(SRC / pkg / 'setup.py'):
+        script = VENV_BIN / name
+        assert script.is_file() and os.access(script, os.X_OK), f'{script} is missing'
