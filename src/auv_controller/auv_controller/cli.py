@@ -53,16 +53,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {k: _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    return x
-
-
 @cli_main
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -74,7 +64,7 @@ def main(argv=None) -> int:
 
     from .batch import make_models, run_scenario
     from .core import ConfigError
-    from .metrics import summary
+    from .metrics import jsonable, summary
 
     if args.seed is not None and args.seed < 0:
         sys.stderr.write(f'auv-mission: error: --seed must be >= 0, got {args.seed}\n')
@@ -100,7 +90,7 @@ def main(argv=None) -> int:
     except ValueError as exc:
         sys.stderr.write(f'auv-mission: error: {str(exc).splitlines()[0]}\n')
         return 2
-    summ = _jsonable(summary(result.metrics, result.scenario.name))
+    summ = jsonable(summary(result.metrics, result.scenario.name))
     if args.out:
         out = Path(args.out)
         try:
@@ -109,7 +99,7 @@ def main(argv=None) -> int:
             sys.stderr.write(f'auv-mission: error: --out {args.out}: {exc.strerror}\n')
             return 2
         (out / 'summary.json').write_text(json.dumps(dict(summ, variant=result.variant, seed=result.scenario.seed,
-                                                          details=_jsonable(result.metrics)), indent=2) + '\n')
+                                                          details=jsonable(result.metrics)), indent=2) + '\n')
         np.savez_compressed(out / 'series.npz', **result.series)
         if not args.no_figures:
             from .figures import save_figures

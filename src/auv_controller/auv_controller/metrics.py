@@ -30,7 +30,7 @@ import numpy as np
 
 from auv_msgs_py import se3
 
-__all__ = ['compute_metrics', 'SUMMARY_KEYS', 'summary']
+__all__ = ['compute_metrics', 'SUMMARY_KEYS', 'summary', 'jsonable']
 
 SUMMARY_KEYS = ('scenario', 'T_f', 'duration', 'final_position_error_m', 'max_position_error_m',
                 'hold_max_position_error_m', 'final_attitude_error_rad', 'rms_velocity_error', 'max_velocity_error',
@@ -103,3 +103,20 @@ def summary(metrics: dict, scenario: str) -> dict:
     """The ``--json`` object: exactly :data:`SUMMARY_KEYS`, in that order."""
     m = dict(metrics, scenario=scenario)
     return {k: m[k] for k in SUMMARY_KEYS}
+
+
+def jsonable(x):
+    """``x`` with numpy scalars and arrays as plain Python, non-finite floats as ``None`` (valid JSON)."""
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    return x

@@ -34,6 +34,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from auv_controller.metrics import jsonable
+
 __all__ = ['run_mission', 'main_ros', 'node_parameters', 'MissionError']
 
 
@@ -303,7 +305,7 @@ def _bag_custom_data(sc, params: dict) -> dict[str, str]:
     config = ControllerConfig.from_yaml(ctl.get('controller_file') or None).merged(
         yaml.safe_load(ctl['controller_overrides']) or {}, origin='controller_overrides')
     data = {'scenario': sc.name,
-            'controller_config': yaml.safe_dump(_jsonable(dataclasses.asdict(config)), sort_keys=False)}
+            'controller_config': yaml.safe_dump(jsonable(dataclasses.asdict(config)), sort_keys=False)}
     for name, values in params.items():
         data[f'params/{name}'] = yaml.safe_dump({name: {'ros__parameters': values}}, sort_keys=False)
     return data
@@ -613,7 +615,7 @@ def run_mission(scenario='paper', out_dir='out/mission', processes: bool = False
     np.savez(out / 'series.npz', **series)
     if figures and match['control_samples'] >= 2 and not diverged:
         doc['ros']['figures'] = _figures(sc, series, metrics, limits, out)
-    (out / 'summary.json').write_text(json.dumps(_jsonable(doc), indent=1) + '\n')
+    (out / 'summary.json').write_text(json.dumps(jsonable(doc), indent=1) + '\n')
     return doc
 
 
@@ -636,22 +638,6 @@ def _figures(sc, series: dict, metrics: dict, limits, out: Path) -> list[str]:
     result = SimpleNamespace(scenario=sc, variant='full (ROS)', series=series, metrics=metrics,
                              trajectory=_SeriesTrajectory(series['t'], series['g_star'], metrics['T_f']))
     return [str(p) for p in save_figures(result, out, limits=limits)]
-
-
-def _jsonable(x):
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.bool_):
-        return bool(x)
-    return x
 
 
 class _Parser(argparse.ArgumentParser):
@@ -719,7 +705,7 @@ def main_ros(argv=None) -> int:
         print('auv-mission: interrupted', file=sys.stderr)
         return 130
     if args.json:
-        print(json.dumps(_jsonable(dict({k: summary.get(k) for k in SUMMARY_KEYS}, ros=summary['ros']))))
+        print(json.dumps(jsonable(dict({k: summary.get(k) for k in SUMMARY_KEYS}, ros=summary['ros']))))
     else:
         m = summary
 
