@@ -34,7 +34,7 @@ import numpy as np
 
 from auv_msgs_py import conversions, topics
 from auv_msgs_py.diagnostics import ERROR, OK, WARN, DropCounter, make_array, make_status
-from auv_msgs_py.nodes import ConfiguredNode, run_node
+from auv_msgs_py.nodes import HistoryNode, run_node
 from auv_msgs_py.params import ParameterError, ParamSpec
 from auv_planner.node import SampledReference
 
@@ -119,7 +119,7 @@ PARAMS = [
 
 
 
-class ControllerNode(ConfiguredNode):
+class ControllerNode(HistoryNode):
     """The controller node; ``kwargs`` go to :class:`rclpy.node.Node` (e.g. ``parameter_overrides``).
 
     Raises :class:`auv_msgs_py.params.ParameterError` when a parameter is invalid at start.
@@ -448,28 +448,10 @@ class ControllerNode(ConfiguredNode):
             out[name] = np.array(vals) if vals else np.zeros(shapes.get(key, (0, 6)))
         return out
 
-    def write_log(self, path=None):
-        """Write :meth:`history` as ``.npz`` to ``path`` (default: the ``log_file`` parameter)."""
-        from pathlib import Path
-        path = path or self.p['log_file']
-        if not path:
-            return None
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix('.tmp.npz')
-        np.savez(tmp, **self.history(), epoch_ns=-1 if self._epoch_ns is None else self._epoch_ns,
-                 cpu_s=self.stats['cpu_s'])
-        tmp.replace(path)
-        self._log_written = True
-        return path
-
-    def destroy_node(self):
-        if self.p.get('log_file') and not self._log_written:
-            try:
-                self.write_log()
-            except OSError as exc:
-                self.get_logger().error(f'cannot write {self.p["log_file"]}: {exc}')
-        return super().destroy_node()
+    def _log_arrays(self) -> dict:
+        """What :meth:`write_log` stores: :meth:`history`, the reference epoch and the callback CPU time."""
+        return dict(self.history(), epoch_ns=-1 if self._epoch_ns is None else self._epoch_ns,
+                    cpu_s=self.stats['cpu_s'])
 
 
 def main(args=None) -> int:

@@ -16,6 +16,7 @@ import io
 import signal
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import rclpy
 from rclpy.node import Node
@@ -24,7 +25,7 @@ from rclpy.parameter import Parameter
 from auv_msgs_py.params import ParameterError, ParamSpec, declare_parameters, load_defaults
 from auv_msgs_py.paths import config_file
 
-__all__ = ['ConfiguredNode', 'apply_sim_time_default', 'make_executor', 'run_node']
+__all__ = ['ConfiguredNode', 'HistoryNode', 'apply_sim_time_default', 'make_executor', 'run_node']
 
 
 def apply_sim_time_default(node: Node, defaults: dict) -> None:
@@ -58,6 +59,43 @@ class ConfiguredNode(Node):
         defaults = load_defaults(config_file(package, f'{node_name}.yaml'), node_name)
         apply_sim_time_default(self, defaults)
         return declare_parameters(self, specs, defaults, on_change=on_change)
+
+
+class HistoryNode(ConfiguredNode):
+    """A :class:`ConfiguredNode` that can write its run history as ``.npz`` (the sim and the controller).
+
+    Subclasses provide :meth:`_log_arrays` and a ``log_file`` parameter; the log is written atomically
+    (a temporary file, then a rename) and, if ``log_file`` is set, once more when the node is destroyed
+    unless it was already written.
+    """
+
+    _log_written = False
+
+    def _log_arrays(self) -> dict:
+        raise NotImplementedError
+
+    def write_log(self, path=None):
+        """Write :meth:`_log_arrays` as ``.npz`` to ``path`` (default: the ``log_file`` parameter)."""
+        import numpy as np
+
+        path = path or self.p['log_file']
+        if not path:
+            return None
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix('.tmp.npz')
+        np.savez(tmp, **self._log_arrays())
+        tmp.replace(path)
+        self._log_written = True
+        return path
+
+    def destroy_node(self):
+        if self.p.get('log_file') and not self._log_written:
+            try:
+                self.write_log()
+            except OSError as exc:
+                self.get_logger().error(f'cannot write {self.p["log_file"]}: {exc}')
+        return super().destroy_node()
 
 
 def make_executor(context=None):

@@ -30,14 +30,13 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from pathlib import Path
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
 
 from auv_msgs_py import conversions, se3, topics
 from auv_msgs_py.diagnostics import ERROR, OK, WARN, DropCounter, make_array, make_status
-from auv_msgs_py.nodes import ConfiguredNode, run_node
+from auv_msgs_py.nodes import HistoryNode, run_node
 from auv_msgs_py.params import ParameterError, ParamSpec
 from auv_sim.actuators import ActuatorLimits
 from auv_sim.disturbances import DisturbanceConfig, Disturbances
@@ -99,7 +98,7 @@ PARAMS = [
 
 
 
-class SimNode(ConfiguredNode):
+class SimNode(HistoryNode):
     """The simulator node; ``kwargs`` go to :class:`rclpy.node.Node` (e.g. ``parameter_overrides``).
 
     Raises :class:`auv_msgs_py.params.ParameterError` when a parameter is invalid at start.
@@ -243,21 +242,12 @@ class SimNode(ConfiguredNode):
                 out[key] = np.zeros((0, 6), dtype=bool if key == 'saturated' else float)
         return out
 
-    def write_log(self, path: str | Path | None = None) -> Path | None:
-        """Write :meth:`history` as ``.npz`` to ``path`` (default: the ``log_file`` parameter)."""
-        path = path or self.p['log_file']
-        if not path:
-            return None
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix('.tmp.npz')
-        np.savez(tmp, **self.history(), clock_start=self.p['clock_start'], dt=self.dt,
-                 latencies=np.array(self.latencies), cpu_s=self.stats['cpu_s'],
-                 stepping_wall_s=np.nan if self.stepping_wall_s is None else self.stepping_wall_s,
-                 diverged=self.diverged)
-        tmp.replace(path)
-        self._log_written = True
-        return path
+    def _log_arrays(self) -> dict:
+        """What :meth:`write_log` stores: :meth:`history` plus the run's timing and outcome."""
+        return dict(self.history(), clock_start=self.p['clock_start'], dt=self.dt,
+                    latencies=np.array(self.latencies), cpu_s=self.stats['cpu_s'],
+                    stepping_wall_s=np.nan if self.stepping_wall_s is None else self.stepping_wall_s,
+                    diverged=self.diverged)
 
     # ---------------------------------------------------------------- messages out
     def _send_state(self, force_clock: bool = False) -> None:
@@ -408,13 +398,6 @@ class SimNode(ConfiguredNode):
         status = make_status(f'{self.get_name()}: simulator', level, message, values)
         self.pub_diag.publish(make_array(conversions.time_from_ns(self.stamp_ns()), [status]))
 
-    def destroy_node(self):
-        if self.p.get('log_file') and not self._log_written:
-            try:
-                self.write_log()
-            except OSError as exc:
-                self.get_logger().error(f'cannot write {self.p["log_file"]}: {exc}')
-        return super().destroy_node()
 
 
 def main(args=None) -> int:
