@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from auv_msgs_py.atomic import atomic_path, atomic_write
+
 from .campaign import STATUSES, Campaign
 
 __all__ = ['summarise', 'write_report', 'wilson_interval', 'disturbance_bins']
@@ -143,7 +145,7 @@ def _worst(campaign: Campaign, table, out_dir: Path, k: int) -> list[dict]:
         else:
             folder.mkdir(exist_ok=True)
             path = folder / f'run-{row["run"]:06d}.yaml'
-            path.write_text(campaign.scenario_yaml(row))
+            atomic_write(path, campaign.scenario_yaml(row))
             entry['scenario_file'] = str(path)
             entry['command'] = campaign.command_of(row, str(path))
         for key in ('disturbance_scale', 'model_scale', 'goal_xyz'):
@@ -190,7 +192,8 @@ def cdf_figure(summary: dict, table, path: Path) -> Path:
     ax.grid(True, which='both', alpha=0.3)
     ax.legend(fontsize=8, loc='lower right')
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return path
 
@@ -216,7 +219,8 @@ def success_figure(summary: dict, path: Path) -> Path | None:
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return path
 
@@ -234,7 +238,5 @@ def write_report(campaign: Campaign, out_dir: str | Path, session: dict | None =
         p = success_figure(summary, out_dir / 'success_vs_disturbance.png')
         if p is not None:
             summary['figures'].append(p.name)
-    tmp = out_dir / 'summary.json.tmp'
-    tmp.write_text(json.dumps(summary, indent=2) + '\n')
-    tmp.replace(out_dir / 'summary.json')
+    atomic_write(out_dir / 'summary.json', json.dumps(summary, indent=2) + '\n')
     return summary

@@ -26,6 +26,8 @@ import shutil
 import time
 from pathlib import Path
 
+from auv_msgs_py.atomic import atomic_write, fsync_dir
+
 from .campaign import Campaign, CampaignError, input_columns, metric_columns_cached
 
 __all__ = ['ResultStore', 'arrow_schema', 'read_table', 'RESULT_FILES']
@@ -44,26 +46,6 @@ def arrow_schema(campaign: Campaign):
                pa.field('hold_mode', pa.string())]
     fields += [pa.field(n, types[t]) for n, t in metric_columns_cached()]
     return pa.schema(fields, metadata={'campaign': campaign.name, 'fingerprint': campaign.fingerprint})
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + '.tmp')
-    with open(tmp, 'w') as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 class ResultStore:
@@ -106,7 +88,7 @@ class ResultStore:
             self._clear()
         self.dir.mkdir(parents=True, exist_ok=True)
         if not meta_path.exists():
-            _write_atomic(meta_path, json.dumps({'name': campaign.name, 'description': campaign.description,
+            atomic_write(meta_path, json.dumps({'name': campaign.name, 'description': campaign.description,
                                                  'source': campaign.source, 'fingerprint': campaign.fingerprint,
                                                  'n_runs': campaign.n_rows, 'definition': campaign.definition()},
                                                 indent=2, default=str) + '\n')
@@ -217,8 +199,8 @@ class ResultStore:
         self._writer.close()
         with open(self._partial, 'rb') as f:
             os.fsync(f.fileno())
-        os.replace(self._partial, self.dir / 'runs.parquet')
-        _fsync_dir(self.dir)
+        os.replace(self._partial, self.dir / 'runs.parquet')      # the journal is the record until here
+        fsync_dir(self.dir)
         return self.dir / 'runs.parquet'
 
     def __enter__(self):

@@ -567,8 +567,9 @@ class ControllerStack:
         RT = np.swapaxes(E[:, :3, :3], 1, 2)
         w_star = V[:, 3:]
         Et = E[:, :3, 3]
-        cr = np.stack([w_star[:, 1] * Et[:, 2] - w_star[:, 2] * Et[:, 1], w_star[:, 2] * Et[:, 0] - w_star[:, 0] * Et[:, 2],
-                       w_star[:, 0] * Et[:, 1] - w_star[:, 1] * Et[:, 0]], axis=1)
+        cr = np.stack([w_star[:, 1] * Et[:, 2] - w_star[:, 2] * Et[:, 1],
+                       w_star[:, 2] * Et[:, 0] - w_star[:, 0] * Et[:, 2],
+                       w_star[:, 0] * Et[:, 1] - w_star[:, 1] * Et[:, 0]], axis=1)       # np.cross's order
         v_part = np.matmul(RT, (V[:, :3] + cr)[:, :, None])[:, :, 0]
         w_part = np.matmul(RT, w_star[:, :, None])[:, :, 0]
         return np.concatenate([v_part, w_part], axis=1) - self.k_p[:, None] * xi_e, Vff
