@@ -335,6 +335,18 @@ def test_progress_lines_without_a_terminal():
     lines = s.getvalue().splitlines()
     assert lines[-1].startswith('auv-campaign: 6/10 runs, 2 failed,') and 'ETA' in lines[-1]
 
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+    t = Tty()
+    p = Progress(4, 0, 0, stream=t)
+    p.update(ok=1, force=True)
+    p.update(ok=2, failed=1, force=True)
+    p.close()
+    out = t.getvalue()
+    assert out.count('\r[') >= 2 and '4/4 runs, 1 failed' in out and out.endswith('\n')
+    assert '[##############################]' in out and 'done' in out
+
 
 # -- a real Dask scheduler and worker, as processes ----------------------------------------------------------
 
@@ -383,16 +395,18 @@ def test_a_campaign_on_an_existing_dask_cluster_gives_the_local_results(tmp_path
             for k, v in a.items():
                 if k not in ('wall_time_s', 'realtime_factor'):
                     assert b[k] == v or (isinstance(v, float) and math.isnan(v) and math.isnan(b[k])), (run, k)
-        # and through the command line, with its progress lines
+        # and through the command line (the default engine: vectorised), with its progress lines
         path = write_campaign(tmp_path, SMALL)
         r = subprocess.run([str(BIN / 'auv-campaign'), str(path), '--out', str(tmp_path / 'cli'), '--scheduler', addr,
-                            '--engine', 'scalar', '--json', '--no-figures'], capture_output=True, text=True,
-                           timeout=120, env=_ENV)
+                            '--json', '--no-figures'], capture_output=True, text=True, timeout=120, env=_ENV)
         assert r.returncode == 0, r.stderr
         assert json.loads(r.stdout)['session']['scheduler'] == addr
+        assert json.loads(r.stdout)['session']['engine'] == 'vectorised'
         assert 'auv-campaign: 4/4 runs, 0 failed' in r.stderr
         t_cli = {x['run']: x['final_position_error_m'] for x in read_table(tmp_path / 'cli').to_pylist()}
-        assert t_cli == {k: v['final_position_error_m'] for k, v in t_local.items()}
+        assert set(t_cli) == set(t_local)
+        for run, v in t_cli.items():
+            assert abs(v - t_local[run]['final_position_error_m']) <= 1e-9
     finally:
         if worker is not None:
             _stop(worker)

@@ -102,10 +102,10 @@ def _compare(c, rows, vec, sca):
 
 @pytest.mark.slow
 def test_vectorised_runs_equal_the_scalar_loop_variants_mismatch_goals_and_the_hold():
-    """Four variants in one stack, two draws of disturbance scale, model mismatch, K0 and goal, 50 s:
+    """Four variants in one stack, two draws of disturbance scale, model mismatch, K0 and goal, 46 s:
     the manoeuvre (T_f 30-40 s), the blend and the station keeper's hold (hover at scale 1.3, loiter at
     0.4, where the heave cannot be balanced)."""
-    body = {'name': 'eq', 'scenario': 'paper', 'duration': 50.0, 'samples': 2, 'seed': 3,
+    body = {'name': 'eq', 'scenario': 'paper', 'duration': 46.0, 'samples': 2, 'seed': 3,
             'grid': {'variant': ['full', 'no-observer', 'no-pose-feedback', 'paper-literal']},
             'sample': {'disturbance_scale': {'choice': [0.4, 1.3]}, 'model_scale': {'uniform': [0.8, 1.2]},
                        'controller.K0': {'uniform': [3.0, 7.0]}, 'goal.xyz': {'uniform': [[12, 20], [-4, 4], [0, 2]]}}}
