@@ -13,7 +13,8 @@ this process's run:
 results streamed to the Parquet table; the cluster's start-up excluded: it is started once).  Also
 each engine's peak resident memory per worker process.  Prints one JSON object (medians)::
 
-    .venv/bin/python benchmarks/campaign.py [--seeds 200] [--duration 100] [--repeats 3] [--batch-size 256]
+    .venv/bin/python benchmarks/campaign.py [--seeds 200] [--duration 100] [--repeats 3] [--batch-size 512]
+    .venv/bin/python benchmarks/campaign.py --fleet-sizes 256,512,1024 --duration 20   # one process, per batch size
 
 The aim (issue 14): >= 5000 vehicle-seconds per second on this 2-core machine for the vectorised path.
 """
@@ -44,7 +45,13 @@ def main() -> None:
     ap.add_argument('--per-process-seeds', type=int, default=None,
                     help='seeds of the per-process runs (default: --seeds / 4, it is the slow one)')
     ap.add_argument('--workers', type=int, default=None)
+    ap.add_argument('--fleet-sizes', default=None,
+                    help='instead: run_fleet alone in this process (one core) for these batch sizes, e.g. 256,1024 '
+                         '(loop_vehicle_seconds_per_s: the loop; vehicle_seconds_per_s: with set-up and metrics)')
     args = ap.parse_args()
+    if args.fleet_sizes:
+        print(json.dumps(fleet_sizes([int(x) for x in args.fleet_sizes.split(',')], args.duration, args.repeats)))
+        return
 
     from auv_bringup.campaign import campaign_from_dict
     from auv_bringup.campaign_run import make_client, run_campaign
@@ -100,6 +107,29 @@ def main() -> None:
     out['aim_vehicle_seconds_per_s'] = 5000.0
     out['aim_met'] = out['vehicle_seconds_per_s'] >= 5000.0
     print(json.dumps(out))
+
+
+def fleet_sizes(sizes, duration, repeats) -> dict:
+    """``run_fleet`` of a seeds-only batch of each size, in this process: where the vectorised time goes."""
+    from auv_bringup.campaign import campaign_from_dict, plan_for
+    from auv_bringup.fleet import run_fleet
+    out = {'benchmark': 'campaign.fleet_sizes', 'duration_s': duration, 'repeats': repeats, 'sizes': {},
+           'load_average': os.getloadavg()}
+    for n in sizes:
+        c = campaign_from_dict({'name': 'sizes', 'scenario': 'paper', 'duration': duration, 'samples': n,
+                                'grid': {'variant': ['full']}})
+        rows = list(c.rows())
+        plan = plan_for(c, rows[0])
+        tot, loop = [], []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            recs = run_fleet(c, rows, [plan] * n)
+            tot.append(time.perf_counter() - t0)
+            loop.append(recs[0]['wall_time_s'] * n)
+        out['sizes'][n] = {'vehicle_seconds_per_s': n * duration / statistics.median(tot),
+                           'loop_vehicle_seconds_per_s': n * duration / statistics.median(loop),
+                           'loop_share': statistics.median(loop) / statistics.median(tot)}
+    return out
 
 
 def _reset_rss_marker() -> None:
