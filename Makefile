@@ -47,6 +47,8 @@ $(STAMP): requirements.lock tools/ament_index.py $(foreach p,$(PKGS),src/$(p)/se
 	$(PY) tools/ament_index.py $(VENV) $(PKGS)
 	# compile the planner's numba kernels into their on-disk cache once (~10 s), so the first plan is warm
 	$(PY) -m auv_planner.kernels
+	# and the campaigns' vectorised closed loop (auv_sim.fleet, ~4 s)
+	$(PY) -m auv_sim.fleet
 	touch $(STAMP)
 
 # Rewrite the lock from the current venv, keeping only names that exist on PyPI.

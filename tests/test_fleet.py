@@ -1,9 +1,9 @@
 """The vectorised closed loop (issue 14): every kernel against its scalar reference, and whole runs.
 
-* ``auv_msgs_py.se3``'s ``*_many`` kernels = the single-twist paths, bit for bit (small and large
-  angles, near pi);
-* ``auv_sim.fleet.PlantStack`` = ``Plant`` per run, bit for bit (random commands, the paper's
-  disturbances per seed and scale);
+* ``auv_msgs_py.se3``'s ``*_many`` kernels and ``auv_msgs_py.se3_kernels`` (numba) = the single-twist
+  paths, bit for bit (small and large angles, near pi);
+* ``auv_sim.fleet.PlantStack`` = ``Plant`` per run, bit for bit, compiled and numpy (random commands,
+  the paper's disturbances per seed and scale);
 * ``auv_bringup.fleet.run_fleet`` = ``campaign.run_row`` (``batch.run_scenario``) per run, for the four
   variants in one stack, disturbance scales, model mismatch, gains and goals, through the hold phase
   (hover and loiter) and fully actuated: within 1e-9 m (the contract), and in fact bit for bit;
@@ -51,11 +51,36 @@ def test_so3_log_many_near_pi_equals_the_single_path():
     assert np.array_equal(many, np.array([se3.so3_log_single(r) for r in R]))
 
 
-def test_plant_stack_equals_the_scalar_plant_bit_for_bit():
+@pytest.mark.parametrize('scale', [1e-3, 0.05, 0.3, 1.0, 3.0])
+def test_se3_numba_kernels_equal_the_single_paths_bit_for_bit(scale):
+    from auv_msgs_py import se3_kernels as K
+    if not K.AVAILABLE:
+        pytest.skip('numba not available')
+    rng = np.random.default_rng(int(scale * 1000) + 1)
+    out = np.empty((1, 4, 4))
+    for x in rng.normal(size=(300, 6)) * scale:
+        K.exp_into(*x, 0.5, out, 0)
+        assert np.array_equal(out[0], se3.exp_single(x))
+        assert K.so3_rotate(*x[3:], *x[:3], 0.5) == se3.so3_rotate_single(x[3:], x[:3])
+        T = se3.exp_single(x)
+        assert K.log(*T[:3].ravel(), 0.5) == se3.log_single(T)
+    w = rng.normal(size=(300, 3))
+    w = w / np.linalg.norm(w, axis=1)[:, None] * (np.pi - rng.uniform(0.0, 1e-3, (300, 1)))
+    for x in w:                          # the log's branch near pi
+        R = np.reshape(se3.so3_exp_single(x), (3, 3))
+        assert K.so3_log(*R.ravel(), 0.5) == se3.so3_log_single(R)
+
+
+@pytest.mark.parametrize('compiled', [True, False], ids=['numba', 'numpy'])
+def test_plant_stack_equals_the_scalar_plant_bit_for_bit(compiled, monkeypatch):
+    from auv_msgs_py import se3_kernels
     from auv_sim.disturbances import DisturbanceConfig, Disturbances
     from auv_sim.fleet import DisturbanceStack, ModelStack, PlantStack
     from auv_sim.plant import Plant
     from auv_sim.vehicle import load_vehicle
+    if compiled and not se3_kernels.AVAILABLE:
+        pytest.skip('numba not available')
+    monkeypatch.setattr(se3_kernels, 'AVAILABLE', compiled)
     veh = load_vehicle(None, 'underactuated')
     base = DisturbanceConfig.preset('paper')
     from dataclasses import replace
@@ -75,6 +100,10 @@ def test_plant_stack_equals_the_scalar_plant_bit_for_bit():
         stack.step([tau[:, i] for i in range(6)])
     assert np.array_equal(stack.g, np.array([p.g for p in plants]))
     assert np.array_equal(np.array(stack.nu).T, np.array([p.nu for p in plants]))
+    # the model's N0 on both paths: each run's N_single
+    nu, k = rng.normal(size=(n, 6)), rng.normal(size=(n, 3))
+    N0 = np.array(stack.model.N0(*nu.T, *k.T)).T
+    assert np.array_equal(N0, np.array([veh.model.N_single(a.tolist(), b.tolist()) for a, b in zip(nu, k)]))
 
 
 def _compare(c, rows, vec, sca):

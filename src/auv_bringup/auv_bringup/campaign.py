@@ -55,7 +55,7 @@ import itertools
 import json
 import math
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -363,7 +363,32 @@ class Campaign:
 
     # -- what a row runs -----------------------------------------------------------------------------
     def scenario_of(self, row: dict) -> Scenario:
-        """The :class:`Scenario` of a row (name kept: the base scenario's), validated."""
+        """The :class:`Scenario` of a row (name kept: the base scenario's), validated.
+
+        Validation reads the controller's, vehicle's and disturbances' files (~40 ms): it runs once per
+        distinct row up to the seed (memoised, bounded), the seed is checked and set alone."""
+        seed = row['seed']
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ScenarioError(f'{self.source}: run {row.get("run")}: seed must be an integer >= 0, got {seed!r}')
+        key = json.dumps([row[k] for k in ('duration', 'actuation', 'model_scale', 'model_seed', 'goal_xyz',
+                                           'goal_rpy_deg', 'disturbance_scale', 'controller')],
+                         sort_keys=True, default=repr)
+        memo = self.__dict__.setdefault('_scenarios', {})
+        sc = memo.get(key)
+        if sc is None:
+            if len(memo) >= 64:
+                memo.pop(next(iter(memo)))
+            sc = memo[key] = self._validated_scenario(row)
+        # fresh mappings per row, as the unmemoised path gives (nothing downstream can alter the memo)
+        return replace(sc, seed=seed, controller=copy.deepcopy(sc.controller), planner=copy.deepcopy(sc.planner),
+                       disturbances=copy.deepcopy(sc.disturbances))
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.pop('_scenarios', None)          # a memo: not shipped to the workers
+        return state
+
+    def _validated_scenario(self, row: dict) -> Scenario:
         from auv_controller.settings import as_config_overrides
         b = self.base
         changes = {'seed': row['seed'], 'duration': row['duration'], 'actuation': row['actuation'],

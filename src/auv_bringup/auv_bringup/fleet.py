@@ -155,18 +155,24 @@ def run_fleet(campaign: Campaign, rows: list[dict], plans: list) -> list[dict]:
             continue
         runs.append((i, row, sc, plan, core, plant_model, ctl_model, limits, dist))
     # Stacks: runs with the same plant, steps and duration whose controllers can share one (compatible).
-    groups: list[tuple[tuple, list, list]] = []
+    # (The plant models and cores are memoised objects: their keys and structures once per object.)
+    groups: list[tuple[tuple, list, set]] = []
+    model_keys, core_structures = {}, {}
     for r in runs:
         sc, core, plant_model = r[2], r[4], r[5]
-        key = (sc.plant_dt, sc.control_dt, sc.duration, tuple(plant_model.params.to_dict().items()))
-        st = structure_of(core)
+        if id(plant_model) not in model_keys:
+            model_keys[id(plant_model)] = tuple(plant_model.params.to_dict().items())
+        if id(core) not in core_structures:
+            core_structures[id(core)] = structure_of(core)
+        key = (sc.plant_dt, sc.control_dt, sc.duration, model_keys[id(plant_model)])
+        st = core_structures[id(core)]
         for k, members, structures in groups:
-            if k == key and compatible(structures + [st]):
+            if k == key and (st in structures or compatible(list(structures) + [st])):
                 members.append(r)
-                structures.append(st)
+                structures.add(st)
                 break
         else:
-            groups.append((key, [r], [st]))
+            groups.append((key, [r], {st}))
     for _, members, _ in groups:
         for i, rec in _run_stack(members):
             records[i] = rec

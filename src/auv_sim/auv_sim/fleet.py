@@ -9,6 +9,11 @@ the single-twist kernels; :class:`DisturbanceStack` is ``Disturbances.force_tupl
 counter-based random blocks).  Each run's result is therefore the scalar plant's, bit for bit
 (``tests/test_fleet.py``).
 
+The RKMK4 step runs as one compiled loop over the runs (:func:`_advance_runs`, numba: the scalar
+``_advance_fast`` transcribed, ``auv_msgs_py.se3_kernels`` for the exponential) when numba is there,
+else as numpy operations on (N,) arrays (:meth:`PlantStack._advance_numpy`); both give the scalar
+plant's bits.  The pose update ``g exp(theta)`` stays numpy's stacked matmul, the single path's ``@``.
+
 Supported: REMUS-type vehicles in Prestero's form with a decoupled ``M`` (the shipped vehicle files),
 disturbance forces (sinusoid, constant, random) with one random hold time for the batch; not the
 ocean current (:func:`unsupported_disturbances` says why a config cannot go in).
@@ -20,7 +25,7 @@ import math
 
 import numpy as np
 
-from auv_msgs_py import se3
+from auv_msgs_py import se3, se3_kernels
 
 from .disturbances import _BLOCK, _STREAM_RANDOM, Disturbances, _block_uniform
 from .plant import _dexpinv_s
@@ -67,9 +72,19 @@ class ModelStack:
         self._Mi = tuple(_column([m._Mi[i] for m in models], n) for i in range(36))
         self.M = np.stack([np.asarray(m.M) for m in models] * (1 if n is None else n))
         self.nu_dot = Remus100._make_nu_dot_fast(self)
+        self.P = np.ascontiguousarray(np.stack(self._prestero))         # (35, N), for the compiled kernels
+        self.Mi = np.ascontiguousarray(np.stack(self._Mi))              # (36, N), M^-1 row-major
 
     def N0(self, u, v, w, p, q, r, k1, k2, k3):
-        return Remus100._N0_prestero(self, u, v, w, p, q, r, k1, k2, k3)
+        """``Remus100._N0_prestero`` of every run: nine (N,) arrays -> six (N,) arrays (compiled with numba)."""
+        if not se3_kernels.AVAILABLE:
+            return Remus100._N0_prestero(self, u, v, w, p, q, r, k1, k2, k3)
+        x = np.empty((9, self.n))
+        for i, a in enumerate((u, v, w, p, q, r, k1, k2, k3)):
+            x[i] = a
+        out = np.empty((6, self.n))
+        _N0_runs(self.P, x, out)
+        return tuple(out)
 
 
 def unsupported_disturbances(dist: Disturbances) -> str | None:
@@ -203,6 +218,18 @@ class PlantStack:
         return applied, d, s
 
     def _advance(self, f) -> None:
+        """``Plant._advance_fast`` for every run: the compiled loop, or numpy without numba."""
+        if not se3_kernels.AVAILABLE:
+            self._advance_numpy(f)
+            return
+        nu = np.empty((6, self.n))
+        E = np.empty((self.n, 4, 4))
+        _advance_runs(np.stack(self.nu), self.g, np.stack(f), self.model.P, self.model.Mi, self.dt, 0.5, nu, E)
+        self.nu = list(nu)
+        self.g = np.matmul(self.g, E)
+        self.steps += 1
+
+    def _advance_numpy(self, f) -> None:
         """``Plant._advance_fast`` on arrays: the same RKMK4 stages, operations and order."""
         h, h2, h6 = self._h            # the scalar's dt, 0.5 dt, dt / 6.0 as arrays (the same values)
         g = self.g
@@ -237,3 +264,137 @@ class PlantStack:
                    q + h6 * (a14 + c2 * (a24 + a34) + a44), r + h6 * (a15 + c2 * (a25 + a35) + a45)]
         self.g = np.matmul(g, se3.exp_many(theta))
         self.steps += 1
+
+
+# ---- the compiled RKMK4 step (numba): Plant._advance_fast and Remus100._make_nu_dot_fast per run --------------
+
+_jit = se3_kernels.jit
+
+
+@_jit
+def _nu_dot(P, Mi, j, u, v, w, p, q, r, k1, k2, k3, f0, f1, f2, f3, f4, f5):
+    """``Remus100._make_nu_dot_fast``'s closure for run ``j`` (coefficients ``P[:, j]``, ``Mi[:, j]``)."""
+    WmB, Xuu, Xwq_m, Xqq, Xvr_m, Xrr, mzg = P[0, j], P[1, j], P[2, j], P[3, j], P[4, j], P[5, j], P[6, j]
+    Yvv, Yrr, Yuv, Ywp_m, Yur_m, Ypq = P[7, j], P[8, j], P[9, j], P[10, j], P[11, j], P[12, j]
+    Zww, Zqq, Zuw, Zuq_m, Zvp_m, Zrp = P[13, j], P[14, j], P[15, j], P[16, j], P[17, j], P[18, j]
+    Kg, Kpp, Kqr = P[19, j], P[20, j], P[21, j]
+    Mg, Mww, Mqq, Mrp_I, Muq, Muw, Mvp = P[22, j], P[23, j], P[24, j], P[25, j], P[26, j], P[27, j], P[28, j]
+    Nvv, Nrr, Nuv, Npq_I, Nwp, Nur = P[29, j], P[30, j], P[31, j], P[32, j], P[33, j], P[34, j]
+    av, aw, aq, ar = abs(v), abs(w), abs(q), abs(r)
+    a0 = f0 + (WmB * k1 + Xuu * u * abs(u) + Xwq_m * w * q + Xqq * q * q + Xvr_m * v * r + Xrr * r * r
+               - mzg * p * r)
+    a1 = f1 + (WmB * k2 + Yvv * v * av + Yrr * r * ar + Yuv * u * v + Ywp_m * w * p + Yur_m * u * r
+               - mzg * q * r + Ypq * p * q)
+    a2 = f2 + (WmB * k3 + Zww * w * aw + Zqq * q * aq + Zuw * u * w + Zuq_m * u * q + Zvp_m * v * p
+               + mzg * (p * p + q * q) + Zrp * r * p)
+    a3 = f3 + (Kg * k2 + Kpp * p * abs(p) + Kqr * q * r + mzg * (u * r - w * p))
+    a4 = f4 + (Mg * k1 + Mww * w * aw + Mqq * q * aq + Mrp_I * r * p + mzg * (v * r - w * q)
+               + Muq * u * q + Muw * u * w + Mvp * v * p)
+    a5 = f5 + (Nvv * v * av + Nrr * r * ar + Nuv * u * v + Npq_I * p * q + Nwp * w * p + Nur * u * r)
+    return (Mi[0, j] * a0 + Mi[2, j] * a2 + Mi[4, j] * a4, Mi[7, j] * a1 + Mi[9, j] * a3 + Mi[11, j] * a5,
+            Mi[12, j] * a0 + Mi[14, j] * a2 + Mi[16, j] * a4, Mi[19, j] * a1 + Mi[21, j] * a3 + Mi[23, j] * a5,
+            Mi[24, j] * a0 + Mi[26, j] * a2 + Mi[28, j] * a4, Mi[31, j] * a1 + Mi[33, j] * a3 + Mi[35, j] * a5)
+
+
+@_jit
+def _N0_runs(P, x, out):
+    """``Remus100._N0_prestero`` for each run ``j``: state ``x[:, j]`` = (u, v, w, p, q, r, k1, k2, k3) ->
+    ``out[:, j]`` = (X, Y, Z, K, M, N)."""
+    for j in range(x.shape[1]):
+        u, v, w, p, q, r, k1, k2, k3 = x[0, j], x[1, j], x[2, j], x[3, j], x[4, j], x[5, j], x[6, j], x[7, j], x[8, j]
+        WmB, Xuu, Xwq_m, Xqq, Xvr_m, Xrr, mzg = P[0, j], P[1, j], P[2, j], P[3, j], P[4, j], P[5, j], P[6, j]
+        Yvv, Yrr, Yuv, Ywp_m, Yur_m, Ypq = P[7, j], P[8, j], P[9, j], P[10, j], P[11, j], P[12, j]
+        Zww, Zqq, Zuw, Zuq_m, Zvp_m, Zrp = P[13, j], P[14, j], P[15, j], P[16, j], P[17, j], P[18, j]
+        Kg, Kpp, Kqr = P[19, j], P[20, j], P[21, j]
+        Mg, Mww, Mqq, Mrp_I, Muq, Muw, Mvp = P[22, j], P[23, j], P[24, j], P[25, j], P[26, j], P[27, j], P[28, j]
+        Nvv, Nrr, Nuv, Npq_I, Nwp, Nur = P[29, j], P[30, j], P[31, j], P[32, j], P[33, j], P[34, j]
+        out[0, j] = (WmB * k1 + Xuu * u * abs(u) + Xwq_m * w * q + Xqq * q * q + Xvr_m * v * r + Xrr * r * r
+                     - mzg * p * r)
+        out[1, j] = (WmB * k2 + Yvv * v * abs(v) + Yrr * r * abs(r) + Yuv * u * v + Ywp_m * w * p + Yur_m * u * r
+                     - mzg * q * r + Ypq * p * q)
+        out[2, j] = (WmB * k3 + Zww * w * abs(w) + Zqq * q * abs(q) + Zuw * u * w + Zuq_m * u * q + Zvp_m * v * p
+                     + mzg * (p * p + q * q) + Zrp * r * p)
+        out[3, j] = Kg * k2 + Kpp * p * abs(p) + Kqr * q * r + mzg * (u * r - w * p)
+        out[4, j] = (Mg * k1 + Mww * w * abs(w) + Mqq * q * abs(q) + Mrp_I * r * p + mzg * (v * r - w * q)
+                     + Muq * u * q + Muw * u * w + Mvp * v * p)
+        out[5, j] = Nvv * v * abs(v) + Nrr * r * abs(r) + Nuv * u * v + Npq_I * p * q + Nwp * w * p + Nur * u * r
+
+
+@_jit
+def _dexpinv(t0, t1, t2, t3, t4, t5, x0, x1, x2, x3, x4, x5):
+    """``plant._dexpinv_s``."""
+    b0 = t4 * x2 - t5 * x1 + t1 * x5 - t2 * x4
+    b1 = t5 * x0 - t3 * x2 + t2 * x3 - t0 * x5
+    b2 = t3 * x1 - t4 * x0 + t0 * x4 - t1 * x3
+    b3 = t4 * x5 - t5 * x4
+    b4 = t5 * x3 - t3 * x5
+    b5 = t3 * x4 - t4 * x3
+    c0 = t4 * b2 - t5 * b1 + t1 * b5 - t2 * b4
+    c1 = t5 * b0 - t3 * b2 + t2 * b3 - t0 * b5
+    c2 = t3 * b1 - t4 * b0 + t0 * b4 - t1 * b3
+    c3 = t4 * b5 - t5 * b4
+    c4 = t5 * b3 - t3 * b5
+    c5 = t3 * b4 - t4 * b3
+    return (x0 + 0.5 * b0 + c0 / 12.0, x1 + 0.5 * b1 + c1 / 12.0, x2 + 0.5 * b2 + c2 / 12.0,
+            x3 + 0.5 * b3 + c3 / 12.0, x4 + 0.5 * b4 + c4 / 12.0, x5 + 0.5 * b5 + c5 / 12.0)
+
+
+@_jit
+def _advance_runs(nu0, g, f, P, Mi, h, half, nu_out, E_out):
+    """``Plant._advance_fast`` for each run ``j``: twist ``nu0[:, j]``, pose ``g[j]``, force ``f[:, j]`` ->
+    the new twist ``nu_out[:, j]`` and ``exp(theta)`` in ``E_out[j]`` (the caller multiplies ``g`` by it).
+    ``half`` is 0.5 (``se3_kernels``: Python's ``x ** 0.5``)."""
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    rotate = se3_kernels.so3_rotate
+    for j in range(nu0.shape[1]):
+        kr0, kr1, kr2 = g[j, 2, 0], g[j, 2, 1], g[j, 2, 2]
+        f0, f1, f2, f3, f4, f5 = f[0, j], f[1, j], f[2, j], f[3, j], f[4, j], f[5, j]
+        u, v, w, p, q, r = nu0[0, j], nu0[1, j], nu0[2, j], nu0[3, j], nu0[4, j], nu0[5, j]
+        a10, a11, a12, a13, a14, a15 = _nu_dot(P, Mi, j, u, v, w, p, q, r, kr0, kr1, kr2, f0, f1, f2, f3, f4, f5)
+        t0, t1, t2, t3, t4, t5 = h2 * u, h2 * v, h2 * w, h2 * p, h2 * q, h2 * r
+        n0, n1, n2, n3, n4, n5 = u + h2 * a10, v + h2 * a11, w + h2 * a12, p + h2 * a13, q + h2 * a14, r + h2 * a15
+        j0, j1, j2 = rotate(-t3, -t4, -t5, kr0, kr1, kr2, half)
+        a20, a21, a22, a23, a24, a25 = _nu_dot(P, Mi, j, n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
+        K20, K21, K22, K23, K24, K25 = _dexpinv(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
+        t0, t1, t2, t3, t4, t5 = h2 * K20, h2 * K21, h2 * K22, h2 * K23, h2 * K24, h2 * K25
+        n0, n1, n2, n3, n4, n5 = u + h2 * a20, v + h2 * a21, w + h2 * a22, p + h2 * a23, q + h2 * a24, r + h2 * a25
+        j0, j1, j2 = rotate(-t3, -t4, -t5, kr0, kr1, kr2, half)
+        a30, a31, a32, a33, a34, a35 = _nu_dot(P, Mi, j, n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
+        K30, K31, K32, K33, K34, K35 = _dexpinv(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
+        t0, t1, t2, t3, t4, t5 = h * K30, h * K31, h * K32, h * K33, h * K34, h * K35
+        n0, n1, n2, n3, n4, n5 = u + h * a30, v + h * a31, w + h * a32, p + h * a33, q + h * a34, r + h * a35
+        j0, j1, j2 = rotate(-t3, -t4, -t5, kr0, kr1, kr2, half)
+        a40, a41, a42, a43, a44, a45 = _nu_dot(P, Mi, j, n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
+        K40, K41, K42, K43, K44, K45 = _dexpinv(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
+        se3_kernels.exp_into(h6 * (u + 2.0 * (K20 + K30) + K40), h6 * (v + 2.0 * (K21 + K31) + K41),
+                             h6 * (w + 2.0 * (K22 + K32) + K42), h6 * (p + 2.0 * (K23 + K33) + K43),
+                             h6 * (q + 2.0 * (K24 + K34) + K44), h6 * (r + 2.0 * (K25 + K35) + K45), half, E_out, j)
+        nu_out[0, j] = u + h6 * (a10 + 2.0 * (a20 + a30) + a40)
+        nu_out[1, j] = v + h6 * (a11 + 2.0 * (a21 + a31) + a41)
+        nu_out[2, j] = w + h6 * (a12 + 2.0 * (a22 + a32) + a42)
+        nu_out[3, j] = p + h6 * (a13 + 2.0 * (a23 + a33) + a43)
+        nu_out[4, j] = q + h6 * (a14 + 2.0 * (a24 + a34) + a44)
+        nu_out[5, j] = r + h6 * (a15 + 2.0 * (a25 + a35) + a45)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's on-disk cache) the fleet kernels on a two-run problem: a cold
+    compile takes ~4 s, a warm load ~0.5 s (``python -m auv_sim.fleet``, run by ``make venv``)."""
+    if not se3_kernels.AVAILABLE:
+        return
+    from .vehicle import load_vehicle
+    veh = load_vehicle(None, 'underactuated')
+    stack = PlantStack(ModelStack([veh.model], 2), np.tile(veh.limits.tau_max, (2, 1)),
+                       np.tile(veh.limits.actuated, (2, 1)), None, 0.01, np.tile(np.eye(4), (2, 1, 1)))
+    stack.step([np.zeros(2)] * 6)
+    stack.model.N0(*[np.zeros(2)] * 9)
+    se3_kernels.log(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.5)
+
+
+if __name__ == '__main__':      # python -m auv_sim.fleet: compile and cache the kernels (e.g. after install)
+    import time as _time
+    _t0 = _time.perf_counter()
+    warm_up()
+    print(f'auv_sim.fleet kernels: numba {"available" if se3_kernels.AVAILABLE else "not available"}, '
+          f'{_time.perf_counter() - _t0:.2f} s')
