@@ -159,6 +159,20 @@ def test_vectorised_fully_actuated_and_short_runs_equal_the_scalar_loop():
     assert _compare(c, rows, run_fleet(c, rows, plans), [run_row(c, r, p) for r, p in zip(rows, plans)]) <= 1e-9
 
 
+def test_vectorised_numpy_path_without_numba_equals_the_scalar_loop(monkeypatch):
+    """The numpy fallback of every compiled kernel (plant, N0, the LOS law's pose error and attitude law):
+    the four variants, 12 s (the manoeuvre's start)."""
+    from auv_msgs_py import se3_kernels
+    monkeypatch.setattr(se3_kernels, 'AVAILABLE', False)
+    body = {'name': 'np', 'scenario': 'paper', 'duration': 12.0, 'samples': 2, 'seed': 5,
+            'grid': {'variant': ['full', 'no-observer', 'no-pose-feedback', 'paper-literal']},
+            'sample': {'disturbance_scale': {'uniform': [0.5, 1.5]}, 'model_scale': {'uniform': [0.8, 1.2]}}}
+    c = campaign_from_dict(body)
+    rows = list(c.rows())
+    plans = _plans(c, rows)
+    assert _compare(c, rows, run_fleet(c, rows, plans), [run_row(c, r, p) for r, p in zip(rows, plans)]) == 0.0
+
+
 def test_a_diverging_run_and_a_plan_failure_in_a_stack_leave_the_others_alone():
     from auv_bringup.campaign import PlanFailure
     body = {'name': 'div', 'scenario': 'paper', 'duration': 3.0, 'grid': {'disturbance_scale': [1.0, 1e6, 0.5]}}

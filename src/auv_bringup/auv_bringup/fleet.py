@@ -225,7 +225,7 @@ def _run_stack(group):
     with np.errstate(all='ignore'):          # a diverging run's NaNs stay in its own lane
         for k, t_k in enumerate(times.tolist()):
             g = plant.g
-            nu = np.stack(plant.nu, axis=1)
+            nu = plant.nu_array
             bad = ~(np.isfinite(g).all(axis=(1, 2)) & np.isfinite(nu).all(axis=1)) & ~diverged
             if bad.any():
                 for j in np.nonzero(bad)[0]:
@@ -242,16 +242,15 @@ def _run_stack(group):
                 diverged |= bad
             rec['g'][k], rec['nu'][k], rec['V_ref'][k], rec['d_hat'][k] = g[:, :3], nu, V_ref, d_hat
             rec['tau'][k], rec['saturated'][k] = tau, sat
-            cols = [tau[:, i] for i in range(6)]
-            applied, _ = plant.saturate(cols)       # held over the control step: the same values each step
-            d_acc = s_acc = None
-            for _ in range(ratio):
-                _, d, s = plant.step(cols, applied)
-                d_acc = list(d) if d_acc is None else [a + b for a, b in zip(d_acc, d)]
-                s_acc = s if s_acc is None else [a + b for a, b in zip(s_acc, s)]
+            applied, _ = plant.saturate([tau[:, i] for i in range(6)])
+            applied = np.stack(applied, axis=1)    # held over the control step: the same values each step
+            d_acc, s_acc = plant.step_array(applied)
+            for _ in range(ratio - 1):
+                d, s = plant.step_array(applied)
+                d_acc, s_acc = d_acc + d, s_acc + s
             if k + 1 < n_ctl:
-                rec['d'][k + 1] = np.stack(d_acc, axis=1) / ratio
-                rec['d_smooth'][k + 1] = np.stack(s_acc, axis=1) / ratio
+                rec['d'][k + 1] = d_acc / ratio
+                rec['d_smooth'][k + 1] = s_acc / ratio
     wall = time.perf_counter() - wall0
     rec['d'][0] = 0.0
     rec['d_smooth'][0] = 0.0

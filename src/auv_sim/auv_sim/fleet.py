@@ -72,16 +72,17 @@ class ModelStack:
         self._Mi = tuple(_column([m._Mi[i] for m in models], n) for i in range(36))
         self.M = np.stack([np.asarray(m.M) for m in models] * (1 if n is None else n))
         self.nu_dot = Remus100._make_nu_dot_fast(self)
-        self.P = np.ascontiguousarray(np.stack(self._prestero))         # (35, N), for the compiled kernels
-        self.Mi = np.ascontiguousarray(np.stack(self._Mi))              # (36, N), M^-1 row-major
+        # run-major for the compiled kernels (a run's coefficients in one cache line run, not 35 rows N apart)
+        self.P = np.ascontiguousarray(np.stack(self._prestero, axis=1))        # (N, 35)
+        self.Mi = np.ascontiguousarray(np.stack(self._Mi, axis=1))             # (N, 36), M^-1 row-major
 
     def N0(self, u, v, w, p, q, r, k1, k2, k3):
         """``Remus100._N0_prestero`` of every run: nine (N,) arrays -> six (N,) arrays (compiled with numba)."""
         if not se3_kernels.AVAILABLE:
             return Remus100._N0_prestero(self, u, v, w, p, q, r, k1, k2, k3)
-        x = np.empty((9, self.n))
+        x = np.empty((self.n, 9))
         for i, a in enumerate((u, v, w, p, q, r, k1, k2, k3)):
-            x[i] = a
+            x[:, i] = a
         out = np.empty((6, self.n))
         _N0_runs(self.P, x, out)
         return tuple(out)
@@ -126,6 +127,24 @@ class DisturbanceStack:
         self._amp = np.stack([d._amp for d in dists])          # (N, 6)
         self._block_index = -1
         self._block = None
+        # run-major copies for the compiled forces (:func:`_forces`)
+        self._const_rm = np.ascontiguousarray(np.stack(self.const, axis=1))
+        self._sin_rm = np.ascontiguousarray(amp.T), np.ascontiguousarray(phase.T)
+        self._sin_on = np.array([bool(amp[i].any()) for i in range(6)])
+        self._no_row = np.zeros((self.n, 6))
+
+    def forces_into(self, t: float, applied, d_out, s_out, f_out) -> None:
+        """``force_and_smooth(t)`` as (N, 6) arrays in ``d_out``, ``s_out``, and ``f_out = applied + d``
+        (compiled: the same operations per entry)."""
+        if self.hold is None:
+            row, use_random = self._no_row, False
+        else:
+            if not t >= 0.0:
+                raise ValueError(f'disturbance time t must be >= 0, got {t!r}')
+            b, j = divmod(int(math.floor(t / self.hold + 1e-9)), _BLOCK)
+            row, use_random = self._random_block(b)[:, j, :], True
+        _forces(t, applied, self._const_rm, self._sin_rm[0], self._sin_rm[1], self._sin_on, self.omega, row,
+                self.random_on, use_random, d_out, s_out, f_out)
 
     def smooth(self, t: float) -> list:
         """The sinusoid + constant part (``smooth_tuple``) of every run at ``t``."""
@@ -180,7 +199,7 @@ class PlantStack:
         self.t0 = float(t0)
         self.g = np.array(g0, dtype=float)
         self.n = self.g.shape[0]
-        self.nu = [np.zeros(self.n) for _ in range(6)]
+        self.nu_array = np.zeros((self.n, 6))          # (N, 6); ``nu``: its six columns
         self.steps = 0
         self._lim = [self.tau_max[:, i] for i in range(6)]
         self._act = [self.actuated[:, i] for i in range(6)]
@@ -191,6 +210,31 @@ class PlantStack:
     @property
     def t(self) -> float:
         return self.t0 + self.steps * self.dt
+
+    @property
+    def nu(self) -> list:
+        """The twists as six (N,) arrays (``nu_array``'s columns)."""
+        return [self.nu_array[:, i] for i in range(6)]
+
+    @nu.setter
+    def nu(self, cols) -> None:
+        self.nu_array = np.stack(cols, axis=1)
+
+    def step_array(self, applied: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`step` with the saturated command ``applied`` (N, 6), held over the step; returns the
+        disturbance ``d`` and its smooth part (N, 6) each.  Compiled when numba is there (the campaigns'
+        inner loop), else :meth:`step`."""
+        if not se3_kernels.AVAILABLE:
+            _, d, s = self.step(None, [applied[:, i] for i in range(6)])
+            return np.stack(d, axis=1), np.stack(s, axis=1)
+        d, s, f = np.empty((self.n, 6)), np.empty((self.n, 6)), np.empty((self.n, 6))
+        t = self.t0 + self.steps * self.dt
+        if self.disturbances is not None:
+            self.disturbances.forces_into(t, applied, d, s, f)
+        else:
+            d[:], s[:], f[:] = 0.0, 0.0, applied + 0.0
+        self._advance_array(f)
+        return d, s
 
     def saturate(self, tau) -> tuple[list, list]:
         """``ActuatorLimits.saturate_single`` per run: ``(applied, saturated)``, six (N,) arrays each."""
@@ -214,18 +258,18 @@ class PlantStack:
         else:
             d = s = [self._zero] * 6
         f = [a + b for a, b in zip(applied, d)]
-        self._advance(f)
+        if se3_kernels.AVAILABLE:
+            self._advance_array(np.stack(f, axis=1))
+        else:
+            self._advance_numpy(f)
         return applied, d, s
 
-    def _advance(self, f) -> None:
-        """``Plant._advance_fast`` for every run: the compiled loop, or numpy without numba."""
-        if not se3_kernels.AVAILABLE:
-            self._advance_numpy(f)
-            return
-        nu = np.empty((6, self.n))
+    def _advance_array(self, f: np.ndarray) -> None:
+        """``Plant._advance_fast`` for every run under the forces ``f`` (N, 6): the compiled loop."""
+        nu = np.empty((self.n, 6))
         E = np.empty((self.n, 4, 4))
-        _advance_runs(np.stack(self.nu), self.g, np.stack(f), self.model.P, self.model.Mi, self.dt, 0.5, nu, E)
-        self.nu = list(nu)
+        _advance_runs(self.nu_array, self.g, f, self.model.P, self.model.Mi, self.dt, 0.5, nu, E)
+        self.nu_array = nu
         self.g = np.matmul(self.g, E)
         self.steps += 1
 
@@ -273,13 +317,13 @@ _jit = se3_kernels.jit
 
 @_jit
 def _nu_dot(P, Mi, j, u, v, w, p, q, r, k1, k2, k3, f0, f1, f2, f3, f4, f5):
-    """``Remus100._make_nu_dot_fast``'s closure for run ``j`` (coefficients ``P[:, j]``, ``Mi[:, j]``)."""
-    WmB, Xuu, Xwq_m, Xqq, Xvr_m, Xrr, mzg = P[0, j], P[1, j], P[2, j], P[3, j], P[4, j], P[5, j], P[6, j]
-    Yvv, Yrr, Yuv, Ywp_m, Yur_m, Ypq = P[7, j], P[8, j], P[9, j], P[10, j], P[11, j], P[12, j]
-    Zww, Zqq, Zuw, Zuq_m, Zvp_m, Zrp = P[13, j], P[14, j], P[15, j], P[16, j], P[17, j], P[18, j]
-    Kg, Kpp, Kqr = P[19, j], P[20, j], P[21, j]
-    Mg, Mww, Mqq, Mrp_I, Muq, Muw, Mvp = P[22, j], P[23, j], P[24, j], P[25, j], P[26, j], P[27, j], P[28, j]
-    Nvv, Nrr, Nuv, Npq_I, Nwp, Nur = P[29, j], P[30, j], P[31, j], P[32, j], P[33, j], P[34, j]
+    """``Remus100._make_nu_dot_fast``'s closure for run ``j`` (coefficients ``P[j]`` (35), ``Mi[j]`` (36))."""
+    WmB, Xuu, Xwq_m, Xqq, Xvr_m, Xrr, mzg = P[j, 0], P[j, 1], P[j, 2], P[j, 3], P[j, 4], P[j, 5], P[j, 6]
+    Yvv, Yrr, Yuv, Ywp_m, Yur_m, Ypq = P[j, 7], P[j, 8], P[j, 9], P[j, 10], P[j, 11], P[j, 12]
+    Zww, Zqq, Zuw, Zuq_m, Zvp_m, Zrp = P[j, 13], P[j, 14], P[j, 15], P[j, 16], P[j, 17], P[j, 18]
+    Kg, Kpp, Kqr = P[j, 19], P[j, 20], P[j, 21]
+    Mg, Mww, Mqq, Mrp_I, Muq, Muw, Mvp = P[j, 22], P[j, 23], P[j, 24], P[j, 25], P[j, 26], P[j, 27], P[j, 28]
+    Nvv, Nrr, Nuv, Npq_I, Nwp, Nur = P[j, 29], P[j, 30], P[j, 31], P[j, 32], P[j, 33], P[j, 34]
     av, aw, aq, ar = abs(v), abs(w), abs(q), abs(r)
     a0 = f0 + (WmB * k1 + Xuu * u * abs(u) + Xwq_m * w * q + Xqq * q * q + Xvr_m * v * r + Xrr * r * r
                - mzg * p * r)
@@ -291,23 +335,39 @@ def _nu_dot(P, Mi, j, u, v, w, p, q, r, k1, k2, k3, f0, f1, f2, f3, f4, f5):
     a4 = f4 + (Mg * k1 + Mww * w * aw + Mqq * q * aq + Mrp_I * r * p + mzg * (v * r - w * q)
                + Muq * u * q + Muw * u * w + Mvp * v * p)
     a5 = f5 + (Nvv * v * av + Nrr * r * ar + Nuv * u * v + Npq_I * p * q + Nwp * w * p + Nur * u * r)
-    return (Mi[0, j] * a0 + Mi[2, j] * a2 + Mi[4, j] * a4, Mi[7, j] * a1 + Mi[9, j] * a3 + Mi[11, j] * a5,
-            Mi[12, j] * a0 + Mi[14, j] * a2 + Mi[16, j] * a4, Mi[19, j] * a1 + Mi[21, j] * a3 + Mi[23, j] * a5,
-            Mi[24, j] * a0 + Mi[26, j] * a2 + Mi[28, j] * a4, Mi[31, j] * a1 + Mi[33, j] * a3 + Mi[35, j] * a5)
+    return (Mi[j, 0] * a0 + Mi[j, 2] * a2 + Mi[j, 4] * a4, Mi[j, 7] * a1 + Mi[j, 9] * a3 + Mi[j, 11] * a5,
+            Mi[j, 12] * a0 + Mi[j, 14] * a2 + Mi[j, 16] * a4, Mi[j, 19] * a1 + Mi[j, 21] * a3 + Mi[j, 23] * a5,
+            Mi[j, 24] * a0 + Mi[j, 26] * a2 + Mi[j, 28] * a4, Mi[j, 31] * a1 + Mi[j, 33] * a3 + Mi[j, 35] * a5)
+
+
+@_jit
+def _forces(t, applied, const, amp, phase, sin_on, omega, row, random_on, use_random, d_out, s_out, f_out):
+    """``DisturbanceStack.force_and_smooth(t)`` per run and axis (``const + a sin(omega t + ph)`` on the axes
+    any run has a sinusoid on, plus the held random ``row`` where the run has one) and ``f = applied + d``."""
+    for j in range(applied.shape[0]):
+        rand = use_random and random_on[j]
+        for i in range(6):
+            s = const[j, i]
+            if sin_on[i]:
+                s = s + amp[j, i] * math.sin(omega[j] * t + phase[j, i])
+            d = s + row[j, i] if rand else s
+            s_out[j, i] = s
+            d_out[j, i] = d
+            f_out[j, i] = applied[j, i] + d
 
 
 @_jit
 def _N0_runs(P, x, out):
-    """``Remus100._N0_prestero`` for each run ``j``: state ``x[:, j]`` = (u, v, w, p, q, r, k1, k2, k3) ->
+    """``Remus100._N0_prestero`` for each run ``j``: state ``x[j]`` = (u, v, w, p, q, r, k1, k2, k3) ->
     ``out[:, j]`` = (X, Y, Z, K, M, N)."""
-    for j in range(x.shape[1]):
-        u, v, w, p, q, r, k1, k2, k3 = x[0, j], x[1, j], x[2, j], x[3, j], x[4, j], x[5, j], x[6, j], x[7, j], x[8, j]
-        WmB, Xuu, Xwq_m, Xqq, Xvr_m, Xrr, mzg = P[0, j], P[1, j], P[2, j], P[3, j], P[4, j], P[5, j], P[6, j]
-        Yvv, Yrr, Yuv, Ywp_m, Yur_m, Ypq = P[7, j], P[8, j], P[9, j], P[10, j], P[11, j], P[12, j]
-        Zww, Zqq, Zuw, Zuq_m, Zvp_m, Zrp = P[13, j], P[14, j], P[15, j], P[16, j], P[17, j], P[18, j]
-        Kg, Kpp, Kqr = P[19, j], P[20, j], P[21, j]
-        Mg, Mww, Mqq, Mrp_I, Muq, Muw, Mvp = P[22, j], P[23, j], P[24, j], P[25, j], P[26, j], P[27, j], P[28, j]
-        Nvv, Nrr, Nuv, Npq_I, Nwp, Nur = P[29, j], P[30, j], P[31, j], P[32, j], P[33, j], P[34, j]
+    for j in range(x.shape[0]):
+        u, v, w, p, q, r, k1, k2, k3 = x[j, 0], x[j, 1], x[j, 2], x[j, 3], x[j, 4], x[j, 5], x[j, 6], x[j, 7], x[j, 8]
+        WmB, Xuu, Xwq_m, Xqq, Xvr_m, Xrr, mzg = P[j, 0], P[j, 1], P[j, 2], P[j, 3], P[j, 4], P[j, 5], P[j, 6]
+        Yvv, Yrr, Yuv, Ywp_m, Yur_m, Ypq = P[j, 7], P[j, 8], P[j, 9], P[j, 10], P[j, 11], P[j, 12]
+        Zww, Zqq, Zuw, Zuq_m, Zvp_m, Zrp = P[j, 13], P[j, 14], P[j, 15], P[j, 16], P[j, 17], P[j, 18]
+        Kg, Kpp, Kqr = P[j, 19], P[j, 20], P[j, 21]
+        Mg, Mww, Mqq, Mrp_I, Muq, Muw, Mvp = P[j, 22], P[j, 23], P[j, 24], P[j, 25], P[j, 26], P[j, 27], P[j, 28]
+        Nvv, Nrr, Nuv, Npq_I, Nwp, Nur = P[j, 29], P[j, 30], P[j, 31], P[j, 32], P[j, 33], P[j, 34]
         out[0, j] = (WmB * k1 + Xuu * u * abs(u) + Xwq_m * w * q + Xqq * q * q + Xvr_m * v * r + Xrr * r * r
                      - mzg * p * r)
         out[1, j] = (WmB * k2 + Yvv * v * abs(v) + Yrr * r * abs(r) + Yuv * u * v + Ywp_m * w * p + Yur_m * u * r
@@ -341,16 +401,16 @@ def _dexpinv(t0, t1, t2, t3, t4, t5, x0, x1, x2, x3, x4, x5):
 
 @_jit
 def _advance_runs(nu0, g, f, P, Mi, h, half, nu_out, E_out):
-    """``Plant._advance_fast`` for each run ``j``: twist ``nu0[:, j]``, pose ``g[j]``, force ``f[:, j]`` ->
-    the new twist ``nu_out[:, j]`` and ``exp(theta)`` in ``E_out[j]`` (the caller multiplies ``g`` by it).
+    """``Plant._advance_fast`` for each run ``j``: twist ``nu0[j]``, pose ``g[j]``, force ``f[j]`` ->
+    the new twist ``nu_out[j]`` and ``exp(theta)`` in ``E_out[j]`` (the caller multiplies ``g`` by it).
     ``half`` is 0.5 (``se3_kernels``: Python's ``x ** 0.5``)."""
     h2 = 0.5 * h
     h6 = h / 6.0
     rotate = se3_kernels.so3_rotate
-    for j in range(nu0.shape[1]):
+    for j in range(nu0.shape[0]):
         kr0, kr1, kr2 = g[j, 2, 0], g[j, 2, 1], g[j, 2, 2]
-        f0, f1, f2, f3, f4, f5 = f[0, j], f[1, j], f[2, j], f[3, j], f[4, j], f[5, j]
-        u, v, w, p, q, r = nu0[0, j], nu0[1, j], nu0[2, j], nu0[3, j], nu0[4, j], nu0[5, j]
+        f0, f1, f2, f3, f4, f5 = f[j, 0], f[j, 1], f[j, 2], f[j, 3], f[j, 4], f[j, 5]
+        u, v, w, p, q, r = nu0[j, 0], nu0[j, 1], nu0[j, 2], nu0[j, 3], nu0[j, 4], nu0[j, 5]
         a10, a11, a12, a13, a14, a15 = _nu_dot(P, Mi, j, u, v, w, p, q, r, kr0, kr1, kr2, f0, f1, f2, f3, f4, f5)
         t0, t1, t2, t3, t4, t5 = h2 * u, h2 * v, h2 * w, h2 * p, h2 * q, h2 * r
         n0, n1, n2, n3, n4, n5 = u + h2 * a10, v + h2 * a11, w + h2 * a12, p + h2 * a13, q + h2 * a14, r + h2 * a15
@@ -370,12 +430,12 @@ def _advance_runs(nu0, g, f, P, Mi, h, half, nu_out, E_out):
         se3_kernels.exp_into(h6 * (u + 2.0 * (K20 + K30) + K40), h6 * (v + 2.0 * (K21 + K31) + K41),
                              h6 * (w + 2.0 * (K22 + K32) + K42), h6 * (p + 2.0 * (K23 + K33) + K43),
                              h6 * (q + 2.0 * (K24 + K34) + K44), h6 * (r + 2.0 * (K25 + K35) + K45), half, E_out, j)
-        nu_out[0, j] = u + h6 * (a10 + 2.0 * (a20 + a30) + a40)
-        nu_out[1, j] = v + h6 * (a11 + 2.0 * (a21 + a31) + a41)
-        nu_out[2, j] = w + h6 * (a12 + 2.0 * (a22 + a32) + a42)
-        nu_out[3, j] = p + h6 * (a13 + 2.0 * (a23 + a33) + a43)
-        nu_out[4, j] = q + h6 * (a14 + 2.0 * (a24 + a34) + a44)
-        nu_out[5, j] = r + h6 * (a15 + 2.0 * (a25 + a35) + a45)
+        nu_out[j, 0] = u + h6 * (a10 + 2.0 * (a20 + a30) + a40)
+        nu_out[j, 1] = v + h6 * (a11 + 2.0 * (a21 + a31) + a41)
+        nu_out[j, 2] = w + h6 * (a12 + 2.0 * (a22 + a32) + a42)
+        nu_out[j, 3] = p + h6 * (a13 + 2.0 * (a23 + a33) + a43)
+        nu_out[j, 4] = q + h6 * (a14 + 2.0 * (a24 + a34) + a44)
+        nu_out[j, 5] = r + h6 * (a15 + 2.0 * (a25 + a35) + a45)
 
 
 def warm_up() -> None:
