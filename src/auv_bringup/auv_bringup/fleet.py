@@ -242,8 +242,7 @@ def _run_stack(group):
                 diverged |= bad
             rec['g'][k], rec['nu'][k], rec['V_ref'][k], rec['d_hat'][k] = g[:, :3], nu, V_ref, d_hat
             rec['tau'][k], rec['saturated'][k] = tau, sat
-            applied, _ = plant.saturate([tau[:, i] for i in range(6)])
-            applied = np.stack(applied, axis=1)    # held over the control step: the same values each step
+            applied, _ = plant.saturate_array(tau)     # held over the control step: the same values each step
             d_acc, s_acc = plant.step_array(applied)
             for _ in range(ratio - 1):
                 d, s = plant.step_array(applied)

@@ -192,8 +192,8 @@ class PlantStack:
     def __init__(self, model: ModelStack, tau_max, actuated, disturbances: DisturbanceStack | None, dt: float,
                  g0, t0: float = 0.0):
         self.model = model
-        self.tau_max = np.asarray(tau_max, dtype=float)
-        self.actuated = np.asarray(actuated, dtype=bool)
+        self.tau_max = np.ascontiguousarray(tau_max, dtype=float)
+        self.actuated = np.ascontiguousarray(actuated, dtype=bool)
         self.disturbances = disturbances
         self.dt = float(dt)
         self.t0 = float(t0)
@@ -244,6 +244,15 @@ class PlantStack:
             clipped = np.where(x > c, c, np.where(x < -c, -c, x))
             applied.append(np.where(act, clipped, 0.0))
             sat.append(act & ((x > c) | (x < -c)))
+        return applied, sat
+
+    def saturate_array(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`saturate` on (N, 6) arrays (compiled when numba is there)."""
+        if not se3_kernels.AVAILABLE:
+            applied, sat = self.saturate([tau[:, i] for i in range(6)])
+            return np.stack(applied, axis=1), np.stack(sat, axis=1)
+        applied, sat = np.empty((self.n, 6)), np.empty((self.n, 6), dtype=np.bool_)
+        _saturate_runs(np.ascontiguousarray(tau, dtype=float), self.tau_max, self.actuated, applied, sat)
         return applied, sat
 
     def step(self, tau, applied=None) -> tuple[list, list, list]:
@@ -338,6 +347,17 @@ def _nu_dot(P, Mi, j, u, v, w, p, q, r, k1, k2, k3, f0, f1, f2, f3, f4, f5):
     return (Mi[j, 0] * a0 + Mi[j, 2] * a2 + Mi[j, 4] * a4, Mi[j, 7] * a1 + Mi[j, 9] * a3 + Mi[j, 11] * a5,
             Mi[j, 12] * a0 + Mi[j, 14] * a2 + Mi[j, 16] * a4, Mi[j, 19] * a1 + Mi[j, 21] * a3 + Mi[j, 23] * a5,
             Mi[j, 24] * a0 + Mi[j, 26] * a2 + Mi[j, 28] * a4, Mi[j, 31] * a1 + Mi[j, 33] * a3 + Mi[j, 35] * a5)
+
+
+@_jit
+def _saturate_runs(tau, c, act, applied, sat):
+    """``PlantStack.saturate`` per entry: ``tau`` clipped to ``[-c, c]`` where actuated, else 0."""
+    for j in range(tau.shape[0]):
+        for i in range(6):
+            x, lim = tau[j, i], c[j, i]
+            clipped = lim if x > lim else (-lim if x < -lim else x)
+            applied[j, i] = clipped if act[j, i] else 0.0
+            sat[j, i] = act[j, i] and (x > lim or x < -lim)
 
 
 @_jit
