@@ -25,6 +25,7 @@ from auv_bringup import cli as mission_cli
 from auv_bringup.campaign import CampaignError, campaign_from_dict, load_campaign, run_row
 from auv_bringup.campaign_store import ResultStore, read_table
 from auv_bringup.metrics import SUMMARY_KEYS
+from auv_bringup.scenarios import ScenarioError
 
 REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -143,6 +144,16 @@ def test_a_row_applied_to_the_scenario():
     assert sc.disturbances['constant']['value'][2] == 5.0 * s
     assert sc.disturbances['sinusoid']['amplitude'][0] == 6.0 * s
     assert sc.disturbances['sinusoid']['frequency_hz'] == 0.13      # amplitudes only
+    # scenario_of is memoised up to the seed: every row's scenario is the one validated from scratch, with
+    # mappings of its own; a bad seed is still refused
+    rows = list(c.rows()) + [dict(c.row(0), seed=12345)]
+    for row in rows:
+        sc = c.scenario_of(row)
+        assert sc == c._validated_scenario(row) and sc.seed == row['seed']
+    sc.controller['K0'] = -1.0
+    assert c.scenario_of(rows[-1]).controller['K0'] == rows[-1]['controller']['K0']
+    with pytest.raises(ScenarioError, match='seed must be an integer >= 0, got -1'):
+        c.scenario_of(dict(r, seed=-1))
 
 
 # -- a row is auv-mission --batch ----------------------------------------------------------------------------

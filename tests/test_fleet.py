@@ -71,16 +71,32 @@ def test_se3_numba_kernels_equal_the_single_paths_bit_for_bit(scale):
         assert K.so3_log(*R.ravel(), 0.5) == se3.so3_log_single(R)
 
 
-@pytest.mark.parametrize('compiled', [True, False], ids=['numba', 'numpy'])
+def test_the_compiled_pose_product_is_numpys_matmul_bit_for_bit_where_used():
+    from auv_msgs_py import se3_kernels as K
+    if not K.matmul_matches_numpy():
+        pytest.skip('this BLAS forms 4x4 products otherwise: the plant keeps np.matmul')
+    rng = np.random.default_rng(11)
+    A, B = rng.normal(size=(2, 3000, 4, 4)) * rng.uniform(0.0, 5.0, size=(2, 3000, 1, 1))
+    A[::3, 1] = 0.0
+    B[1::3, :, 2] = -0.0
+    out = np.empty_like(A)
+    for j in range(len(A)):
+        K.matmul4_into(A, B, out, j)
+    assert np.array_equal(out.view(np.int64), np.matmul(A, B).view(np.int64))
+
+
+@pytest.mark.parametrize('compiled', ['numba', 'numba-np-matmul', 'numpy'])
 def test_plant_stack_equals_the_scalar_plant_bit_for_bit(compiled, monkeypatch):
     from auv_msgs_py import se3_kernels
     from auv_sim.disturbances import DisturbanceConfig, Disturbances
     from auv_sim.fleet import DisturbanceStack, ModelStack, PlantStack
     from auv_sim.plant import Plant
     from auv_sim.vehicle import load_vehicle
-    if compiled and not se3_kernels.AVAILABLE:
+    if compiled != 'numpy' and not se3_kernels.AVAILABLE:
         pytest.skip('numba not available')
-    monkeypatch.setattr(se3_kernels, 'AVAILABLE', compiled)
+    monkeypatch.setattr(se3_kernels, 'AVAILABLE', compiled != 'numpy')
+    if compiled == 'numba-np-matmul':
+        monkeypatch.setattr(se3_kernels, '_MATMUL_OK', False)
     veh = load_vehicle(None, 'underactuated')
     base = DisturbanceConfig.preset('paper')
     from dataclasses import replace

@@ -10,6 +10,12 @@ exponent comes in as an argument (``half``, 0.5 at run time) and the compiler ca
 ``sin``, ``cos`` and ``atan2`` are libm's in both (numpy's float64 loops give libm's results here).
 
 Used by ``auv_sim.fleet`` and ``auv_controller.fleet`` (the campaigns' vectorised closed loop).
+The pose update ``g @ E`` of 4x4 matrices is numpy's matmul, i.e. BLAS: :func:`matmul4_into` is the
+product as the OpenBLAS kernel of this machine forms it (each entry ``0 + fma(a3, b3, fma(a2, b2, fma(a1,
+b1, a0 b0)))``), used only when :func:`matmul_matches_numpy` has found it equal to ``np.matmul`` bit for
+bit on this machine (random, signed-zero and pose matrices; checked once per process), so another BLAS
+or CPU kernel falls back to numpy's matmul instead of changing a bit.
+
 ``AVAILABLE`` is False without numba (or with ``AUV_FLEET_NUMBA=0``): the callers then keep their
 numpy paths, which are tested equal to these.
 """
@@ -21,12 +27,16 @@ import os
 
 from .se3 import _A_SERIES, _B_SERIES, _C_SERIES, _D_SERIES, _LOG_PI_BRANCH, _SERIES_THETA
 
-__all__ = ['AVAILABLE', 'jit', 'coefficients', 'so3_rotate', 'exp_into', 'so3_log', 'log']
+__all__ = ['AVAILABLE', 'jit', 'coefficients', 'so3_rotate', 'exp_into', 'so3_log', 'log', 'matmul4_into',
+           'matmul_matches_numpy']
 
 AVAILABLE = False
 if os.environ.get('AUV_FLEET_NUMBA', '1') != '0':
     try:
         import numba
+        from llvmlite import ir as _ir
+        from numba import types as _types
+        from numba.extending import intrinsic as _intrinsic
         AVAILABLE = True
     except ImportError:         # pragma: no cover - numba is pinned in requirements.lock
         AVAILABLE = False
@@ -153,3 +163,71 @@ def log(r00, r01, r02, px, r10, r11, r12, py, r20, r21, r22, pz, half):
     cx, cy, cz = wy * pz - wz * py, wz * px - wx * pz, wx * py - wy * px
     dx, dy, dz = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx
     return (px - 0.5 * cx + D * dx, py - 0.5 * cy + D * dy, pz - 0.5 * cz + D * dz, wx, wy, wz)
+
+
+# ---- 4x4 products as BLAS forms them --------------------------------------------------------------------------
+
+if AVAILABLE:
+    @_intrinsic
+    def _fma(typingctx, a, b, c):
+        """``a * b + c`` with one rounding (LLVM's ``llvm.fma.f64``)."""
+        sig = _types.float64(_types.float64, _types.float64, _types.float64)
+
+        def codegen(context, builder, signature, args):
+            d = _ir.DoubleType()
+            fn = builder.module.declare_intrinsic('llvm.fma', [d], _ir.FunctionType(d, [d, d, d]))
+            return builder.call(fn, args)
+        return sig, codegen
+else:  # pragma: no cover
+    def _fma(a, b, c):
+        return a * b + c
+
+
+@jit
+def matmul4_into(A, B, out, j):
+    """``out[j] = A[j] @ B[j]`` for (N, 4, 4) arrays, each entry as the OpenBLAS kernel forms it (module
+    docstring; only where :func:`matmul_matches_numpy`)."""
+    for r in range(4):
+        a0, a1, a2, a3 = A[j, r, 0], A[j, r, 1], A[j, r, 2], A[j, r, 3]
+        for c in range(4):
+            out[j, r, c] = 0.0 + _fma(a3, B[j, 3, c], _fma(a2, B[j, 2, c], _fma(a1, B[j, 1, c], a0 * B[j, 0, c])))
+
+
+@jit
+def _matmul4_all(A, B, out):
+    for j in range(A.shape[0]):
+        matmul4_into(A, B, out, j)
+
+
+_MATMUL_OK = None
+
+
+def matmul_matches_numpy() -> bool:
+    """Whether :func:`matmul4_into` gives ``np.matmul``'s (and the 2-D ``@``'s) bits on this machine: checked
+    once per process on 3 x 4096 products (normal entries; entries 0.0, -0.0 or normal; poses)."""
+    global _MATMUL_OK
+    if _MATMUL_OK is None:
+        if not AVAILABLE:
+            _MATMUL_OK = False
+            return False
+        import numpy as np
+        rng = np.random.default_rng(20261216)
+        n = 4096
+        cases = [(rng.normal(size=(n, 4, 4)), rng.normal(size=(n, 4, 4)))]
+        pick = rng.integers(0, 3, size=(2, n, 4, 4))
+        cases.append(tuple(np.where(pick[i] == 0, 0.0, np.where(pick[i] == 1, -0.0, rng.normal(size=(n, 4, 4))))
+                           for i in range(2)))
+        poses = rng.normal(size=(2, n, 4, 4))
+        poses[:, :, 3] = (0.0, 0.0, 0.0, 1.0)
+        poses[:, : n // 2, :3, :3] = np.eye(3)            # the start pose: exact zeros and ones
+        cases.append((poses[0], poses[1]))
+        ok = True
+        for A, B in cases:
+            out = np.empty_like(A)
+            _matmul4_all(A, B, out)
+            ref = np.matmul(A, B)
+            two_d = np.array([a @ b for a, b in zip(A[:256], B[:256])])
+            ok = ok and np.array_equal(out.view(np.int64), ref.view(np.int64)) and np.array_equal(
+                out[:256].view(np.int64), two_d.view(np.int64))
+        _MATMUL_OK = bool(ok)
+    return _MATMUL_OK

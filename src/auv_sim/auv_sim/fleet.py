@@ -12,7 +12,8 @@ counter-based random blocks).  Each run's result is therefore the scalar plant's
 The RKMK4 step runs as one compiled loop over the runs (:func:`_advance_runs`, numba: the scalar
 ``_advance_fast`` transcribed, ``auv_msgs_py.se3_kernels`` for the exponential) when numba is there,
 else as numpy operations on (N,) arrays (:meth:`PlantStack._advance_numpy`); both give the scalar
-plant's bits.  The pose update ``g exp(theta)`` stays numpy's stacked matmul, the single path's ``@``.
+plant's bits.  The pose update ``g exp(theta)`` is the single path's ``@`` (BLAS): in the compiled loop
+where ``se3_kernels.matmul_matches_numpy()`` (checked on this machine), else numpy's stacked matmul.
 
 Supported: REMUS-type vehicles in Prestero's form with a decoupled ``M`` (the shipped vehicle files),
 disturbance forces (sinusoid, constant, random) with one random hold time for the batch; not the
@@ -277,9 +278,11 @@ class PlantStack:
         """``Plant._advance_fast`` for every run under the forces ``f`` (N, 6): the compiled loop."""
         nu = np.empty((self.n, 6))
         E = np.empty((self.n, 4, 4))
-        _advance_runs(self.nu_array, self.g, f, self.model.P, self.model.Mi, self.dt, 0.5, nu, E)
+        fused = se3_kernels.matmul_matches_numpy()
+        g_new = np.empty((self.n, 4, 4)) if fused else E
+        _advance_runs(self.nu_array, self.g, f, self.model.P, self.model.Mi, self.dt, 0.5, nu, E, g_new, fused)
         self.nu_array = nu
-        self.g = np.matmul(self.g, E)
+        self.g = g_new if fused else np.matmul(self.g, E)
         self.steps += 1
 
     def _advance_numpy(self, f) -> None:
@@ -420,10 +423,11 @@ def _dexpinv(t0, t1, t2, t3, t4, t5, x0, x1, x2, x3, x4, x5):
 
 
 @_jit
-def _advance_runs(nu0, g, f, P, Mi, h, half, nu_out, E_out):
+def _advance_runs(nu0, g, f, P, Mi, h, half, nu_out, E_out, g_out, fused):
     """``Plant._advance_fast`` for each run ``j``: twist ``nu0[j]``, pose ``g[j]``, force ``f[j]`` ->
-    the new twist ``nu_out[j]`` and ``exp(theta)`` in ``E_out[j]`` (the caller multiplies ``g`` by it).
-    ``half`` is 0.5 (``se3_kernels``: Python's ``x ** 0.5``)."""
+    the new twist ``nu_out[j]`` and ``exp(theta)`` in ``E_out[j]``; with ``fused``, also the new pose
+    ``g[j] @ E_out[j]`` in ``g_out[j]`` (``se3_kernels.matmul4_into``: only where it is numpy's matmul
+    bit for bit), else the caller multiplies.  ``half`` is 0.5 (``se3_kernels``: Python's ``x ** 0.5``)."""
     h2 = 0.5 * h
     h6 = h / 6.0
     rotate = se3_kernels.so3_rotate
@@ -456,6 +460,8 @@ def _advance_runs(nu0, g, f, P, Mi, h, half, nu_out, E_out):
         nu_out[j, 3] = p + h6 * (a13 + 2.0 * (a23 + a33) + a43)
         nu_out[j, 4] = q + h6 * (a14 + 2.0 * (a24 + a34) + a44)
         nu_out[j, 5] = r + h6 * (a15 + 2.0 * (a25 + a35) + a45)
+        if fused:
+            se3_kernels.matmul4_into(g, E_out, g_out, j)
 
 
 def warm_up() -> None:
@@ -470,6 +476,7 @@ def warm_up() -> None:
     stack.step([np.zeros(2)] * 6)
     stack.model.N0(*[np.zeros(2)] * 9)
     se3_kernels.log(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.5)
+    se3_kernels.matmul_matches_numpy()
 
 
 if __name__ == '__main__':      # python -m auv_sim.fleet: compile and cache the kernels (e.g. after install)
