@@ -10,7 +10,6 @@
   <exec_depend>auv_msgs_py</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-numba-pip</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -1,7 +1,7 @@
 """numba forms of ``se3``'s single-twist fast paths, for compiled loops along a run axis.
 
 :func:`coefficients`, :func:`so3_rotate`, :func:`exp_into` and :func:`log` are
-``se3._coefficients_single``, ``so3_rotate_single``, ``exp_single`` and ``log_single``: the same
+``se3._coefficients_single`` (compiled as it stands), ``so3_rotate_single``, ``exp_single`` and ``log_single``: the same
 operations in the same order on float64 scalars (numba compiles the same expressions; no fast-math,
 so no reassociation and no fused multiply-add), so the same bits (``tests/test_fleet.py``).  Two
 details keep them so: Python's ``x ** 0.5`` is libm's ``pow``, which is not always the correctly
@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 import os
 
-from .se3 import _A_SERIES, _B_SERIES, _C_SERIES, _D_SERIES, _LOG_PI_BRANCH, _SERIES_THETA
+from .se3 import _D_SERIES, _LOG_PI_BRANCH, _SERIES_THETA, _coefficients_single
 
 __all__ = ['AVAILABLE', 'jit', 'coefficients', 'so3_rotate', 'exp_into', 'so3_log', 'log', 'matmul4_into',
            'matmul_matches_numpy']
@@ -34,7 +34,6 @@ AVAILABLE = False
 if os.environ.get('AUV_FLEET_NUMBA', '1') != '0':
     try:
         import numba
-        from llvmlite import ir as _ir
         from numba import types as _types
         from numba.extending import intrinsic as _intrinsic
         AVAILABLE = True
@@ -50,31 +49,8 @@ def jit(f):
     return numba.njit(cache=True, nogil=True, error_model='numpy')(f)
 
 
-_A8, _A7, _A6, _A5, _A4, _A3, _A2, _A1, _A0 = _A_SERIES[::-1]
-_B8, _B7, _B6, _B5, _B4, _B3, _B2, _B1, _B0 = _B_SERIES[::-1]
-_C8, _C7, _C6, _C5, _C4, _C3, _C2, _C1, _C0 = _C_SERIES[::-1]
+coefficients = jit(_coefficients_single)       # se3's own function compiled: A, B, C of theta
 _D7, _D6, _D5, _D4, _D3, _D2, _D1, _D0 = _D_SERIES[::-1]
-
-
-@jit
-def coefficients(theta):
-    """``se3._coefficients_single``: ``A = sin t/t``, ``B = (1 - cos t)/t^2``, ``C = (t - sin t)/t^3``."""
-    t2 = theta * theta
-    if t2 < 0.01:
-        return (1.0 + t2 * (-1.0 / 6 + t2 * (1.0 / 120 + t2 * (-1.0 / 5040 + t2 / 362880))),
-                0.5 + t2 * (-1.0 / 24 + t2 * (1.0 / 720 + t2 * (-1.0 / 40320 + t2 / 3628800))),
-                1.0 / 6 + t2 * (-1.0 / 120 + t2 * (1.0 / 5040 + t2 * (-1.0 / 362880 + t2 / 39916800))))
-    if theta < _SERIES_THETA:
-        # Horner from the last coefficient, as the single path's loop over coeffs[-2::-1]
-        a = ((((((((_A8 * t2 + _A7) * t2 + _A6) * t2 + _A5) * t2 + _A4) * t2 + _A3) * t2 + _A2) * t2 + _A1) * t2
-             + _A0)
-        b = ((((((((_B8 * t2 + _B7) * t2 + _B6) * t2 + _B5) * t2 + _B4) * t2 + _B3) * t2 + _B2) * t2 + _B1) * t2
-             + _B0)
-        c = ((((((((_C8 * t2 + _C7) * t2 + _C6) * t2 + _C5) * t2 + _C4) * t2 + _C3) * t2 + _C2) * t2 + _C1) * t2
-             + _C0)
-        return a, b, c
-    s, c = math.sin(theta), math.cos(theta)
-    return s / theta, (1.0 - c) / (theta * theta), (theta - s) / (theta * theta * theta)
 
 
 @jit
@@ -174,9 +150,7 @@ if AVAILABLE:
         sig = _types.float64(_types.float64, _types.float64, _types.float64)
 
         def codegen(context, builder, signature, args):
-            d = _ir.DoubleType()
-            fn = builder.module.declare_intrinsic('llvm.fma', [d], _ir.FunctionType(d, [d, d, d]))
-            return builder.call(fn, args)
+            return builder.fma(*args)
         return sig, codegen
 else:  # pragma: no cover
     def _fma(a, b, c):

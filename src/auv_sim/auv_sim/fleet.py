@@ -328,28 +328,38 @@ _jit = se3_kernels.jit
 
 
 @_jit
-def _nu_dot(P, Mi, j, u, v, w, p, q, r, k1, k2, k3, f0, f1, f2, f3, f4, f5):
-    """``Remus100._make_nu_dot_fast``'s closure for run ``j`` (coefficients ``P[j]`` (35), ``Mi[j]`` (36))."""
+def _N0_j(P, j, u, v, w, p, q, r, k1, k2, k3):
+    """``Remus100._N0_prestero`` for run ``j`` (coefficients ``P[j]``, 35); the expressions of
+    ``_make_nu_dot_fast``'s closure, whose ``f + (...)`` is ``f + N0``."""
     WmB, Xuu, Xwq_m, Xqq, Xvr_m, Xrr, mzg = P[j, 0], P[j, 1], P[j, 2], P[j, 3], P[j, 4], P[j, 5], P[j, 6]
     Yvv, Yrr, Yuv, Ywp_m, Yur_m, Ypq = P[j, 7], P[j, 8], P[j, 9], P[j, 10], P[j, 11], P[j, 12]
     Zww, Zqq, Zuw, Zuq_m, Zvp_m, Zrp = P[j, 13], P[j, 14], P[j, 15], P[j, 16], P[j, 17], P[j, 18]
     Kg, Kpp, Kqr = P[j, 19], P[j, 20], P[j, 21]
     Mg, Mww, Mqq, Mrp_I, Muq, Muw, Mvp = P[j, 22], P[j, 23], P[j, 24], P[j, 25], P[j, 26], P[j, 27], P[j, 28]
     Nvv, Nrr, Nuv, Npq_I, Nwp, Nur = P[j, 29], P[j, 30], P[j, 31], P[j, 32], P[j, 33], P[j, 34]
-    av, aw, aq, ar = abs(v), abs(w), abs(q), abs(r)
-    a0 = f0 + (WmB * k1 + Xuu * u * abs(u) + Xwq_m * w * q + Xqq * q * q + Xvr_m * v * r + Xrr * r * r
-               - mzg * p * r)
-    a1 = f1 + (WmB * k2 + Yvv * v * av + Yrr * r * ar + Yuv * u * v + Ywp_m * w * p + Yur_m * u * r
-               - mzg * q * r + Ypq * p * q)
-    a2 = f2 + (WmB * k3 + Zww * w * aw + Zqq * q * aq + Zuw * u * w + Zuq_m * u * q + Zvp_m * v * p
-               + mzg * (p * p + q * q) + Zrp * r * p)
-    a3 = f3 + (Kg * k2 + Kpp * p * abs(p) + Kqr * q * r + mzg * (u * r - w * p))
-    a4 = f4 + (Mg * k1 + Mww * w * aw + Mqq * q * aq + Mrp_I * r * p + mzg * (v * r - w * q)
-               + Muq * u * q + Muw * u * w + Mvp * v * p)
-    a5 = f5 + (Nvv * v * av + Nrr * r * ar + Nuv * u * v + Npq_I * p * q + Nwp * w * p + Nur * u * r)
+    X = WmB * k1 + Xuu * u * abs(u) + Xwq_m * w * q + Xqq * q * q + Xvr_m * v * r + Xrr * r * r - mzg * p * r
+    Y = (WmB * k2 + Yvv * v * abs(v) + Yrr * r * abs(r) + Yuv * u * v + Ywp_m * w * p + Yur_m * u * r
+         - mzg * q * r + Ypq * p * q)
+    Z = (WmB * k3 + Zww * w * abs(w) + Zqq * q * abs(q) + Zuw * u * w + Zuq_m * u * q + Zvp_m * v * p
+         + mzg * (p * p + q * q) + Zrp * r * p)
+    K = Kg * k2 + Kpp * p * abs(p) + Kqr * q * r + mzg * (u * r - w * p)
+    M = (Mg * k1 + Mww * w * abs(w) + Mqq * q * abs(q) + Mrp_I * r * p + mzg * (v * r - w * q) + Muq * u * q
+         + Muw * u * w + Mvp * v * p)
+    N = Nvv * v * abs(v) + Nrr * r * abs(r) + Nuv * u * v + Npq_I * p * q + Nwp * w * p + Nur * u * r
+    return X, Y, Z, K, M, N
+
+
+@_jit
+def _nu_dot(P, Mi, j, u, v, w, p, q, r, k1, k2, k3, f0, f1, f2, f3, f4, f5):
+    """``Remus100._make_nu_dot_fast``'s closure for run ``j`` (``Mi[j]``: M^-1 row-major, 36)."""
+    X, Y, Z, K, M, N = _N0_j(P, j, u, v, w, p, q, r, k1, k2, k3)
+    a0, a1, a2, a3, a4, a5 = f0 + X, f1 + Y, f2 + Z, f3 + K, f4 + M, f5 + N
     return (Mi[j, 0] * a0 + Mi[j, 2] * a2 + Mi[j, 4] * a4, Mi[j, 7] * a1 + Mi[j, 9] * a3 + Mi[j, 11] * a5,
             Mi[j, 12] * a0 + Mi[j, 14] * a2 + Mi[j, 16] * a4, Mi[j, 19] * a1 + Mi[j, 21] * a3 + Mi[j, 23] * a5,
             Mi[j, 24] * a0 + Mi[j, 26] * a2 + Mi[j, 28] * a4, Mi[j, 31] * a1 + Mi[j, 33] * a3 + Mi[j, 35] * a5)
+
+
+_dexpinv = _jit(_dexpinv_s)          # plant._dexpinv_s compiled as it stands
 
 
 @_jit
@@ -384,42 +394,9 @@ def _N0_runs(P, x, out):
     """``Remus100._N0_prestero`` for each run ``j``: state ``x[j]`` = (u, v, w, p, q, r, k1, k2, k3) ->
     ``out[:, j]`` = (X, Y, Z, K, M, N)."""
     for j in range(x.shape[0]):
-        u, v, w, p, q, r, k1, k2, k3 = x[j, 0], x[j, 1], x[j, 2], x[j, 3], x[j, 4], x[j, 5], x[j, 6], x[j, 7], x[j, 8]
-        WmB, Xuu, Xwq_m, Xqq, Xvr_m, Xrr, mzg = P[j, 0], P[j, 1], P[j, 2], P[j, 3], P[j, 4], P[j, 5], P[j, 6]
-        Yvv, Yrr, Yuv, Ywp_m, Yur_m, Ypq = P[j, 7], P[j, 8], P[j, 9], P[j, 10], P[j, 11], P[j, 12]
-        Zww, Zqq, Zuw, Zuq_m, Zvp_m, Zrp = P[j, 13], P[j, 14], P[j, 15], P[j, 16], P[j, 17], P[j, 18]
-        Kg, Kpp, Kqr = P[j, 19], P[j, 20], P[j, 21]
-        Mg, Mww, Mqq, Mrp_I, Muq, Muw, Mvp = P[j, 22], P[j, 23], P[j, 24], P[j, 25], P[j, 26], P[j, 27], P[j, 28]
-        Nvv, Nrr, Nuv, Npq_I, Nwp, Nur = P[j, 29], P[j, 30], P[j, 31], P[j, 32], P[j, 33], P[j, 34]
-        out[0, j] = (WmB * k1 + Xuu * u * abs(u) + Xwq_m * w * q + Xqq * q * q + Xvr_m * v * r + Xrr * r * r
-                     - mzg * p * r)
-        out[1, j] = (WmB * k2 + Yvv * v * abs(v) + Yrr * r * abs(r) + Yuv * u * v + Ywp_m * w * p + Yur_m * u * r
-                     - mzg * q * r + Ypq * p * q)
-        out[2, j] = (WmB * k3 + Zww * w * abs(w) + Zqq * q * abs(q) + Zuw * u * w + Zuq_m * u * q + Zvp_m * v * p
-                     + mzg * (p * p + q * q) + Zrp * r * p)
-        out[3, j] = Kg * k2 + Kpp * p * abs(p) + Kqr * q * r + mzg * (u * r - w * p)
-        out[4, j] = (Mg * k1 + Mww * w * abs(w) + Mqq * q * abs(q) + Mrp_I * r * p + mzg * (v * r - w * q)
-                     + Muq * u * q + Muw * u * w + Mvp * v * p)
-        out[5, j] = Nvv * v * abs(v) + Nrr * r * abs(r) + Nuv * u * v + Npq_I * p * q + Nwp * w * p + Nur * u * r
-
-
-@_jit
-def _dexpinv(t0, t1, t2, t3, t4, t5, x0, x1, x2, x3, x4, x5):
-    """``plant._dexpinv_s``."""
-    b0 = t4 * x2 - t5 * x1 + t1 * x5 - t2 * x4
-    b1 = t5 * x0 - t3 * x2 + t2 * x3 - t0 * x5
-    b2 = t3 * x1 - t4 * x0 + t0 * x4 - t1 * x3
-    b3 = t4 * x5 - t5 * x4
-    b4 = t5 * x3 - t3 * x5
-    b5 = t3 * x4 - t4 * x3
-    c0 = t4 * b2 - t5 * b1 + t1 * b5 - t2 * b4
-    c1 = t5 * b0 - t3 * b2 + t2 * b3 - t0 * b5
-    c2 = t3 * b1 - t4 * b0 + t0 * b4 - t1 * b3
-    c3 = t4 * b5 - t5 * b4
-    c4 = t5 * b3 - t3 * b5
-    c5 = t3 * b4 - t4 * b3
-    return (x0 + 0.5 * b0 + c0 / 12.0, x1 + 0.5 * b1 + c1 / 12.0, x2 + 0.5 * b2 + c2 / 12.0,
-            x3 + 0.5 * b3 + c3 / 12.0, x4 + 0.5 * b4 + c4 / 12.0, x5 + 0.5 * b5 + c5 / 12.0)
+        n0 = _N0_j(P, j, x[j, 0], x[j, 1], x[j, 2], x[j, 3], x[j, 4], x[j, 5], x[j, 6], x[j, 7], x[j, 8])
+        for i in range(6):
+            out[i, j] = n0[i]
 
 
 @_jit
