@@ -236,6 +236,33 @@ def test_a_diverging_run_and_a_failed_plan_are_rows(tmp_path):
     assert (tmp_path / 'out' / 'success_vs_disturbance.png').exists()
 
 
+_PLANNED: list = []
+
+
+def _counting_plan_for(campaign, row):
+    from auv_bringup.campaign import plan_for
+    _PLANNED.append(campaign.plan_key(row))
+    return plan_for(campaign, row)
+
+
+@pytest.mark.parametrize('engine', ['scalar', 'vectorised'])
+def test_the_runner_plans_once_per_distinct_goal(tmp_path, monkeypatch, engine):
+    """20 rows, 5 goal draws (the two variants share their planner settings): 5 plan tasks, one per key,
+    in this process (threads); every row ran with its goal's plan."""
+    import auv_bringup.campaign_run as cr
+    monkeypatch.setattr(cr, 'plan_for', _counting_plan_for)
+    _PLANNED.clear()
+    c = campaign_from_dict(dict(ROBUST, duration=1.0))
+    s = _local(tmp_path / 'out', c, engine=engine, batch_size=8)
+    assert s['done'] == 20 and len(_PLANNED) == 5 and len(set(_PLANNED)) == 5
+    recs = read_table(tmp_path / 'out').to_pylist()
+    assert all(r['status'] == 'ok' for r in recs)
+    by_goal = {}
+    for r in recs:
+        by_goal.setdefault(tuple(c.row(r['run'])['goal_xyz']), set()).add(r['T_f'])
+    assert len(by_goal) == 5 and all(len(v) == 1 for v in by_goal.values())
+
+
 def test_run_row_without_a_plan_plans_and_a_bad_row_is_an_error_row():
     c = campaign_from_dict(SMALL)
     rec = run_row(c, c.row(0))
