@@ -29,7 +29,8 @@ import threading
 import numpy as np
 
 __all__ = ['AVAILABLE', 'INTEGRATOR_IDS', 'flow', 'flow_nodes', 'ms_evaluate', 'arrow_solve', 'apply_step',
-           'conservation', 'assemble', 'warm_up', 'ready', 'wait_compiled', 'cache_dir']
+           'conservation', 'assemble', 'lu_factor', 'lu_solve', 'orthonormalize', 'matmul', 'warm_up', 'ready',
+           'wait_compiled', 'cache_dir']
 
 INTEGRATOR_IDS = {'paper': 0, 'rkmk4': 1, 'split4': 2}
 _Y1 = 1.0 / (2.0 - 2.0 ** (1.0 / 3.0))
@@ -94,6 +95,7 @@ _LOG_SERIES = 0.5
 _D0, _D1, _D2, _D3 = 1 / 12, 1 / 720, 1 / 30240, 1 / 1209600
 _D4, _D5, _D6, _D7 = 1 / 47900160, 691 / 1307674368000, 1 / 74724249600, 3617 / 10670622842880000
 _FD_REL = 1e-7
+_FD_CENTRAL = 6e-6      # ~ eps^(1/3): central differences, error ~1e-10 relative
 
 
 @_jit
@@ -399,7 +401,8 @@ def ms_evaluate(m, joints, cinv, seg_h, n, integrator, r, dm, dgj, dgn, cost, ja
 
     ``m (S,6)``, ``joints (S,K+1,4,4)``, ``cinv (S,6)``, ``seg_h (K,)``; writes ``r (S,K,6)``,
     ``dm, dgj, dgn (S,K,6,6)`` (multiple_shooting._evaluate: ``dr_j/dm``, ``dr_j/dg_j``,
-    ``dr_j/dg_{j+1}``) and ``cost (S,)``.  ``jac=False``: residuals and cost only.
+    ``dr_j/dg_{j+1}``) and ``cost (S,)``.  ``jac``: 0 residuals and cost only, 1 the ``dr_j/dmu_j``
+    blocks by forward differences (relative step 1e-7, error ~1e-8), 2 by central differences (~1e-10).
     """
     S = m.shape[0]
     K = joints.shape[1] - 1
@@ -449,14 +452,17 @@ def ms_evaluate(m, joints, cinv, seg_h, n, integrator, r, dm, dgj, dgn, cost, ja
                 mu[a] = acc
             C12 = (Cr[0, 0], Cr[0, 1], Cr[0, 2], Cr[1, 0], Cr[1, 1], Cr[1, 2], Cr[2, 0], Cr[2, 1], Cr[2, 2],
                    Cp[0], Cp[1], Cp[2])
-            # the segment flow and its 6 forward-difference copies (one call site: one inlined copy)
-            for i in range(-1, 6 if jac else 0):
+            # the segment flow and its 6 forward-difference copies, or 12 central ones (jac = 2; one
+            # call site: one inlined copy)
+            ndir = 0 if jac == 0 else (6 if jac == 1 else 12)
+            for i in range(-1, ndir):
                 d = 0.0
                 for a in range(6):
                     pert[a] = mu[a]
                 if i >= 0:
-                    d = _FD_REL * (1.0 + abs(mu[i]))
-                    pert[i] += d
+                    c = i % 6
+                    d = (_FD_REL if jac == 1 else _FD_CENTRAL) * (1.0 + abs(mu[c]))
+                    pert[c] += d if i < 6 else -d
                 hk, _, Jseg = _flow(pert, cs, seg_h[j], n, integrator)
                 Eg = _mul12(C12, hk)
                 rk = _log12(Eg)
@@ -471,10 +477,16 @@ def ms_evaluate(m, joints, cinv, seg_h, n, integrator, r, dm, dgj, dgn, cost, ja
                         for b in range(3):
                             Rh[a, b] = hk[3 * a + b]
                             RE[a, b] = Eg[3 * a + b]
-                else:
+                elif jac == 1:
                     for a in range(6):
                         G[a, i] = (rk[a] - r0[a]) / d
-            if not jac:
+                elif i < 6:
+                    for a in range(6):
+                        G[a, i] = rk[a]
+                else:
+                    for a in range(6):
+                        G[a, c] = (G[a, c] - rk[a]) / (2.0 * d)
+            if jac == 0:
                 continue
             # Jr^-1(r) = I + ad_r/2 + ad_r^2/12
             _ad(r0, adr)
@@ -851,6 +863,114 @@ def assemble(g0, m, joints, cinv, h, n, integrator, g_out, mu_out):
                     mu[a] = mk[a]
     return J
 
+@_jit
+def lu_factor(A, piv):
+    """In-place LU factorisation with partial pivoting of ``A (n, n)``: ``P A = L U`` (unit ``L``
+    below the diagonal, ``U`` on and above it), row swaps in ``piv (n,)``; False when a pivot is zero.
+
+    For :func:`multiple_shooting.refine_valley`'s dense 100-400 sized systems: the BLAS behind
+    ``np.linalg.solve`` runs them multi-threaded, which on a shared 2-core machine was measured 30x
+    slower (11 ms vs 0.35 ms for n = 192) than this single-threaded loop."""
+    n = A.shape[0]
+    good = True
+    for k in range(n):
+        p = k
+        big = abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > big:
+                big = abs(A[i, k])
+                p = i
+        piv[k] = p
+        if p != k:
+            for j in range(n):
+                A[k, j], A[p, j] = A[p, j], A[k, j]
+        d = A[k, k]
+        if d == 0.0:
+            good = False
+            continue
+        for i in range(k + 1, n):
+            f = A[i, k] / d
+            A[i, k] = f
+            if f != 0.0:
+                for j in range(k + 1, n):
+                    A[i, j] -= f * A[k, j]
+    return good
+
+
+@_jit
+def lu_solve(LU, piv, B, trans):
+    """Solve ``A X = B`` (``trans = 0``) or ``A^T X = B`` (``trans = 1``) in place of ``B (n, k)`` with
+    :func:`lu_factor`'s output."""
+    n, k = B.shape[0], B.shape[1]
+    if trans == 0:
+        for i in range(n):
+            p = piv[i]
+            if p != i:
+                for c in range(k):
+                    B[i, c], B[p, c] = B[p, c], B[i, c]
+        for c in range(k):
+            for i in range(n):
+                acc = B[i, c]
+                for j in range(i):
+                    acc -= LU[i, j] * B[j, c]
+                B[i, c] = acc
+            for i in range(n - 1, -1, -1):
+                acc = B[i, c]
+                for j in range(i + 1, n):
+                    acc -= LU[i, j] * B[j, c]
+                B[i, c] = acc / LU[i, i]
+    else:
+        for c in range(k):
+            for i in range(n):                      # U^T z = b
+                acc = B[i, c]
+                for j in range(i):
+                    acc -= LU[j, i] * B[j, c]
+                B[i, c] = acc / LU[i, i]
+            for i in range(n - 1, -1, -1):          # L^T w = z
+                acc = B[i, c]
+                for j in range(i + 1, n):
+                    acc -= LU[j, i] * B[j, c]
+                B[i, c] = acc
+        for i in range(n - 1, -1, -1):
+            p = piv[i]
+            if p != i:
+                for c in range(k):
+                    B[i, c], B[p, c] = B[p, c], B[i, c]
+
+
+@_jit
+def orthonormalize(X):
+    """Modified Gram-Schmidt, twice, on the columns of ``X (n, k)`` in place."""
+    n, k = X.shape[0], X.shape[1]
+    for _ in range(2):
+        for c in range(k):
+            for q in range(c):
+                acc = 0.0
+                for i in range(n):
+                    acc += X[i, q] * X[i, c]
+                for i in range(n):
+                    X[i, c] -= acc * X[i, q]
+            acc = 0.0
+            for i in range(n):
+                acc += X[i, c] * X[i, c]
+            nrm = math.sqrt(acc)
+            if nrm > 0.0:
+                for i in range(n):
+                    X[i, c] /= nrm
+
+
+@_jit
+def matmul(A, B, out):
+    """``out = A @ B`` for small dense operands (single-threaded)."""
+    n, m, k = A.shape[0], A.shape[1], B.shape[1]
+    for i in range(n):
+        for c in range(k):
+            acc = 0.0
+            for j in range(m):
+                acc += A[i, j] * B[j, c]
+            out[i, c] = acc
+
+
 _READY = threading.Event()
 _START_LOCK = threading.Lock()
 _THREAD: threading.Thread | None = None
@@ -907,7 +1027,7 @@ def warm_up() -> None:
     cost = np.empty(S)
     cinv_u = np.array([[1.0, 0.0, 0.0, 0.0, 1.0, 1.0]])
     for integ in (0, 1, 2):
-        ms_evaluate(m, joints, cinv if integ < 2 else cinv_u, np.full(K, 0.5), 2, integ, r, *blocks, cost, True)
+        ms_evaluate(m, joints, cinv if integ < 2 else cinv_u, np.full(K, 0.5), 2, integ, r, *blocks, cost, 1)
     step = np.empty((S, 6 * K))
     arrow_solve(r, *blocks, np.full(S, 1e-3), step)
     out = np.empty_like(joints)
@@ -918,6 +1038,14 @@ def warm_up() -> None:
         R, p, mu = np.empty((3, 3)), np.empty(3), np.empty(6)
         flow(m[0], np.ones(6), 0.5, 2, integ, R, p, mu)
     conservation(np.tile(np.eye(4), (2, 1, 1)), np.ones((2, 6)), np.ones(6))
+    A = np.eye(3) + 0.1
+    piv = np.empty(3, dtype=np.int64)
+    lu_factor(A, piv)
+    X = np.ones((3, 2))
+    lu_solve(A, piv, X, 0)
+    lu_solve(A, piv, X, 1)
+    orthonormalize(X)
+    matmul(A, X, np.empty((3, 2)))
     for integ in (0, 1, 2):
         assemble(np.eye(4), m[0], joints[0], np.array([1.0, 0.0, 0.0, 0.0, 1.0, 1.0]), np.full(K, 0.5), 2, integ,
                  np.empty((2 * K + 1, 4, 4)), np.empty((2 * K + 1, 6)))

@@ -32,7 +32,7 @@ from auv_msgs_py import se3
 from . import kernels
 from .integrators import propagate
 
-__all__ = ['MultipleShootingResult', 'SolveInterrupted', 'solve_multiple', 'refine_chord']
+__all__ = ['MultipleShootingResult', 'SolveInterrupted', 'solve_multiple', 'refine_chord', 'refine_valley', 'orbit_tangent']
 
 
 class SolveInterrupted(RuntimeError):
@@ -44,6 +44,9 @@ class SolveInterrupted(RuntimeError):
         self.iterations = iterations
 
 _FD_REL = 1e-7
+import os as _os
+_DEBUG = bool(_os.environ.get('AUV_PLANNER_DEBUG'))
+_FD_CENTRAL = 6e-6       # ~ eps^(1/3): central differences, error ~1e-10 relative
 # ad(e_i) for the 6 basis twists: Kmat(mu)[:, i] = ad_{e_i}^T mu.
 _AD_BASIS = se3.ad(np.eye(6))
 
@@ -69,36 +72,45 @@ def _jr_inv(r):
     return np.eye(6) + 0.5 * adr + (adr @ adr) / 12.0
 
 
-def _evaluate(m, joints, cinv, seg_steps, integrator, seg_h):
+def _evaluate(m, joints, cinv, seg_steps, integrator, seg_h, jac=1):
     """Residuals ``r (S, K, 6)``, Jacobian blocks and cost ``(S,)`` of the multiple-shooting system.
 
     Blocks (all ``(S, K, 6, 6)``): ``dm[j] = dr_j/dm``, ``dgj[j] = dr_j/dg_j``, ``dgn[j] = dr_j/dg_{j+1}``
-    (``dgj[0]`` and ``dgn[K-1]`` belong to the fixed end poses and are not used).
+    (``dgj[0]`` and ``dgn[K-1]`` belong to the fixed end poses and are not used).  ``jac``: 1 forward
+    differences for ``dr_j/dmu_j`` (relative step 1e-7), 2 central ones (:func:`refine_valley`), 0 as 1
+    (the numpy path always returns the blocks).
     """
     S, Kp1 = joints.shape[:2]
     K = Kp1 - 1
+    central = jac == 2
+    P = 13 if central else 7
     gj = joints[:, :K]                                                   # (S, K, 4, 4)
     Adg = se3.Ad(gj)
     mu = np.einsum('skba,sb->ska', Adg, m)                               # Ad_{g_j}^T m
-    delta = _FD_REL * (1.0 + np.abs(mu))                                 # (S, K, 6)
-    pts = np.repeat(mu[:, :, None, :], 7, axis=2)                        # (S, K, 7, 6)
+    delta = (_FD_CENTRAL if central else _FD_REL) * (1.0 + np.abs(mu))  # (S, K, 6)
+    pts = np.repeat(mu[:, :, None, :], P, axis=2)                        # (S, K, P, 6)
     idx = np.arange(6)
     pts[:, :, 1 + idx, idx] += delta
-    cb = cinv if np.ndim(cinv) == 1 else np.repeat(cinv, K * 7, axis=0)
-    hb = np.broadcast_to(np.asarray(seg_h, dtype=float)[None, :, None], (S, K, 7)).reshape(-1)
+    if central:
+        pts[:, :, 7 + idx, idx] -= delta
+    cb = cinv if np.ndim(cinv) == 1 else np.repeat(cinv, K * P, axis=0)
+    hb = np.broadcast_to(np.asarray(seg_h, dtype=float)[None, :, None], (S, K, P)).reshape(-1)
     R, p, _, J = propagate(pts.reshape(-1, 6), cb, seg_steps, integrator, h=hb)
-    h = se3.make_pose(R, p).reshape(S, K, 7, 4, 4)
+    h = se3.make_pose(R, p).reshape(S, K, P, 4, 4)
     nxt_inv = se3.inverse(joints[:, 1:])                                # (S, K, 4, 4)
-    E = (nxt_inv @ gj)[:, :, None] @ h                                   # (S, K, 7, 4, 4)
-    res = se3.log(E)                                                     # (S, K, 7, 6)
+    E = (nxt_inv @ gj)[:, :, None] @ h                                   # (S, K, P, 4, 4)
+    res = se3.log(E)                                                     # (S, K, P, 6)
     r = res[:, :, 0]
-    G = np.swapaxes((res[:, :, 1:] - r[:, :, None]) / delta[:, :, :, None], 2, 3)   # (S, K, 6, 6)
+    if central:
+        G = np.swapaxes((res[:, :, 1:7] - res[:, :, 7:]) / (2.0 * delta[:, :, :, None]), 2, 3)
+    else:
+        G = np.swapaxes((res[:, :, 1:] - r[:, :, None]) / delta[:, :, :, None], 2, 3)   # (S, K, 6, 6)
     h0, E0 = h[:, :, 0], E[:, :, 0]
     Jri = _jr_inv(r)
     dm = G @ np.swapaxes(Adg, -1, -2)
     dgj = G @ _kmat(mu) + Jri @ se3.Ad(se3.inverse(h0))
     dgn = -Jri @ se3.Ad(se3.inverse(E0))
-    cost = J.reshape(S, K, 7)[:, :, 0].sum(axis=1)
+    cost = J.reshape(S, K, P)[:, :, 0].sum(axis=1)
     return r, (dm, dgj, dgn), cost
 
 
@@ -113,7 +125,7 @@ def _evaluate_compiled(m, joints, cinv, seg_steps, integrator, seg_h, jac=True):
     cost = np.empty(S)
     kernels.ms_evaluate(np.ascontiguousarray(m, dtype=float), np.ascontiguousarray(joints, dtype=float), cs,
                         np.ascontiguousarray(seg_h, dtype=float), int(seg_steps),
-                        kernels.INTEGRATOR_IDS[integrator], r, *blocks, cost, jac)
+                        kernels.INTEGRATOR_IDS[integrator], r, *blocks, cost, int(jac))
     return r, blocks, cost
 
 
@@ -341,3 +353,242 @@ def refine_chord(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_step
         np.seterr(**err)
     return MultipleShootingResult(m=m, joints=joints, residual_norm=nrm, cost=cost, iterations=iters,
                                   converged=nrm <= tol)
+
+
+def _dense_jacobian(dm, dgj, dgn) -> np.ndarray:
+    """``dr/dx`` of one start, ``x = (m, d_1 .. d_{K-1})`` (the layout of :func:`_apply`'s step),
+    from its blocks ``(K, 6, 6)``: ``(6K, 6K)``."""
+    K = dm.shape[0]
+    J4 = np.zeros((K, 6, K, 6))
+    jj = np.arange(K)
+    J4[jj, :, 0, :] = dm
+    J4[jj[1:], :, jj[1:], :] = dgj[1:]
+    J4[jj[:-1], :, jj[:-1] + 1, :] = dgn[:-1]
+    return J4.reshape(6 * K, 6 * K)
+
+
+class _LU:
+    """A dense LU factorisation, compiled (single-threaded: see :func:`kernels.lu_factor`) when the
+    kernels are ready, else numpy's (which re-factorises on every solve)."""
+
+    def __init__(self, A: np.ndarray, compiled: bool):
+        self.compiled = compiled
+        if compiled:
+            self.LU = np.array(A, dtype=float, order='C')
+            self.piv = np.empty(A.shape[0], dtype=np.int64)
+            if not kernels.lu_factor(self.LU, self.piv):
+                raise np.linalg.LinAlgError('singular matrix')
+        else:
+            self.A = np.array(A, dtype=float)
+
+    def solve(self, B: np.ndarray, trans: bool = False) -> np.ndarray:
+        B2 = np.array(B, dtype=float, order='C').reshape(B.shape[0], -1)
+        if self.compiled:
+            kernels.lu_solve(self.LU, self.piv, B2, 1 if trans else 0)
+            out = B2
+        else:
+            out = np.linalg.solve(self.A.T if trans else self.A, B2)
+        return out.reshape(B.shape)
+
+
+def _orth(X: np.ndarray, compiled: bool) -> np.ndarray:
+    if compiled:
+        X = np.array(X, dtype=float, order='C')
+        kernels.orthonormalize(X)
+        return X
+    return np.linalg.qr(X)[0]
+
+
+def _matmul(A: np.ndarray, B: np.ndarray, compiled: bool) -> np.ndarray:
+    if compiled:
+        out = np.empty((A.shape[0], B.shape[1]))
+        kernels.matmul(np.ascontiguousarray(A), np.ascontiguousarray(B), out)
+        return out
+    return A @ B
+
+
+def _soft_subspace(Js: np.ndarray, X: np.ndarray, compiled: bool, rounds: int = 3, extra=None):
+    """The singular triplets of ``Js`` with the smallest singular values, by inverse subspace
+    iteration from ``X (n, k)``: ``(sigma (k,), U (n, k), V (n, k))``, ascending ``sigma``.
+
+    Everything comes from solves with ``Js`` (accurate for the small singular values, whose
+    components they amplify), never from products ``Js V`` (``sigma u`` plus the Jacobian's own error,
+    ~1e-10 |J|: meaningless below sigma ~ 1e-8).  ``Y = Js^-T X = sum_i u_i v_i^T X / sigma_i``: its
+    singular vectors are the ``u_i``, its singular values ``1 / sigma_i``.  ``extra (n, q)``: also
+    return the left vectors ``Js^-T extra`` normalised (the orbit's, :func:`refine_valley`)."""
+    n = Js.shape[0]
+    try:
+        lu = _LU(Js, compiled)
+    except np.linalg.LinAlgError:        # exactly singular in floating point: the null space is the soft one
+        lu = _LU(Js + 1e-14 * np.eye(n), compiled)
+    for _ in range(rounds):
+        X = _orth(lu.solve(lu.solve(X, trans=True)), compiled)
+    Y = lu.solve(X, trans=True)
+    Qy = _orth(Y, compiled)
+    A, S, Bt = np.linalg.svd(Qy.T @ Y)            # k x k
+    order = np.argsort(-S)                        # largest 1/sigma first
+    sig = 1.0 / np.maximum(S[order], 1e-300)
+    U, V = (Qy @ A)[:, order], (X @ Bt.T)[:, order]
+    if extra is None:
+        return sig, U, V
+    E = lu.solve(extra, trans=True)
+    return sig, U, V, E / np.maximum(np.linalg.norm(E, axis=0), 1e-300)
+
+
+def orbit_tangent(m: np.ndarray, joints: np.ndarray) -> np.ndarray:
+    """``d/dalpha`` of the rotation about body x of an extremal (joints ``Rx(a) g_j Rx(-a)``, momentum
+    ``(Rx(a) m_v, Rx(a) m_w)``) in the unknowns of :func:`_apply` (``m``, then the right perturbations
+    ``d_j = Ad_{g_j^-1} e_roll - e_roll`` of the inner joints): ``(6K,)``."""
+    K = joints.shape[0] - 1
+    out = np.zeros(6 * K)
+    out[:6] = [0.0, -m[2], m[1], 0.0, -m[5], m[4]]
+    R, p = joints[1:K, :3, :3], joints[1:K, :3, 3]
+    ex = np.array([1.0, 0.0, 0.0])
+    d = np.empty((K - 1, 6))
+    d[:, :3] = -np.einsum('kji,kj->ki', R, np.cross(p, ex))
+    d[:, 3:] = R[:, 0, :] - ex
+    out[6:] = d.reshape(-1)
+    return out
+
+
+# refine_valley: singular values (of the column-scaled Jacobian) below these are soft / null
+_SOFT_SIGMA = 1e-3
+_NULL_SIGMA = 1e-11
+
+
+def refine_valley(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_steps: int, integrator: str,
+                  s_joints: np.ndarray, tol: float = 1e-10, max_iter: int = 40, soft_dim: int = 4,
+                  symmetric_x: bool = False, deadline: float | None = None, cancel=None) -> MultipleShootingResult:
+    """Newton's method for the ill-conditioned extremals that Levenberg-Marquardt stalls on.
+
+    Two kinds of near-singular directions appear in the multiple-shooting Jacobian (measured on 20 m
+    + 179 deg roll, 32 segments: singular values 7e-13, 3.9e-8, 1.3e-4, then >= 5e-2, largest 3.1):
+
+    * an exact null direction when the goal is symmetric about body x (every rotation of an extremal
+      about x is one, with the same residual): it must not be moved along;
+    * soft directions of extremals with an internal layer (a turn in the middle of a straight run,
+      whose position along the run changes the residual only by ~exp(-lambda d), d its distance
+      to the ends): the solution lies far along them (~0.6 in scaled units), on a curved valley.
+
+    Levenberg-Marquardt works on ``J^T J`` (condition number squared: the soft directions are below
+    its round-off) and each of its steps must lower the residual, which along a curved valley limits
+    it to steps of ~sigma_soft / curvature; it creeps (measured: 1 % per iteration).  Here, with a
+    Jacobian of central differences (~1e-10 relative, forward differences' 1e-8 would blur sigma =
+    4e-8), each iteration finds the soft subspace of the column-scaled Jacobian (inverse subspace
+    iteration, warm-started), takes the Newton step with the soft components capped to a trust
+    radius and the null ones zeroed (a bordered system: ``[[J, U_s], [V_s^T, 0]]``, well-conditioned),
+    then chord corrections with the same bordered matrix (which move only across the valley), and
+    accepts it when the residual has dropped.  One start (``m0 (6,)`` or ``(1, 6)``).
+
+    ``symmetric_x``: the goal is symmetric about body x and the integrator equivariant (``'split4'``):
+    the orbit tangent (:func:`orbit_tangent`) is a border direction with a zero step.  Away from a
+    solution the orbit is not a null direction of the Jacobian (its singular value is ~|r|), but no
+    step along it can lower ``|r|`` (the residual only rotates): a Newton step that moves along it
+    (measured: t ~ 0.5) is rejected.
+    """
+    m = np.array(m0, dtype=float).reshape(1, 6)
+    joints = np.array(joints0, dtype=float).reshape((1,) + np.shape(joints0)[-3:])
+    cinv = np.asarray(cinv, dtype=float)
+    sj = np.asarray(s_joints, dtype=float)
+    seg_h = np.diff(sj) / seg_steps
+    use_kernels = kernels.ready()
+    evaluate = _evaluate_compiled if use_kernels else _evaluate
+    K = joints.shape[1] - 1
+    n = 6 * K
+
+    def resid(mm, jj):
+        with np.errstate(all='ignore'):
+            rr, _, cc = evaluate(mm, jj, cinv, seg_steps, integrator, seg_h, jac=0) if use_kernels else \
+                _evaluate(mm, jj, cinv, seg_steps, integrator, seg_h)
+        v = rr[0].reshape(-1)
+        nv = float(np.linalg.norm(v))
+        return v, (nv if np.isfinite(nv) else np.inf), float(cc[0])
+
+    with np.errstate(all='ignore'):
+        r, blocks, cost = evaluate(m, joints, cinv, seg_steps, integrator, seg_h, jac=2)
+    r = r[0].reshape(-1)
+    nrm = float(np.linalg.norm(r))
+    cost = float(cost[0])
+    X = np.linalg.qr(np.random.default_rng(0).standard_normal((n, min(soft_dim, n))))[0]
+    radius = 0.1
+    its = 0
+    for _ in range(max_iter):
+        if not np.isfinite(nrm) or nrm <= tol:
+            break
+        if (deadline is not None and time.perf_counter() > deadline) or (cancel is not None and cancel()):
+            raise SolveInterrupted(nrm, its)
+        its += 1
+        J = _dense_jacobian(*(B[0] for B in blocks))
+        if not np.all(np.isfinite(J)):
+            break
+        scale = np.maximum(np.linalg.norm(J, axis=0), 1e-300)
+        Js = J / scale
+        vo = None
+        if symmetric_x:
+            vo = orbit_tangent(m[0], joints[0]) * scale
+            vo /= max(np.linalg.norm(vo), 1e-300)
+            X = X - np.outer(vo, vo @ X)           # deflated: the other soft directions
+        if vo is None:
+            sig, U, V = _soft_subspace(Js, X, use_kernels)
+        else:
+            sig, U, V, uo = _soft_subspace(Js, X, use_kernels, extra=vo[:, None])
+            uo = uo[:, 0]
+        X = V
+        soft = sig < _SOFT_SIGMA
+        null = sig < _NULL_SIGMA
+        if vo is not None:
+            keep = np.abs(V.T @ vo) < 0.9           # the orbit again (at a solution it is a null direction)
+            soft, null = soft & keep, null & keep
+        Us, Vs = U[:, soft], V[:, soft]
+        t_newton = np.where(null[soft], 0.0, -(Us.T @ r) / np.where(null[soft], 1.0, sig[soft]))
+        if vo is not None:
+            Us, Vs = np.column_stack([uo, Us]), np.column_stack([vo, Vs])
+            t_newton = np.concatenate([[0.0], t_newton])
+        k = Us.shape[1]
+        Bm = np.zeros((n + k, n + k))
+        Bm[:n, :n] = Js
+        Bm[:n, n:] = Us
+        Bm[n:, :n] = Vs.T
+        try:
+            lub = _LU(Bm, use_kernels)
+        except np.linalg.LinAlgError:
+            break
+        accepted = False
+        for attempt in range(6):
+            t = np.clip(t_newton, -radius, radius)       # each soft direction capped on its own
+            tn = float(np.max(np.abs(t_newton), initial=0.0))
+            y = lub.solve(np.concatenate([-r, t]))[:n]
+            if attempt >= 2:            # far from the valley: damp the step across it as well
+                y = y * 0.5 ** (attempt - 1)
+            mt, jt = _apply(m, joints, (y / scale)[None], use_kernels)
+            rt, nt, ct = resid(mt, jt)
+            for _corr in range(4):           # chord corrections across the valley (soft components fixed)
+                if not np.isfinite(nt) or nt <= tol:
+                    break
+                yc = lub.solve(np.concatenate([-rt, np.zeros(k)]))[:n]
+                mc, jc = _apply(mt, jt, (yc / scale)[None], use_kernels)
+                rc, nc, cc = resid(mc, jc)
+                if not nc < 0.5 * nt:
+                    if nc < nt:
+                        mt, jt, rt, nt, ct = mc, jc, rc, nc, cc
+                    break
+                mt, jt, rt, nt, ct = mc, jc, rc, nc, cc
+            if _DEBUG:
+                print(f'  valley it {its} try {attempt}: |r| {nrm:.3e} -> {nt:.3e}, sig {np.array2string(sig, precision=2)}, '
+                      f't {np.array2string(t_newton, precision=3)}, radius {radius:.3g}')
+            if nt < nrm:
+                accepted = True
+                break
+            radius *= 0.25
+        if not accepted:
+            break
+        if tn > radius * 0.999:
+            radius = min(radius * 3.0, 10.0)
+        m, joints, cost = mt, jt, ct
+        with np.errstate(all='ignore'):
+            r, blocks, cst = evaluate(m, joints, cinv, seg_steps, integrator, seg_h, jac=2)
+        r = r[0].reshape(-1)
+        nrm = float(np.linalg.norm(r))
+        nrm = nrm if np.isfinite(nrm) else np.inf
+    return MultipleShootingResult(m=m, joints=joints, residual_norm=np.array([nrm]), cost=np.array([cost]),
+                                  iterations=np.array([its]), converged=np.array([nrm <= tol]))
