@@ -210,7 +210,7 @@ def _apply(m, joints, step, compiled=False):
 def solve_multiple(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_steps: int, integrator: str,
                    s_joints: np.ndarray, tol: float = 1e-9, max_iter: int = 60,
                    lam0: float = 1e-6, patience: float | None = 2.0, compiled: bool | None = None,
-                   deadline: float | None = None, cancel=None) -> MultipleShootingResult:
+                   deadline: float | None = None, cancel=None, stall: int | None = None) -> MultipleShootingResult:
     """Levenberg-Marquardt on the multiple-shooting system, for ``S`` starts at once.
 
     ``m0 (S, 6)`` spatial-momentum guesses, ``joints0 (S, K+1, 4, 4)`` joint-pose guesses with
@@ -219,7 +219,9 @@ def solve_multiple(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_st
     equal steps of ``(s_{j+1} - s_j) / seg_steps``); ``tol`` on the 2-norm of the stacked residual.
     ``patience``: once a first start has converged after ``k`` iterations, the others get at most
     ``patience * k + 10`` iterations in all (they are there to find other local optima, not to hold
-    up the answer); ``None`` disables it.
+    up the answer); ``None`` disables it.  ``stall``: a start whose residual has not halved within
+    that many iterations stops (the ill-conditioned extremals Levenberg-Marquardt creeps on, which
+    :func:`refine_valley` finishes; the others have usually halved it every 1-3 iterations).
     """
     seg_h = np.diff(np.asarray(s_joints, dtype=float)) / seg_steps
     m = np.array(m0, dtype=float).reshape(-1, 6)
@@ -236,6 +238,8 @@ def solve_multiple(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_st
     lam = np.full(S, lam0)
     iters = np.zeros(S, dtype=int)
     limit = max_iter
+    ref_nrm, ref_it = nrm.copy(), np.zeros(S, dtype=int)
+    stalled = np.zeros(S, dtype=bool)
     for it in range(max_iter):
         if it >= limit:
             break
@@ -243,7 +247,11 @@ def solve_multiple(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_st
             if np.any(nrm <= tol):
                 break               # a start has converged: stop the others, return what we have
             raise SolveInterrupted(float(np.min(nrm)), it)
-        active = (nrm > tol) & (lam < 1e12) & np.isfinite(nrm)
+        if stall is not None:
+            better = nrm <= 0.5 * ref_nrm
+            ref_nrm[better], ref_it[better] = nrm[better], it
+            stalled |= it - ref_it > stall
+        active = (nrm > tol) & (lam < 1e12) & np.isfinite(nrm) & ~stalled
         if not active.any():
             break
         a = np.flatnonzero(active)
@@ -512,9 +520,12 @@ def refine_valley(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_ste
     X = np.linalg.qr(np.random.default_rng(0).standard_normal((n, min(soft_dim, n))))[0]
     radius = 0.1
     its = 0
+    history = [nrm]
     for _ in range(max_iter):
         if not np.isfinite(nrm) or nrm <= tol:
             break
+        if len(history) > 6 and nrm > 0.5 * history[-7]:
+            break                  # no progress (a far start, or a fold of the residual): give up
         if (deadline is not None and time.perf_counter() > deadline) or (cancel is not None and cancel()):
             raise SolveInterrupted(nrm, its)
         its += 1
@@ -542,8 +553,13 @@ def refine_valley(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_ste
         Us, Vs = U[:, soft], V[:, soft]
         t_newton = np.where(null[soft], 0.0, -(Us.T @ r) / np.where(null[soft], 1.0, sig[soft]))
         if vo is not None:
-            Us, Vs = np.column_stack([uo, Us]), np.column_stack([vo, Vs])
-            t_newton = np.concatenate([[0.0], t_newton])
+            # the orbit first, the soft directions orthogonalised against it (a soft vector close to
+            # the orbit would make the bordered matrix nearly singular); their Newton step projected
+            step_soft = Vs @ t_newton
+            Vs = _orth(np.column_stack([vo, Vs]), use_kernels)
+            Us = _orth(np.column_stack([uo, Us]), use_kernels)
+            t_newton = Vs.T @ step_soft
+            t_newton[0] = 0.0
         k = Us.shape[1]
         Bm = np.zeros((n + k, n + k))
         Bm[:n, :n] = Js
@@ -590,5 +606,6 @@ def refine_valley(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_ste
         r = r[0].reshape(-1)
         nrm = float(np.linalg.norm(r))
         nrm = nrm if np.isfinite(nrm) else np.inf
+        history.append(nrm)
     return MultipleShootingResult(m=m, joints=joints, residual_norm=np.array([nrm]), cost=np.array([cost]),
                                   iterations=np.array([its]), converged=np.array([nrm <= tol]))

@@ -36,6 +36,7 @@ from .integrators import Extremal, IntegratorInputError, check_integrator, propa
 from .multiple_shooting import SolveInterrupted, refine_chord, solve_multiple
 from .shooting import euler_error
 from .starts import initial_guesses, isotropic, joint_times, stiffness
+from .symmetric import Solution, orbit_seeds, solve_symmetric, symmetric_part
 from .time_law import TimeLawError, Trajectory, check_time_law
 
 __all__ = ['plan', 'Plan', 'PlanningError', 'PlanningTimeout', 'TimeLawInfeasible', 'PlanInputError',
@@ -350,7 +351,7 @@ _REFINE_BAND = 1e-3
 
 def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted, mesh, tol, max_iter, cfg,
            budget: _Budget, x_sym_mode: bool = True, auto_integrator: bool = False, split_K: int | None = None,
-           warm_start=None) -> Plan:
+           warm_start=None, auto_mesh: bool = False, max_attempts: int = 3) -> Plan:
     """The kinematic plan (paper Steps 1-3): multiple shooting from the starts, lowest cost wins."""
     t_start = budget.t_start
     if warm_start is not None:
@@ -359,6 +360,10 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
         if warm is not None:
             return warm
     D = se3.inverse(g0) @ gd
+    if x_sym_mode and auto_integrator and auto_steps and actuation != 'full' and split_applies(cinv):
+        p = _solve_about_x(g0, gd, D, c, cinv, actuation, seg_wanted, mesh, auto_mesh, tol, max_iter, cfg, budget)
+        if p is not None:
+            return p
     lam = stiffness(D, c, actuation)
     # Far goals: the residual's round-off floor grows with the distance (a 100 km run stalls at
     # ~2.5e-10), so the tolerance is relative beyond 100 m: tol x max(1, |dr| / 100 m).
@@ -438,7 +443,7 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
     elif auto_steps and x_sym:
         # with a run along x the floor is larger (roll 30 deg, 10 m: 3.8e-8, 1.2e-9 at 8, 16 steps)
         per_seg = 8 if np.linalg.norm(D[:3, 3]) < 0.05 else 32
-    for attempt, want in enumerate(sorted({min(_MAX_SEGMENTS, f * seg0) for f in (1, 2, 4)})):
+    for attempt, want in enumerate(sorted({min(_MAX_SEGMENTS, f * seg0) for f in (1, 2, 4)})[:max_attempts]):
         if auto_steps:
             K = want
             steps = max(base_steps, per_seg * K)
@@ -543,6 +548,93 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
                 steps=steps, segments=K, start=names[int(keep[i])], energy_drift=diag['energy_drift'],
                 casimir_drift=diag['casimir_drift'], momentum_drift=diag['momentum_drift'],
                 candidates=candidates)
+
+
+def _plan_from(g0, gd, c, cinv, actuation, sol: Solution, t_start, candidates, local_optima) -> Plan:
+    """A :class:`Plan` of the refined extremal ``sol`` (its nodes, end error and conservation)."""
+    extremal = _assemble(g0, sol.m, sol.joints, cinv, sol.s_j, sol.n, sol.integrator)
+    g_end = extremal.g[-1]
+    diag = extremal.diagnostics()
+    K = sol.joints.shape[0] - 1
+    return Plan(converged=True, cost=float(sol.cost), residual_norm=float(sol.residual),
+                endpoint_error=float(np.linalg.norm(se3.log(se3.inverse(gd) @ g_end))),
+                euler_error=euler_error(g_end, gd), costate0=np.array(sol.m, dtype=float),
+                iterations=int(sol.iterations), local_optima_seen=int(local_optima),
+                solve_time_s=time.perf_counter() - t_start, extremal=extremal, trajectory=None, g0=g0, gd=gd,
+                weights=c, actuation=actuation, integrator=sol.integrator, steps=K * sol.n, segments=K,
+                start=sol.name, energy_drift=diag['energy_drift'], casimir_drift=diag['casimir_drift'],
+                momentum_drift=diag['momentum_drift'], candidates=candidates)
+
+
+# goals within this distance (symmetry.symmetric_part's eps) of one symmetric about body x are solved
+# from the symmetric goal's extremals (orbit_seeds); beyond it the general starts do well (measured:
+# pitch 5 deg off converges from either in 5-10 iterations)
+_NEAR_SYMMETRIC = 0.02
+# |roll| below which a goal along x is a straight run, not an orbit (the general starts solve it)
+_MIN_ROLL = 1e-3
+_SYM_STEPS_PER_SEGMENT = 8       # 'split4': its error constant is ~10x RKMK4's
+
+
+def _solve_about_x(g0, gd, D, c, cinv, actuation, seg_wanted, mesh, auto_mesh, tol, max_iter, cfg, budget):
+    """Goals symmetric or nearly symmetric about body x (:mod:`symmetric`): ``None`` when ``D`` is not
+    one, or when no extremal converged (the general path then runs)."""
+    D0, delta, eps = symmetric_part(D)
+    phi = abs(float(se3.so3_log(D0[:3, :3])[0]))
+    if eps > _NEAR_SYMMETRIC or phi < _MIN_ROLL:
+        return None
+    L = abs(float(D0[0, 3]))
+    tol = tol * max(1.0, L / 100.0)
+    lam = stiffness(D0, c, actuation)
+    K = max(seg_wanted, int(min(_MAX_SEGMENTS // 2, math.ceil(lam / 2.0))))
+    # the symmetric families turn in the middle of the run (roll during it, two half-turns) or in
+    # loops: the uniform mesh resolves them better than the graded one (measured, 20 m + 179 deg roll:
+    # cost error 8e-7 against 1.2e-5 at 256 steps; 40 m + 90 deg: the graded mesh ends 0.5 % higher)
+    graded = (mesh == 'graded') if not auto_mesh else lam > 2 * K
+    n = max(_SYM_STEPS_PER_SEGMENT, -(-int(cfg['steps']) // K))
+    kw = {'deadline': budget.deadline, 'cancel': budget.cancel}
+    sols = solve_symmetric(D0, c, cinv, K, n, graded, tol, **kw)
+    if not sols:
+        return None
+    candidates = [{'start': x.name, 'cost': x.cost, 'converged': True} for x in sols]
+    if eps <= 1e-10:
+        return _plan_from(g0, gd, c, cinv, actuation, sols[0], budget.t_start, candidates, len(sols))
+    # nearly symmetric: the symmetric extremals rotated about x to the stationary points of the
+    # first-order cost change, then Newton on the actual goal
+    names, ms, Gs = [], [], []
+    for x in sols[:2]:
+        nm, m, G = orbit_seeds(x, D0, D)
+        names += nm
+        ms.append(m)
+        Gs.append(G)
+    s_j = sols[0].s_j
+    res = solve_multiple(np.concatenate(ms), np.concatenate(Gs), cinv, n, 'split4', s_j, tol=tol, max_iter=max_iter,
+                         patience=None, stall=15, **kw)
+    out = [Solution(names[i], res.m[i], res.joints[i], float(res.cost[i]), float(res.residual_norm[i]), True, s_j, n,
+                    'split4', int(res.iterations[i])) for i in np.flatnonzero(res.converged)]
+    candidates = [{'start': names[i], 'cost': float(res.cost[i]), 'converged': bool(res.converged[i])}
+                  for i in range(len(names))]
+    # and the general starts (another family may be cheaper once the symmetry is broken), one attempt
+    try:
+        gen = _solve(g0, gd, c, cinv, actuation, 'split4', None, True, seg_wanted, mesh, tol, max_iter, cfg, budget,
+                     x_sym_mode=False, max_attempts=1)
+        out.append(Solution(gen.start, gen.costate0, None, gen.cost, gen.residual_norm, True, None, 0, 'split4',
+                            gen.iterations))
+        candidates += gen.candidates
+    except SolveInterrupted:
+        if not out:
+            raise
+        gen = None
+    except PlanningError:
+        gen = None
+    if not out:
+        return None
+    best = min(out, key=lambda x: x.cost)
+    if best.joints is None:
+        gen.candidates = candidates
+        gen.local_optima_seen = len(out)
+        gen.solve_time_s = time.perf_counter() - budget.t_start
+        return gen
+    return _plan_from(g0, gd, c, cinv, actuation, best, budget.t_start, candidates, len(out))
 
 
 def _warm_guess(prev, g0, D, s_j):
@@ -674,6 +766,7 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
     margin = cfg['margin'] if margin is None else margin
     segments_given = segments
     segments = cfg['segments'] if segments is None else segments
+    auto_mesh = mesh is None
     mesh = cfg['mesh'] if mesh is None else mesh
     tol = float(cfg['tol'] if tol is None else tol)
     max_iter = int(cfg['max_iter'] if max_iter is None else max_iter)
@@ -724,7 +817,7 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
         try:
             result = _solve(g0, gd, c, cinv, actuation, integrator, None if auto_steps else steps, auto_steps,
                             seg_wanted, mesh, tol, max_iter, cfg, budget, auto_integrator=auto_integrator,
-                            warm_start=warm_start)
+                            warm_start=warm_start, auto_mesh=auto_mesh)
         except SolveInterrupted as e:
             elapsed = time.perf_counter() - t_start
             best = min(budget.best_residual, e.best_residual)

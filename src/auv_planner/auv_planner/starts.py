@@ -27,7 +27,8 @@ _WIDE_TURN = np.radians(150.0)
 # goals shorter than this (m) also get the rotation-loop starts in the first attempt
 _LOOP_LENGTH = 1.0
 
-__all__ = ['isotropic', 'stiffness', 'joint_times', 'full_path', 'layer_path', 'fit_momentum', 'initial_guesses']
+__all__ = ['isotropic', 'stiffness', 'joint_times', 'full_path', 'layer_path', 'fit_momentum', 'initial_guesses',
+           'flip_path', 'symmetric_starts']
 
 
 def isotropic(weights: np.ndarray) -> bool:
@@ -336,3 +337,58 @@ def loop_path(z: np.ndarray, dr: np.ndarray, s: np.ndarray) -> np.ndarray:
     w = np.array([z[2], z[0], z[1]])
     R = se3.so3_exp(s[:, None] * w) @ se3.so3_exp(s[:, None] * np.array([-z[2], 0.0, 0.0]))
     return se3.make_pose(R, s[:, None] * dr)
+
+
+def flip_path(D: np.ndarray, s: np.ndarray, second: float = -1.0, t1: float = 0.4, t2: float = 0.6,
+              tau: float = 0.1) -> np.ndarray:
+    """A goal ``(Rx(phi), (L, 0, 0))`` reached by two half-turns in the middle of the run: run along x
+    until ``t1``, turn the nose round by pi about body z in ``tau`` (the vehicle now runs backwards,
+    still along x), run, turn round by pi about the body axis ``n = Rx(-phi / 2) e_z`` (so that
+    ``Rz(pi) R_n(pi) = Rx(phi)``), ``second`` = the sense of that turn (+-1), run to the goal;
+    ``(K+1, 4, 4)``.
+
+    Why: for large rolls the roll-during-run extremals (a corkscrew, ~4 |phi| L above the straight
+    run's L^2) and loop-then-run ones ((L + sqrt(J_loop))^2) are costlier than this family (measured,
+    20 m + 179 deg: 575.99 against 646.8 for the loop-then-run bound and 785.43 for the end-turn
+    family the planner used to return), whose extremal CasADi/IPOPT reached from every start tried.
+    """
+    phi = float(se3.so3_log(D[:3, :3])[0])
+    L = float(D[0, 3])
+    n2 = np.array([0.0, np.sin(0.5 * phi), np.cos(0.5 * phi)])          # Rx(-phi / 2) e_z
+    ez = np.array([0.0, 0.0, 1.0])
+    U = L / (1.0 - 2.0 * tau)
+    s = np.asarray(s, dtype=float)
+    n = len(s)
+    R = np.empty((n, 3, 3))
+    x = np.empty(n)
+    a1 = np.clip((s - t1) / tau, 0.0, 1.0)
+    a2 = np.clip((s - t2) / tau, 0.0, 1.0)
+    first = _exp_batch((np.pi * a1)[:, None] * ez)
+    R[:] = first @ _exp_batch((second * np.pi * a2)[:, None] * n2)
+    x[:] = U * (s - tau * (a1 + a2))
+    G = se3.make_pose(R, x[:, None] * np.array([1.0, 0.0, 0.0]))
+    G[0], G[-1] = np.eye(4), D
+    return G
+
+
+def symmetric_starts(D: np.ndarray, weights: np.ndarray, s: np.ndarray):
+    """Starts for a goal symmetric about body x (``(Rx(phi), (L, 0, 0))``, ``c_q = c_r``): those of
+    :func:`initial_guesses` (with the fallbacks' variants) less the ones that are rotations about x of
+    another (the four roll-by-turns of one direction, the four loop directions, the other-way-round
+    turns: measured to converge to the same extremals) and less the straight and product-metric
+    paths (fixed points of that rotation: Levenberg-Marquardt stays on them and cannot roll), plus
+    the two :func:`flip_path` s.  ``(names, m0, joints0)``."""
+    names, ms, Gs = initial_guesses(D, weights, 'underactuated', s, extra=True, loop_first=True)
+    keep_names = ('backward', 'backward-long-roll', 'forward-roll-via-yaw+', 'backward-roll-via-yaw+',
+                  'forward-loop-roll', 'backward-loop-roll', 'loop-0')
+    keep = [i for i, nm in enumerate(names) if nm in keep_names]
+    names = [names[i] for i in keep]
+    ms, Gs = list(ms[keep]), list(Gs[keep])
+    mask = np.array([1, 0, 0, 0, 1, 1], dtype=bool)
+    if abs(float(D[0, 3])) > 1e-6:
+        for sign, tag in ((1.0, 'flip+'), (-1.0, 'flip-')):
+            G = flip_path(D, s, second=sign)
+            names.append(tag)
+            ms.append(fit_momentum(G, s, weights, mask))
+            Gs.append(G)
+    return names, np.array(ms), np.array(Gs)
