@@ -33,7 +33,7 @@ from auv_msgs_py import se3
 from . import kernels
 from .extremals import ExtremalInputError, actuated_mask, check_weights, energy_weights
 from .integrators import Extremal, IntegratorInputError, check_integrator, propagate, split_applies
-from .multiple_shooting import SolveInterrupted, refine_chord, solve_multiple
+from .multiple_shooting import SolveInterrupted, refine_chord, refine_valley, solve_multiple
 from .shooting import euler_error
 from .starts import initial_guesses, isotropic, joint_times, stiffness
 from .symmetric import Solution, orbit_seeds, solve_symmetric, symmetric_part
@@ -608,7 +608,19 @@ def _solve_about_x(g0, gd, D, c, cinv, actuation, seg_wanted, mesh, auto_mesh, t
         Gs.append(G)
     s_j = sols[0].s_j
     res = solve_multiple(np.concatenate(ms), np.concatenate(Gs), cinv, n, 'split4', s_j, tol=tol, max_iter=max_iter,
-                         patience=None, stall=15, **kw)
+                         patience=None, stall=10, **kw)
+    if not res.converged.any():
+        # extremals with an internal turn (soft directions) stall: Newton on the valley, from the seed
+        # with the lower predicted cost that is closest to converging
+        for i in sorted(range(len(names)), key=lambda i: (i % 2, res.residual_norm[i]))[:2]:
+            if res.residual_norm[i] > 1e-3:
+                continue
+            v = refine_valley(res.m[i], res.joints[i], cinv, n, 'split4', s_j, tol=tol, max_iter=30, **kw)
+            res.m[i], res.joints[i], res.cost[i] = v.m[0], v.joints[0], v.cost[0]
+            res.residual_norm[i], res.converged[i] = v.residual_norm[0], v.converged[0]
+            res.iterations[i] += v.iterations[0]
+            if v.converged[0]:
+                break
     out = [Solution(names[i], res.m[i], res.joints[i], float(res.cost[i]), float(res.residual_norm[i]), True, s_j, n,
                     'split4', int(res.iterations[i])) for i in np.flatnonzero(res.converged)]
     candidates = [{'start': names[i], 'cost': float(res.cost[i]), 'converged': bool(res.converged[i])}
