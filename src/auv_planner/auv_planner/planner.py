@@ -181,16 +181,19 @@ def _check_pose(name: str, g) -> np.ndarray:
         raise PlanInputError(f'{name}: not a 4x4 pose matrix: {g!r}') from None
     if g.shape != (4, 4):
         raise PlanInputError(f'{name}: expected a 4x4 pose matrix, got shape {g.shape}')
-    if not np.all(np.isfinite(g)):
-        raise PlanInputError(f'{name}: contains NaN or infinite values: {g.tolist()}')
-    if np.max(np.abs(g[:3, 3])) > _MAX_POSITION:
+    a = g.tolist()                  # plain floats: the numpy version took ~90 us a pose
+    if not all(math.isfinite(x) for row in a for x in row):
+        raise PlanInputError(f'{name}: contains NaN or infinite values: {a}')
+    if max(abs(a[0][3]), abs(a[1][3]), abs(a[2][3])) > _MAX_POSITION:
         raise PlanInputError(f'{name}: position beyond {_MAX_POSITION:.0e} m: {g[:3, 3].tolist()}')
-    R = g[:3, :3]
-    det = float(R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1]) - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
-                + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0]))
-    if np.max(np.abs(R.T @ R - _EYE3)) > 1e-6 or det < 0.0:
+    R = [row[:3] for row in a[:3]]
+    det = (R[0][0] * (R[1][1] * R[2][2] - R[1][2] * R[2][1]) - R[0][1] * (R[1][0] * R[2][2] - R[1][2] * R[2][0])
+           + R[0][2] * (R[1][0] * R[2][1] - R[1][1] * R[2][0]))
+    ortho = max(abs(sum(R[k][i] * R[k][j] for k in range(3)) - (1.0 if i == j else 0.0))
+                for i in range(3) for j in range(i, 3))
+    if ortho > 1e-6 or det < 0.0:
         raise PlanInputError(f'{name}: rotation block is not a rotation matrix')
-    if np.max(np.abs(g[3] - [0.0, 0.0, 0.0, 1.0])) > 1e-12:
+    if max(abs(a[3][0]), abs(a[3][1]), abs(a[3][2]), abs(a[3][3] - 1.0)) > 1e-12:
         raise PlanInputError(f'{name}: last row must be [0, 0, 0, 1], got {g[3].tolist()}')
     return g
 
@@ -271,7 +274,6 @@ _MAX_POSITION = 1e6    # m; beyond any vehicle's range, and keeps the shooting a
 # cache compiles in the background for ~10 s, and meanwhile plans run the numpy path)
 _KERNEL_WAIT_S = 1.0
 _ISOTROPIC_SEGMENTS = 4
-_EYE3 = np.eye(3)
 
 
 def _time_law(extremal, actuation, time_law, model, limits, margin):
@@ -347,6 +349,10 @@ class _Budget:
 # refine (at the full step count) only the coarse optima within this fraction of the cheapest one:
 # the coarse costs are within ~1e-6 of the refined ones (RKMK4 at 2 steps per segment)
 _REFINE_BAND = 1e-3
+# the coarse pass stops a start whose residual has not halved in this many iterations (they stall at
+# ~1e-3 on the costlier families of hard goals, e.g. 10 m + 30 deg roll with 0.05 deg of pitch, for
+# the rest of the iteration budget)
+_STALL = 20
 
 
 def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted, mesh, tol, max_iter, cfg,
@@ -472,7 +478,7 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
                 res = None
         if res is None:
             res = solve_multiple(m0, G0, cinv, n_coarse, integrator, s_j, tol=tol_c,
-                                 max_iter=max_iter * (1 + attempt), **solve_kw)
+                                 max_iter=max_iter * (1 + attempt), stall=_STALL, **solve_kw)
         if actuation == 'full' and not isotropic(c):
             hom = _weight_homotopy(D, c, s_j, n_coarse, integrator, tol_c, max_iter, solve_kw)
             if hom is not None:
@@ -649,6 +655,77 @@ def _solve_about_x(g0, gd, D, c, cinv, actuation, seg_wanted, mesh, auto_mesh, t
     return _plan_from(g0, gd, c, cinv, actuation, best, budget.t_start, candidates, len(out))
 
 
+def _rodrigues(w: np.ndarray) -> np.ndarray:
+    """``exp(w^)`` (3, 3), plainly (a chord step's Jacobian needs no round-off polish)."""
+    th2 = float(w @ w)
+    W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    if th2 < 1e-8:
+        A, B = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+    else:
+        th = math.sqrt(th2)
+        A, B = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    return np.eye(3) + A * W + B * (W @ W)
+
+
+def _so3_jr_inv(w: np.ndarray) -> np.ndarray:
+    """Inverse right Jacobian of SO(3)'s exponential: ``exp(w + Jr^-1(w) d) = exp(w) exp(d)`` to first order."""
+    th2 = float(w @ w)
+    W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    if th2 < 1e-8:
+        k = 1.0 / 12.0 + th2 / 720.0
+    else:
+        th = math.sqrt(th2)
+        k = 1.0 / th2 - (1.0 + math.cos(th)) / (2.0 * th * math.sin(th))
+    return np.eye(3) + 0.5 * W + k * (W @ W)
+
+
+def _endpoint(m, cinv, steps, integrator):
+    """``g(1)`` (4, 4) and the cost of the discrete extremal from ``g = I`` with costate ``m``, one segment."""
+    if kernels.AVAILABLE and kernels.ready():
+        R, p, mu = np.empty((3, 3)), np.empty(3), np.empty(6)
+        J = kernels.flow(np.ascontiguousarray(m, dtype=float), cinv, 1.0 / steps, steps,
+                         kernels.INTEGRATOR_IDS[integrator], R, p, mu)
+    else:
+        Rb, pb, _, Jb = propagate(np.asarray(m, dtype=float)[None], cinv, steps, integrator)
+        R, p, J = Rb[0], pb[0], Jb[0]
+    g = np.eye(4)
+    g[:3, :3], g[:3, 3] = R, p
+    return g, float(J)
+
+
+def _solve_isotropic(g0, gd, D, c, cinv, actuation, integrator, steps, tol, t_start, max_iter=8) -> Plan | None:
+    """Fully actuated with isotropic weights ``(a, a, a, b, b, b)``: the product-metric optimum in
+    closed form, refined on the discrete extremal by single shooting with the continuous Jacobian.
+
+    The continuous extremal from ``m = (m_v, m_w)`` ends at ``(exp(m_w / b), m_v / a)`` (``mu_w`` is
+    constant and the world velocity ``R mu_v / a`` too, MATH.md), so the end residual's Jacobian is
+    ``diag(R1^T / a, Jr(m_w / b) / b)``, within the scheme's O(h^4) of the discrete one: each chord step
+    gains ~8 digits, and the closed-form start (residual ~1e-8, the discretisation error) converges in
+    1-2 steps of one segment flow each.  (It was 4 segments and a chord iteration with a 4x coarser
+    Jacobian: 0.7-1.3 ms a plan, measured, against ~0.3 ms.)  ``None`` if it does not converge."""
+    a, b = float(c[0]), float(c[3])
+    w = se3.so3_log(D[:3, :3])
+    m = np.concatenate([a * D[:3, 3], b * w])
+    Dinv = se3.inverse(D)
+    its = 0
+    for _ in range(max_iter + 1):
+        g1, J = _endpoint(m, cinv, steps, integrator)
+        r = se3.log(Dinv @ g1)
+        nrm = float(math.sqrt(float(r @ r)))
+        if not math.isfinite(nrm):
+            return None
+        if nrm <= tol:
+            break
+        if its == max_iter:
+            return None
+        its += 1
+        wm = m[3:] / b
+        m = m - np.concatenate([a * (_rodrigues(wm) @ r[:3]), b * (_so3_jr_inv(wm) @ r[3:])])
+    sol = Solution('full', m, np.stack([np.eye(4), D]), J, nrm, True, np.array([0.0, 1.0]), steps, integrator, its)
+    return _plan_from(g0, gd, c, cinv, actuation, sol, t_start,
+                      [{'start': 'full', 'cost': J, 'converged': True}], 1)
+
+
 def _warm_guess(prev, g0, D, s_j):
     """``(m, joints)`` from a previous plan's extremal, restarted at the node nearest to ``g0``:
     the rest of it, ``s in [s*, 1]``, rescaled to ``[0, 1]`` (so the costate scales by ``1 - s*``)."""
@@ -823,9 +900,13 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
                              f'got actuation={actuation!r}, weights={c.tolist()}')
     rest = float(np.linalg.norm(se3.log(se3.inverse(g0) @ gd)))
     budget = _Budget(t_start, max_time, cancel)
+    result = None
     if rest <= _AT_GOAL:
         result = _trivial_plan(g0, gd, c, cinv, actuation, integrator, steps, rest, t_start)
-    else:
+    elif segments_given is None and actuation == 'full' and isotropic(c) and warm_start is None:
+        result = _solve_isotropic(g0, gd, se3.inverse(g0) @ gd, c, cinv, actuation, integrator, steps,
+                                  tol * max(1.0, float(np.linalg.norm(gd[:3, 3] - g0[:3, 3])) / 100.0), t_start)
+    if result is None:
         try:
             result = _solve(g0, gd, c, cinv, actuation, integrator, None if auto_steps else steps, auto_steps,
                             seg_wanted, mesh, tol, max_iter, cfg, budget, auto_integrator=auto_integrator,

@@ -135,14 +135,16 @@ def turn_angles(D: np.ndarray, sigma: float) -> tuple[float, float]:
 
 def layer_path(D: np.ndarray, s: np.ndarray, sigma: float, tau: float, long_roll: bool = False,
                roll_via: str | None = None, long_start: bool = False, long_end: bool = False,
-               axis: int = 0, loop_roll: bool = False) -> np.ndarray:
+               axis: int = 0, loop_roll: bool = False, loop_share: float | None = None) -> np.ndarray:
     """Turn / run along the chord / turn, sampled at ``s``; ``(K+1, 4, 4)``.  See module doc.
 
     ``roll_via`` (``'pitch+'``, ``'pitch-'``, ``'yaw+'``, ``'yaw-'``) makes the roll change about
     the chord out of pitch and yaw turns (the unactuated roll is reached through the bracket of
     pitch and yaw) instead of a pure roll.  ``loop_roll``: make that roll first, in place, by the
     cheapest :func:`rotation_loops` loop (time share ``sqrt(J_loop) / (sqrt(J_loop) + |dr|)``, the
-    optimal split of two manoeuvres done one after the other), then run."""
+    optimal split of two manoeuvres done one after the other), then run; ``loop_share``: at least this
+    share of the run's time for the loop (a loop in two or three segments aliases: its joints are
+    more than pi apart)."""
     dr = D[:3, 3]
     L = np.linalg.norm(dr)
     d = dr / L
@@ -167,6 +169,8 @@ def layer_path(D: np.ndarray, s: np.ndarray, sigma: float, tau: float, long_roll
         if sols:
             loop = sols[0]
             f = float(np.sqrt(loop[0] ** 2 + loop[1] ** 2) / (np.sqrt(loop[0] ** 2 + loop[1] ** 2) + L))
+            if loop_share is not None:
+                f = max(f, loop_share)
     s = np.asarray(s, dtype=float)
     n = len(s)
     R = np.empty((n, 3, 3))
@@ -280,11 +284,31 @@ def initial_guesses(D: np.ndarray, weights: np.ndarray, actuation: str, s: np.nd
 
 
 def _loop_residual(z, Rd):
-    w = np.array([z[2], z[0], z[1]])
-    return se3.so3_log(Rd.T @ se3.so3_exp(w) @ se3.so3_exp(np.array([-z[2], 0.0, 0.0])))
+    """``log(Rd^T exp(w0 + k e_x) Rx(-k))`` for ``z = (q0, r0, k)`` of shape ``(..., 3)``: ``(..., 3)``."""
+    z = np.asarray(z, dtype=float)
+    zb = z.reshape(-1, 3)
+    w = zb[:, [2, 0, 1]]
+    back = np.zeros_like(w)
+    back[:, 0] = -zb[:, 2]
+    out = se3.so3_log(Rd.T[None] @ _exp_batch(w) @ _exp_batch(back))
+    return out.reshape(z.shape)
+
+
+_LOOP_CACHE: dict = {}
 
 
 def rotation_loops(Rd: np.ndarray, max_count: int = 4) -> list[np.ndarray]:
+    """:func:`_rotation_loops`, cached per rotation (each plan's attempts and starts ask for the same
+    few; a call takes ~20-40 ms)."""
+    key = (np.asarray(Rd, dtype=float).tobytes(), int(max_count))
+    if key not in _LOOP_CACHE:
+        if len(_LOOP_CACHE) > 64:
+            _LOOP_CACHE.clear()
+        _LOOP_CACHE[key] = _rotation_loops(np.asarray(Rd, dtype=float), max_count)
+    return [z.copy() for z in _LOOP_CACHE[key]]
+
+
+def _rotation_loops(Rd: np.ndarray, max_count: int = 4) -> list[np.ndarray]:
     """Sub-Riemannian extremals on SO(3) reaching ``Rd`` with pitch and yaw only (``c_q = c_r``).
 
     With ``u = 0`` (no translation) and ``c_q = c_r = c`` the costate's roll component ``a`` is
@@ -293,7 +317,8 @@ def rotation_loops(Rd: np.ndarray, max_count: int = 4) -> list[np.ndarray]:
     ``Rx(phi)`` is then a loop: ``k = +-2 pi - phi``, ``|omega0|^2 = 4 pi^2 - k^2`` (cost
     ``c |phi| (4 pi - |phi|)``), in any direction ``omega0`` of the y-z plane (the goal is symmetric
     about x).  Solves ``R(1) = Rd`` for ``z = (q0, r0, k)`` by Newton from pitch/yaw guesses and from
-    loops in four directions; returns up to ``max_count`` distinct solutions, cheapest first.
+    loops in four directions (all guesses at once: the per-guess loop in Python took ~70 ms a call);
+    returns up to ``max_count`` distinct solutions, cheapest first.
     """
     ell = se3.so3_log(Rd)
     phi = float(ell[0])
@@ -303,31 +328,40 @@ def rotation_loops(Rd: np.ndarray, max_count: int = 4) -> list[np.ndarray]:
         rad = np.sqrt(max(4.0 * np.pi ** 2 - k * k, 0.0))
         for a in (0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi):
             guesses.append(np.array([ell[1] + rad * np.cos(a), ell[2] + rad * np.sin(a), k]))
+    z = np.array(guesses)
+    G = len(z)
+    f = _loop_residual(z, Rd)
+    nf = np.linalg.norm(f, axis=1)
+    live = np.ones(G, dtype=bool)
+    eye = np.eye(3)
+    for _ in range(40):
+        live &= nf >= 1e-13
+        if not live.any():
+            break
+        a = np.flatnonzero(live)
+        za, fa = z[a], f[a]
+        Jm = np.stack([(_loop_residual(za + 1e-7 * eye[i], Rd) - fa) / 1e-7 for i in range(3)], axis=-1)
+        step = -np.einsum('gij,gj->gi', np.linalg.pinv(Jm, rcond=1e-10), fa)
+        t = np.ones(a.size)
+        moved = np.zeros(a.size, dtype=bool)
+        while True:
+            todo = ~moved & (t > 1e-3)
+            if not todo.any():
+                break
+            zt = za[todo] + t[todo, None] * step[todo]
+            ft = _loop_residual(zt, Rd)
+            better = np.linalg.norm(ft, axis=1) < nf[a[todo]]
+            idx = np.flatnonzero(todo)
+            good = idx[better]
+            z[a[good]], f[a[good]] = zt[better], ft[better]
+            moved[good] = True
+            t[idx[~better]] *= 0.5
+        nf = np.linalg.norm(f, axis=1)
+        live[a[~moved]] = False          # no descent: this guess has converged or stalled
     sols: list[np.ndarray] = []
-    for z in guesses:
-        f = _loop_residual(z, Rd)
-        for _ in range(40):
-            nf = float(np.linalg.norm(f))
-            if nf < 1e-13:
-                break
-            Jm = np.empty((3, 3))
-            for i in range(3):
-                dz = np.zeros(3)
-                dz[i] = 1e-7
-                Jm[:, i] = (_loop_residual(z + dz, Rd) - f) / 1e-7
-            step = np.linalg.lstsq(Jm, -f, rcond=1e-10)[0]
-            t = 1.0
-            while t > 1e-3:
-                zt = z + t * step
-                ft = _loop_residual(zt, Rd)
-                if np.linalg.norm(ft) < nf:
-                    z, f = zt, ft
-                    break
-                t *= 0.5
-            else:
-                break
-        if np.linalg.norm(f) < 1e-8 and not any(np.linalg.norm(z - y) < 1e-6 for y in sols):
-            sols.append(z)
+    for g in range(G):
+        if nf[g] < 1e-8 and not any(np.linalg.norm(z[g] - y) < 1e-6 for y in sols):
+            sols.append(z[g].copy())
     sols.sort(key=lambda z: z[0] ** 2 + z[1] ** 2)
     return sols[:max_count]
 
