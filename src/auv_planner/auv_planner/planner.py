@@ -35,7 +35,7 @@ from .extremals import ExtremalInputError, actuated_mask, check_weights, energy_
 from .integrators import Extremal, IntegratorInputError, check_integrator, propagate, split_applies
 from .multiple_shooting import SolveInterrupted, refine_chord, refine_valley, solve_multiple
 from .shooting import euler_error
-from .starts import initial_guesses, isotropic, joint_times, stiffness
+from .starts import chord_roll, initial_guesses, isotropic, joint_times, stiffness
 from .symmetric import Solution, orbit_seeds, solve_symmetric, symmetric_part
 from .time_law import TimeLawError, Trajectory, check_time_law
 
@@ -353,6 +353,8 @@ _REFINE_BAND = 1e-3
 # ~1e-3 on the costlier families of hard goals, e.g. 10 m + 30 deg roll with 0.05 deg of pitch, for
 # the rest of the iteration budget)
 _STALL = 20
+# chord roll (rad) from which a failed first attempt is followed by the loop-then-run starts
+_ROLL_FIRST = math.radians(30.0)
 
 
 def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted, mesh, tol, max_iter, cfg,
@@ -393,6 +395,8 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
     # (measured, rkmk4, roll 20 deg in place: 5.8e-10 at 4 steps per segment, 1.8e-11 at 8), so
     # when the step count is ours, take more steps per segment there.
     x_sym = x_sym_mode and _x_symmetric(D, c, actuation)
+    # a large roll about the chord: the loop-then-run starts when the basic ones fail
+    roll_first = actuation != 'full' and chord_roll(D) >= _ROLL_FIRST
     base_integrator = integrator
     exact_start = actuation == 'full' and isotropic(c)     # the start is the continuous optimum
     solve_kw = {'deadline': budget.deadline, 'cancel': budget.cancel}
@@ -449,20 +453,31 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
     elif auto_steps and x_sym:
         # with a run along x the floor is larger (roll 30 deg, 10 m: 3.8e-8, 1.2e-9 at 8, 16 steps)
         per_seg = 8 if np.linalg.norm(D[:3, 3]) < 0.05 else 32
-    for attempt, want in enumerate(sorted({min(_MAX_SEGMENTS, f * seg0) for f in (1, 2, 4)})[:max_attempts]):
+    levels = sorted({min(_MAX_SEGMENTS, f * seg0) for f in (1, 2, 4)})[:max_attempts]
+    # stages: the basic starts; for a large chord roll, the loop-then-run starts on the same segments
+    # (only when the basic ones failed: in 60 random goals they never beat them, and adding them to the
+    # first batch tripled the median time); then more segments with every start variant
+    stages = [(levels[0], 'basic')] + ([(levels[0], 'roll')] if roll_first else []) + \
+        [(k, 'extra') for k in levels[1:]]
+    for stage_i, (want, stage) in enumerate(stages):
+        attempt = levels.index(want)
         if auto_steps:
             K = want
             steps = max(base_steps, per_seg * K)
             steps = -(-steps // K) * K
         else:
             K = _choose_segments(steps, want)
-        if attempt > 0 and K == prev_K:
+        if stage == 'extra' and K == prev_K:
             continue
         budget.check()
         prev_K = K
         n = steps // K
         s_j = joint_times(K, lam, graded=(mesh == 'graded'))
-        names, m0, G0 = initial_guesses(D, c, actuation, s_j, extra=attempt > 0 or split, loop_first=x_sym)
+        names, m0, G0 = initial_guesses(D, c, actuation, s_j, extra=stage == 'extra' or split, loop_first=x_sym,
+                                        roll_first=stage == 'roll')
+        if stage == 'roll':
+            pick = [i for i, nm in enumerate(names) if 'loop-roll' in nm]
+            names, m0, G0 = [names[i] for i in pick], m0[pick], G0[pick]
         budget.check()
         # coarse first pass (cheap), but never fewer than 32 steps over the horizon; x-symmetric
         # goals: the coarse steps' residual floor (~1e-6) is above the usual coarse tolerance
@@ -470,7 +485,7 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
             n, max(int(cfg['coarse_steps_per_segment']) * (4 if x_sym and not split else 1), -(-32 // K)))
         tol_c = tol if n_coarse == n else (1e-6 if x_sym and not split else 1e-7)
         res = None
-        if exact_start and attempt == 0:
+        if exact_start and stage_i == 0:
             # the closed-form optimum of the continuous problem: a chord refinement with the Jacobian
             # of a quarter of the steps reaches the discrete optimum in 2-3 residual evaluations
             res = refine_chord(m0, G0, cinv, n, integrator, s_j, jac_steps=max(1, n // 4), tol=tol)

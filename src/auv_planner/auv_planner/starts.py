@@ -26,9 +26,14 @@ from auv_msgs_py import se3
 _WIDE_TURN = np.radians(150.0)
 # goals shorter than this (m) also get the rotation-loop starts in the first attempt
 _LOOP_LENGTH = 1.0
+# the loop-then-run start's loop gets at least this share of the run's time in its 'wide' variant:
+# with the time-optimal share a 40 deg roll loop spans ~2 of 32 segments (joints more than pi apart)
+# and the start converges to a costlier family (12 m / 4 m / -3 m with 40 deg roll, 20 deg yaw:
+# 204.95, or no convergence on 32 segments and 204.0007 on 64; with 0.25: 204.0007 on 32)
+_WIDE_LOOP = 0.25
 
 __all__ = ['isotropic', 'stiffness', 'joint_times', 'full_path', 'layer_path', 'fit_momentum', 'initial_guesses',
-           'flip_path', 'symmetric_starts']
+           'flip_path', 'symmetric_starts', 'chord_roll']
 
 
 def isotropic(weights: np.ndarray) -> bool:
@@ -217,12 +222,14 @@ def fit_momentum(G: np.ndarray, s: np.ndarray, weights: np.ndarray, mask: np.nda
 
 
 def initial_guesses(D: np.ndarray, weights: np.ndarray, actuation: str, s: np.ndarray, extra: bool = False,
-                    loop_first: bool = False):
+                    loop_first: bool = False, roll_first: bool = False):
     """Starts for :func:`multiple_shooting.solve_multiple`: ``(names, m0 (S,6), joints0 (S,K+1,4,4))``.
 
     ``extra`` adds the long-roll and roll-by-turns variants (used when the first attempt fails: in
     100 random goals they never gave the lowest cost, but they widen the net).  ``loop_first`` adds
-    the roll-loop-then-run layer paths to the first attempt (goals symmetric about x).
+    the roll-loop-then-run layer paths to the first attempt (goals symmetric about x); ``roll_first``
+    those and the same with a wider loop (:data:`_WIDE_LOOP`) for goals with a large roll about the
+    chord (:func:`chord_roll`).
     """
     mask = np.ones(6, dtype=bool) if actuation == 'full' else np.array([1, 0, 0, 0, 1, 1], dtype=bool)
     names, ms, Gs = [], [], []
@@ -256,11 +263,13 @@ def initial_guesses(D: np.ndarray, weights: np.ndarray, actuation: str, s: np.nd
                 names.append(tag + suffix)
                 ms.append(np.concatenate([weights[0] * U * d, np.zeros(3)]))
                 Gs.append(layer_path(D, s, sigma, tau, **kw))
-            if actuation != 'full' and (extra or loop_first):
-                Gl = layer_path(D, s, sigma, tau, loop_roll=True)
-                names.append(tag + '-loop-roll')
-                ms.append(fit_momentum(Gl, s, weights, mask))
-                Gs.append(Gl)
+            if actuation != 'full' and (extra or loop_first or roll_first):
+                shares = ((None, ''), (_WIDE_LOOP, '-wide')) if roll_first else ((None, ''),)
+                for share, sfx in shares:
+                    Gl = layer_path(D, s, sigma, tau, loop_roll=True, loop_share=share)
+                    names.append(tag + '-loop-roll' + sfx)
+                    ms.append(fit_momentum(Gl, s, weights, mask))
+                    Gs.append(Gl)
             if actuation == 'full':
                 for axis, ax_name in ((1, 'sway'), (2, 'heave')):
                     names.append(f'{tag}-{ax_name}')
@@ -426,3 +435,15 @@ def symmetric_starts(D: np.ndarray, weights: np.ndarray, s: np.ndarray):
             ms.append(fit_momentum(G, s, weights, mask))
             Gs.append(G)
     return names, np.array(ms), np.array(Gs)
+
+
+def chord_roll(D: np.ndarray) -> float:
+    """Angle (rad) of the roll about the chord that the forward layer path makes between its end
+    turns (:func:`layer_path`'s ``w_mid``): what the vehicle must achieve through pitch and yaw alone."""
+    L = float(np.linalg.norm(D[:3, 3]))
+    if L <= 1e-9:
+        return float(np.linalg.norm(se3.so3_log(D[:3, :3])))
+    d = D[:3, 3] / L
+    Ra = _align(np.array([1.0, 0.0, 0.0]), d)
+    Rb = _align(D[:3, 0], d) @ D[:3, :3]
+    return float(np.linalg.norm(se3.so3_log(Ra.T @ Rb)))
