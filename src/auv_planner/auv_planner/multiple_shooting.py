@@ -462,6 +462,8 @@ def orbit_tangent(m: np.ndarray, joints: np.ndarray) -> np.ndarray:
 # refine_valley: singular values (of the column-scaled Jacobian) below these are soft / null
 _SOFT_SIGMA = 1e-3
 _NULL_SIGMA = 1e-11
+# refine_valley gives up when the residual has not halved in this many iterations
+_PATIENCE = 6
 
 
 def refine_valley(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_steps: int, integrator: str,
@@ -524,7 +526,7 @@ def refine_valley(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_ste
     for _ in range(max_iter):
         if not np.isfinite(nrm) or nrm <= tol:
             break
-        if len(history) > 6 and nrm > 0.5 * history[-7]:
+        if len(history) > _PATIENCE and nrm > 0.5 * history[-_PATIENCE - 1]:
             break                  # no progress (a far start, or a fold of the residual): give up
         if (deadline is not None and time.perf_counter() > deadline) or (cancel is not None and cancel()):
             raise SolveInterrupted(nrm, its)

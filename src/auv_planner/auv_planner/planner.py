@@ -349,10 +349,10 @@ class _Budget:
 # refine (at the full step count) only the coarse optima within this fraction of the cheapest one:
 # the coarse costs are within ~1e-6 of the refined ones (RKMK4 at 2 steps per segment)
 _REFINE_BAND = 1e-3
-# the coarse pass stops a start whose residual has not halved in this many iterations (they stall at
-# ~1e-3 on the costlier families of hard goals, e.g. 10 m + 30 deg roll with 0.05 deg of pitch, for
-# the rest of the iteration budget)
-_STALL = 20
+# the coarse pass could stop a start whose residual has not halved in this many iterations; measured
+# on 100 random-weight goals, 20 lost the cheapest family on 4 and the only converging start on 2
+# (stiff weights make Levenberg-Marquardt slow but steady), so it stays off in the general path
+_STALL = None
 # chord roll (rad) from which a failed first attempt is followed by the loop-then-run starts
 _ROLL_FIRST = math.radians(30.0)
 
