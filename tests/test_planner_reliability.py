@@ -171,35 +171,30 @@ def test_out_without_suffix_writes_npz(tmp_path, capfd):
 # ---- the hard goals of the issue ----------------------------------------------------------------------
 
 def test_near_symmetric_goal_converges():
-    """10 m + 30 deg roll with 1 cm of sway (README limitations): converges (residual <= 1e-9) in ~2 s,
-    on a costlier family than the symmetric goal's 122.14 (measured 337.56)."""
+    """10 m + 30 deg roll with 1 cm of sway (issue 13: 337.56 after ~2 s): the symmetric goal's family
+    (122.14), from its extremal rotated about x (test_planner_symmetric)."""
     p = plan(None, _pose([10, 0.01, 0], [30, 0, 0]), time_law=None)
     assert p.converged and p.residual_norm <= 1e-9 and p.endpoint_error <= 1e-9
-    assert p.cost >= 122.1375 * (1 - 1e-3)
+    assert p.cost == pytest.approx(122.1347, abs=2e-3)
 
 
-def test_near_symmetric_goal_answers_by_the_deadline():
-    """10 m + 30 deg roll with 0.05 deg of pitch: converges after ~17 s (J = 152.0, benchmarks/plan.py);
-    with a 3 s deadline the answer is one PlanningTimeout line at the deadline."""
+def test_a_goal_that_cannot_be_solved_in_time_ends_at_the_deadline_with_one_line():
+    """20 m + 179 deg roll with 0.1 deg of pitch: the nearly symmetric two-half-turn family is not
+    reached (README limitations); with a 2 s deadline the answer is one PlanningTimeout line at it."""
     t0 = time.perf_counter()
     with pytest.raises(PlanningTimeout) as e:
-        plan(None, _pose([10, 0, 0], [30, 0.05, 0]), time_law=None, max_time=3.0)
-    assert 3.0 <= time.perf_counter() - t0 < 3.0 + 10.0
-    assert 'max_time=3 s' in str(e.value) and '\n' not in str(e.value)
+        plan(None, _pose([20, 0, 0], [179, 0.1, 0]), time_law=None, max_time=2.0)
+    assert 2.0 <= time.perf_counter() - t0 < 2.0 + 10.0
+    assert 'max_time=2 s' in str(e.value) and 'best residual' in str(e.value) and '\n' not in str(e.value)
 
 
-@pytest.mark.slow
-def test_twenty_metres_with_179_deg_roll_converges_and_honours_the_deadline():
-    """20 m ahead with 179 deg roll: no plan after ~50 s before 'split4' (RKMK4's roll-costate drift
-    left no discrete solution); now it converges (J = 785.43, measured ~8 s: above the 1 s aim, see
-    the README), and a tight deadline ends it with one PlanningTimeout line."""
-    p = plan(None, _pose([20, 0, 0], [179, 0, 0]), time_law=None)
-    assert p.converged and p.residual_norm <= 1e-9 and p.endpoint_error <= 1e-9 and p.integrator == 'split4'
-    assert p.cost <= 785.43
+def test_twenty_metres_with_179_deg_roll_honours_a_tight_deadline():
+    """It converges in ~0.4 s now (test_planner_symmetric); a deadline shorter than that still ends
+    it with one PlanningTimeout line."""
     t0 = time.perf_counter()
     with pytest.raises(PlanningTimeout) as e:
-        plan(None, _pose([20, 0, 0], [179, 0, 0]), time_law=None, max_time=0.3)
-    assert time.perf_counter() - t0 < 0.3 + 10.0
+        plan(None, _pose([20, 0, 0], [179, 0, 0]), time_law=None, max_time=0.02)
+    assert time.perf_counter() - t0 < 0.02 + 10.0
     assert '20.0' in str(e.value) and '\n' not in str(e.value)
 
 

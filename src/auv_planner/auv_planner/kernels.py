@@ -868,11 +868,15 @@ def lu_factor(A, piv):
     """In-place LU factorisation with partial pivoting of ``A (n, n)``: ``P A = L U`` (unit ``L``
     below the diagonal, ``U`` on and above it), row swaps in ``piv (n,)``; False when a pivot is zero.
 
-    For :func:`multiple_shooting.refine_valley`'s dense 100-400 sized systems: the BLAS behind
-    ``np.linalg.solve`` runs them multi-threaded, which on a shared 2-core machine was measured 30x
-    slower (11 ms vs 0.35 ms for n = 192) than this single-threaded loop."""
+    For :func:`multiple_shooting.refine_valley`'s 100-400 sized systems, which are sparse (block
+    bidiagonal with dense columns last): each elimination step updates only the pivot row's nonzero
+    columns in the rows with a nonzero below the pivot (the same arithmetic as the dense loop, zeros
+    skipped; measured ~15x faster at n = 196).  The BLAS behind ``np.linalg.solve`` runs such systems
+    multi-threaded, which on a shared 2-core machine was measured 30x slower (11 ms vs 0.35 ms for
+    n = 192) than a single-threaded dense loop."""
     n = A.shape[0]
     good = True
+    cols = np.empty(n, dtype=np.int64)
     for k in range(n):
         p = k
         big = abs(A[k, k])
@@ -888,11 +892,17 @@ def lu_factor(A, piv):
         if d == 0.0:
             good = False
             continue
+        nc = 0
+        for j in range(k + 1, n):
+            if A[k, j] != 0.0:
+                cols[nc] = j
+                nc += 1
         for i in range(k + 1, n):
-            f = A[i, k] / d
-            A[i, k] = f
-            if f != 0.0:
-                for j in range(k + 1, n):
+            if A[i, k] != 0.0:
+                f = A[i, k] / d
+                A[i, k] = f
+                for q in range(nc):
+                    j = cols[q]
                     A[i, j] -= f * A[k, j]
     return good
 

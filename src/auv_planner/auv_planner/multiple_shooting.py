@@ -32,7 +32,8 @@ from auv_msgs_py import se3
 from . import kernels
 from .integrators import propagate
 
-__all__ = ['MultipleShootingResult', 'SolveInterrupted', 'solve_multiple', 'refine_chord', 'refine_valley', 'orbit_tangent']
+__all__ = ['MultipleShootingResult', 'SolveInterrupted', 'solve_multiple', 'refine_chord', 'refine_valley',
+           'orbit_tangent']
 
 
 class SolveInterrupted(RuntimeError):
@@ -44,8 +45,6 @@ class SolveInterrupted(RuntimeError):
         self.iterations = iterations
 
 _FD_REL = 1e-7
-import os as _os
-_DEBUG = bool(_os.environ.get('AUV_PLANNER_DEBUG'))
 _FD_CENTRAL = 6e-6       # ~ eps^(1/3): central differences, error ~1e-10 relative
 # ad(e_i) for the 6 basis twists: Kmat(mu)[:, i] = ad_{e_i}^T mu.
 _AD_BASIS = se3.ad(np.eye(6))
@@ -520,6 +519,8 @@ def refine_valley(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_ste
     nrm = float(np.linalg.norm(r))
     cost = float(cost[0])
     X = np.linalg.qr(np.random.default_rng(0).standard_normal((n, min(soft_dim, n))))[0]
+    perm = np.concatenate([np.arange(6, n), np.arange(6)])
+    unperm = np.argsort(perm)
     radius = 0.1
     its = 0
     history = [nrm]
@@ -531,14 +532,16 @@ def refine_valley(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_ste
         if (deadline is not None and time.perf_counter() > deadline) or (cancel is not None and cancel()):
             raise SolveInterrupted(nrm, its)
         its += 1
-        J = _dense_jacobian(*(B[0] for B in blocks))
+        # the unknowns reordered (joints, then m: the dense columns last, so that the LU of the
+        # block-bidiagonal Jacobian fills in only within its band, see kernels.lu_factor)
+        J = _dense_jacobian(*(B[0] for B in blocks))[:, perm]
         if not np.all(np.isfinite(J)):
             break
         scale = np.maximum(np.linalg.norm(J, axis=0), 1e-300)
         Js = J / scale
         vo = None
         if symmetric_x:
-            vo = orbit_tangent(m[0], joints[0]) * scale
+            vo = orbit_tangent(m[0], joints[0])[perm] * scale
             vo /= max(np.linalg.norm(vo), 1e-300)
             X = X - np.outer(vo, vo @ X)           # deflated: the other soft directions
         if vo is None:
@@ -578,22 +581,19 @@ def refine_valley(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_ste
             y = lub.solve(np.concatenate([-r, t]))[:n]
             if attempt >= 2:            # far from the valley: damp the step across it as well
                 y = y * 0.5 ** (attempt - 1)
-            mt, jt = _apply(m, joints, (y / scale)[None], use_kernels)
+            mt, jt = _apply(m, joints, (y / scale)[unperm][None], use_kernels)
             rt, nt, ct = resid(mt, jt)
             for _corr in range(4):           # chord corrections across the valley (soft components fixed)
                 if not np.isfinite(nt) or nt <= tol:
                     break
                 yc = lub.solve(np.concatenate([-rt, np.zeros(k)]))[:n]
-                mc, jc = _apply(mt, jt, (yc / scale)[None], use_kernels)
+                mc, jc = _apply(mt, jt, (yc / scale)[unperm][None], use_kernels)
                 rc, nc, cc = resid(mc, jc)
                 if not nc < 0.5 * nt:
                     if nc < nt:
                         mt, jt, rt, nt, ct = mc, jc, rc, nc, cc
                     break
                 mt, jt, rt, nt, ct = mc, jc, rc, nc, cc
-            if _DEBUG:
-                print(f'  valley it {its} try {attempt}: |r| {nrm:.3e} -> {nt:.3e}, sig {np.array2string(sig, precision=2)}, '
-                      f't {np.array2string(t_newton, precision=3)}, radius {radius:.3g}')
             if nt < nrm:
                 accepted = True
                 break

@@ -359,7 +359,7 @@ _ROLL_FIRST = math.radians(30.0)
 
 def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted, mesh, tol, max_iter, cfg,
            budget: _Budget, x_sym_mode: bool = True, auto_integrator: bool = False, split_K: int | None = None,
-           warm_start=None, auto_mesh: bool = False, max_attempts: int = 3) -> Plan:
+           warm_start=None, auto_mesh: bool = False, max_attempts: int = 3, stall: int | None = _STALL) -> Plan:
     """The kinematic plan (paper Steps 1-3): multiple shooting from the starts, lowest cost wins."""
     t_start = budget.t_start
     if warm_start is not None:
@@ -493,7 +493,7 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
                 res = None
         if res is None:
             res = solve_multiple(m0, G0, cinv, n_coarse, integrator, s_j, tol=tol_c,
-                                 max_iter=max_iter * (1 + attempt), stall=_STALL, **solve_kw)
+                                 max_iter=max_iter * (1 + attempt), stall=stall, **solve_kw)
         if actuation == 'full' and not isotropic(c):
             hom = _weight_homotopy(D, c, s_j, n_coarse, integrator, tol_c, max_iter, solve_kw)
             if hom is not None:
@@ -649,7 +649,7 @@ def _solve_about_x(g0, gd, D, c, cinv, actuation, seg_wanted, mesh, auto_mesh, t
     # and the general starts (another family may be cheaper once the symmetry is broken), one attempt
     try:
         gen = _solve(g0, gd, c, cinv, actuation, 'split4', None, True, seg_wanted, mesh, tol, max_iter, cfg, budget,
-                     x_sym_mode=False, max_attempts=1)
+                     x_sym_mode=False, max_attempts=1, stall=10)
         out.append(Solution(gen.start, gen.costate0, None, gen.cost, gen.residual_norm, True, None, 0, 'split4',
                             gen.iterations))
         candidates += gen.candidates

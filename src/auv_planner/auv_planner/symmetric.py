@@ -46,6 +46,10 @@ _FAMILY_RTOL = 1e-3
 _FAMILY_BAND = 5e-3
 # refine_valley only from residuals below this (further away its local model does not hold)
 _VALLEY_RESIDUAL = 1e-3
+# ... and, once an extremal has converged, only for stalled points that may be cheaper: a stalled
+# point's cost is within ~0.1 |r| (relative) of its extremal's (20 m + 179 deg roll, 256 steps: 575.99315
+# at |r| = 2.6e-6 -> 575.993149; 576.00023 at 7.9e-6 -> 576.00040; 576.0318 at 6.7e-4 -> 576.0014)
+_VALLEY_MARGIN = 0.1
 
 
 def _orbit_invariants(m: np.ndarray) -> np.ndarray:
@@ -125,7 +129,10 @@ def solve_symmetric(D0: np.ndarray, c: np.ndarray, cinv: np.ndarray, K: int, n: 
                               patience=None, stall=6, **kw)
         m, G, its = fine.m[0], fine.joints[0], int(res.iterations[i] + fine.iterations[0])
         cost, nrm, conv = float(fine.cost[0]), float(fine.residual_norm[0]), bool(fine.converged[0])
-        if not conv and nrm <= _VALLEY_RESIDUAL:
+        # a stalled point's cost is within ~1e-5 of its extremal's: once one has converged, finish
+        # only those that may be cheaper
+        cheaper = not out or cost < out[0].cost * (1.0 + 1e-6 + _VALLEY_MARGIN * nrm)
+        if not conv and nrm <= _VALLEY_RESIDUAL and cheaper:
             v = refine_valley(m, G, cinv, n, 'split4', s_j, tol=tol, max_iter=30, symmetric_x=True, **kw)
             m, G, its = v.m[0], v.joints[0], its + int(v.iterations[0])
             cost, nrm, conv = float(v.cost[0]), float(v.residual_norm[0]), bool(v.converged[0])
