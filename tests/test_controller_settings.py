@@ -61,11 +61,30 @@ def test_every_guidance_keyword_has_a_setting_and_the_defaults_agree():
             assert yaml_values[f'{law_prefix(law)}.{key}'] == default, (law, key)
 
 
+def test_every_station_keeping_keyword_has_a_setting_and_the_defaults_agree():
+    from auv_controller.settings import STATION_PREFIX
+    from auv_controller.station_keeping import StationKeeping
+    yaml_values = default_settings()
+    sig = inspect.signature(StationKeeping)
+    keywords = {k: p.default for k, p in sig.parameters.items()
+                if k not in ('model', 'limits', 'dt', 'los_params')}           # the core supplies these
+    names = {n.split('.', 1)[1] for n in SETTING_NAMES if n.startswith(STATION_PREFIX + '.')}
+    assert names == set(keywords)
+    for key, default in keywords.items():
+        assert yaml_values[f'{STATION_PREFIX}.{key}'] == default, key
+    cfg = config_from_settings(yaml_values)
+    assert cfg.station_params == {k: yaml_values[f'{STATION_PREFIX}.{k}'] for k in keywords}
+    assert as_config_overrides({'station.yaw_rate': 0.1}) == {'station_params': {'yaw_rate': 0.1}}
+    assert settings_from_config(ControllerConfig(station_params={'yaw_rate': 0.1}))['station.yaw_rate'] == 0.1
+    with pytest.raises(ConfigError, match='station_params.k_z'):
+        settings_from_config(ControllerConfig(station_params={'k_z': 1.0}))
+
+
 def test_controller_config_code_defaults_agree_with_the_yaml():
     code, shipped = ControllerConfig(), ControllerConfig.from_yaml()
     for f in dataclasses.fields(ControllerConfig):
-        if f.name == 'guidance_params':
-            continue                                        # {} = the laws' own defaults (test above)
+        if f.name in ('guidance_params', 'station_params'):
+            continue                                        # {} = the laws' own defaults (tests above)
         a, b = getattr(code, f.name), getattr(shipped, f.name)
         if f.name in ('k3', 'K0'):
             assert np.array_equal(np.broadcast_to(np.asarray(a, float), (6,)), np.asarray(b, float)), f.name

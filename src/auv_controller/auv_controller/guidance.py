@@ -33,13 +33,26 @@ Three laws, selected by name (:func:`make_guidance`):
       ``dpsi_los = -sigma atan(rho_y / Delta)``, ``dtheta_los = sigma atan(rho_z / Delta)``
       (``Delta`` the look-ahead distance, ``sigma`` the sign of the planned surge: the plan may
       drive backwards);
-    * crab compensation from the observer: the sway and heave velocities ``(v_s, w_s)`` at which
-      the unactuated rows balance, ``N_Y(nu_s) + d_hat_Y = 0`` and ``N_Z(nu_s) + d_hat_Z = 0``
-      (one damped Newton step per control step, warm started; this includes the sway and heave
-      force the plan's ``tau*`` needs but cannot get, e.g. the net buoyancy and the centripetal
-      force of a turn), give the heading and pitch offsets that keep the *course* on the path:
-      ``dpsi_c = -atan(v_s / u)``, ``dtheta_c = atan(w_s / u)``.  With ``crab='measured'`` the
-      measured ``v, w`` are used instead (no observer needed), with ``crab='none'`` none;
+    * crab compensation from the observer: the sway velocity ``v_s`` at which the unactuated sway
+      row balances, ``N_Y(nu_s) + d_hat_Y = 0`` (one damped Newton step per control step, warm
+      started; this includes the sway force the plan's ``tau*`` needs but cannot get, e.g. the
+      centripetal force of a turn), gives the heading offset that keeps the *course* on the path:
+      ``dpsi_c = -atan(v_s / u)``.  With ``crab='measured'`` the measured ``v`` is used instead (no
+      observer needed), with ``crab='none'`` none;
+    * pitch trim for the net heave force (``trim='pitch'``, default): the pitch offset ``delta`` from
+      the reference at which the heave row balances while the vehicle moves along the reference x
+      axis at ``u_ref`` with its nose pitched by ``delta`` (body velocity ``Ry(delta)^T (u_ref, v_s,
+      0)``, body acceleration ``Ry(delta)^T a*``, down vector ``k = Ry(delta)^T Rz(dpsi)^T R*^T e3``):
+      ``F(delta) = N_Z(nu_b, k) + d_hat_Z - (M nu_b')_Z = 0``, hydrostatics, hull lift and cross-flow
+      drag against the net buoyancy, the heave disturbance and the planned acceleration.  At rest it
+      is the hover tilt ``(W - B) cos(theta) + d_Z = 0`` (44.4 deg nose down on the paper's +5 N),
+      at cruise an angle of attack of a few degrees; one damped Newton step per control step on the
+      branch with ``dF/ddelta < 0`` (nose down when buoyant: never the mirror root), ``|theta|``
+      bounded so that the hydrostatic pitch moment leaves ``trim_moment_margin`` of ``M_max``, and
+      at most ``trim_reverse_max`` against the buoyancy.  ``trim='crab'`` (the law before issue 12):
+      the heave crab velocity ``w_s`` of ``N_Z + d_hat_Z = 0`` at ``u_ref`` and ``dtheta_c = atan(w_s /
+      u)`` instead, a flight-path angle that at low speed (``u_min`` floor) is not the tilt the
+      buoyancy needs;
     * attitude loop on SO(3): ``omega_ref = R^T R_d omega* - k_R log(R_d^T R)``, of which ``q`` and
       ``r`` are used (roll is unactuated and passively stable, ``z_G > 0``);
     * surge: ``u_ref = u* - sat(k_x x_b)`` with ``x_b`` the along-body position error
@@ -49,23 +62,19 @@ Three laws, selected by name (:func:`make_guidance`):
     The offsets are clipped (``psi_max``, ``theta_max``) and the surge correction saturates at
     ``du_max``; below ``u_min`` the crab angles use ``u_min`` (a crab angle is meaningless at rest).
 
-    Holding the goal (the reference at rest, ``V* = V*' = 0``).  A torpedo-shaped vehicle with only
-    X, M, N cannot produce a vertical or lateral force at rest other than by thrust along its axis,
-    and REMUS is 7 N positively buoyant: hovering would need the nose straight down and a pitch
-    moment of ``z_G W = 5.9 N m`` (> 4.83 N m available).  It can hold depth only while moving
-    (hull lift and cross-flow drag at an angle of attack).  So while the reference holds the goal
-    the law tracks a virtual target instead (``hold_mode``):
+    Holding the goal (the reference at rest, ``V* = V*' = 0``).  By default the controller core
+    hands the hold to the station keeper (``station_keeping.py``: a pitched hover, heading
+    turning) and runs this law with ``hold_mode='none'`` only to blend out of; with the core's
+    ``hold='guidance'`` this law holds the goal itself (``hold_mode``):
 
     * ``'loiter'`` (default): the point of a horizontal circle of radius ``loiter_radius`` around
       the goal nearest the vehicle, moving along it at ``loiter_speed``, turning the way the vehicle
-      already goes round the goal; depth is held by the LOS and crab terms above;
+      already goes round the goal; depth is held by the LOS and trim terms above (the station
+      keeper uses this where no hover exists: ``calm``);
     * ``'shuttle'``: back and forth along the goal's x axis at ``+-u_hold``, reversing when the
       along-track error leaves ``+-hold_band`` (each reversal flips the pitch, slowly: the vehicle
       loses depth meanwhile);
     * ``'none'``: the law as during the manoeuvre, with a zero reference twist.
-
-    The position error while holding is then about the loiter radius the yaw authority allows
-    (measured: 1.3-1.5 m on the paper's disturbances).
 
 All laws return ``(V_ref (6,), V_ref_dot (6,))``.  The feed-forward ``V_ref_dot`` is the plan's
 ``V*'`` (the correction's own derivative is left to the feedback, as in LOS practice).
@@ -79,7 +88,8 @@ import numpy as np
 
 from auv_msgs_py import se3
 
-__all__ = ['model_N', 'PaperLiteral', 'FullPoseFeedback', 'UnderactuatedLOS', 'make_guidance', 'GUIDANCE_NAMES']
+__all__ = ['model_N', 'trim_pitch_bound', 'PaperLiteral', 'FullPoseFeedback', 'UnderactuatedLOS', 'make_guidance',
+           'GUIDANCE_NAMES']
 
 GUIDANCE_NAMES = ('paper', 'pose-full', 'los')
 _JAC_EVERY = 10       # control steps between refreshes of the crab solve's Jacobian
@@ -100,6 +110,18 @@ def model_N(model, nu, R) -> list[float]:
         nu_f = nu.tolist() if type(nu) is np.ndarray and nu.dtype == np.float64 else [float(x) for x in nu]
         return list(fast(nu_f, (float(k[0]), float(k[1]), float(k[2]))))
     return np.asarray(model.N(np.asarray(nu, dtype=float), np.asarray(R, dtype=float)), dtype=float).tolist()
+
+
+def trim_pitch_bound(model, pitch_max: float, moment_margin: float) -> float:
+    """Largest ``|theta|`` whose hydrostatic pitch moment ``|W z_G - B z_B| sin(theta)`` leaves
+    ``moment_margin`` of the vehicle's ``M_max`` (and at most ``pitch_max``) [rad]."""
+    p = getattr(model, 'params', None)
+    if p is None:
+        return pitch_max
+    wz = abs(p.W * p.z_G - p.B * p.z_B)
+    if wz == 0.0:
+        return pitch_max
+    return min(pitch_max, math.asin(min(1.0, max(0.0, p.M_max - moment_margin) / wz)))
 
 
 def _positive(name: str, value, allow_zero: bool = False) -> float:
@@ -190,6 +212,15 @@ class UnderactuatedLOS:
         Shuttle speed while holding the goal [m/s] (0: no shuttle, surge on the position error only).
     hold_band : float
         Half width of the shuttle's hysteresis band along the goal's x axis [m].
+    trim : ``'pitch'`` | ``'crab'``
+        How the heave row is balanced: the pitch trim (module docstring) or the heave crab angle.
+    trim_max, trim_moment_margin : float
+        Bounds of the trimmed pitch: ``|theta| <= trim_max`` [rad] and the hydrostatic pitch moment
+        ``|W z_G - B z_B| sin(theta) <= M_max - trim_moment_margin`` [N m].
+    trim_step : float
+        Largest change of the trim per control step [rad].
+    trim_reverse_max : float
+        Largest trim against the buoyancy (nose up when buoyant) [rad].
     """
 
     name = 'los'
@@ -198,7 +229,8 @@ class UnderactuatedLOS:
                  psi_max: float = math.radians(60.0), theta_max: float = math.radians(35.0), u_min: float = 0.3,
                  crab: str = 'observer', hold_mode: str = 'loiter', u_hold: float = 0.3, hold_band: float = 0.3,
                  loiter_radius: float = 1.0, loiter_speed: float = 0.2, crab_time_constant: float = 1.0,
-                 dt: float = 0.05):
+                 dt: float = 0.05, trim: str = 'pitch', trim_max: float = math.radians(60.0),
+                 trim_moment_margin: float = 0.5, trim_step: float = 0.05, trim_reverse_max: float = 0.17):
         self.lookahead = _positive('lookahead', lookahead)
         self.k_x = _positive('k_x', k_x, allow_zero=True)
         self.du_max = _positive('du_max', du_max, allow_zero=True)
@@ -222,6 +254,16 @@ class UnderactuatedLOS:
         self._crab_alpha = 1.0 if self.crab_time_constant == 0.0 else 1.0 - math.exp(-self.dt / self.crab_time_constant)
         self.u_hold = _positive('u_hold', u_hold, allow_zero=True)
         self.hold_band = _positive('hold_band', hold_band, allow_zero=True)
+        if trim not in ('pitch', 'crab'):
+            raise ValueError(f"guidance parameter trim must be 'pitch' or 'crab', got {trim!r}")
+        self.trim = trim
+        self.trim_max = _positive('trim_max', trim_max)
+        if self.trim_max >= math.pi / 2:
+            raise ValueError(f'guidance parameter trim_max must be < pi/2, got {trim_max!r}')
+        self.trim_moment_margin = _positive('trim_moment_margin', trim_moment_margin, allow_zero=True)
+        self.trim_step = _positive('trim_step', trim_step)
+        self.trim_reverse_max = _positive('trim_reverse_max', trim_reverse_max, allow_zero=True)
+        self._trim_bound = {}      # model id -> pitch bound from its moment budget
         self.reset()
 
     def reset(self) -> None:
@@ -229,6 +271,9 @@ class UnderactuatedLOS:
         self._crab_f = (0.0, 0.0)  # its low-passed value
         self._jac = None           # its chord Jacobian (inverse), refreshed every _JAC_EVERY calls
         self._calls = 0
+        self._delta = 0.0          # pitch trim (warm start)
+        self._dz_f = 0.0
+        self._trim_init = False
         self._shuttle = 0.0        # hold shuttle direction: 0 (not holding), +1, -1
         self._loiter_dir = 0.0     # loiter direction: 0 (not holding), +1 clockwise seen from above (NED), -1
         self.last = {}             # diagnostics of the latest call (offsets, crab velocities)
@@ -268,6 +313,62 @@ class UnderactuatedLOS:
         w = _clip(w - _clip(i10 * r1 + i11 * r2, _CRAB_STEP), vmax)
         self._vw = (v, w)
         return v, w
+
+    def _pitch_trim(self, nu, k_star, dpsi, u_ref, v_s, a_ref, d_hat, model) -> float:
+        """Pitch offset delta from the reference attitude at which the heave row balances (one Newton step).
+
+        The vehicle moves along the reference x axis at ``u_ref`` with its nose pitched by ``delta``:
+        body velocity ``Ry(delta)^T (u_ref, v_s, 0)``, body acceleration ``Ry(delta)^T a_ref``; the down
+        vector ``k = Ry(delta)^T Rz(dpsi)^T R*^T e3``.  Residual
+        ``F(delta) = N_Z(nu_b, k) + d_Z - (M nu_b')_Z``: hydrostatics, hull lift and cross-flow drag
+        against the net heave force and the planned acceleration.  At rest it is the hover balance
+        ``(W - B) cos(theta) + d_Z = 0``; at speed a small angle of attack.
+        """
+        dZ = 0.0 if d_hat is None else float(d_hat[2])
+        self._dz_f += self._crab_alpha * (dZ - self._dz_f) if self._trim_init else 0.0
+        if not self._trim_init:
+            self._dz_f = dZ
+            self._trim_init = True
+        dz = self._dz_f
+        cp, sp = math.cos(dpsi), math.sin(dpsi)
+        kx = cp * k_star[0] + sp * k_star[1]
+        ky = -sp * k_star[0] + cp * k_star[1]
+        kz = k_star[2]
+        M = model.M
+        m20, m22, m24 = float(M[2, 0]), float(M[2, 2]), float(M[2, 4])
+        ax, az, aq = float(a_ref[0]), float(a_ref[2]), float(a_ref[4])
+        p, q, r = float(nu[3]), float(nu[4]), float(nu[5])
+
+        def F(dl):
+            c, s = math.cos(dl), math.sin(dl)
+            nb = (c * u_ref, v_s, s * u_ref, p, q, r)
+            k = (c * kx - s * kz, ky, s * kx + c * kz)
+            abx, abz = c * ax - s * az, s * ax + c * az
+            return model_N(model, nb, ((0, 0, 0), (0, 0, 0), k))[2] + dz - (m20 * abx + m22 * abz + m24 * aq)
+
+        dl = self._delta
+        f0 = F(dl)
+        h = 1e-4
+        d = (F(dl + h) - f0) / h
+        # The branch with dF/ddelta < 0 (nose down when buoyant, up when heavy): never the mirror root.
+        d = min(d, -1.0) if math.isfinite(d) else -1.0
+        dl -= _clip(f0 / d, self.trim_step)
+        # Pitch bound from the moment budget (absolute pitch ~ plan pitch + delta).
+        bound = self._trim_bound.get(id(model))
+        if bound is None:
+            bound = self._trim_bound[id(model)] = trim_pitch_bound(model, self.trim_max, self.trim_moment_margin)
+        th_p = math.asin(max(-1.0, min(1.0, -kx)))  # plan pitch (k_x = -sin(theta))
+        lo, hi = -bound - th_p, bound - th_p
+        # Against the buoyancy (nose up when buoyant) at most trim_reverse_max: braking at low speed
+        # would otherwise flip the nose up just before the hold needs it down.
+        mp = getattr(model, 'params', None)
+        if mp is None or mp.W <= mp.B:
+            hi = min(hi, self.trim_reverse_max)
+        else:
+            lo = max(lo, -self.trim_reverse_max)
+        dl = lo if dl < lo else (hi if dl > hi else dl)
+        self._delta = dl
+        return dl
 
     def reference(self, g, nu, g_star, V_star, V_star_dot, d_hat=None, model=None):
         # any() of the floats: the same test as np.any (NaN counts as nonzero), without numpy's reduction.
@@ -349,7 +450,11 @@ class UnderactuatedLOS:
             self._crab_f = (v_s, w_s)
         u_eff = sigma * max(abs(u_ref), self.u_min) if abs(u_ref) < self.u_min else u_ref
         dpsi = _clip(dpsi_los - math.atan(v_s / u_eff), self.psi_max)
-        dth = _clip(dth_los + math.atan(w_s / u_eff), self.theta_max)
+        if self.trim == 'pitch' and model is not None:
+            delta = self._pitch_trim(nu, (b20, b21, b22), dpsi, u_ref, v_s, V_star_dot, d_hat, model)
+            dth = _clip(dth_los, self.theta_max) + delta
+        else:
+            dth = _clip(dth_los + math.atan(w_s / u_eff), self.theta_max)
         # R_d = R* Rz(dpsi) Ry(dth);  Rz Ry = [[cp ct, -sp, cp st], [sp ct, cp, sp st], [-st, 0, ct]].
         cp, sp, ct, st = math.cos(dpsi), math.sin(dpsi), math.cos(dth), math.sin(dth)
         q00, q01, q02 = cp * ct, -sp, cp * st

@@ -4,7 +4,9 @@
 ``controller_node`` parameter (``auv_msgs_py.params.ParamSpec``: type, description, range, choices,
 read-only): the gains per axis as double arrays (``k3``, ``K0``), the switches, and each guidance
 law's settings under the law's namespace (``los.lookahead``, ``los.hold_mode``, ...,
-``pose_full.k_p``).  Their defaults live in ``config/controller_node.yaml`` (CONVENTIONS.md,
+``pose_full.k_p``), and the station keeper's under ``station.`` (``station.yaw_rate``, ...:
+``ControllerConfig.station_params``, the keywords of ``station_keeping.StationKeeping``).  Their
+defaults live in ``config/controller_node.yaml`` (CONVENTIONS.md,
 "Parameters"); the batch runner reads the same file (:func:`default_settings`), so the node and
 the batch loop start from one set of numbers.
 
@@ -31,7 +33,7 @@ from auv_msgs_py.params import ParameterError, ParamSpec, load_defaults, validat
 from .core import ConfigError, ControllerConfig
 from .guidance import GUIDANCE_NAMES
 
-__all__ = ['SETTINGS', 'SETTING_NAMES', 'NODE_NAME', 'default_settings', 'config_from_settings',
+__all__ = ['SETTINGS', 'SETTING_NAMES', 'STATION_PREFIX', 'NODE_NAME', 'default_settings', 'config_from_settings',
            'settings_from_config', 'as_config_overrides', 'law_prefix']
 
 NODE_NAME = 'controller_node'
@@ -79,9 +81,51 @@ SETTINGS: tuple[ParamSpec, ...] = (
               'only)', low=0.0, high=10.0),
     ParamSpec('los.hold_band', 'double', "half width of the shuttle's band along the goal's x axis [m]", low=0.0,
               high=1e3),
+    ParamSpec('los.trim', 'string', "pitch: trim the pitch for the net heave force (buoyancy, d_hat_Z, planned "
+              "acceleration); crab: the heave crab angle instead", choices=('pitch', 'crab')),
+    ParamSpec('los.trim_max', 'double', 'bound of the trimmed pitch [rad]', low=0.0, high=_HALF_TURN, low_open=True,
+              check=_below_half_turn),
+    ParamSpec('los.trim_moment_margin', 'double', 'share of M_max the hydrostatic pitch moment of the trim leaves '
+              'free [N m]', low=0.0, high=100.0),
+    ParamSpec('los.trim_reverse_max', 'double', 'largest trim against the buoyancy (nose up when buoyant) [rad]',
+              low=0.0, high=_HALF_TURN, check=_below_half_turn),
+    ParamSpec('los.trim_step', 'double', 'largest change of the pitch trim per control step [rad]', low=0.0,
+              high=1.0, low_open=True),
     ParamSpec('pose_full.k_p', 'double', 'pose feedback gain of the fully actuated law [1/s]', low=0.0, high=100.0,
               low_open=True),
+    ParamSpec('hold', 'string', 'what the vehicle does once the reference holds the goal: auto (station '
+              'underactuated, guidance fully actuated), station (station keeping) or guidance (the law\'s own hold)',
+              choices=('auto', 'station', 'guidance')),
+    ParamSpec('station.mode', 'string', 'station keeping: hover (pitched, heading turning), loiter, or auto (hover '
+              'where the tilt can balance heave and buoyancy)', choices=('auto', 'hover', 'loiter')),
+    ParamSpec('station.yaw_rate', 'double', 'heading turn rate while hovering [rad/s] (the body-fixed sway drift '
+              'circles at v / yaw_rate)', low=-1.0, high=1.0),
+    ParamSpec('station.k_x', 'double', 'along-body position gain of the hover [1/s]', low=0.0, high=100.0),
+    ParamSpec('station.du_max', 'double', 'saturation of the hover surge reference [m/s]', low=0.0, high=10.0),
+    ParamSpec('station.omega_z', 'double', 'natural frequency of the body-z position loop through the tilt '
+              '[rad/s]', low=0.0, high=100.0, low_open=True),
+    ParamSpec('station.zeta_z', 'double', 'damping ratio of that loop', low=0.0, high=10.0),
+    ParamSpec('station.f_z_max', 'double', 'bound of the heave force that loop asks for [N]', low=0.0, high=1e3),
+    ParamSpec('station.k_i', 'double', 'depth-integral gain [1/s]', low=0.0, high=10.0),
+    ParamSpec('station.i_max', 'double', 'bound of the depth integral term k_i int(e_z) [m]', low=0.0, high=100.0),
+    ParamSpec('station.k_R', 'double', 'tilt gain of the hover [1/s]', low=0.0, high=100.0, low_open=True),
+    ParamSpec('station.pitch_max', 'double', 'bound of the hover tilt [rad]', low=0.0, high=_HALF_TURN,
+              low_open=True),
+    ParamSpec('station.moment_margin', 'double', 'share of M_max the hover tilt\'s hydrostatic pitch moment '
+              'leaves free [N m]', low=0.0, high=100.0),
+    ParamSpec('station.blend_time', 'double', 'blend from the tracking reference into the hold [s] (0: at once)',
+              low=0.0, high=1e3),
+    ParamSpec('station.filter_time', 'double', 'low-pass time constant of d_hat for the tilt [s]', low=0.0,
+              high=1e3),
+    ParamSpec('station.decision_time', 'double', 'averaging time of d_hat_Z for the hover/loiter decision [s]',
+              low=0.0, high=1e4),
+    ParamSpec('station.decision_margin', 'double', 'heave-force margin of that decision [N] (< 0: hover even a '
+              'little short of the balance)', low=-1e3, high=1e3),
+    ParamSpec('station.loiter_radius', 'double', 'loiter circle where no hover exists [m]', low=0.0, high=1e3,
+              low_open=True),
+    ParamSpec('station.loiter_speed', 'double', 'speed along that circle [m/s]', low=0.0, high=10.0, low_open=True),
 )
+STATION_PREFIX = 'station'     # station.<x>: StationKeeping keyword x (ControllerConfig.station_params)
 SETTING_NAMES = tuple(s.name for s in SETTINGS)
 _BY_NAME = {s.name: s for s in SETTINGS}
 _TOP = tuple(n for n in SETTING_NAMES if '.' not in n)
@@ -118,11 +162,15 @@ def config_from_settings(values: Mapping[str, Any], origin: str = f'{NODE_NAME} 
         raise ConfigError(f'{origin}: no value for controller setting(s) {", ".join(missing)}')
     top = {n: values[n] for n in _TOP}
     gp: dict[str, dict] = {}
+    sp: dict[str, Any] = {}
     for name in SETTING_NAMES:
         if '.' in name:
             prefix, key = name.split('.', 1)
-            gp.setdefault(_LAW_OF_PREFIX[prefix], {})[key] = values[name]
-    return ControllerConfig.from_dict(dict(top, guidance_params=gp), origin=origin)
+            if prefix == STATION_PREFIX:
+                sp[key] = values[name]
+            else:
+                gp.setdefault(_LAW_OF_PREFIX[prefix], {})[key] = values[name]
+    return ControllerConfig.from_dict(dict(top, guidance_params=gp, station_params=sp), origin=origin)
 
 
 def settings_from_config(config: ControllerConfig, origin: str = 'controller settings') -> dict[str, Any]:
@@ -142,6 +190,12 @@ def settings_from_config(config: ControllerConfig, origin: str = 'controller set
                 raise ConfigError(f'{origin}: guidance_params.{law}.{key} is not a controller setting '
                                   f'(known: {", ".join(n for n in SETTING_NAMES if "." in n)})')
             out[name] = value
+    for key, value in config.station_params.items():
+        name = f'{STATION_PREFIX}.{key}'
+        if name not in _BY_NAME:
+            raise ConfigError(f'{origin}: station_params.{key} is not a controller setting '
+                              f'(known: {", ".join(n for n in SETTING_NAMES if n.startswith(STATION_PREFIX + "."))})')
+        out[name] = value
     try:
         return {n: validate_value(_BY_NAME[n], out[n]) for n in SETTING_NAMES}
     except ParameterError as exc:
@@ -172,7 +226,10 @@ def as_config_overrides(overrides: Mapping[str, Any] | None, origin: str = 'cont
             prefix, sub = key.split('.', 1)
             if key not in _BY_NAME:
                 raise ConfigError(f'{origin}: unknown controller setting {key!r}')
-            out.setdefault('guidance_params', {}).setdefault(_LAW_OF_PREFIX[prefix], {})[sub] = value
+            if prefix == STATION_PREFIX:
+                out.setdefault('station_params', {})[sub] = value
+            else:
+                out.setdefault('guidance_params', {}).setdefault(_LAW_OF_PREFIX[prefix], {})[sub] = value
         elif key == 'guidance_params':
             if not isinstance(value, Mapping):
                 raise ConfigError(f'{origin}: guidance_params must be a mapping, got {value!r}')
@@ -180,6 +237,10 @@ def as_config_overrides(overrides: Mapping[str, Any] | None, origin: str = 'cont
                 if not isinstance(params, Mapping):
                     raise ConfigError(f'{origin}: guidance_params.{law} must be a mapping, got {params!r}')
                 out.setdefault('guidance_params', {}).setdefault(law, {}).update(params)
+        elif key == 'station_params':
+            if not isinstance(value, Mapping):
+                raise ConfigError(f'{origin}: station_params must be a mapping, got {value!r}')
+            out.setdefault('station_params', {}).update(value)
         else:
             out[key] = value
     return out
