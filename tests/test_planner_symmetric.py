@@ -188,3 +188,19 @@ def test_isotropic_fully_actuated_single_shooting_equals_the_multiple_shooting_s
         assert p1.segments == 1 and p4.segments == 4 and p1.iterations <= 3
         assert p1.residual_norm <= 1e-10 and p1.endpoint_error <= 1e-10
         assert p1.cost == pytest.approx(p4.cost, rel=1e-12)
+
+
+def test_nearly_symmetric_goal_with_the_integrator_and_steps_given():
+    """planner_node passes integrator 'rkmk4' and 128 steps: the symmetric goal is solved with
+    'split4' and the nearly symmetric one with RKMK4 from its rotated extremal."""
+    p = plan(None, _pose([10, 0, 0], [30, 0.05, 0]), integrator='rkmk4', steps=128, time_law=None)
+    assert p.integrator == 'rkmk4' and p.steps == 128 and p.residual_norm <= 1e-9
+    assert p.cost == pytest.approx(122.1358, abs=2e-3) and 'orbit' in p.start
+
+
+def test_exactly_symmetric_goal_with_rkmk4_given_says_why():
+    """RKMK4's roll-costate drift leaves a symmetric goal's discrete system without a solution below
+    the tolerance; an in-place roll (no run to roll before) fails with the reason, not a crash."""
+    from auv_planner.planner import PlanningError
+    with pytest.raises(PlanningError, match='symmetric about body x'):
+        plan(None, _pose([0, 0, 0], [90, 0, 0]), integrator='rkmk4', steps=128, time_law=None)

@@ -368,8 +368,9 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
         if warm is not None:
             return warm
     D = se3.inverse(g0) @ gd
-    if x_sym_mode and auto_integrator and auto_steps and actuation != 'full' and split_applies(cinv):
-        p = _solve_about_x(g0, gd, D, c, cinv, actuation, seg_wanted, mesh, auto_mesh, tol, max_iter, cfg, budget)
+    if x_sym_mode and actuation != 'full' and split_applies(cinv):
+        p = _solve_about_x(g0, gd, D, c, cinv, actuation, None if auto_integrator else integrator,
+                           None if auto_steps else steps, seg_wanted, mesh, auto_mesh, tol, max_iter, cfg, budget)
         if p is not None:
             return p
     lam = stiffness(D, c, actuation)
@@ -477,6 +478,8 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
                                         roll_first=stage == 'roll')
         if stage == 'roll':
             pick = [i for i, nm in enumerate(names) if 'loop-roll' in nm]
+            if not pick:            # no run to roll before (an in-place goal): nothing new to try
+                continue
             names, m0, G0 = [names[i] for i in pick], m0[pick], G0[pick]
         budget.check()
         # coarse first pass (cheap), but never fewer than 32 steps over the horizon; x-symmetric
@@ -596,29 +599,54 @@ _MIN_ROLL = 1e-3
 _SYM_STEPS_PER_SEGMENT = 8       # 'split4': its error constant is ~10x RKMK4's
 
 
-def _solve_about_x(g0, gd, D, c, cinv, actuation, seg_wanted, mesh, auto_mesh, tol, max_iter, cfg, budget):
+def _solve_about_x(g0, gd, D, c, cinv, actuation, integrator, steps, seg_wanted, mesh, auto_mesh, tol, max_iter, cfg,
+                   budget):
     """Goals symmetric or nearly symmetric about body x (:mod:`symmetric`): ``None`` when ``D`` is not
-    one, or when no extremal converged (the general path then runs)."""
+    one, or when no extremal converged (the general path then runs).  ``integrator``, ``steps``: the
+    caller's (``None``: ours).  An exactly symmetric goal needs ``'split4'`` (with RKMK4 or the paper's
+    scheme it has no discrete solution: the general path says so); a nearly symmetric one is solved
+    with the caller's integrator from the ``'split4'`` extremals of the symmetric goal."""
     D0, delta, eps = symmetric_part(D)
     phi = abs(float(se3.so3_log(D0[:3, :3])[0]))
+    exact = eps <= 1e-10
     if eps > _NEAR_SYMMETRIC or phi < _MIN_ROLL:
         return None
     L = abs(float(D0[0, 3]))
     tol = tol * max(1.0, L / 100.0)
     lam = stiffness(D0, c, actuation)
     K = max(seg_wanted, int(min(_MAX_SEGMENTS // 2, math.ceil(lam / 2.0))))
+    if steps is not None:
+        K = _choose_segments(steps, K)
     # the symmetric families turn in the middle of the run (roll during it, two half-turns) or in
     # loops: the uniform mesh resolves them better than the graded one (measured, 20 m + 179 deg roll:
     # cost error 8e-7 against 1.2e-5 at 256 steps; 40 m + 90 deg: the graded mesh ends 0.5 % higher)
     graded = (mesh == 'graded') if not auto_mesh else lam > 2 * K
-    n = max(_SYM_STEPS_PER_SEGMENT, -(-int(cfg['steps']) // K))
+    n = max(_SYM_STEPS_PER_SEGMENT, -(-int(cfg['steps']) // K)) if steps is None else steps // K
+    # the symmetric goal's extremals with 'split4' (at >= 8 steps a segment: its error constant is ~10x
+    # RKMK4's), the actual goal's with the integrator asked for (ours: 'split4', c_q = c_r)
+    n_sym = n if integrator in (None, 'split4') else max(n, _SYM_STEPS_PER_SEGMENT)
+    integ = 'split4' if integrator is None else integrator
     kw = {'deadline': budget.deadline, 'cancel': budget.cancel}
-    sols = solve_symmetric(D0, c, cinv, K, n, graded, tol, **kw)
+    sols = solve_symmetric(D0, c, cinv, K, n_sym, graded, tol, **kw)
     if not sols:
         return None
     candidates = [{'start': x.name, 'cost': x.cost, 'converged': True} for x in sols]
-    if eps <= 1e-10:
+    if exact and integ == 'split4':
         return _plan_from(g0, gd, c, cinv, actuation, sols[0], budget.t_start, candidates, len(sols))
+    if exact:
+        # RKMK4 or the paper's scheme asked for: their roll-costate drift leaves the discrete system
+        # of a symmetric goal without an exact solution unless it is below the tolerance; Newton from
+        # the 'split4' extremals, and if that does not converge the general path (which says why)
+        ms_ = np.array([x.m for x in sols])
+        res = solve_multiple(ms_, np.array([x.joints for x in sols]), cinv, n, integ, sols[0].s_j, tol=tol,
+                             max_iter=max_iter, patience=None, stall=10, **kw)
+        ok = np.flatnonzero(res.converged)
+        if ok.size == 0:
+            return None             # the general path (it may find a family whose drift is below tol)
+        i = int(ok[np.argmin(res.cost[ok])])
+        sol = Solution(sols[i].name, res.m[i], res.joints[i], float(res.cost[i]), float(res.residual_norm[i]), True,
+                       sols[i].s_j, n, integ, int(res.iterations[i]) + sols[i].iterations)
+        return _plan_from(g0, gd, c, cinv, actuation, sol, budget.t_start, candidates, len(sols))
     # nearly symmetric: the symmetric extremals rotated about x to the stationary points of the
     # first-order cost change, then Newton on the actual goal
     names, ms, Gs = [], [], []
@@ -628,7 +656,7 @@ def _solve_about_x(g0, gd, D, c, cinv, actuation, seg_wanted, mesh, auto_mesh, t
         ms.append(m)
         Gs.append(G)
     s_j = sols[0].s_j
-    res = solve_multiple(np.concatenate(ms), np.concatenate(Gs), cinv, n, 'split4', s_j, tol=tol, max_iter=max_iter,
+    res = solve_multiple(np.concatenate(ms), np.concatenate(Gs), cinv, n, integ, s_j, tol=tol, max_iter=max_iter,
                          patience=None, stall=10, **kw)
     if not res.converged.any():
         # extremals with an internal turn (soft directions) stall: Newton on the valley, from the seed
@@ -636,21 +664,21 @@ def _solve_about_x(g0, gd, D, c, cinv, actuation, seg_wanted, mesh, auto_mesh, t
         for i in sorted(range(len(names)), key=lambda i: (i % 2, res.residual_norm[i]))[:2]:
             if res.residual_norm[i] > 1e-3:
                 continue
-            v = refine_valley(res.m[i], res.joints[i], cinv, n, 'split4', s_j, tol=tol, max_iter=30, **kw)
+            v = refine_valley(res.m[i], res.joints[i], cinv, n, integ, s_j, tol=tol, max_iter=30, **kw)
             res.m[i], res.joints[i], res.cost[i] = v.m[0], v.joints[0], v.cost[0]
             res.residual_norm[i], res.converged[i] = v.residual_norm[0], v.converged[0]
             res.iterations[i] += v.iterations[0]
             if v.converged[0]:
                 break
     out = [Solution(names[i], res.m[i], res.joints[i], float(res.cost[i]), float(res.residual_norm[i]), True, s_j, n,
-                    'split4', int(res.iterations[i])) for i in np.flatnonzero(res.converged)]
+                    integ, int(res.iterations[i])) for i in np.flatnonzero(res.converged)]
     candidates = [{'start': names[i], 'cost': float(res.cost[i]), 'converged': bool(res.converged[i])}
                   for i in range(len(names))]
     # and the general starts (another family may be cheaper once the symmetry is broken), one attempt
     try:
-        gen = _solve(g0, gd, c, cinv, actuation, 'split4', None, True, seg_wanted, mesh, tol, max_iter, cfg, budget,
-                     x_sym_mode=False, max_attempts=1, stall=10)
-        out.append(Solution(gen.start, gen.costate0, None, gen.cost, gen.residual_norm, True, None, 0, 'split4',
+        gen = _solve(g0, gd, c, cinv, actuation, integ, steps, steps is None, seg_wanted, mesh, tol, max_iter, cfg,
+                     budget, x_sym_mode=False, max_attempts=1, stall=10)
+        out.append(Solution(gen.start, gen.costate0, None, gen.cost, gen.residual_norm, True, None, 0, integ,
                             gen.iterations))
         candidates += gen.candidates
     except SolveInterrupted:
