@@ -96,6 +96,7 @@ _D0, _D1, _D2, _D3 = 1 / 12, 1 / 720, 1 / 30240, 1 / 1209600
 _D4, _D5, _D6, _D7 = 1 / 47900160, 691 / 1307674368000, 1 / 74724249600, 3617 / 10670622842880000
 _FD_REL = 1e-7
 _FD_CENTRAL = 6e-6      # ~ eps^(1/3): central differences, error ~1e-10 relative
+_FD_FIVE = 7e-4         # ~ eps^(1/5): the five-point stencil, error ~1e-12 relative
 
 
 @_jit
@@ -402,7 +403,8 @@ def ms_evaluate(m, joints, cinv, seg_h, n, integrator, r, dm, dgj, dgn, cost, ja
     ``m (S,6)``, ``joints (S,K+1,4,4)``, ``cinv (S,6)``, ``seg_h (K,)``; writes ``r (S,K,6)``,
     ``dm, dgj, dgn (S,K,6,6)`` (multiple_shooting._evaluate: ``dr_j/dm``, ``dr_j/dg_j``,
     ``dr_j/dg_{j+1}``) and ``cost (S,)``.  ``jac``: 0 residuals and cost only, 1 the ``dr_j/dmu_j``
-    blocks by forward differences (relative step 1e-7, error ~1e-8), 2 by central differences (~1e-10).
+    blocks by forward differences (relative step 1e-7, error ~1e-8), 2 by central differences (~1e-10),
+    3 by the five-point stencil (~1e-12: refine_valley's softest directions are at ~3e-10 of the largest).
     """
     S = m.shape[0]
     K = joints.shape[1] - 1
@@ -454,15 +456,18 @@ def ms_evaluate(m, joints, cinv, seg_h, n, integrator, r, dm, dgj, dgn, cost, ja
                    Cp[0], Cp[1], Cp[2])
             # the segment flow and its 6 forward-difference copies, or 12 central ones (jac = 2; one
             # call site: one inlined copy)
-            ndir = 0 if jac == 0 else (6 if jac == 1 else 12)
+            ndir = 0 if jac == 0 else (6 if jac == 1 else (12 if jac == 2 else 24))
             for i in range(-1, ndir):
                 d = 0.0
+                c = 0
+                q = 0
                 for a in range(6):
                     pert[a] = mu[a]
                 if i >= 0:
                     c = i % 6
-                    d = (_FD_REL if jac == 1 else _FD_CENTRAL) * (1.0 + abs(mu[c]))
-                    pert[c] += d if i < 6 else -d
+                    q = i // 6                      # stencil point: +d, -d, +2d, -2d
+                    d = (_FD_REL if jac == 1 else (_FD_CENTRAL if jac == 2 else _FD_FIVE)) * (1.0 + abs(mu[c]))
+                    pert[c] += (1.0 if q == 0 else (-1.0 if q == 1 else (2.0 if q == 2 else -2.0))) * d
                 hk, _, Jseg = _flow(pert, cs, seg_h[j], n, integrator)
                 Eg = _mul12(C12, hk)
                 rk = _log12(Eg)
@@ -480,12 +485,20 @@ def ms_evaluate(m, joints, cinv, seg_h, n, integrator, r, dm, dgj, dgn, cost, ja
                 elif jac == 1:
                     for a in range(6):
                         G[a, i] = (rk[a] - r0[a]) / d
-                elif i < 6:
+                elif jac == 2:
+                    if q == 0:
+                        for a in range(6):
+                            G[a, c] = rk[a]
+                    else:
+                        for a in range(6):
+                            G[a, c] = (G[a, c] - rk[a]) / (2.0 * d)
+                else:                               # (8 f(+d) - 8 f(-d) - f(+2d) + f(-2d)) / 12 d
+                    w = 8.0 if q == 0 else (-8.0 if q == 1 else (-1.0 if q == 2 else 1.0))
                     for a in range(6):
-                        G[a, i] = rk[a]
-                else:
-                    for a in range(6):
-                        G[a, c] = (G[a, c] - rk[a]) / (2.0 * d)
+                        G[a, c] = w * rk[a] if q == 0 else G[a, c] + w * rk[a]
+                    if q == 3:
+                        for a in range(6):
+                            G[a, c] /= 12.0 * d
             if jac == 0:
                 continue
             # Jr^-1(r) = I + ad_r/2 + ad_r^2/12

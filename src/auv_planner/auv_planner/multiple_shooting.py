@@ -46,6 +46,7 @@ class SolveInterrupted(RuntimeError):
 
 _FD_REL = 1e-7
 _FD_CENTRAL = 6e-6       # ~ eps^(1/3): central differences, error ~1e-10 relative
+_FD_FIVE = 7e-4          # ~ eps^(1/5): the five-point stencil, error ~1e-12 relative
 # ad(e_i) for the 6 basis twists: Kmat(mu)[:, i] = ad_{e_i}^T mu.
 _AD_BASIS = se3.ad(np.eye(6))
 
@@ -76,22 +77,20 @@ def _evaluate(m, joints, cinv, seg_steps, integrator, seg_h, jac=1):
 
     Blocks (all ``(S, K, 6, 6)``): ``dm[j] = dr_j/dm``, ``dgj[j] = dr_j/dg_j``, ``dgn[j] = dr_j/dg_{j+1}``
     (``dgj[0]`` and ``dgn[K-1]`` belong to the fixed end poses and are not used).  ``jac``: 1 forward
-    differences for ``dr_j/dmu_j`` (relative step 1e-7), 2 central ones (:func:`refine_valley`), 0 as 1
-    (the numpy path always returns the blocks).
+    differences for ``dr_j/dmu_j`` (relative step 1e-7, error ~1e-8), 2 central ones (~1e-10), 3 the
+    five-point stencil (~1e-12, :func:`refine_valley`), 0 as 1 (the numpy path always returns the blocks).
     """
     S, Kp1 = joints.shape[:2]
     K = Kp1 - 1
-    central = jac == 2
-    P = 13 if central else 7
+    P = {2: 13, 3: 25}.get(jac, 7)
     gj = joints[:, :K]                                                   # (S, K, 4, 4)
     Adg = se3.Ad(gj)
     mu = np.einsum('skba,sb->ska', Adg, m)                               # Ad_{g_j}^T m
-    delta = (_FD_CENTRAL if central else _FD_REL) * (1.0 + np.abs(mu))  # (S, K, 6)
+    delta = {2: _FD_CENTRAL, 3: _FD_FIVE}.get(jac, _FD_REL) * (1.0 + np.abs(mu))   # (S, K, 6)
     pts = np.repeat(mu[:, :, None, :], P, axis=2)                        # (S, K, P, 6)
     idx = np.arange(6)
-    pts[:, :, 1 + idx, idx] += delta
-    if central:
-        pts[:, :, 7 + idx, idx] -= delta
+    for q, f in enumerate((1.0, -1.0, 2.0, -2.0)[:(P - 1) // 6]):
+        pts[:, :, 1 + 6 * q + idx, idx] += f * delta
     cb = cinv if np.ndim(cinv) == 1 else np.repeat(cinv, K * P, axis=0)
     hb = np.broadcast_to(np.asarray(seg_h, dtype=float)[None, :, None], (S, K, P)).reshape(-1)
     R, p, _, J = propagate(pts.reshape(-1, 6), cb, seg_steps, integrator, h=hb)
@@ -100,10 +99,14 @@ def _evaluate(m, joints, cinv, seg_steps, integrator, seg_h, jac=1):
     E = (nxt_inv @ gj)[:, :, None] @ h                                   # (S, K, P, 4, 4)
     res = se3.log(E)                                                     # (S, K, P, 6)
     r = res[:, :, 0]
-    if central:
-        G = np.swapaxes((res[:, :, 1:7] - res[:, :, 7:]) / (2.0 * delta[:, :, :, None]), 2, 3)
+    dd = delta[:, :, :, None]
+    if P == 13:
+        G = (res[:, :, 1:7] - res[:, :, 7:13]) / (2.0 * dd)
+    elif P == 25:
+        G = (8.0 * (res[:, :, 1:7] - res[:, :, 7:13]) - (res[:, :, 13:19] - res[:, :, 19:25])) / (12.0 * dd)
     else:
-        G = np.swapaxes((res[:, :, 1:] - r[:, :, None]) / delta[:, :, :, None], 2, 3)   # (S, K, 6, 6)
+        G = (res[:, :, 1:] - r[:, :, None]) / dd
+    G = np.swapaxes(G, 2, 3)                                             # (S, K, 6, 6)
     h0, E0 = h[:, :, 0], E[:, :, 0]
     Jri = _jr_inv(r)
     dm = G @ np.swapaxes(Adg, -1, -2)
@@ -461,8 +464,12 @@ def orbit_tangent(m: np.ndarray, joints: np.ndarray) -> np.ndarray:
 # refine_valley: singular values (of the column-scaled Jacobian) below these are soft / null
 _SOFT_SIGMA = 1e-3
 _NULL_SIGMA = 1e-11
-# refine_valley gives up when the residual has not halved in this many iterations
+# refine_valley gives up when the residual has not dropped by 20 % in this many iterations (it slides
+# along a valley at a few % an iteration: 60 m + 45 deg roll, 6 % from 5.6e-10)
 _PATIENCE = 6
+# refine_valley's Jacobian: the five-point stencil (60 m + 45 deg roll: a soft direction at 3e-10 of the
+# largest singular value, where central differences' 1e-10 error left it creeping at 4 % an iteration)
+_VALLEY_JAC = 3
 
 
 def refine_valley(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_steps: int, integrator: str,
@@ -514,7 +521,7 @@ def refine_valley(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_ste
         return v, (nv if np.isfinite(nv) else np.inf), float(cc[0])
 
     with np.errstate(all='ignore'):
-        r, blocks, cost = evaluate(m, joints, cinv, seg_steps, integrator, seg_h, jac=2)
+        r, blocks, cost = evaluate(m, joints, cinv, seg_steps, integrator, seg_h, jac=_VALLEY_JAC)
     r = r[0].reshape(-1)
     nrm = float(np.linalg.norm(r))
     cost = float(cost[0])
@@ -527,7 +534,7 @@ def refine_valley(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_ste
     for _ in range(max_iter):
         if not np.isfinite(nrm) or nrm <= tol:
             break
-        if len(history) > _PATIENCE and nrm > 0.5 * history[-_PATIENCE - 1]:
+        if len(history) > _PATIENCE and nrm > 0.8 * history[-_PATIENCE - 1]:
             break                  # no progress (a far start, or a fold of the residual): give up
         if (deadline is not None and time.perf_counter() > deadline) or (cancel is not None and cancel()):
             raise SolveInterrupted(nrm, its)
@@ -604,7 +611,7 @@ def refine_valley(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_ste
             radius = min(radius * 3.0, 10.0)
         m, joints, cost = mt, jt, ct
         with np.errstate(all='ignore'):
-            r, blocks, cst = evaluate(m, joints, cinv, seg_steps, integrator, seg_h, jac=2)
+            r, blocks, cst = evaluate(m, joints, cinv, seg_steps, integrator, seg_h, jac=_VALLEY_JAC)
         r = r[0].reshape(-1)
         nrm = float(np.linalg.norm(r))
         nrm = nrm if np.isfinite(nrm) else np.inf

@@ -614,7 +614,9 @@ def _solve_about_x(g0, gd, D, c, cinv, actuation, integrator, steps, seg_wanted,
     L = abs(float(D0[0, 3]))
     tol = tol * max(1.0, L / 100.0)
     lam = stiffness(D0, c, actuation)
-    K = max(seg_wanted, int(min(_MAX_SEGMENTS // 2, math.ceil(lam / 2.0))))
+    # a segment per unit of the saddle rate (twice the general path's): the loops and rolls along long
+    # runs need them (60 m + 45 deg roll: 4082 on 48 segments, 3786.03 on 60 and 64, 3942.6 on 32)
+    K = max(seg_wanted, int(min(_MAX_SEGMENTS // 2, math.ceil(lam))))
     if steps is not None:
         K = _choose_segments(steps, K)
     # the symmetric families turn in the middle of the run (roll during it, two half-turns) or in

@@ -133,7 +133,7 @@ def solve_symmetric(D0: np.ndarray, c: np.ndarray, cinv: np.ndarray, K: int, n: 
         # only those that may be cheaper
         cheaper = not out or cost < out[0].cost * (1.0 + 1e-6 + _VALLEY_MARGIN * nrm)
         if not conv and nrm <= _VALLEY_RESIDUAL and cheaper:
-            v = refine_valley(m, G, cinv, n, 'split4', s_j, tol=tol, max_iter=30, symmetric_x=True, **kw)
+            v = refine_valley(m, G, cinv, n, 'split4', s_j, tol=tol, max_iter=40, symmetric_x=True, **kw)
             m, G, its = v.m[0], v.joints[0], its + int(v.iterations[0])
             cost, nrm, conv = float(v.cost[0]), float(v.residual_norm[0]), bool(v.converged[0])
         if conv:
