@@ -179,13 +179,14 @@ def test_near_symmetric_goal_converges():
 
 
 def test_a_goal_that_cannot_be_solved_in_time_ends_at_the_deadline_with_one_line():
-    """20 m + 179 deg roll with 0.1 deg of pitch: the nearly symmetric two-half-turn family is not
-    reached (README limitations); with a 2 s deadline the answer is one PlanningTimeout line at it."""
+    """20 m + 179 deg roll with 0.1 deg of pitch (the nearly symmetric two-half-turn family, ~1 s): with
+    a 0.2 s deadline the answer is one PlanningTimeout line at it, naming the goal and the residual."""
     t0 = time.perf_counter()
     with pytest.raises(PlanningTimeout) as e:
-        plan(None, _pose([20, 0, 0], [179, 0.1, 0]), time_law=None, max_time=2.0)
-    assert 2.0 <= time.perf_counter() - t0 < 2.0 + 10.0
-    assert 'max_time=2 s' in str(e.value) and 'best residual' in str(e.value) and '\n' not in str(e.value)
+        plan(None, _pose([20, 0, 0], [179, 0.1, 0]), time_law=None, max_time=0.2)
+    assert 0.2 <= time.perf_counter() - t0 < 0.2 + 10.0
+    msg = str(e.value)
+    assert 'max_time=0.2 s' in msg and 'best residual' in msg and '179.0' in msg and '\n' not in msg
 
 
 def test_twenty_metres_with_179_deg_roll_honours_a_tight_deadline():
