@@ -467,9 +467,10 @@ _NULL_SIGMA = 1e-11
 # refine_valley gives up when the residual has not dropped by 20 % in this many iterations (it slides
 # along a valley at a few % an iteration: 60 m + 45 deg roll, 6 % from 5.6e-10)
 _PATIENCE = 6
-# refine_valley's Jacobian: the five-point stencil (60 m + 45 deg roll: a soft direction at 3e-10 of the
-# largest singular value, where central differences' 1e-10 error left it creeping at 4 % an iteration)
-_VALLEY_JAC = 3
+# refine_valley's Jacobian blocks: central differences (forward ones, ~1e-8, blur its soft directions at
+# ~4e-8 of the largest singular value); the five-point stencil (3, ~1e-12) gave the same extremals in the
+# same iterations on the hard goals, measured, at twice the cost
+_VALLEY_JAC = 2
 
 
 def refine_valley(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_steps: int, integrator: str,

@@ -48,7 +48,8 @@ _FAMILY_BAND = 5e-3
 _VALLEY_RESIDUAL = 1e-3
 # ... and, once an extremal has converged, only for stalled points that may be cheaper: a stalled
 # point's cost is within ~0.1 |r| (relative) of its extremal's (20 m + 179 deg roll, 256 steps: 575.99315
-# at |r| = 2.6e-6 -> 575.993149; 576.00023 at 7.9e-6 -> 576.00040; 576.0318 at 6.7e-4 -> 576.0014)
+# at |r| = 2.6e-6 -> 575.993149; 576.00023 at 7.9e-6 -> 576.00040; 575.9989 at 3.9e-4 -> 575.9975;
+# 576.0318 at 6.7e-4 -> 576.0014: 0.006 |r| to 0.08 |r|)
 _VALLEY_MARGIN = 0.1
 
 
