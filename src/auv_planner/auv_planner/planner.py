@@ -35,7 +35,7 @@ from .extremals import ExtremalInputError, actuated_mask, check_weights, energy_
 from .integrators import Extremal, IntegratorInputError, check_integrator, propagate, split_applies
 from .multiple_shooting import SolveInterrupted, refine_chord, refine_valley, solve_multiple
 from .shooting import euler_error
-from .starts import chord_roll, initial_guesses, isotropic, joint_times, stiffness
+from .starts import chord_roll, initial_guesses, isotropic, joint_times, stiffness, turn_angles
 from .symmetric import Solution, orbit_seeds, solve_symmetric, symmetric_part
 from .time_law import TimeLawError, Trajectory, check_time_law
 
@@ -397,7 +397,11 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
     # when the step count is ours, take more steps per segment there.
     x_sym = x_sym_mode and _x_symmetric(D, c, actuation)
     # a large roll about the chord: the loop-then-run starts when the basic ones fail
-    roll_first = actuation != 'full' and chord_roll(D) >= _ROLL_FIRST
+    # (only for goals roughly ahead, both end turns < 90 deg: with the goal facing back along the chord
+    # the roll about it is an artefact of how the end turn is chosen, and its loop-then-run start
+    # converged to a costlier family than the fallback's, 10 m along x with 180 deg yaw: 259.8 vs 144.0)
+    roll_first = actuation != 'full' and chord_roll(D) >= _ROLL_FIRST and \
+        float(np.linalg.norm(D[:3, 3])) > 1e-6 and max(turn_angles(D, 1.0)) < 0.5 * math.pi
     base_integrator = integrator
     exact_start = actuation == 'full' and isotropic(c)     # the start is the continuous optimum
     solve_kw = {'deadline': budget.deadline, 'cancel': budget.cancel}
