@@ -33,8 +33,8 @@ replan starts at the stamp of the odometry it starts from.
 A failed plan (``PlanningError``, non-convergence) keeps the previous plan (still published and
 streamed), logs one line naming the goal and the reason and reports it (ERROR until the next
 successful plan) on ``/diagnostics``.  Bad ``goal_pose`` and ``odom`` messages (non-finite fields,
-non-unit quaternions, wrong frame ids, stamps going backwards) are dropped with a throttled warning
-and counted.
+non-unit quaternions, wrong frame ids, stamps going backwards or more than ``max_stamp_lead`` ahead
+of the node clock) are dropped with a throttled warning and counted.
 """
 
 from __future__ import annotations
@@ -111,6 +111,9 @@ PARAMS = [
     ParamSpec('markers.force_scale', 'double', 'length of the disturbance arrows in planner/markers [m/N]',
               low=0.0, high=100.0, low_open=True),
     ParamSpec('log_file', 'string', "write each successful plan's summary (JSON) here ('' = off)", read_only=True),
+    ParamSpec('max_stamp_lead', 'double', 'odometry stamped further ahead of the node clock than this [s] is '
+              'dropped and counted (a replan starts from the latest good one)', low=0.0, high=3600.0,
+              low_open=True),
 ]
 
 
@@ -228,7 +231,10 @@ class PlannerNode(ConfiguredNode):
             self.create_timer(1.0 / self.p['markers.rate'], self._publish_markers)
         self.create_timer(self.p['diagnostics_period'], self._publish_diagnostics)
 
-        if self.p['plan_on_start']:
+        if not self.p['plan_on_start']:
+            goal_topic = self.resolve_topic_name(topics.GOAL_POSE.name)
+            self.get_logger().info(f'no plan yet: waiting for a goal on {goal_topic}')
+        else:
             g0 = se3.make_pose(se3.rpy_to_rotmat(np.array(self.p['start_rpy'])), np.array(self.p['start_position']))
             start_ns = int(round(self.p['start_time'] * 1e9)) or self.get_clock().now().nanoseconds
             self.request_plan(self.goal, 'plan_on_start', g0=g0, start_ns=start_ns)
@@ -441,11 +447,9 @@ class PlannerNode(ConfiguredNode):
         path = Path(log_file)
         doc = dict(self.plan.to_dict(), plan_start_ns=self.plan_stamp_ns, plans=self.stats['plans'],
                    failures=self.stats['failures'])
+        from auv_msgs_py.atomic import atomic_write
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix('.tmp')
-            tmp.write_text(json.dumps(doc, indent=1))
-            tmp.replace(path)
+            atomic_write(path, json.dumps(doc, indent=1))
         except OSError as exc:
             self.get_logger().error(f'cannot write {path}: {exc}')
 
@@ -463,6 +467,10 @@ class PlannerNode(ConfiguredNode):
                 stamp_ns = conversions.stamp_to_ns(msg.header.stamp)
                 g, _nu = conversions.odometry_to_state(msg, world_frame=self.world_frame,
                                                        body_frame=self.body_frame)
+                refused = conversions.stamp_lead_refusal(stamp_ns, self.get_clock().now().nanoseconds,
+                                                         int(round(self.p['max_stamp_lead'] * 1e9)))
+                if refused:
+                    raise conversions.ConversionError(refused)
                 if stamp_ns < self._odom_stamp_ns:
                     raise conversions.ConversionError(f'stamp going backwards: {stamp_ns} ns after '
                                                       f'{self._odom_stamp_ns} ns')
