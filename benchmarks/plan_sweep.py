@@ -33,25 +33,25 @@ def _pose(xyz, rpy_deg):
     return se3.make_pose(se3.rpy_to_rotmat(np.radians(rpy_deg)), np.asarray(xyz, dtype=float))
 
 
+def _box_goal(rng):
+    """A goal in the test box: +-30 m, |roll| <= 45 deg, |pitch| <= 60 deg, any yaw."""
+    xyz = rng.uniform(-30, 30, 3)
+    return _pose(xyz, [rng.uniform(-45, 45), rng.uniform(-60, 60), rng.uniform(-180, 180)])
+
+
 def unit_goals(n, seed):
     rng = np.random.default_rng(seed)
-    out = []
-    for i in range(n):
-        xyz = rng.uniform(-30, 30, 3)
-        rpy = [rng.uniform(-45, 45), rng.uniform(-60, 60), rng.uniform(-180, 180)]
-        out.append((f'unit_{i}', None, _pose(xyz, rpy), (1.0,) * 6))
-    return out
+    return [(f'unit_{i}', None, _box_goal(rng), (1.0,) * 6) for i in range(n)]
 
 
 def weight_goals(n, seed):
     rng = np.random.default_rng(seed)
     out = []
     for i in range(n):
-        xyz = rng.uniform(-30, 30, 3)
-        rpy = [rng.uniform(-45, 45), rng.uniform(-60, 60), rng.uniform(-180, 180)]
+        gd = _box_goal(rng)
         w = tuple(float(x) for x in np.exp(rng.uniform(np.log(0.1), np.log(10.0), 6)))
         g0 = _pose(rng.uniform(-10, 10, 3), [rng.uniform(-30, 30), rng.uniform(-30, 30), rng.uniform(-180, 180)])
-        out.append((f'weights_{i}', g0, _pose(xyz, rpy), w))
+        out.append((f'weights_{i}', g0, gd, w))
     return out
 
 
