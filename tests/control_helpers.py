@@ -1,4 +1,4 @@
-"""Shared helpers of the tests/test_control_*.py files: an analytic reference (no planner needed)."""
+"""Shared helpers of the tests: analytic references (no planner needed)."""
 
 import numpy as np
 
@@ -33,3 +33,15 @@ class StraightLine:
     def sample(self, t):
         g, V, Vd = self.sample_many(np.array([float(t)]))
         return g[0], V[0], Vd[0]
+
+
+def straight_reference(T=2.0, dt=0.01):
+    """x = t^2/10 for t < 5 s, then 1 m/s: a simple surge manoeuvre as samples (t, g, V, V_dot)."""
+    t = np.arange(int(round(T / dt)) + 1) * dt
+    g = np.tile(np.eye(4), (len(t), 1, 1))
+    g[:, 0, 3] = np.where(t < 5, t ** 2 / 10, 2.5 + (t - 5))
+    V = np.zeros((len(t), 6))
+    V[:, 0] = np.minimum(t / 5, 1.0)
+    V_dot = np.zeros((len(t), 6))
+    V_dot[:, 0] = np.where(t < 5, 0.2, 0.0)
+    return t, g, V, V_dot

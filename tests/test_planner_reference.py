@@ -4,22 +4,11 @@ import math
 
 import numpy as np
 import pytest
+from control_helpers import straight_reference
 
 from auv_planner.reference import LatestSample, PrecomputedTrajectory, ReferenceOnClock, SampledReference, Trajectory
 
 DT = 10_000_000
-
-
-def straight_reference(T=2.0, dt=0.01):
-    """x = t^2/10 for t < 5 s, then 1 m/s: a simple surge manoeuvre (t, g, V, V_dot)."""
-    t = np.arange(int(round(T / dt)) + 1) * dt
-    g = np.tile(np.eye(4), (len(t), 1, 1))
-    g[:, 0, 3] = np.where(t < 5, t ** 2 / 10, 2.5 + (t - 5))
-    V = np.zeros((len(t), 6))
-    V[:, 0] = np.minimum(t / 5, 1.0)
-    V_dot = np.zeros((len(t), 6))
-    V_dot[:, 0] = np.where(t < 5, 0.2, 0.0)
-    return t, g, V, V_dot
 
 
 def test_sampled_reference_exact_at_samples_and_held_outside():

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from control_helpers import straight_reference
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -18,18 +19,6 @@ from auv_msgs_py.params import ParameterError
 WORLD, BODY = 'map_ned', 'base_link_frd'
 T0 = 1_000_000_000
 DT = 10_000_000
-
-
-def straight_reference(T=20.0, dt=0.01):
-    """x = t^2/10 for t < 5 s, then 1 m/s: a simple surge manoeuvre (t, g, V, V_dot)."""
-    t = np.arange(int(round(T / dt)) + 1) * dt
-    g = np.tile(np.eye(4), (len(t), 1, 1))
-    g[:, 0, 3] = np.where(t < 5, t ** 2 / 10, 2.5 + (t - 5))
-    V = np.zeros((len(t), 6))
-    V[:, 0] = np.minimum(t / 5, 1.0)
-    V_dot = np.zeros((len(t), 6))
-    V_dot[:, 0] = np.where(t < 5, 0.2, 0.0)
-    return t, g, V, V_dot
 
 
 class FakeWorld(Node):
@@ -46,7 +35,7 @@ class FakeWorld(Node):
         topics.create_subscription(self, topics.DIAGNOSTICS, self.diags.append)
 
     def publish_reference(self):
-        t, g, V, V_dot = straight_reference()
+        t, g, V, V_dot = straight_reference(T=20.0)
         self.ref.publish(conversions.reference_to_msg(t, g, V, V_dot, conversions.time_from_ns(T0), WORLD, BODY))
 
     def tick(self, stamp_ns, g=None, nu=None, clock=True):
