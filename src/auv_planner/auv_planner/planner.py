@@ -33,9 +33,10 @@ from auv_msgs_py import se3
 from . import kernels
 from .extremals import ExtremalInputError, actuated_mask, check_weights, energy_weights
 from .integrators import Extremal, IntegratorInputError, check_integrator, propagate, split_applies
-from .multiple_shooting import SolveInterrupted, refine_chord, solve_multiple
+from .multiple_shooting import SolveInterrupted, refine_chord, refine_valley, solve_multiple
 from .shooting import euler_error
-from .starts import initial_guesses, isotropic, joint_times, stiffness
+from .starts import chord_roll, initial_guesses, isotropic, joint_times, stiffness, turn_angles
+from .symmetric import Solution, orbit_seeds, solve_symmetric, symmetric_part
 from .time_law import TimeLawError, Trajectory, check_time_law
 
 __all__ = ['plan', 'Plan', 'PlanningError', 'PlanningTimeout', 'TimeLawInfeasible', 'PlanInputError',
@@ -180,16 +181,19 @@ def _check_pose(name: str, g) -> np.ndarray:
         raise PlanInputError(f'{name}: not a 4x4 pose matrix: {g!r}') from None
     if g.shape != (4, 4):
         raise PlanInputError(f'{name}: expected a 4x4 pose matrix, got shape {g.shape}')
-    if not np.all(np.isfinite(g)):
-        raise PlanInputError(f'{name}: contains NaN or infinite values: {g.tolist()}')
-    if np.max(np.abs(g[:3, 3])) > _MAX_POSITION:
+    a = g.tolist()                  # plain floats: the numpy version took ~90 us a pose
+    if not all(math.isfinite(x) for row in a for x in row):
+        raise PlanInputError(f'{name}: contains NaN or infinite values: {a}')
+    if max(abs(a[0][3]), abs(a[1][3]), abs(a[2][3])) > _MAX_POSITION:
         raise PlanInputError(f'{name}: position beyond {_MAX_POSITION:.0e} m: {g[:3, 3].tolist()}')
-    R = g[:3, :3]
-    det = float(R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1]) - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
-                + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0]))
-    if np.max(np.abs(R.T @ R - _EYE3)) > 1e-6 or det < 0.0:
+    R = [row[:3] for row in a[:3]]
+    det = (R[0][0] * (R[1][1] * R[2][2] - R[1][2] * R[2][1]) - R[0][1] * (R[1][0] * R[2][2] - R[1][2] * R[2][0])
+           + R[0][2] * (R[1][0] * R[2][1] - R[1][1] * R[2][0]))
+    ortho = max(abs(sum(R[k][i] * R[k][j] for k in range(3)) - (1.0 if i == j else 0.0))
+                for i in range(3) for j in range(i, 3))
+    if ortho > 1e-6 or det < 0.0:
         raise PlanInputError(f'{name}: rotation block is not a rotation matrix')
-    if np.max(np.abs(g[3] - [0.0, 0.0, 0.0, 1.0])) > 1e-12:
+    if max(abs(a[3][0]), abs(a[3][1]), abs(a[3][2]), abs(a[3][3] - 1.0)) > 1e-12:
         raise PlanInputError(f'{name}: last row must be [0, 0, 0, 1], got {g[3].tolist()}')
     return g
 
@@ -270,7 +274,6 @@ _MAX_POSITION = 1e6    # m; beyond any vehicle's range, and keeps the shooting a
 # cache compiles in the background for ~10 s, and meanwhile plans run the numpy path)
 _KERNEL_WAIT_S = 1.0
 _ISOTROPIC_SEGMENTS = 4
-_EYE3 = np.eye(3)
 
 
 def _time_law(extremal, actuation, time_law, model, limits, margin):
@@ -346,11 +349,17 @@ class _Budget:
 # refine (at the full step count) only the coarse optima within this fraction of the cheapest one:
 # the coarse costs are within ~1e-6 of the refined ones (RKMK4 at 2 steps per segment)
 _REFINE_BAND = 1e-3
+# the coarse pass could stop a start whose residual has not halved in this many iterations; measured
+# on 100 random-weight goals, 20 lost the cheapest family on 4 and the only converging start on 2
+# (stiff weights make Levenberg-Marquardt slow but steady), so it stays off in the general path
+_STALL = None
+# chord roll (rad) from which a failed first attempt is followed by the loop-then-run starts
+_ROLL_FIRST = math.radians(30.0)
 
 
 def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted, mesh, tol, max_iter, cfg,
            budget: _Budget, x_sym_mode: bool = True, auto_integrator: bool = False, split_K: int | None = None,
-           warm_start=None) -> Plan:
+           warm_start=None, auto_mesh: bool = False, max_attempts: int = 3, stall: int | None = _STALL) -> Plan:
     """The kinematic plan (paper Steps 1-3): multiple shooting from the starts, lowest cost wins."""
     t_start = budget.t_start
     if warm_start is not None:
@@ -359,6 +368,11 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
         if warm is not None:
             return warm
     D = se3.inverse(g0) @ gd
+    if x_sym_mode and actuation != 'full' and split_applies(cinv):
+        p = _solve_about_x(g0, gd, D, c, cinv, actuation, None if auto_integrator else integrator,
+                           None if auto_steps else steps, seg_wanted, mesh, auto_mesh, tol, max_iter, cfg, budget)
+        if p is not None:
+            return p
     lam = stiffness(D, c, actuation)
     # Far goals: the residual's round-off floor grows with the distance (a 100 km run stalls at
     # ~2.5e-10), so the tolerance is relative beyond 100 m: tol x max(1, |dr| / 100 m).
@@ -382,6 +396,12 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
     # (measured, rkmk4, roll 20 deg in place: 5.8e-10 at 4 steps per segment, 1.8e-11 at 8), so
     # when the step count is ours, take more steps per segment there.
     x_sym = x_sym_mode and _x_symmetric(D, c, actuation)
+    # a large roll about the chord: the loop-then-run starts when the basic ones fail
+    # (only for goals roughly ahead, both end turns < 90 deg: with the goal facing back along the chord
+    # the roll about it is an artefact of how the end turn is chosen, and its loop-then-run start
+    # converged to a costlier family than the fallback's, 10 m along x with 180 deg yaw: 259.8 vs 144.0)
+    roll_first = actuation != 'full' and chord_roll(D) >= _ROLL_FIRST and \
+        float(np.linalg.norm(D[:3, 3])) > 1e-6 and max(turn_angles(D, 1.0)) < 0.5 * math.pi
     base_integrator = integrator
     exact_start = actuation == 'full' and isotropic(c)     # the start is the continuous optimum
     solve_kw = {'deadline': budget.deadline, 'cancel': budget.cancel}
@@ -438,20 +458,33 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
     elif auto_steps and x_sym:
         # with a run along x the floor is larger (roll 30 deg, 10 m: 3.8e-8, 1.2e-9 at 8, 16 steps)
         per_seg = 8 if np.linalg.norm(D[:3, 3]) < 0.05 else 32
-    for attempt, want in enumerate(sorted({min(_MAX_SEGMENTS, f * seg0) for f in (1, 2, 4)})):
+    levels = sorted({min(_MAX_SEGMENTS, f * seg0) for f in (1, 2, 4)})[:max_attempts]
+    # stages: the basic starts; for a large chord roll, the loop-then-run starts on the same segments
+    # (only when the basic ones failed: in 60 random goals they never beat them, and adding them to the
+    # first batch tripled the median time); then more segments with every start variant
+    stages = [(levels[0], 'basic')] + ([(levels[0], 'roll')] if roll_first else []) + \
+        [(k, 'extra') for k in levels[1:]]
+    for stage_i, (want, stage) in enumerate(stages):
+        attempt = levels.index(want)
         if auto_steps:
             K = want
             steps = max(base_steps, per_seg * K)
             steps = -(-steps // K) * K
         else:
             K = _choose_segments(steps, want)
-        if attempt > 0 and K == prev_K:
+        if stage == 'extra' and K == prev_K:
             continue
         budget.check()
         prev_K = K
         n = steps // K
         s_j = joint_times(K, lam, graded=(mesh == 'graded'))
-        names, m0, G0 = initial_guesses(D, c, actuation, s_j, extra=attempt > 0 or split, loop_first=x_sym)
+        names, m0, G0 = initial_guesses(D, c, actuation, s_j, extra=stage == 'extra' or split, loop_first=x_sym,
+                                        roll_first=stage == 'roll')
+        if stage == 'roll':
+            pick = [i for i, nm in enumerate(names) if 'loop-roll' in nm]
+            if not pick:            # no run to roll before (an in-place goal): nothing new to try
+                continue
+            names, m0, G0 = [names[i] for i in pick], m0[pick], G0[pick]
         budget.check()
         # coarse first pass (cheap), but never fewer than 32 steps over the horizon; x-symmetric
         # goals: the coarse steps' residual floor (~1e-6) is above the usual coarse tolerance
@@ -459,7 +492,7 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
             n, max(int(cfg['coarse_steps_per_segment']) * (4 if x_sym and not split else 1), -(-32 // K)))
         tol_c = tol if n_coarse == n else (1e-6 if x_sym and not split else 1e-7)
         res = None
-        if exact_start and attempt == 0:
+        if exact_start and stage_i == 0:
             # the closed-form optimum of the continuous problem: a chord refinement with the Jacobian
             # of a quarter of the steps reaches the discrete optimum in 2-3 residual evaluations
             res = refine_chord(m0, G0, cinv, n, integrator, s_j, jac_steps=max(1, n // 4), tol=tol)
@@ -467,7 +500,7 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
                 res = None
         if res is None:
             res = solve_multiple(m0, G0, cinv, n_coarse, integrator, s_j, tol=tol_c,
-                                 max_iter=max_iter * (1 + attempt), **solve_kw)
+                                 max_iter=max_iter * (1 + attempt), stall=stall, **solve_kw)
         if actuation == 'full' and not isotropic(c):
             hom = _weight_homotopy(D, c, s_j, n_coarse, integrator, tol_c, max_iter, solve_kw)
             if hom is not None:
@@ -543,6 +576,203 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
                 steps=steps, segments=K, start=names[int(keep[i])], energy_drift=diag['energy_drift'],
                 casimir_drift=diag['casimir_drift'], momentum_drift=diag['momentum_drift'],
                 candidates=candidates)
+
+
+def _plan_from(g0, gd, c, cinv, actuation, sol: Solution, t_start, candidates, local_optima) -> Plan:
+    """A :class:`Plan` of the refined extremal ``sol`` (its nodes, end error and conservation)."""
+    extremal = _assemble(g0, sol.m, sol.joints, cinv, sol.s_j, sol.n, sol.integrator)
+    g_end = extremal.g[-1]
+    diag = extremal.diagnostics()
+    K = sol.joints.shape[0] - 1
+    return Plan(converged=True, cost=float(sol.cost), residual_norm=float(sol.residual),
+                endpoint_error=float(np.linalg.norm(se3.log(se3.inverse(gd) @ g_end))),
+                euler_error=euler_error(g_end, gd), costate0=np.array(sol.m, dtype=float),
+                iterations=int(sol.iterations), local_optima_seen=int(local_optima),
+                solve_time_s=time.perf_counter() - t_start, extremal=extremal, trajectory=None, g0=g0, gd=gd,
+                weights=c, actuation=actuation, integrator=sol.integrator, steps=K * sol.n, segments=K,
+                start=sol.name, energy_drift=diag['energy_drift'], casimir_drift=diag['casimir_drift'],
+                momentum_drift=diag['momentum_drift'], candidates=candidates)
+
+
+# goals within this distance (symmetry.symmetric_part's eps) of one symmetric about body x are solved
+# from the symmetric goal's extremals (orbit_seeds); beyond it the general starts do well (measured:
+# pitch 5 deg off converges from either in 5-10 iterations)
+_NEAR_SYMMETRIC = 0.02
+# |roll| below which a goal along x is a straight run, not an orbit (the general starts solve it)
+_MIN_ROLL = 1e-3
+_SYM_STEPS_PER_SEGMENT = 8       # 'split4': its error constant is ~10x RKMK4's
+
+
+def _solve_about_x(g0, gd, D, c, cinv, actuation, integrator, steps, seg_wanted, mesh, auto_mesh, tol, max_iter, cfg,
+                   budget):
+    """Goals symmetric or nearly symmetric about body x (:mod:`symmetric`): ``None`` when ``D`` is not
+    one, or when no extremal converged (the general path then runs).  ``integrator``, ``steps``: the
+    caller's (``None``: ours).  An exactly symmetric goal needs ``'split4'`` (with RKMK4 or the paper's
+    scheme it has no discrete solution: the general path says so); a nearly symmetric one is solved
+    with the caller's integrator from the ``'split4'`` extremals of the symmetric goal."""
+    D0, delta, eps = symmetric_part(D)
+    phi = abs(float(se3.so3_log(D0[:3, :3])[0]))
+    exact = eps <= 1e-10
+    if eps > _NEAR_SYMMETRIC or phi < _MIN_ROLL:
+        return None
+    L = abs(float(D0[0, 3]))
+    tol = tol * max(1.0, L / 100.0)
+    lam = stiffness(D0, c, actuation)
+    # a segment per unit of the saddle rate (twice the general path's): the loops and rolls along long
+    # runs need them (60 m + 45 deg roll: 4082 on 48 segments, 3786.03 on 60 and 64, 3942.6 on 32)
+    K = max(seg_wanted, int(min(_MAX_SEGMENTS // 2, math.ceil(lam))))
+    if steps is not None:
+        K = _choose_segments(steps, K)
+    # the symmetric families turn in the middle of the run (roll during it, two half-turns) or in
+    # loops: the uniform mesh resolves them better than the graded one (measured, 20 m + 179 deg roll:
+    # cost error 8e-7 against 1.2e-5 at 256 steps; 40 m + 90 deg: the graded mesh ends 0.5 % higher)
+    graded = (mesh == 'graded') if not auto_mesh else lam > 2 * K
+    n = max(_SYM_STEPS_PER_SEGMENT, -(-int(cfg['steps']) // K)) if steps is None else steps // K
+    # the symmetric goal's extremals with 'split4' (at >= 8 steps a segment: its error constant is ~10x
+    # RKMK4's), the actual goal's with the integrator asked for (ours: 'split4', c_q = c_r)
+    n_sym = n if integrator in (None, 'split4') else max(n, _SYM_STEPS_PER_SEGMENT)
+    integ = 'split4' if integrator is None else integrator
+    kw = {'deadline': budget.deadline, 'cancel': budget.cancel}
+    sols = solve_symmetric(D0, c, cinv, K, n_sym, graded, tol, **kw)
+    if not sols:
+        return None
+    candidates = [{'start': x.name, 'cost': x.cost, 'converged': True} for x in sols]
+    if exact and integ == 'split4':
+        return _plan_from(g0, gd, c, cinv, actuation, sols[0], budget.t_start, candidates, len(sols))
+    if exact:
+        # RKMK4 or the paper's scheme asked for: their roll-costate drift leaves the discrete system
+        # of a symmetric goal without an exact solution unless it is below the tolerance; Newton from
+        # the 'split4' extremals, and if that does not converge the general path (which says why)
+        ms_ = np.array([x.m for x in sols])
+        res = solve_multiple(ms_, np.array([x.joints for x in sols]), cinv, n, integ, sols[0].s_j, tol=tol,
+                             max_iter=max_iter, patience=None, stall=10, **kw)
+        ok = np.flatnonzero(res.converged)
+        if ok.size == 0:
+            return None             # the general path (it may find a family whose drift is below tol)
+        i = int(ok[np.argmin(res.cost[ok])])
+        sol = Solution(sols[i].name, res.m[i], res.joints[i], float(res.cost[i]), float(res.residual_norm[i]), True,
+                       sols[i].s_j, n, integ, int(res.iterations[i]) + sols[i].iterations)
+        return _plan_from(g0, gd, c, cinv, actuation, sol, budget.t_start, candidates, len(sols))
+    # nearly symmetric: the symmetric extremals rotated about x to the stationary points of the
+    # first-order cost change, then Newton on the actual goal
+    names, ms, Gs = [], [], []
+    for x in sols[:2]:
+        nm, m, G = orbit_seeds(x, D0, D)
+        names += nm
+        ms.append(m)
+        Gs.append(G)
+    s_j = sols[0].s_j
+    res = solve_multiple(np.concatenate(ms), np.concatenate(Gs), cinv, n, integ, s_j, tol=tol, max_iter=max_iter,
+                         patience=None, stall=10, **kw)
+    if not res.converged.any():
+        # extremals with an internal turn (soft directions) stall: Newton on the valley, from the seed
+        # with the lower predicted cost that is closest to converging
+        for i in sorted(range(len(names)), key=lambda i: (i % 2, res.residual_norm[i]))[:2]:
+            if res.residual_norm[i] > 1e-3:
+                continue
+            v = refine_valley(res.m[i], res.joints[i], cinv, n, integ, s_j, tol=tol, max_iter=30, **kw)
+            res.m[i], res.joints[i], res.cost[i] = v.m[0], v.joints[0], v.cost[0]
+            res.residual_norm[i], res.converged[i] = v.residual_norm[0], v.converged[0]
+            res.iterations[i] += v.iterations[0]
+            if v.converged[0]:
+                break
+    out = [Solution(names[i], res.m[i], res.joints[i], float(res.cost[i]), float(res.residual_norm[i]), True, s_j, n,
+                    integ, int(res.iterations[i])) for i in np.flatnonzero(res.converged)]
+    candidates = [{'start': names[i], 'cost': float(res.cost[i]), 'converged': bool(res.converged[i])}
+                  for i in range(len(names))]
+    # and the general starts (another family may be cheaper once the symmetry is broken), one attempt
+    try:
+        gen = _solve(g0, gd, c, cinv, actuation, integ, steps, steps is None, seg_wanted, mesh, tol, max_iter, cfg,
+                     budget, x_sym_mode=False, max_attempts=1, stall=10)
+        out.append(Solution(gen.start, gen.costate0, None, gen.cost, gen.residual_norm, True, None, 0, integ,
+                            gen.iterations))
+        candidates += gen.candidates
+    except SolveInterrupted:
+        if not out:
+            raise
+        gen = None
+    except PlanningError:
+        gen = None
+    if not out:
+        return None
+    best = min(out, key=lambda x: x.cost)
+    if best.joints is None:
+        gen.candidates = candidates
+        gen.local_optima_seen = len(out)
+        gen.solve_time_s = time.perf_counter() - budget.t_start
+        return gen
+    return _plan_from(g0, gd, c, cinv, actuation, best, budget.t_start, candidates, len(out))
+
+
+def _rodrigues(w: np.ndarray) -> np.ndarray:
+    """``exp(w^)`` (3, 3), plainly (a chord step's Jacobian needs no round-off polish)."""
+    th2 = float(w @ w)
+    W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    if th2 < 1e-8:
+        A, B = 1.0 - th2 / 6.0, 0.5 - th2 / 24.0
+    else:
+        th = math.sqrt(th2)
+        A, B = math.sin(th) / th, (1.0 - math.cos(th)) / th2
+    return np.eye(3) + A * W + B * (W @ W)
+
+
+def _so3_jr_inv(w: np.ndarray) -> np.ndarray:
+    """Inverse right Jacobian of SO(3)'s exponential: ``exp(w + Jr^-1(w) d) = exp(w) exp(d)`` to first order."""
+    th2 = float(w @ w)
+    W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    if th2 < 1e-8:
+        k = 1.0 / 12.0 + th2 / 720.0
+    else:
+        th = math.sqrt(th2)
+        k = 1.0 / th2 - (1.0 + math.cos(th)) / (2.0 * th * math.sin(th))
+    return np.eye(3) + 0.5 * W + k * (W @ W)
+
+
+def _endpoint(m, cinv, steps, integrator):
+    """``g(1)`` (4, 4) and the cost of the discrete extremal from ``g = I`` with costate ``m``, one segment."""
+    if kernels.AVAILABLE and kernels.ready():
+        R, p, mu = np.empty((3, 3)), np.empty(3), np.empty(6)
+        J = kernels.flow(np.ascontiguousarray(m, dtype=float), cinv, 1.0 / steps, steps,
+                         kernels.INTEGRATOR_IDS[integrator], R, p, mu)
+    else:
+        Rb, pb, _, Jb = propagate(np.asarray(m, dtype=float)[None], cinv, steps, integrator)
+        R, p, J = Rb[0], pb[0], Jb[0]
+    g = np.eye(4)
+    g[:3, :3], g[:3, 3] = R, p
+    return g, float(J)
+
+
+def _solve_isotropic(g0, gd, D, c, cinv, actuation, integrator, steps, tol, t_start, max_iter=8) -> Plan | None:
+    """Fully actuated with isotropic weights ``(a, a, a, b, b, b)``: the product-metric optimum in
+    closed form, refined on the discrete extremal by single shooting with the continuous Jacobian.
+
+    The continuous extremal from ``m = (m_v, m_w)`` ends at ``(exp(m_w / b), m_v / a)`` (``mu_w`` is
+    constant and the world velocity ``R mu_v / a`` too, MATH.md), so the end residual's Jacobian is
+    ``diag(R1^T / a, Jr(m_w / b) / b)``, within the scheme's O(h^4) of the discrete one: each chord step
+    gains ~8 digits, and the closed-form start (residual ~1e-8, the discretisation error) converges in
+    1-2 steps of one segment flow each.  (It was 4 segments and a chord iteration with a 4x coarser
+    Jacobian: 0.7-1.3 ms a plan, measured, against ~0.3 ms.)  ``None`` if it does not converge."""
+    a, b = float(c[0]), float(c[3])
+    w = se3.so3_log(D[:3, :3])
+    m = np.concatenate([a * D[:3, 3], b * w])
+    Dinv = se3.inverse(D)
+    its = 0
+    for _ in range(max_iter + 1):
+        g1, J = _endpoint(m, cinv, steps, integrator)
+        r = se3.log(Dinv @ g1)
+        nrm = float(math.sqrt(float(r @ r)))
+        if not math.isfinite(nrm):
+            return None
+        if nrm <= tol:
+            break
+        if its == max_iter:
+            return None
+        its += 1
+        wm = m[3:] / b
+        m = m - np.concatenate([a * (_rodrigues(wm) @ r[:3]), b * (_so3_jr_inv(wm) @ r[3:])])
+    sol = Solution('full', m, np.stack([np.eye(4), D]), J, nrm, True, np.array([0.0, 1.0]), steps, integrator, its)
+    return _plan_from(g0, gd, c, cinv, actuation, sol, t_start,
+                      [{'start': 'full', 'cost': J, 'converged': True}], 1)
 
 
 def _warm_guess(prev, g0, D, s_j):
@@ -674,6 +904,7 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
     margin = cfg['margin'] if margin is None else margin
     segments_given = segments
     segments = cfg['segments'] if segments is None else segments
+    auto_mesh = mesh is None
     mesh = cfg['mesh'] if mesh is None else mesh
     tol = float(cfg['tol'] if tol is None else tol)
     max_iter = int(cfg['max_iter'] if max_iter is None else max_iter)
@@ -718,13 +949,17 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
                              f'got actuation={actuation!r}, weights={c.tolist()}')
     rest = float(np.linalg.norm(se3.log(se3.inverse(g0) @ gd)))
     budget = _Budget(t_start, max_time, cancel)
+    result = None
     if rest <= _AT_GOAL:
         result = _trivial_plan(g0, gd, c, cinv, actuation, integrator, steps, rest, t_start)
-    else:
+    elif segments_given is None and actuation == 'full' and isotropic(c) and warm_start is None:
+        result = _solve_isotropic(g0, gd, se3.inverse(g0) @ gd, c, cinv, actuation, integrator, steps,
+                                  tol * max(1.0, float(np.linalg.norm(gd[:3, 3] - g0[:3, 3])) / 100.0), t_start)
+    if result is None:
         try:
             result = _solve(g0, gd, c, cinv, actuation, integrator, None if auto_steps else steps, auto_steps,
                             seg_wanted, mesh, tol, max_iter, cfg, budget, auto_integrator=auto_integrator,
-                            warm_start=warm_start)
+                            warm_start=warm_start, auto_mesh=auto_mesh)
         except SolveInterrupted as e:
             elapsed = time.perf_counter() - t_start
             best = min(budget.best_residual, e.best_residual)

@@ -26,8 +26,14 @@ from auv_msgs_py import se3
 _WIDE_TURN = np.radians(150.0)
 # goals shorter than this (m) also get the rotation-loop starts in the first attempt
 _LOOP_LENGTH = 1.0
+# the loop-then-run start's loop gets at least this share of the run's time in its 'wide' variant:
+# with the time-optimal share a 40 deg roll loop spans ~2 of 32 segments (joints more than pi apart)
+# and the start converges to a costlier family (12 m / 4 m / -3 m with 40 deg roll, 20 deg yaw:
+# 204.95, or no convergence on 32 segments and 204.0007 on 64; with 0.25: 204.0007 on 32)
+_WIDE_LOOP = 0.25
 
-__all__ = ['isotropic', 'stiffness', 'joint_times', 'full_path', 'layer_path', 'fit_momentum', 'initial_guesses']
+__all__ = ['isotropic', 'stiffness', 'joint_times', 'full_path', 'layer_path', 'fit_momentum', 'initial_guesses',
+           'flip_path', 'symmetric_starts', 'chord_roll']
 
 
 def isotropic(weights: np.ndarray) -> bool:
@@ -134,14 +140,16 @@ def turn_angles(D: np.ndarray, sigma: float) -> tuple[float, float]:
 
 def layer_path(D: np.ndarray, s: np.ndarray, sigma: float, tau: float, long_roll: bool = False,
                roll_via: str | None = None, long_start: bool = False, long_end: bool = False,
-               axis: int = 0, loop_roll: bool = False) -> np.ndarray:
+               axis: int = 0, loop_roll: bool = False, loop_share: float | None = None) -> np.ndarray:
     """Turn / run along the chord / turn, sampled at ``s``; ``(K+1, 4, 4)``.  See module doc.
 
     ``roll_via`` (``'pitch+'``, ``'pitch-'``, ``'yaw+'``, ``'yaw-'``) makes the roll change about
     the chord out of pitch and yaw turns (the unactuated roll is reached through the bracket of
     pitch and yaw) instead of a pure roll.  ``loop_roll``: make that roll first, in place, by the
     cheapest :func:`rotation_loops` loop (time share ``sqrt(J_loop) / (sqrt(J_loop) + |dr|)``, the
-    optimal split of two manoeuvres done one after the other), then run."""
+    optimal split of two manoeuvres done one after the other), then run; ``loop_share``: at least this
+    share of the run's time for the loop (a loop in two or three segments aliases: its joints are
+    more than pi apart)."""
     dr = D[:3, 3]
     L = np.linalg.norm(dr)
     d = dr / L
@@ -166,6 +174,8 @@ def layer_path(D: np.ndarray, s: np.ndarray, sigma: float, tau: float, long_roll
         if sols:
             loop = sols[0]
             f = float(np.sqrt(loop[0] ** 2 + loop[1] ** 2) / (np.sqrt(loop[0] ** 2 + loop[1] ** 2) + L))
+            if loop_share is not None:
+                f = max(f, loop_share)
     s = np.asarray(s, dtype=float)
     n = len(s)
     R = np.empty((n, 3, 3))
@@ -212,12 +222,14 @@ def fit_momentum(G: np.ndarray, s: np.ndarray, weights: np.ndarray, mask: np.nda
 
 
 def initial_guesses(D: np.ndarray, weights: np.ndarray, actuation: str, s: np.ndarray, extra: bool = False,
-                    loop_first: bool = False):
+                    loop_first: bool = False, roll_first: bool = False):
     """Starts for :func:`multiple_shooting.solve_multiple`: ``(names, m0 (S,6), joints0 (S,K+1,4,4))``.
 
     ``extra`` adds the long-roll and roll-by-turns variants (used when the first attempt fails: in
     100 random goals they never gave the lowest cost, but they widen the net).  ``loop_first`` adds
-    the roll-loop-then-run layer paths to the first attempt (goals symmetric about x).
+    the roll-loop-then-run layer paths to the first attempt (goals symmetric about x); ``roll_first``
+    those and the same with a wider loop (:data:`_WIDE_LOOP`) for goals with a large roll about the
+    chord (:func:`chord_roll`).
     """
     mask = np.ones(6, dtype=bool) if actuation == 'full' else np.array([1, 0, 0, 0, 1, 1], dtype=bool)
     names, ms, Gs = [], [], []
@@ -251,11 +263,13 @@ def initial_guesses(D: np.ndarray, weights: np.ndarray, actuation: str, s: np.nd
                 names.append(tag + suffix)
                 ms.append(np.concatenate([weights[0] * U * d, np.zeros(3)]))
                 Gs.append(layer_path(D, s, sigma, tau, **kw))
-            if actuation != 'full' and (extra or loop_first):
-                Gl = layer_path(D, s, sigma, tau, loop_roll=True)
-                names.append(tag + '-loop-roll')
-                ms.append(fit_momentum(Gl, s, weights, mask))
-                Gs.append(Gl)
+            if actuation != 'full' and (extra or loop_first or roll_first):
+                shares = ((None, ''), (_WIDE_LOOP, '-wide')) if roll_first else ((None, ''),)
+                for share, sfx in shares:
+                    Gl = layer_path(D, s, sigma, tau, loop_roll=True, loop_share=share)
+                    names.append(tag + '-loop-roll' + sfx)
+                    ms.append(fit_momentum(Gl, s, weights, mask))
+                    Gs.append(Gl)
             if actuation == 'full':
                 for axis, ax_name in ((1, 'sway'), (2, 'heave')):
                     names.append(f'{tag}-{ax_name}')
@@ -279,11 +293,31 @@ def initial_guesses(D: np.ndarray, weights: np.ndarray, actuation: str, s: np.nd
 
 
 def _loop_residual(z, Rd):
-    w = np.array([z[2], z[0], z[1]])
-    return se3.so3_log(Rd.T @ se3.so3_exp(w) @ se3.so3_exp(np.array([-z[2], 0.0, 0.0])))
+    """``log(Rd^T exp(w0 + k e_x) Rx(-k))`` for ``z = (q0, r0, k)`` of shape ``(..., 3)``: ``(..., 3)``."""
+    z = np.asarray(z, dtype=float)
+    zb = z.reshape(-1, 3)
+    w = zb[:, [2, 0, 1]]
+    back = np.zeros_like(w)
+    back[:, 0] = -zb[:, 2]
+    out = se3.so3_log(Rd.T[None] @ _exp_batch(w) @ _exp_batch(back))
+    return out.reshape(z.shape)
+
+
+_LOOP_CACHE: dict = {}
 
 
 def rotation_loops(Rd: np.ndarray, max_count: int = 4) -> list[np.ndarray]:
+    """:func:`_rotation_loops`, cached per rotation (each plan's attempts and starts ask for the same
+    few; a call takes ~20-40 ms)."""
+    key = (np.asarray(Rd, dtype=float).tobytes(), int(max_count))
+    if key not in _LOOP_CACHE:
+        if len(_LOOP_CACHE) > 64:
+            _LOOP_CACHE.clear()
+        _LOOP_CACHE[key] = _rotation_loops(np.asarray(Rd, dtype=float), max_count)
+    return [z.copy() for z in _LOOP_CACHE[key]]
+
+
+def _rotation_loops(Rd: np.ndarray, max_count: int = 4) -> list[np.ndarray]:
     """Sub-Riemannian extremals on SO(3) reaching ``Rd`` with pitch and yaw only (``c_q = c_r``).
 
     With ``u = 0`` (no translation) and ``c_q = c_r = c`` the costate's roll component ``a`` is
@@ -292,7 +326,8 @@ def rotation_loops(Rd: np.ndarray, max_count: int = 4) -> list[np.ndarray]:
     ``Rx(phi)`` is then a loop: ``k = +-2 pi - phi``, ``|omega0|^2 = 4 pi^2 - k^2`` (cost
     ``c |phi| (4 pi - |phi|)``), in any direction ``omega0`` of the y-z plane (the goal is symmetric
     about x).  Solves ``R(1) = Rd`` for ``z = (q0, r0, k)`` by Newton from pitch/yaw guesses and from
-    loops in four directions; returns up to ``max_count`` distinct solutions, cheapest first.
+    loops in four directions (all guesses at once: the per-guess loop in Python took ~70 ms a call);
+    returns up to ``max_count`` distinct solutions, cheapest first.
     """
     ell = se3.so3_log(Rd)
     phi = float(ell[0])
@@ -302,31 +337,40 @@ def rotation_loops(Rd: np.ndarray, max_count: int = 4) -> list[np.ndarray]:
         rad = np.sqrt(max(4.0 * np.pi ** 2 - k * k, 0.0))
         for a in (0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi):
             guesses.append(np.array([ell[1] + rad * np.cos(a), ell[2] + rad * np.sin(a), k]))
+    z = np.array(guesses)
+    G = len(z)
+    f = _loop_residual(z, Rd)
+    nf = np.linalg.norm(f, axis=1)
+    live = np.ones(G, dtype=bool)
+    eye = np.eye(3)
+    for _ in range(40):
+        live &= nf >= 1e-13
+        if not live.any():
+            break
+        a = np.flatnonzero(live)
+        za, fa = z[a], f[a]
+        Jm = np.stack([(_loop_residual(za + 1e-7 * eye[i], Rd) - fa) / 1e-7 for i in range(3)], axis=-1)
+        step = -np.einsum('gij,gj->gi', np.linalg.pinv(Jm, rcond=1e-10), fa)
+        t = np.ones(a.size)
+        moved = np.zeros(a.size, dtype=bool)
+        while True:
+            todo = ~moved & (t > 1e-3)
+            if not todo.any():
+                break
+            zt = za[todo] + t[todo, None] * step[todo]
+            ft = _loop_residual(zt, Rd)
+            better = np.linalg.norm(ft, axis=1) < nf[a[todo]]
+            idx = np.flatnonzero(todo)
+            good = idx[better]
+            z[a[good]], f[a[good]] = zt[better], ft[better]
+            moved[good] = True
+            t[idx[~better]] *= 0.5
+        nf = np.linalg.norm(f, axis=1)
+        live[a[~moved]] = False          # no descent: this guess has converged or stalled
     sols: list[np.ndarray] = []
-    for z in guesses:
-        f = _loop_residual(z, Rd)
-        for _ in range(40):
-            nf = float(np.linalg.norm(f))
-            if nf < 1e-13:
-                break
-            Jm = np.empty((3, 3))
-            for i in range(3):
-                dz = np.zeros(3)
-                dz[i] = 1e-7
-                Jm[:, i] = (_loop_residual(z + dz, Rd) - f) / 1e-7
-            step = np.linalg.lstsq(Jm, -f, rcond=1e-10)[0]
-            t = 1.0
-            while t > 1e-3:
-                zt = z + t * step
-                ft = _loop_residual(zt, Rd)
-                if np.linalg.norm(ft) < nf:
-                    z, f = zt, ft
-                    break
-                t *= 0.5
-            else:
-                break
-        if np.linalg.norm(f) < 1e-8 and not any(np.linalg.norm(z - y) < 1e-6 for y in sols):
-            sols.append(z)
+    for g in range(G):
+        if nf[g] < 1e-8 and not any(np.linalg.norm(z[g] - y) < 1e-6 for y in sols):
+            sols.append(z[g].copy())
     sols.sort(key=lambda z: z[0] ** 2 + z[1] ** 2)
     return sols[:max_count]
 
@@ -336,3 +380,70 @@ def loop_path(z: np.ndarray, dr: np.ndarray, s: np.ndarray) -> np.ndarray:
     w = np.array([z[2], z[0], z[1]])
     R = se3.so3_exp(s[:, None] * w) @ se3.so3_exp(s[:, None] * np.array([-z[2], 0.0, 0.0]))
     return se3.make_pose(R, s[:, None] * dr)
+
+
+def flip_path(D: np.ndarray, s: np.ndarray, second: float = -1.0, t1: float = 0.4, t2: float = 0.6,
+              tau: float = 0.1) -> np.ndarray:
+    """A goal ``(Rx(phi), (L, 0, 0))`` reached by two half-turns in the middle of the run: run along x
+    until ``t1``, turn the nose round by pi about body z in ``tau`` (the vehicle now runs backwards,
+    still along x), run, turn round by pi about the body axis ``n = Rx(-phi / 2) e_z`` (so that
+    ``Rz(pi) R_n(pi) = Rx(phi)``), ``second`` = the sense of that turn (+-1), run to the goal;
+    ``(K+1, 4, 4)``.
+
+    Why: for large rolls the roll-during-run extremals (a corkscrew, ~4 |phi| L above the straight
+    run's L^2) and loop-then-run ones ((L + sqrt(J_loop))^2) are costlier than this family (measured,
+    20 m + 179 deg: 575.99 against 646.8 for the loop-then-run bound and 785.43 for the end-turn
+    family the planner used to return), whose extremal CasADi/IPOPT reached from every start tried.
+    """
+    phi = float(se3.so3_log(D[:3, :3])[0])
+    L = float(D[0, 3])
+    n2 = np.array([0.0, np.sin(0.5 * phi), np.cos(0.5 * phi)])          # Rx(-phi / 2) e_z
+    ez = np.array([0.0, 0.0, 1.0])
+    U = L / (1.0 - 2.0 * tau)
+    s = np.asarray(s, dtype=float)
+    n = len(s)
+    R = np.empty((n, 3, 3))
+    x = np.empty(n)
+    a1 = np.clip((s - t1) / tau, 0.0, 1.0)
+    a2 = np.clip((s - t2) / tau, 0.0, 1.0)
+    first = _exp_batch((np.pi * a1)[:, None] * ez)
+    R[:] = first @ _exp_batch((second * np.pi * a2)[:, None] * n2)
+    x[:] = U * (s - tau * (a1 + a2))
+    G = se3.make_pose(R, x[:, None] * np.array([1.0, 0.0, 0.0]))
+    G[0], G[-1] = np.eye(4), D
+    return G
+
+
+def symmetric_starts(D: np.ndarray, weights: np.ndarray, s: np.ndarray):
+    """Starts for a goal symmetric about body x (``(Rx(phi), (L, 0, 0))``, ``c_q = c_r``): those of
+    :func:`initial_guesses` (with the fallbacks' variants) less the ones that are rotations about x of
+    another (the four roll-by-turns of one direction, the four loop directions, the other-way-round
+    turns: measured to converge to the same extremals) and less the straight and product-metric
+    paths (fixed points of that rotation: Levenberg-Marquardt stays on them and cannot roll), plus
+    the two :func:`flip_path` s.  ``(names, m0, joints0)``."""
+    names, ms, Gs = initial_guesses(D, weights, 'underactuated', s, extra=True, loop_first=True)
+    keep_names = ('backward', 'backward-long-roll', 'forward-roll-via-yaw+', 'backward-roll-via-yaw+',
+                  'forward-loop-roll', 'backward-loop-roll', 'loop-0')
+    keep = [i for i, nm in enumerate(names) if nm in keep_names]
+    names = [names[i] for i in keep]
+    ms, Gs = list(ms[keep]), list(Gs[keep])
+    mask = np.array([1, 0, 0, 0, 1, 1], dtype=bool)
+    if abs(float(D[0, 3])) > 1e-6:
+        for sign, tag in ((1.0, 'flip+'), (-1.0, 'flip-')):
+            G = flip_path(D, s, second=sign)
+            names.append(tag)
+            ms.append(fit_momentum(G, s, weights, mask))
+            Gs.append(G)
+    return names, np.array(ms), np.array(Gs)
+
+
+def chord_roll(D: np.ndarray) -> float:
+    """Angle (rad) of the roll about the chord that the forward layer path makes between its end
+    turns (:func:`layer_path`'s ``w_mid``): what the vehicle must achieve through pitch and yaw alone."""
+    L = float(np.linalg.norm(D[:3, 3]))
+    if L <= 1e-9:
+        return float(np.linalg.norm(se3.so3_log(D[:3, :3])))
+    d = D[:3, 3] / L
+    Ra = _align(np.array([1.0, 0.0, 0.0]), d)
+    Rb = _align(D[:3, 0], d) @ D[:3, :3]
+    return float(np.linalg.norm(se3.so3_log(Ra.T @ Rb)))
