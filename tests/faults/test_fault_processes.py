@@ -85,7 +85,9 @@ def test_sigstop_of_sim_and_controller_then_sigterm_keeps_a_whole_labelled_run(t
         os.kill(nodes['sim_node'], signal.SIGCONT)
         assert wait_for(_progress(log, 40), 60), text(log)
         os.kill(nodes['controller_node'], signal.SIGSTOP)
-        time.sleep(2.5)                                  # lockstep_timeout is 1 s: the sim steps on, held command
+        # lockstep_timeout is 1 s: the sim steps on with the held command.  4 s: a 2.5 s stop once logged no
+        # timeout on a loaded machine (the sim discounts time it was itself descheduled for)
+        time.sleep(4.0)
         os.kill(nodes['controller_node'], signal.SIGCONT)
         assert wait_for(_progress(log, 60), 60), text(log)
         os.kill(runner, signal.SIGTERM)
