@@ -21,7 +21,7 @@ import time
 
 import pytest
 import rclpy
-from fault_helpers import alive, kill_tree, node_cmd, python_of, shm_clean, start, text
+from fault_helpers import alive, kill_tree, node_cmd, python_of, shm_clean, start, text, wait_for
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -205,9 +205,11 @@ def test_kill_9_of_each_node_leaves_the_others_answering(running_nodes):
             assert answers(name), f'{name} stopped answering after {victim} was killed'
             assert procs[name].poll() is None and alive(python_of(procs[name])), text(logs[name])
     # without its controller the sim steps on with the held command (lockstep timeouts), it does not hang
+    # (the clock seen here may lag the sim's by a few queued messages: go two control steps beyond it, and
+    # wait for the timeout's line rather than read the log once)
     t_dead = clock[0]
-    assert sim_time_reaches(t_dead + 0.1, 20.0), text(logs['sim_node'])
-    assert 'no wrench for' in text(logs['sim_node'])
+    assert sim_time_reaches(t_dead + 0.2, 30.0), text(logs['sim_node'])
+    assert wait_for(lambda: 'no wrench for' in text(logs['sim_node']), 20.0), text(logs['sim_node'])
     for name in procs:
         assert 'Traceback' not in text(logs[name]), text(logs[name])
 
