@@ -276,3 +276,41 @@ def test_split4_kernel_equals_numpy_and_is_refused_where_it_does_not_apply():
         plan(None, GD_TURN, integrator='split4', weights=(1, 1, 1, 1, 1, 2), time_law=None)
     p = plan(None, GD_TURN, integrator='split4', time_law=None, steps=256)
     assert p.integrator == 'split4' and p.cost == pytest.approx(304.7575518, rel=1e-5)
+
+
+@pytest.mark.skipif(not kernels.AVAILABLE, reason='the residual-only trial evaluation is the compiled path')
+def test_trial_steps_evaluate_the_jacobian_only_where_they_are_taken(monkeypatch):
+    """Levenberg-Marquardt evaluates a trial step's residual alone and the Jacobian only at accepted
+    steps: the same iterates, bit for bit, as evaluating both at every trial, with fewer Jacobians
+    (one per accepted step, plus the start's) on a goal whose damping rejects steps."""
+    D = se3.make_pose(se3.rpy_to_rotmat(np.radians([30.0, -40.0, 120.0])), np.array([-12.0, 20.0, 9.0]))
+    c = np.array([2.0, 1.0, 1.0, 1.0, 0.1, 2.0])           # anisotropic turning weights: LM rejects steps
+    cinv = inverse_weights(c, 'underactuated')
+    lam = stiffness(D, c, 'underactuated')
+    s_j = joint_times(32, lam)
+    _, m0, G0 = initial_guesses(D, c, 'underactuated', s_j)
+    calls = {'jacobians': 0, 'residuals': 0}
+    ev, res_only = MS._evaluate_compiled, MS._residual_compiled
+
+    def counting_ev(m, *a, **kw):
+        calls['jacobians'] += m.shape[0] if kw.get('jac', True) else 0
+        return ev(m, *a, **kw)
+
+    def counting_res(m, *a):
+        calls['residuals'] += m.shape[0]
+        return res_only(m, *a)
+
+    def eager_res(m, joints, cinv, n, integrator, seg_h):
+        r, _, cost = ev(m, joints, cinv, n, integrator, seg_h)
+        return r, cost
+
+    monkeypatch.setattr(MS, '_evaluate_compiled', counting_ev)
+    monkeypatch.setattr(MS, '_residual_compiled', counting_res)
+    lazy = MS.solve_multiple(m0, G0, cinv, 2, 'rkmk4', s_j, tol=1e-7, max_iter=80, patience=None)
+    counted = dict(calls)
+    monkeypatch.setattr(MS, '_residual_compiled', eager_res)
+    eager = MS.solve_multiple(m0, G0, cinv, 2, 'rkmk4', s_j, tol=1e-7, max_iter=80, patience=None)
+    for f in ('m', 'joints', 'residual_norm', 'cost', 'iterations', 'converged'):
+        assert np.array_equal(getattr(lazy, f), getattr(eager, f)), f
+    assert counted['residuals'] == lazy.iterations.sum()    # one trial per iteration (all factorisations succeed)
+    assert counted['jacobians'] < len(m0) + 0.8 * counted['residuals'], counted

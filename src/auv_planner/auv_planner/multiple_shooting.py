@@ -131,6 +131,22 @@ def _evaluate_compiled(m, joints, cinv, seg_steps, integrator, seg_h, jac=True):
     return r, blocks, cost
 
 
+_NO_BLOCKS = np.empty((1, 1, 6, 6))      # ms_evaluate's block outputs, not touched with jac = 0
+
+
+def _residual_compiled(m, joints, cinv, seg_steps, integrator, seg_h):
+    """Residuals ``(S, K, 6)`` and cost ``(S,)`` by the compiled kernel, without the Jacobian."""
+    S, Kp1 = joints.shape[:2]
+    cs = np.empty((S, 6))
+    cs[:] = cinv
+    r = np.empty((S, Kp1 - 1, 6))
+    cost = np.empty(S)
+    kernels.ms_evaluate(np.ascontiguousarray(m, dtype=float), np.ascontiguousarray(joints, dtype=float), cs,
+                        np.ascontiguousarray(seg_h, dtype=float), int(seg_steps),
+                        kernels.INTEGRATOR_IDS[integrator], r, _NO_BLOCKS, _NO_BLOCKS, _NO_BLOCKS, cost, 0)
+    return r, cost
+
+
 def _solve_compiled(r, blocks, lam):
     """:func:`_solve_arrow` by the compiled kernel: ``(dy (S, 6(K-1)), dm (S, 6), ok (S,))``."""
     S, K = r.shape[:2]
@@ -278,15 +294,28 @@ def solve_multiple(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_st
                     continue
             step = np.concatenate([dmm, dy], axis=1)
             mt, jt = _apply(m[a], joints[a], step, use_kernels)
-            rt, bt, ct = evaluate(mt, jt, cinv[a] if per_start else cinv, seg_steps, integrator, seg_h)
-            nt = np.linalg.norm(rt.reshape(len(a), -1), axis=1)      # a diverged trial step: inf, rejected
+            ca = cinv[a] if per_start else cinv
+            if use_kernels:
+                # the trial's residual alone (1/7 of a Jacobian's flows), the Jacobian only where the
+                # step is taken (about half the trials are rejected on the slow, stiff goals); the
+                # same numbers as evaluating both at once: the same flows in the same order
+                rt, ct = _residual_compiled(mt, jt, ca, seg_steps, integrator, seg_h)
+                nt = np.linalg.norm(rt.reshape(len(a), -1), axis=1)  # a diverged trial step: inf, rejected
+                take = np.flatnonzero(np.isfinite(nt) & (nt < nrm[a]))
+                _, bt, _ = evaluate(mt[take], jt[take], ca[take] if per_start else ca, seg_steps, integrator, seg_h)
+            else:
+                rt, bt, ct = evaluate(mt, jt, ca, seg_steps, integrator, seg_h)
+                nt = np.linalg.norm(rt.reshape(len(a), -1), axis=1)
+                take = np.arange(len(a))
             # a Jacobian with a non-finite entry is rejected too (one reduction per block array)
             finite_j = np.isfinite(bt[0].sum(axis=(1, 2, 3)) + bt[1].sum(axis=(1, 2, 3)) + bt[2].sum(axis=(1, 2, 3)))
-        ok = np.isfinite(nt) & (nt < nrm[a]) & finite_j
+        okt = np.isfinite(nt[take]) & (nt[take] < nrm[a[take]]) & finite_j
+        ok = np.zeros(len(a), dtype=bool)
+        ok[take[okt]] = True
         acc = a[ok]
         m[acc], joints[acc], r[acc], cost[acc], nrm[acc] = mt[ok], jt[ok], rt[ok], ct[ok], nt[ok]
         for B, Bt in zip(blocks, bt):
-            B[acc] = Bt[ok]
+            B[acc] = Bt[okt]
         lam[acc] = np.maximum(lam[acc] * 0.2, 1e-12)
         lam[a[~ok]] *= 8.0
         iters[a] += 1
