@@ -90,3 +90,41 @@ def test_auv_plan_bad_weights_are_one_line(args, capsys):
     assert cli.main(['--goal-xyz', '1', '0', '0', '--goal-rpy-deg', '0', '0', '0'] + args) == 2
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and '--weights' in err
+
+
+def _pose(xyz, rpy_deg):
+    return se3.make_pose(se3.rpy_to_rotmat(np.radians(rpy_deg)), np.asarray(xyz, dtype=float))
+
+
+# benchmarks/plan_sweep.py's weights_76 (seed 2027), rounded: stiff, anisotropic turning weights whose
+# first segmentation (32) does not converge, so the planner falls back to 64 segments and every start
+W76 = dict(g0=_pose([1.2661, 9.0449, 3.2776], [20.9851, 6.1212, -139.0434]),
+           gd=_pose([9.3771, 14.1416, 2.5024], [-36.6705, 51.4717, 12.6908]),
+           weights=(3.8848, 3.1166, 2.0276, 0.7313, 4.6998, 0.7857))
+
+
+def test_fallback_segmentations_use_their_own_damping_and_reach_the_same_extremal(monkeypatch):
+    """The fallback stages run Levenberg-Marquardt with ``_FALLBACK_DAMPING`` (the first stage with the
+    default): on this goal in fewer iterations than with the default damping, to the same optimum."""
+    from auv_planner import planner as P
+    seen = []
+    real = P.solve_multiple
+
+    def recording(m0, G0, *a, **kw):
+        r = real(m0, G0, *a, **kw)
+        seen.append((G0.shape[1] - 1, kw.get('damping'), int(r.iterations.sum())))
+        return r
+
+    monkeypatch.setattr(P, 'solve_multiple', recording)
+    with np.errstate(all='ignore'):
+        p = plan(**W76, time_law=None)
+    fast = list(seen)
+    assert p.segments == 64 and [(k, d) for k, d, _ in fast] == [(32, None), (64, P._FALLBACK_DAMPING)], fast
+    seen.clear()
+    monkeypatch.setattr(P, '_FALLBACK_DAMPING', None)           # the default damping everywhere
+    with np.errstate(all='ignore'):
+        q = plan(**W76, time_law=None)
+    assert q.segments == 64
+    assert abs(p.cost - q.cost) <= 1e-9 * q.cost, (p.cost, q.cost)
+    its = lambda calls: sum(i for k, d, i in calls if k == 64)  # noqa: E731
+    assert its(fast) < 0.5 * its(seen), (fast, seen)      # measured: 1203 against 4707 start-iterations

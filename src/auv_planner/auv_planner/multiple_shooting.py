@@ -44,6 +44,8 @@ class SolveInterrupted(RuntimeError):
         self.best_residual = best_residual
         self.iterations = iterations
 
+# Levenberg-Marquardt damping: times the first factor after an accepted step, the second after a rejected one
+DAMPING = (0.2, 8.0)
 _FD_REL = 1e-7
 _FD_CENTRAL = 6e-6       # ~ eps^(1/3): central differences, error ~1e-10 relative
 _FD_FIVE = 7e-4          # ~ eps^(1/5): the five-point stencil, error ~1e-12 relative
@@ -228,7 +230,8 @@ def _apply(m, joints, step, compiled=False):
 def solve_multiple(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_steps: int, integrator: str,
                    s_joints: np.ndarray, tol: float = 1e-9, max_iter: int = 60,
                    lam0: float = 1e-6, patience: float | None = 2.0, compiled: bool | None = None,
-                   deadline: float | None = None, cancel=None, stall: int | None = None) -> MultipleShootingResult:
+                   deadline: float | None = None, cancel=None, stall: int | None = None,
+                   damping: tuple[float, float] | None = None) -> MultipleShootingResult:
     """Levenberg-Marquardt on the multiple-shooting system, for ``S`` starts at once.
 
     ``m0 (S, 6)`` spatial-momentum guesses, ``joints0 (S, K+1, 4, 4)`` joint-pose guesses with
@@ -242,6 +245,7 @@ def solve_multiple(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_st
     :func:`refine_valley` finishes; the others have usually halved it every 1-3 iterations).
     """
     seg_h = np.diff(np.asarray(s_joints, dtype=float)) / seg_steps
+    lam_down, lam_up = DAMPING if damping is None else damping
     m = np.array(m0, dtype=float).reshape(-1, 6)
     joints = np.array(joints0, dtype=float)
     S = m.shape[0]
@@ -316,8 +320,8 @@ def solve_multiple(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_st
         m[acc], joints[acc], r[acc], cost[acc], nrm[acc] = mt[ok], jt[ok], rt[ok], ct[ok], nt[ok]
         for B, Bt in zip(blocks, bt):
             B[acc] = Bt[okt]
-        lam[acc] = np.maximum(lam[acc] * 0.2, 1e-12)
-        lam[a[~ok]] *= 8.0
+        lam[acc] = np.maximum(lam[acc] * lam_down, 1e-12)
+        lam[a[~ok]] *= lam_up
         iters[a] += 1
         if patience is not None and limit == max_iter and np.any(nrm <= tol):
             limit = min(max_iter, int(patience * (it + 1)) + 10)

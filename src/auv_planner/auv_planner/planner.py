@@ -353,6 +353,11 @@ _REFINE_BAND = 1e-3
 # on 100 random-weight goals, 20 lost the cheapest family on 4 and the only converging start on 2
 # (stiff weights make Levenberg-Marquardt slow but steady), so it stays off in the general path
 _STALL = None
+# Levenberg-Marquardt damping factors (after an accepted, a rejected step) on the fallback segmentations:
+# the goals that reach them (stiff, anisotropic turning weights) creep along curved valleys, accepting
+# every other step; (1/3, 2) instead of (0.2, 8) took 40 % fewer iterations to the same extremals there
+# (as the default everywhere it changed the optima reached on 16 of the 28 symmetric sweep goals)
+_FALLBACK_DAMPING = (1.0 / 3.0, 2.0)
 # chord roll (rad) from which a failed first attempt is followed by the loop-then-run starts
 _ROLL_FIRST = math.radians(30.0)
 
@@ -500,7 +505,8 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
                 res = None
         if res is None:
             res = solve_multiple(m0, G0, cinv, n_coarse, integrator, s_j, tol=tol_c,
-                                 max_iter=max_iter * (1 + attempt), stall=stall, **solve_kw)
+                                 max_iter=max_iter * (1 + attempt), stall=stall,
+                                 damping=_FALLBACK_DAMPING if attempt else None, **solve_kw)
         if actuation == 'full' and not isotropic(c):
             hom = _weight_homotopy(D, c, s_j, n_coarse, integrator, tol_c, max_iter, solve_kw)
             if hom is not None:
