@@ -97,7 +97,7 @@ def _pose(xyz, rpy_deg):
 
 
 # benchmarks/plan_sweep.py's weights_76 (seed 2027), rounded: stiff, anisotropic turning weights whose
-# first segmentation (32) does not converge, so the planner falls back to 64 segments and every start
+# first segmentation (32) does not converge, so the planner falls back to 64 segments
 W76 = dict(g0=_pose([1.2661, 9.0449, 3.2776], [20.9851, 6.1212, -139.0434]),
            gd=_pose([9.3771, 14.1416, 2.5024], [-36.6705, 51.4717, 12.6908]),
            weights=(3.8848, 3.1166, 2.0276, 0.7313, 4.6998, 0.7857))
@@ -127,4 +127,40 @@ def test_fallback_segmentations_use_their_own_damping_and_reach_the_same_extrema
     assert q.segments == 64
     assert abs(p.cost - q.cost) <= 1e-9 * q.cost, (p.cost, q.cost)
     its = lambda calls: sum(i for k, d, i in calls if k == 64)  # noqa: E731
-    assert its(fast) < 0.5 * its(seen), (fast, seen)      # measured: 1203 against 4707 start-iterations
+    assert its(fast) < 0.5 * its(seen), (fast, seen)      # measured: 149 against 627 start-iterations
+
+
+# benchmarks/plan_sweep.py's weights_86 (seed 2027, exact): on its fallback segmentation (70) none of
+# the basic starts converges, and the long-roll variants reach the optimum
+W86 = dict(g0=_pose([-9.751053071343929, 0.30541411441717514, 4.591352824367725],
+                    [17.746883781336194, 3.7872931591647543, -42.901171398927886]),
+           gd=_pose([18.578357325819013, -23.991090755002297, -28.00062216958919],
+                    [4.122532762326273, 8.0479199889227, 130.63153233215417]),
+           weights=(1.0610406871757452, 0.217121488831432, 1.5678849939489936, 1.126318868506882,
+                    5.796353759836457, 0.5369497615160059))
+
+
+def test_fallback_tries_the_basic_starts_first_and_the_variants_when_they_fail(monkeypatch):
+    """On a finer segmentation the basic starts run alone first, the other variants only when none of
+    them converges (W76: they converge, 3 starts; W86: they fail, then the 14 others), with the plan
+    of main's code before this change (W86: 2924.6275108 from 'forward-long-roll' on 70 segments,
+    `plan_sweep.py --weights 120`)."""
+    from auv_planner import planner as P
+    seen = []
+    real = P.solve_multiple
+
+    def recording(m0, G0, *a, **kw):
+        r = real(m0, G0, *a, **kw)
+        seen.append((G0.shape[1] - 1, len(m0), int(r.converged.sum())))
+        return r
+
+    monkeypatch.setattr(P, 'solve_multiple', recording)
+    with np.errstate(all='ignore'):
+        p = plan(**W76, time_law=None)
+    assert p.segments == 64 and [(k, s) for k, s, _ in seen] == [(32, 3), (64, 3)], seen
+    seen.clear()
+    with np.errstate(all='ignore'):
+        p = plan(**W86, time_law=None)
+    assert seen[:2] == [(35, 3, 0), (70, 3, 0)] and seen[2][:2] == (70, 14) and seen[2][2] >= 1, seen
+    assert p.start == 'forward-long-roll' and p.segments == 70
+    assert abs(p.cost - 2924.6275108) <= 1e-9 * 2924.6, p.cost

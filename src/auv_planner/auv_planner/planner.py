@@ -466,9 +466,15 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
     levels = sorted({min(_MAX_SEGMENTS, f * seg0) for f in (1, 2, 4)})[:max_attempts]
     # stages: the basic starts; for a large chord roll, the loop-then-run starts on the same segments
     # (only when the basic ones failed: in 60 random goals they never beat them, and adding them to the
-    # first batch tripled the median time); then more segments with every start variant
-    stages = [(levels[0], 'basic')] + ([(levels[0], 'roll')] if roll_first else []) + \
-        [(k, 'extra') for k in levels[1:]]
+    # first batch tripled the median time); then more segments with every start variant.
+    # Underactuated, not symmetric about x: on each finer segmentation the basic starts alone first, the
+    # other variants only when none of them converges (the 22 fallbacks among 120 random-weight goals,
+    # benchmarks/plan_sweep.py --weights 120: the same optima, to 4e-14, one 4.8 % cheaper; a basic start
+    # reached the cheapest family in 20 of the 19-start batches, and ran ~6x cheaper alone)
+    basic_first = actuation != 'full' and not x_sym and not split
+    stages = [(levels[0], 'basic')] + ([(levels[0], 'roll')] if roll_first else [])
+    for k in levels[1:]:
+        stages += [(k, 'basic-more'), (k, 'extra')] if basic_first else [(k, 'extra')]
     for stage_i, (want, stage) in enumerate(stages):
         attempt = levels.index(want)
         if auto_steps:
@@ -477,16 +483,21 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
             steps = -(-steps // K) * K
         else:
             K = _choose_segments(steps, want)
-        if stage == 'extra' and K == prev_K:
+        if stage in ('extra', 'basic-more') and K == prev_K:
             continue
         budget.check()
-        prev_K = K
+        if stage != 'basic-more':        # its 'extra' stage follows on the same segments
+            prev_K = K
         n = steps // K
         s_j = joint_times(K, lam, graded=(mesh == 'graded'))
         names, m0, G0 = initial_guesses(D, c, actuation, s_j, extra=stage == 'extra' or split, loop_first=x_sym,
                                         roll_first=stage == 'roll')
-        if stage == 'roll':
-            pick = [i for i, nm in enumerate(names) if 'loop-roll' in nm]
+        if stage == 'roll' or (stage == 'extra' and basic_first):
+            if stage == 'roll':
+                pick = [i for i, nm in enumerate(names) if 'loop-roll' in nm]
+            else:                   # the basic starts have just failed on these segments
+                tried = set(initial_guesses(D, c, actuation, s_j)[0])
+                pick = [i for i, nm in enumerate(names) if nm not in tried]
             if not pick:            # no run to roll before (an in-place goal): nothing new to try
                 continue
             names, m0, G0 = [names[i] for i in pick], m0[pick], G0[pick]
@@ -556,7 +567,7 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
             break
         refined_fail = (steps, float(np.nanmin(nrm_f)))
         budget.best_residual = min(budget.best_residual, refined_fail[1])
-        if not x_sym:
+        if not x_sym and stage != 'basic-more':
             break
     if ok.size == 0:
         return no_plan(f'no start converged for {_goal_text(gd)}: best residual {best_nrm:.3e} > tol {tol:.1e}')
