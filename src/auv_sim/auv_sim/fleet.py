@@ -1,0 +1,464 @@
+"""Many vehicles at once: the REMUS 100 model, disturbances and plant along a run axis (numpy).
+
+For campaigns on one machine (``auv_bringup.fleet``): ``N`` independent runs stepped together, each
+entry of an ``(N,)`` array one vehicle.  This is a second implementation of the scalar inner loop,
+not new maths: :class:`ModelStack` evaluates ``Remus100``'s own functions (``_N0_prestero``, the fused
+``nu'`` closure of ``_make_nu_dot_fast``) on arrays of coefficients; :class:`PlantStack` is
+``Plant._advance_fast`` (RKMK4) operation for operation, with ``auv_msgs_py.se3``'s ``*_many`` forms of
+the single-twist kernels; :class:`DisturbanceStack` is ``Disturbances.force_tuple`` per entry (the same
+counter-based random blocks).  Each run's result is therefore the scalar plant's, bit for bit
+(``tests/test_fleet.py``).
+
+The RKMK4 step runs as one compiled loop over the runs (:func:`_advance_runs`, numba: the scalar
+``_advance_fast`` transcribed, ``auv_msgs_py.se3_kernels`` for the exponential) when numba is there,
+else as numpy operations on (N,) arrays (:meth:`PlantStack._advance_numpy`); both give the scalar
+plant's bits.  The pose update ``g exp(theta)`` is the single path's ``@`` (BLAS): in the compiled loop
+where ``se3_kernels.matmul_matches_numpy()`` (checked on this machine), else numpy's stacked matmul.
+
+Supported: REMUS-type vehicles in Prestero's form with a decoupled ``M`` (the shipped vehicle files),
+disturbance forces (sinusoid, constant, random) with one random hold time for the batch; not the
+ocean current (:func:`unsupported_disturbances` says why a config cannot go in).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from auv_msgs_py import se3, se3_kernels
+
+from .disturbances import _BLOCK, _STREAM_RANDOM, Disturbances, _block_uniform
+from .plant import _dexpinv_s
+from .remus100 import Remus100
+
+__all__ = ['ModelStack', 'DisturbanceStack', 'PlantStack', 'unsupported_model', 'unsupported_disturbances']
+
+
+def _column(values, n: int | None = None):
+    """One coefficient over the runs as an (N,) array (``n`` entries of the one value when one is given):
+    numpy multiplies two arrays faster than an array by a Python float."""
+    if n is not None and len(values) == 1:
+        return np.full(n, float(values[0]))
+    return np.array(values, dtype=float)
+
+
+def unsupported_model(model) -> str | None:
+    """Why ``model`` cannot be stacked (None when it can)."""
+    if type(model) is not Remus100 or model._nu_dot_fast is None:
+        return 'the vehicle is not in Prestero form with a decoupled M (x_G = y_G = 0, origin at the CB)'
+    return None
+
+
+class ModelStack:
+    """``N`` vehicle models (the same vehicle with per-run parameters, e.g. a model mismatch each).
+
+    ``N0(u, v, w, p, q, r, k1, k2, k3)`` is ``Remus100._N0_prestero`` on (N,) arrays (``N_single`` of each
+    run); ``nu_dot(u .. r, k1 .. k3, f0 .. f5)`` the plant's fused ``nu' = M^-1 (f + N0)``; ``M`` (N, 6, 6);
+    ``params``: the runs' :class:`~auv_sim.remus100.Remus100Params`.  ``n``: with one model, the number of
+    runs it is broadcast to (the plant: one vehicle).
+    """
+
+    def __init__(self, models: list, n: int | None = None):
+        for m in models:
+            why = unsupported_model(m)
+            if why:
+                raise ValueError(why)
+        if n is not None and len(models) != 1:
+            raise ValueError('n broadcasts one model')
+        self.n = len(models) if n is None else n
+        self.models = list(models)
+        self.params = [m.params for m in models]
+        self._prestero = tuple(_column([m._prestero[i] for m in models], n) for i in range(len(models[0]._prestero)))
+        self._Mi = tuple(_column([m._Mi[i] for m in models], n) for i in range(36))
+        self.M = np.stack([np.asarray(m.M) for m in models] * (1 if n is None else n))
+        self.nu_dot = Remus100._make_nu_dot_fast(self)
+        # run-major for the compiled kernels (a run's coefficients in one cache line run, not 35 rows N apart)
+        self.P = np.ascontiguousarray(np.stack(self._prestero, axis=1))        # (N, 35)
+        self.Mi = np.ascontiguousarray(np.stack(self._Mi, axis=1))             # (N, 36), M^-1 row-major
+
+    def N0(self, u, v, w, p, q, r, k1, k2, k3):
+        """``Remus100._N0_prestero`` of every run: nine (N,) arrays -> six (N,) arrays (compiled with numba)."""
+        if not se3_kernels.AVAILABLE:
+            return Remus100._N0_prestero(self, u, v, w, p, q, r, k1, k2, k3)
+        x = np.empty((self.n, 9))
+        for i, a in enumerate((u, v, w, p, q, r, k1, k2, k3)):
+            x[:, i] = a
+        out = np.empty((6, self.n))
+        _N0_runs(self.P, x, out)
+        return tuple(out)
+
+
+def unsupported_disturbances(dist: Disturbances) -> str | None:
+    """Why a run's disturbances cannot be stacked (None when they can)."""
+    if dist.has_current:
+        return 'ocean currents are not in the vectorised plant'
+    return None
+
+
+class DisturbanceStack:
+    """The disturbance forces of ``N`` runs (``Disturbances`` objects, one per run, same plant step).
+
+    ``force(t)`` / ``smooth(t)``: six (N,) arrays, each run's ``force_tuple(t)`` / ``smooth_tuple(t)``.
+    """
+
+    def __init__(self, dists: list[Disturbances]):
+        for d in dists:
+            why = unsupported_disturbances(d)
+            if why:
+                raise ValueError(why)
+        holds = {d.random_hold_time for d in dists if d._random_on}
+        if len(holds) > 1:
+            raise ValueError(f'random hold times differ across the runs ({sorted(holds)})')
+        self.n = len(dists)
+        self.hold = holds.pop() if holds else None
+        self.const = [_column([d._const[i] for d in dists]) for i in range(6)]
+        self.omega = _column([d._omega for d in dists])
+        self._zero = np.zeros(self.n)
+        amp = np.zeros((6, self.n))
+        phase = np.zeros((6, self.n))
+        for j, d in enumerate(dists):
+            for i, a, ph in d._sin:
+                amp[i, j], phase[i, j] = a, ph
+        # the axes any run has a sinusoid on: const + a sin(omega t + ph), a = 0 elsewhere (const + 0 exactly)
+        self._sin_axes = [(i, _column(amp[i].tolist()), _column(phase[i].tolist())) for i in range(6) if amp[i].any()]
+        self.random_on = np.array([d._random_on for d in dists])
+        self._all_random = bool(self.random_on.all())
+        self._seeds = [d.seed for d in dists]
+        self._amp = np.stack([d._amp for d in dists])          # (N, 6)
+        self._block_index = -1
+        self._block = None
+        # run-major copies for the compiled forces (:func:`_forces`)
+        self._const_rm = np.ascontiguousarray(np.stack(self.const, axis=1))
+        self._sin_rm = np.ascontiguousarray(amp.T), np.ascontiguousarray(phase.T)
+        self._sin_on = np.array([bool(amp[i].any()) for i in range(6)])
+        self._no_row = np.zeros((self.n, 6))
+
+    def forces_into(self, t: float, applied, d_out, s_out, f_out) -> None:
+        """``force_and_smooth(t)`` as (N, 6) arrays in ``d_out``, ``s_out``, and ``f_out = applied + d``
+        (compiled: the same operations per entry)."""
+        if self.hold is None:
+            row, use_random = self._no_row, False
+        else:
+            if not t >= 0.0:
+                raise ValueError(f'disturbance time t must be >= 0, got {t!r}')
+            b, j = divmod(int(math.floor(t / self.hold + 1e-9)), _BLOCK)
+            row, use_random = self._random_block(b)[:, j, :], True
+        _forces(t, applied, self._const_rm, self._sin_rm[0], self._sin_rm[1], self._sin_on, self.omega, row,
+                self.random_on, use_random, d_out, s_out, f_out)
+
+    def smooth(self, t: float) -> list:
+        """The sinusoid + constant part (``smooth_tuple``) of every run at ``t``."""
+        out = list(self.const)
+        for i, a, ph in self._sin_axes:
+            out[i] = out[i] + a * np.sin(self.omega * t + ph)
+        return out
+
+    def _random_block(self, b: int) -> np.ndarray:
+        if b != self._block_index:
+            blk = np.zeros((self.n, _BLOCK, 6))
+            for j, seed in enumerate(self._seeds):
+                if self.random_on[j]:
+                    blk[j] = _block_uniform(seed, _STREAM_RANDOM, b, 6) * self._amp[j]
+            self._block_index, self._block = b, blk
+        return self._block
+
+    def force(self, t: float) -> list:
+        """Every run's ``force_tuple(t)``."""
+        return self.force_and_smooth(t)[0]
+
+    def force_and_smooth(self, t: float) -> tuple[list, list]:
+        """``(force(t), smooth(t))``, the smooth part computed once."""
+        s = self.smooth(t)
+        if self.hold is None:
+            return s, s
+        if not t >= 0.0:
+            raise ValueError(f'disturbance time t must be >= 0, got {t!r}')
+        b, j = divmod(int(math.floor(t / self.hold + 1e-9)), _BLOCK)
+        row = self._random_block(b)[:, j, :]
+        if self._all_random:
+            return [s[i] + row[:, i] for i in range(6)], s
+        return [np.where(self.random_on, s[i] + row[:, i], s[i]) for i in range(6)], s
+
+
+class PlantStack:
+    """``N`` REMUS 100 plants stepped together at ``dt`` (``Plant`` without the current, per run).
+
+    ``model``: a :class:`ModelStack` (usually one model broadcast over the runs); ``tau_max`` (N, 6) and
+    ``actuated`` (N, 6) bool the runs' limits; ``disturbances``: a :class:`DisturbanceStack` or None;
+    ``g0`` (N, 4, 4).  State: ``g`` (N, 4, 4), ``nu`` six (N,) arrays, ``steps``; ``t = t0 + steps dt``.
+    :meth:`step` returns ``(applied, d)`` (six (N,) arrays each) of the step.
+    """
+
+    def __init__(self, model: ModelStack, tau_max, actuated, disturbances: DisturbanceStack | None, dt: float,
+                 g0, t0: float = 0.0):
+        self.model = model
+        self.tau_max = np.ascontiguousarray(tau_max, dtype=float)
+        self.actuated = np.ascontiguousarray(actuated, dtype=bool)
+        self.disturbances = disturbances
+        self.dt = float(dt)
+        self.t0 = float(t0)
+        self.g = np.array(g0, dtype=float)
+        self.n = self.g.shape[0]
+        self.nu_array = np.zeros((self.n, 6))          # (N, 6); ``nu``: its six columns
+        self.steps = 0
+        self._lim = [self.tau_max[:, i] for i in range(6)]
+        self._act = [self.actuated[:, i] for i in range(6)]
+        self._zero = np.zeros(self.n)
+        self._h = (np.full(self.n, self.dt), np.full(self.n, 0.5 * self.dt), np.full(self.n, self.dt / 6.0))
+        self._two = np.full(self.n, 2.0)
+
+    @property
+    def t(self) -> float:
+        return self.t0 + self.steps * self.dt
+
+    @property
+    def nu(self) -> list:
+        """The twists as six (N,) arrays (``nu_array``'s columns)."""
+        return [self.nu_array[:, i] for i in range(6)]
+
+    @nu.setter
+    def nu(self, cols) -> None:
+        self.nu_array = np.stack(cols, axis=1)
+
+    def step_array(self, applied: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`step` with the saturated command ``applied`` (N, 6), held over the step; returns the
+        disturbance ``d`` and its smooth part (N, 6) each.  Compiled when numba is there (the campaigns'
+        inner loop), else :meth:`step`."""
+        if not se3_kernels.AVAILABLE:
+            _, d, s = self.step(None, [applied[:, i] for i in range(6)])
+            return np.stack(d, axis=1), np.stack(s, axis=1)
+        d, s, f = np.empty((self.n, 6)), np.empty((self.n, 6)), np.empty((self.n, 6))
+        t = self.t0 + self.steps * self.dt
+        if self.disturbances is not None:
+            self.disturbances.forces_into(t, applied, d, s, f)
+        else:
+            d[:], s[:], f[:] = 0.0, 0.0, applied + 0.0
+        self._advance_array(f)
+        return d, s
+
+    def saturate(self, tau) -> tuple[list, list]:
+        """``ActuatorLimits.saturate_single`` per run: ``(applied, saturated)``, six (N,) arrays each."""
+        applied, sat = [], []
+        for i in range(6):
+            x, c, act = tau[i], self._lim[i], self._act[i]
+            clipped = np.where(x > c, c, np.where(x < -c, -c, x))
+            applied.append(np.where(act, clipped, 0.0))
+            sat.append(act & ((x > c) | (x < -c)))
+        return applied, sat
+
+    def saturate_array(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`saturate` on (N, 6) arrays (compiled when numba is there)."""
+        if not se3_kernels.AVAILABLE:
+            applied, sat = self.saturate([tau[:, i] for i in range(6)])
+            return np.stack(applied, axis=1), np.stack(sat, axis=1)
+        applied, sat = np.empty((self.n, 6)), np.empty((self.n, 6), dtype=np.bool_)
+        _saturate_runs(np.ascontiguousarray(tau, dtype=float), self.tau_max, self.actuated, applied, sat)
+        return applied, sat
+
+    def step(self, tau, applied=None) -> tuple[list, list, list]:
+        """Advance every run by ``dt`` under its command ``tau`` (six (N,) arrays), held over the step;
+        ``applied``: ``saturate(tau)[0]`` when the caller has it already (a command held over several
+        steps is saturated to the same values each time).  Returns ``(applied, d, smooth)`` of the step."""
+        if applied is None:
+            applied, _ = self.saturate(tau)
+        t = self.t0 + self.steps * self.dt
+        if self.disturbances is not None:
+            d, s = self.disturbances.force_and_smooth(t)
+        else:
+            d = s = [self._zero] * 6
+        f = [a + b for a, b in zip(applied, d)]
+        if se3_kernels.AVAILABLE:
+            self._advance_array(np.stack(f, axis=1))
+        else:
+            self._advance_numpy(f)
+        return applied, d, s
+
+    def _advance_array(self, f: np.ndarray) -> None:
+        """``Plant._advance_fast`` for every run under the forces ``f`` (N, 6): the compiled loop."""
+        nu = np.empty((self.n, 6))
+        E = np.empty((self.n, 4, 4))
+        fused = se3_kernels.matmul_matches_numpy()
+        g_new = np.empty((self.n, 4, 4)) if fused else E
+        _advance_runs(self.nu_array, self.g, f, self.model.P, self.model.Mi, self.dt, 0.5, nu, E, g_new, fused)
+        self.nu_array = nu
+        self.g = g_new if fused else np.matmul(self.g, E)
+        self.steps += 1
+
+    def _advance_numpy(self, f) -> None:
+        """``Plant._advance_fast`` on arrays: the same RKMK4 stages, operations and order."""
+        h, h2, h6 = self._h            # the scalar's dt, 0.5 dt, dt / 6.0 as arrays (the same values)
+        g = self.g
+        k_row = (g[:, 2, 0], g[:, 2, 1], g[:, 2, 2])
+        k0, k1, k2 = k_row
+        f0, f1, f2, f3, f4, f5 = f
+        u, v, w, p, q, r = self.nu
+        acc = self.model.nu_dot
+        rotate = se3.so3_rotate_many
+        a10, a11, a12, a13, a14, a15 = acc(u, v, w, p, q, r, k0, k1, k2, f0, f1, f2, f3, f4, f5)
+        t0, t1, t2, t3, t4, t5 = h2 * u, h2 * v, h2 * w, h2 * p, h2 * q, h2 * r
+        n0, n1, n2, n3, n4, n5 = u + h2 * a10, v + h2 * a11, w + h2 * a12, p + h2 * a13, q + h2 * a14, r + h2 * a15
+        j0, j1, j2 = rotate((-t3, -t4, -t5), k_row)
+        a20, a21, a22, a23, a24, a25 = acc(n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
+        K20, K21, K22, K23, K24, K25 = _dexpinv_s(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
+        t0, t1, t2, t3, t4, t5 = h2 * K20, h2 * K21, h2 * K22, h2 * K23, h2 * K24, h2 * K25
+        n0, n1, n2, n3, n4, n5 = u + h2 * a20, v + h2 * a21, w + h2 * a22, p + h2 * a23, q + h2 * a24, r + h2 * a25
+        j0, j1, j2 = rotate((-t3, -t4, -t5), k_row)
+        a30, a31, a32, a33, a34, a35 = acc(n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
+        K30, K31, K32, K33, K34, K35 = _dexpinv_s(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
+        t0, t1, t2, t3, t4, t5 = h * K30, h * K31, h * K32, h * K33, h * K34, h * K35
+        n0, n1, n2, n3, n4, n5 = u + h * a30, v + h * a31, w + h * a32, p + h * a33, q + h * a34, r + h * a35
+        j0, j1, j2 = rotate((-t3, -t4, -t5), k_row)
+        a40, a41, a42, a43, a44, a45 = acc(n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
+        K40, K41, K42, K43, K44, K45 = _dexpinv_s(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
+        c2 = self._two
+        theta = (h6 * (u + c2 * (K20 + K30) + K40), h6 * (v + c2 * (K21 + K31) + K41),
+                 h6 * (w + c2 * (K22 + K32) + K42), h6 * (p + c2 * (K23 + K33) + K43),
+                 h6 * (q + c2 * (K24 + K34) + K44), h6 * (r + c2 * (K25 + K35) + K45))
+        self.nu = [u + h6 * (a10 + c2 * (a20 + a30) + a40), v + h6 * (a11 + c2 * (a21 + a31) + a41),
+                   w + h6 * (a12 + c2 * (a22 + a32) + a42), p + h6 * (a13 + c2 * (a23 + a33) + a43),
+                   q + h6 * (a14 + c2 * (a24 + a34) + a44), r + h6 * (a15 + c2 * (a25 + a35) + a45)]
+        self.g = np.matmul(g, se3.exp_many(theta))
+        self.steps += 1
+
+
+# ---- the compiled RKMK4 step (numba): Plant._advance_fast and Remus100._make_nu_dot_fast per run --------------
+
+_jit = se3_kernels.jit
+
+
+@_jit
+def _N0_j(P, j, u, v, w, p, q, r, k1, k2, k3):
+    """``Remus100._N0_prestero`` for run ``j`` (coefficients ``P[j]``, 35); the expressions of
+    ``_make_nu_dot_fast``'s closure, whose ``f + (...)`` is ``f + N0``."""
+    WmB, Xuu, Xwq_m, Xqq, Xvr_m, Xrr, mzg = P[j, 0], P[j, 1], P[j, 2], P[j, 3], P[j, 4], P[j, 5], P[j, 6]
+    Yvv, Yrr, Yuv, Ywp_m, Yur_m, Ypq = P[j, 7], P[j, 8], P[j, 9], P[j, 10], P[j, 11], P[j, 12]
+    Zww, Zqq, Zuw, Zuq_m, Zvp_m, Zrp = P[j, 13], P[j, 14], P[j, 15], P[j, 16], P[j, 17], P[j, 18]
+    Kg, Kpp, Kqr = P[j, 19], P[j, 20], P[j, 21]
+    Mg, Mww, Mqq, Mrp_I, Muq, Muw, Mvp = P[j, 22], P[j, 23], P[j, 24], P[j, 25], P[j, 26], P[j, 27], P[j, 28]
+    Nvv, Nrr, Nuv, Npq_I, Nwp, Nur = P[j, 29], P[j, 30], P[j, 31], P[j, 32], P[j, 33], P[j, 34]
+    X = WmB * k1 + Xuu * u * abs(u) + Xwq_m * w * q + Xqq * q * q + Xvr_m * v * r + Xrr * r * r - mzg * p * r
+    Y = (WmB * k2 + Yvv * v * abs(v) + Yrr * r * abs(r) + Yuv * u * v + Ywp_m * w * p + Yur_m * u * r
+         - mzg * q * r + Ypq * p * q)
+    Z = (WmB * k3 + Zww * w * abs(w) + Zqq * q * abs(q) + Zuw * u * w + Zuq_m * u * q + Zvp_m * v * p
+         + mzg * (p * p + q * q) + Zrp * r * p)
+    K = Kg * k2 + Kpp * p * abs(p) + Kqr * q * r + mzg * (u * r - w * p)
+    M = (Mg * k1 + Mww * w * abs(w) + Mqq * q * abs(q) + Mrp_I * r * p + mzg * (v * r - w * q) + Muq * u * q
+         + Muw * u * w + Mvp * v * p)
+    N = Nvv * v * abs(v) + Nrr * r * abs(r) + Nuv * u * v + Npq_I * p * q + Nwp * w * p + Nur * u * r
+    return X, Y, Z, K, M, N
+
+
+@_jit
+def _nu_dot(P, Mi, j, u, v, w, p, q, r, k1, k2, k3, f0, f1, f2, f3, f4, f5):
+    """``Remus100._make_nu_dot_fast``'s closure for run ``j`` (``Mi[j]``: M^-1 row-major, 36)."""
+    X, Y, Z, K, M, N = _N0_j(P, j, u, v, w, p, q, r, k1, k2, k3)
+    a0, a1, a2, a3, a4, a5 = f0 + X, f1 + Y, f2 + Z, f3 + K, f4 + M, f5 + N
+    return (Mi[j, 0] * a0 + Mi[j, 2] * a2 + Mi[j, 4] * a4, Mi[j, 7] * a1 + Mi[j, 9] * a3 + Mi[j, 11] * a5,
+            Mi[j, 12] * a0 + Mi[j, 14] * a2 + Mi[j, 16] * a4, Mi[j, 19] * a1 + Mi[j, 21] * a3 + Mi[j, 23] * a5,
+            Mi[j, 24] * a0 + Mi[j, 26] * a2 + Mi[j, 28] * a4, Mi[j, 31] * a1 + Mi[j, 33] * a3 + Mi[j, 35] * a5)
+
+
+_dexpinv = _jit(_dexpinv_s)          # plant._dexpinv_s compiled as it stands
+
+
+@_jit
+def _saturate_runs(tau, c, act, applied, sat):
+    """``PlantStack.saturate`` per entry: ``tau`` clipped to ``[-c, c]`` where actuated, else 0."""
+    for j in range(tau.shape[0]):
+        for i in range(6):
+            x, lim = tau[j, i], c[j, i]
+            clipped = lim if x > lim else (-lim if x < -lim else x)
+            applied[j, i] = clipped if act[j, i] else 0.0
+            sat[j, i] = act[j, i] and (x > lim or x < -lim)
+
+
+@_jit
+def _forces(t, applied, const, amp, phase, sin_on, omega, row, random_on, use_random, d_out, s_out, f_out):
+    """``DisturbanceStack.force_and_smooth(t)`` per run and axis (``const + a sin(omega t + ph)`` on the axes
+    any run has a sinusoid on, plus the held random ``row`` where the run has one) and ``f = applied + d``."""
+    for j in range(applied.shape[0]):
+        rand = use_random and random_on[j]
+        for i in range(6):
+            s = const[j, i]
+            if sin_on[i]:
+                s = s + amp[j, i] * math.sin(omega[j] * t + phase[j, i])
+            d = s + row[j, i] if rand else s
+            s_out[j, i] = s
+            d_out[j, i] = d
+            f_out[j, i] = applied[j, i] + d
+
+
+@_jit
+def _N0_runs(P, x, out):
+    """``Remus100._N0_prestero`` for each run ``j``: state ``x[j]`` = (u, v, w, p, q, r, k1, k2, k3) ->
+    ``out[:, j]`` = (X, Y, Z, K, M, N)."""
+    for j in range(x.shape[0]):
+        n0 = _N0_j(P, j, x[j, 0], x[j, 1], x[j, 2], x[j, 3], x[j, 4], x[j, 5], x[j, 6], x[j, 7], x[j, 8])
+        for i in range(6):
+            out[i, j] = n0[i]
+
+
+@_jit
+def _advance_runs(nu0, g, f, P, Mi, h, half, nu_out, E_out, g_out, fused):
+    """``Plant._advance_fast`` for each run ``j``: twist ``nu0[j]``, pose ``g[j]``, force ``f[j]`` ->
+    the new twist ``nu_out[j]`` and ``exp(theta)`` in ``E_out[j]``; with ``fused``, also the new pose
+    ``g[j] @ E_out[j]`` in ``g_out[j]`` (``se3_kernels.matmul4_into``: only where it is numpy's matmul
+    bit for bit), else the caller multiplies.  ``half`` is 0.5 (``se3_kernels``: Python's ``x ** 0.5``)."""
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    rotate = se3_kernels.so3_rotate
+    for j in range(nu0.shape[0]):
+        kr0, kr1, kr2 = g[j, 2, 0], g[j, 2, 1], g[j, 2, 2]
+        f0, f1, f2, f3, f4, f5 = f[j, 0], f[j, 1], f[j, 2], f[j, 3], f[j, 4], f[j, 5]
+        u, v, w, p, q, r = nu0[j, 0], nu0[j, 1], nu0[j, 2], nu0[j, 3], nu0[j, 4], nu0[j, 5]
+        a10, a11, a12, a13, a14, a15 = _nu_dot(P, Mi, j, u, v, w, p, q, r, kr0, kr1, kr2, f0, f1, f2, f3, f4, f5)
+        t0, t1, t2, t3, t4, t5 = h2 * u, h2 * v, h2 * w, h2 * p, h2 * q, h2 * r
+        n0, n1, n2, n3, n4, n5 = u + h2 * a10, v + h2 * a11, w + h2 * a12, p + h2 * a13, q + h2 * a14, r + h2 * a15
+        j0, j1, j2 = rotate(-t3, -t4, -t5, kr0, kr1, kr2, half)
+        a20, a21, a22, a23, a24, a25 = _nu_dot(P, Mi, j, n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
+        K20, K21, K22, K23, K24, K25 = _dexpinv(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
+        t0, t1, t2, t3, t4, t5 = h2 * K20, h2 * K21, h2 * K22, h2 * K23, h2 * K24, h2 * K25
+        n0, n1, n2, n3, n4, n5 = u + h2 * a20, v + h2 * a21, w + h2 * a22, p + h2 * a23, q + h2 * a24, r + h2 * a25
+        j0, j1, j2 = rotate(-t3, -t4, -t5, kr0, kr1, kr2, half)
+        a30, a31, a32, a33, a34, a35 = _nu_dot(P, Mi, j, n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
+        K30, K31, K32, K33, K34, K35 = _dexpinv(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
+        t0, t1, t2, t3, t4, t5 = h * K30, h * K31, h * K32, h * K33, h * K34, h * K35
+        n0, n1, n2, n3, n4, n5 = u + h * a30, v + h * a31, w + h * a32, p + h * a33, q + h * a34, r + h * a35
+        j0, j1, j2 = rotate(-t3, -t4, -t5, kr0, kr1, kr2, half)
+        a40, a41, a42, a43, a44, a45 = _nu_dot(P, Mi, j, n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
+        K40, K41, K42, K43, K44, K45 = _dexpinv(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
+        se3_kernels.exp_into(h6 * (u + 2.0 * (K20 + K30) + K40), h6 * (v + 2.0 * (K21 + K31) + K41),
+                             h6 * (w + 2.0 * (K22 + K32) + K42), h6 * (p + 2.0 * (K23 + K33) + K43),
+                             h6 * (q + 2.0 * (K24 + K34) + K44), h6 * (r + 2.0 * (K25 + K35) + K45), half, E_out, j)
+        nu_out[j, 0] = u + h6 * (a10 + 2.0 * (a20 + a30) + a40)
+        nu_out[j, 1] = v + h6 * (a11 + 2.0 * (a21 + a31) + a41)
+        nu_out[j, 2] = w + h6 * (a12 + 2.0 * (a22 + a32) + a42)
+        nu_out[j, 3] = p + h6 * (a13 + 2.0 * (a23 + a33) + a43)
+        nu_out[j, 4] = q + h6 * (a14 + 2.0 * (a24 + a34) + a44)
+        nu_out[j, 5] = r + h6 * (a15 + 2.0 * (a25 + a35) + a45)
+        if fused:
+            se3_kernels.matmul4_into(g, E_out, g_out, j)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's on-disk cache) the fleet kernels on a two-run problem: a cold
+    compile takes ~4 s, a warm load ~0.5 s (``python -m auv_sim.fleet``, run by ``make venv``)."""
+    if not se3_kernels.AVAILABLE:
+        return
+    from .vehicle import load_vehicle
+    veh = load_vehicle(None, 'underactuated')
+    stack = PlantStack(ModelStack([veh.model], 2), np.tile(veh.limits.tau_max, (2, 1)),
+                       np.tile(veh.limits.actuated, (2, 1)), None, 0.01, np.tile(np.eye(4), (2, 1, 1)))
+    stack.step([np.zeros(2)] * 6)
+    stack.model.N0(*[np.zeros(2)] * 9)
+    se3_kernels.log(1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.5)
+    se3_kernels.matmul_matches_numpy()
+
+
+if __name__ == '__main__':      # python -m auv_sim.fleet: compile and cache the kernels (e.g. after install)
+    import time as _time
+    _t0 = _time.perf_counter()
+    warm_up()
+    print(f'auv_sim.fleet kernels: numba {"available" if se3_kernels.AVAILABLE else "not available"}, '
+          f'{_time.perf_counter() - _t0:.2f} s')
