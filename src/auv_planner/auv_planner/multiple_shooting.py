@@ -44,6 +44,8 @@ class SolveInterrupted(RuntimeError):
         self.best_residual = best_residual
         self.iterations = iterations
 
+# Levenberg-Marquardt damping: times the first factor after an accepted step, the second after a rejected one
+DAMPING = (0.2, 8.0)
 _FD_REL = 1e-7
 _FD_CENTRAL = 6e-6       # ~ eps^(1/3): central differences, error ~1e-10 relative
 _FD_FIVE = 7e-4          # ~ eps^(1/5): the five-point stencil, error ~1e-12 relative
@@ -131,6 +133,22 @@ def _evaluate_compiled(m, joints, cinv, seg_steps, integrator, seg_h, jac=True):
     return r, blocks, cost
 
 
+_NO_BLOCKS = np.empty((1, 1, 6, 6))      # ms_evaluate's block outputs, not touched with jac = 0
+
+
+def _residual_compiled(m, joints, cinv, seg_steps, integrator, seg_h):
+    """Residuals ``(S, K, 6)`` and cost ``(S,)`` by the compiled kernel, without the Jacobian."""
+    S, Kp1 = joints.shape[:2]
+    cs = np.empty((S, 6))
+    cs[:] = cinv
+    r = np.empty((S, Kp1 - 1, 6))
+    cost = np.empty(S)
+    kernels.ms_evaluate(np.ascontiguousarray(m, dtype=float), np.ascontiguousarray(joints, dtype=float), cs,
+                        np.ascontiguousarray(seg_h, dtype=float), int(seg_steps),
+                        kernels.INTEGRATOR_IDS[integrator], r, _NO_BLOCKS, _NO_BLOCKS, _NO_BLOCKS, cost, 0)
+    return r, cost
+
+
 def _solve_compiled(r, blocks, lam):
     """:func:`_solve_arrow` by the compiled kernel: ``(dy (S, 6(K-1)), dm (S, 6), ok (S,))``."""
     S, K = r.shape[:2]
@@ -212,7 +230,8 @@ def _apply(m, joints, step, compiled=False):
 def solve_multiple(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_steps: int, integrator: str,
                    s_joints: np.ndarray, tol: float = 1e-9, max_iter: int = 60,
                    lam0: float = 1e-6, patience: float | None = 2.0, compiled: bool | None = None,
-                   deadline: float | None = None, cancel=None, stall: int | None = None) -> MultipleShootingResult:
+                   deadline: float | None = None, cancel=None, stall: int | None = None,
+                   damping: tuple[float, float] | None = None) -> MultipleShootingResult:
     """Levenberg-Marquardt on the multiple-shooting system, for ``S`` starts at once.
 
     ``m0 (S, 6)`` spatial-momentum guesses, ``joints0 (S, K+1, 4, 4)`` joint-pose guesses with
@@ -226,6 +245,7 @@ def solve_multiple(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_st
     :func:`refine_valley` finishes; the others have usually halved it every 1-3 iterations).
     """
     seg_h = np.diff(np.asarray(s_joints, dtype=float)) / seg_steps
+    lam_down, lam_up = DAMPING if damping is None else damping
     m = np.array(m0, dtype=float).reshape(-1, 6)
     joints = np.array(joints0, dtype=float)
     S = m.shape[0]
@@ -278,17 +298,30 @@ def solve_multiple(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_st
                     continue
             step = np.concatenate([dmm, dy], axis=1)
             mt, jt = _apply(m[a], joints[a], step, use_kernels)
-            rt, bt, ct = evaluate(mt, jt, cinv[a] if per_start else cinv, seg_steps, integrator, seg_h)
-            nt = np.linalg.norm(rt.reshape(len(a), -1), axis=1)      # a diverged trial step: inf, rejected
+            ca = cinv[a] if per_start else cinv
+            if use_kernels:
+                # the trial's residual alone (1/7 of a Jacobian's flows), the Jacobian only where the
+                # step is taken (about half the trials are rejected on the slow, stiff goals); the
+                # same numbers as evaluating both at once: the same flows in the same order
+                rt, ct = _residual_compiled(mt, jt, ca, seg_steps, integrator, seg_h)
+                nt = np.linalg.norm(rt.reshape(len(a), -1), axis=1)  # a diverged trial step: inf, rejected
+                take = np.flatnonzero(np.isfinite(nt) & (nt < nrm[a]))
+                _, bt, _ = evaluate(mt[take], jt[take], ca[take] if per_start else ca, seg_steps, integrator, seg_h)
+            else:
+                rt, bt, ct = evaluate(mt, jt, ca, seg_steps, integrator, seg_h)
+                nt = np.linalg.norm(rt.reshape(len(a), -1), axis=1)
+                take = np.arange(len(a))
             # a Jacobian with a non-finite entry is rejected too (one reduction per block array)
             finite_j = np.isfinite(bt[0].sum(axis=(1, 2, 3)) + bt[1].sum(axis=(1, 2, 3)) + bt[2].sum(axis=(1, 2, 3)))
-        ok = np.isfinite(nt) & (nt < nrm[a]) & finite_j
+        okt = np.isfinite(nt[take]) & (nt[take] < nrm[a[take]]) & finite_j
+        ok = np.zeros(len(a), dtype=bool)
+        ok[take[okt]] = True
         acc = a[ok]
         m[acc], joints[acc], r[acc], cost[acc], nrm[acc] = mt[ok], jt[ok], rt[ok], ct[ok], nt[ok]
         for B, Bt in zip(blocks, bt):
-            B[acc] = Bt[ok]
-        lam[acc] = np.maximum(lam[acc] * 0.2, 1e-12)
-        lam[a[~ok]] *= 8.0
+            B[acc] = Bt[okt]
+        lam[acc] = np.maximum(lam[acc] * lam_down, 1e-12)
+        lam[a[~ok]] *= lam_up
         iters[a] += 1
         if patience is not None and limit == max_iter and np.any(nrm <= tol):
             limit = min(max_iter, int(patience * (it + 1)) + 10)
