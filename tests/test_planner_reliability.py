@@ -51,7 +51,7 @@ def test_max_time_is_validated():
 def test_far_straight_goal_converges_with_a_relative_tolerance():
     """100 km straight ahead: the residual's round-off floor (~2.5e-10) is above the 1e-10 tolerance,
     which is relative beyond 100 m; J = |dr|^2."""
-    p = plan(None, _pose([1e5, 0, 0], [0, 0, 0]), time_law=None)
+    p = plan(None, _pose([1e5, 0, 0], [0, 0, 0]), time_law=None, max_time=180.0)   # 17 s CPU quiet: no timing test
     assert p.cost == pytest.approx(1e10, rel=1e-12) and p.residual_norm <= 1e-10 * 1e3
 
 
