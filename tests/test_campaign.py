@@ -98,6 +98,24 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     assert not (tmp_path / 'o').exists()
 
 
+def test_cli_a_malformed_scheduler_or_an_out_under_a_file_is_one_line_and_exit_2(tmp_path, capsys):
+    from auv_bringup.campaign_cli import main
+    path = write_campaign(tmp_path, SMALL)
+    for addr in ('tcp://nohost:abc', 'tcp://127.0.0.1', 'tcp://:8786', 'tcp://127.0.0.1:70000'):
+        assert main([str(path), '--out', str(tmp_path / 'o'), '--scheduler', addr]) == 2, addr
+        err = capsys.readouterr().err
+        assert err.count('\n') == 1 and err.startswith('auv-campaign: error: --scheduler ') and repr(addr) in err
+    assert not (tmp_path / 'o').exists()
+    # the library path says the same for what distributed refuses (its bare ValueError)
+    with pytest.raises(CampaignError, match='--scheduler tcp://nohost:abc: '):
+        _local(tmp_path / 'lib', campaign_from_dict(SMALL), scheduler='tcp://nohost:abc')
+    (tmp_path / 'afile').write_text('x')
+    out = tmp_path / 'afile' / 'sub'
+    assert main([str(path), '--out', str(out), '--no-progress', '--no-figures']) == 2
+    err = capsys.readouterr().err
+    assert err == f'auv-campaign: error: --out {out}: cannot create the folder (Not a directory)\n'
+
+
 # -- rows ------------------------------------------------------------------------------------------------
 
 ROBUST = {'name': 'r', 'scenario': 'paper', 'duration': 3.0, 'samples': 5, 'seed': 7,
@@ -229,6 +247,8 @@ def test_a_diverging_run_and_a_failed_plan_are_rows(tmp_path):
         assert r['final_position_error_m'] is None and r['T_f'] is None
     assert recs[0]['final_position_error_m'] is not None
     assert summary['status'] == {'ok': 1, 'plan_failed': 2, 'diverged': 1, 'error': 0}
+    # the throughput counts the simulated vehicle-seconds: the one finished run's, not the failed plans'
+    assert summary['session']['vehicle_seconds'] == 2.0
     # the worst runs: the failures first, each with its command
     assert [w['status'] for w in summary['worst'][:3]] == ['diverged', 'plan_failed', 'plan_failed']
     assert all(w['command'].startswith('auv-mission --batch --scenario ') for w in summary['worst'])

@@ -63,6 +63,19 @@ def _err(msg: str) -> int:
     return 2
 
 
+def _scheduler_problem(address: str) -> str | None:
+    """Why ``address`` is not a Dask scheduler address (None when it is one): checked before anything is
+    written, since ``distributed`` raises a bare ValueError for a port that is not a number."""
+    scheme, sep, location = address.partition('://')
+    if not sep or scheme not in ('tcp', 'tls', 'inproc', 'ucx'):
+        return 'must be an address like tcp://HOST:PORT'
+    if scheme in ('tcp', 'tls'):
+        host, colon, port = location.rpartition(':')
+        if not colon or not host.strip('[]') or not port.isdigit() or not 1 <= int(port) <= 65535:
+            return f'must be {scheme}://HOST:PORT with a port 1-65535'
+    return None
+
+
 def _engine(campaign, requested: str) -> str:
     if requested == 'scalar':
         return 'scalar'
@@ -111,8 +124,8 @@ def main(argv=None) -> int:
         return _err(f'--batch-size must be >= 1, got {args.batch_size}')
     if args.max_runs is not None and args.max_runs < 0:
         return _err(f'--max-runs must be >= 0, got {args.max_runs}')
-    if args.scheduler is not None and not args.scheduler.startswith(('tcp://', 'tls://', 'inproc://', 'ucx://')):
-        return _err(f'--scheduler must be an address like tcp://HOST:PORT, got {args.scheduler!r}')
+    if args.scheduler is not None and (why := _scheduler_problem(args.scheduler)):
+        return _err(f'--scheduler {why}, got {args.scheduler!r}')
     try:
         engine = _engine(campaign, args.engine)
     except ValueError as exc:

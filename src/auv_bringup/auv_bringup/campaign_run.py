@@ -23,7 +23,7 @@ import sys
 import time
 from collections import OrderedDict
 
-from .campaign import Campaign, failure_record, plan_for, run_row
+from .campaign import Campaign, CampaignError, failure_record, plan_for, run_row
 from .campaign_store import ResultStore
 
 __all__ = ['run_campaign', 'make_client', 'Progress', 'run_unit']
@@ -135,6 +135,11 @@ def run_campaign(campaign: Campaign, out_dir, *, client=None, scheduler: str | N
     try:
         if own:
             client, cluster = make_client(scheduler, workers, processes)
+    except ValueError as exc:             # distributed's word for a malformed address
+        store.close()
+        if not scheduler:
+            raise
+        raise CampaignError(f'--scheduler {scheduler}: {str(exc).splitlines()[0]}') from None
     except BaseException:
         store.close()
         raise
@@ -212,7 +217,8 @@ def run_campaign(campaign: Campaign, out_dir, *, client=None, scheduler: str | N
                         n_ok += 1
                     else:
                         n_bad += 1
-                    session_sim_s += float(rec.get('duration') or 0.0)
+                    if rec['status'] == 'ok':      # a failed plan simulated nothing: not vehicle-seconds
+                        session_sim_s += float(rec.get('duration') or 0.0)
             session_runs += n_ok + n_bad
             prog.update(ok=n_ok, failed=n_bad)      # a unit's rows at once (a vectorised batch comes back whole)
             top_up()

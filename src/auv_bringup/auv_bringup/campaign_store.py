@@ -86,7 +86,10 @@ class ResultStore:
                                 f'--overwrite')
         elif overwrite and self.dir.exists():
             self._clear()
-        self.dir.mkdir(parents=True, exist_ok=True)
+        try:
+            self.dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise CampaignError(f'--out {self.dir}: cannot create the folder ({exc.strerror or exc})') from None
         if not meta_path.exists():
             atomic_write(meta_path, json.dumps({'name': campaign.name, 'description': campaign.description,
                                                  'source': campaign.source, 'fingerprint': campaign.fingerprint,
