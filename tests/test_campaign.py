@@ -84,6 +84,33 @@ def test_schema_errors_name_the_field_and_the_value(change, needle):
     assert '\n' not in str(e.value)
 
 
+@pytest.mark.parametrize('grid,needle', [
+    ({'seed': {'range': [0, 10 ** 11]}}, 'grid.seed: range [0, 100000000000] has 100000000000 values, more than'),
+    ({'disturbance_scale': {'linspace': [0.5, 2.0, 10 ** 11]}}, 'grid.disturbance_scale: linspace [0.5, 2.0, '
+                                                                 '100000000000] has 100000000000 values'),
+])
+def test_a_huge_grid_axis_is_refused_before_it_is_made(grid, needle):
+    with pytest.raises(CampaignError) as e:           # was a MemoryError (745 GiB for the linspace)
+        campaign_from_dict(dict(SMALL, grid=grid, sample={}, samples=1), source='c.yaml')
+    assert needle in str(e.value)
+
+
+def test_a_long_seed_grid_is_validated_by_its_extremes(monkeypatch):
+    """Every seed is checked as an integer >= 0, but the scenario and controller checks (ms each) run
+    for the extremes only: 20,000 seeds cost what two cost."""
+    import auv_controller.settings as settings
+    calls = []
+    real = settings.settings_from_config
+    monkeypatch.setattr(settings, 'settings_from_config', lambda *a, **k: calls.append(1) or real(*a, **k))
+    campaign_from_dict({'name': 's', 'scenario': 'paper', 'grid': {'seed': {'range': [0, 2]}}})
+    two = len(calls)
+    calls.clear()
+    c = campaign_from_dict({'name': 's', 'scenario': 'paper', 'grid': {'seed': {'range': [0, 20000]}}})
+    assert c.n_rows == 20000 and 0 < len(calls) == two
+    with pytest.raises(CampaignError, match=r'grid.seed\[3\]: seed must be an integer >= 0, got -1'):
+        campaign_from_dict({'name': 's', 'scenario': 'paper', 'grid': {'seed': [0, 1, 2, -1, 4]}})
+
+
 def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
     from auv_bringup.campaign_cli import main
     path = write_campaign(tmp_path, dict(SMALL, grid={'seed': [0, 'x']}))

@@ -165,11 +165,15 @@ def _grid_values(axis: str, spec, where: str, variants) -> list:
                     or (len(args) == 3 and args[2] == 0)):
                 raise CampaignError(f'{where}: range must be [start, stop] or [start, stop, step] of integers '
                                     f'(step != 0), got {args!r}')
+            if len(range(*args)) > _MAX_ROWS:          # before the list is made: a typo must not fill the memory
+                raise CampaignError(f'{where}: range {args!r} has {len(range(*args))} values, more than {_MAX_ROWS}')
             values = list(range(*args))
         else:
             if (not isinstance(args, list) or len(args) != 3 or not all(_is_number(a) for a in args[:2])
                     or not _is_int(args[2]) or args[2] < 1):
                 raise CampaignError(f'{where}: linspace must be [a, b, n] with n an integer >= 1, got {args!r}')
+            if args[2] > _MAX_ROWS:
+                raise CampaignError(f'{where}: linspace {args!r} has {args[2]} values, more than {_MAX_ROWS}')
             values = np.linspace(float(args[0]), float(args[1]), args[2]).tolist()
     elif isinstance(spec, list):
         values = spec
@@ -450,6 +454,11 @@ class Campaign:
             where = f'{self.source}: {"grid" if axis in self.grid else "sample"}.{axis}'
             if axis in self.grid:
                 values = self.grid[axis]
+                if axis in ('seed', 'model_seed') and len(values) > 2:
+                    # each value is checked already (an integer >= 0) and no setting depends on it: the
+                    # extremes stand for the rest (a 100,000-seed grid would take minutes value by value)
+                    ints = [v for v in values if v is not None]
+                    values = [min(ints), max(ints)] + ([None] if None in values else [])
             else:
                 s = self.sampled[axis]
                 if s.kind == 'choice':
