@@ -499,6 +499,50 @@ def test_a_campaign_on_an_existing_dask_cluster_gives_the_local_results(tmp_path
     assert sched.returncode is not None and worker.returncode is not None
 
 
+@pytest.mark.slow
+def test_a_campaign_whose_scheduler_dies_stops_with_one_line_and_keeps_its_rows(tmp_path):
+    """The scheduler gets SIGKILL mid-campaign: the command stops with exit 1 and one line (it used to
+    wait forever or end in a traceback); the finished runs are in the table and the runs in flight are not
+    recorded as failures (a resume runs them)."""
+    port = _free_port()
+    addr = f'tcp://127.0.0.1:{port}'
+    sched = subprocess.Popen([str(BIN / 'dask'), 'scheduler', '--host', '127.0.0.1', '--port', str(port),
+                              '--no-dashboard'], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=_ENV)
+    worker = subprocess.Popen([str(BIN / 'dask'), 'worker', addr, '--nworkers', '1', '--nthreads', '1',
+                               '--no-dashboard'], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=_ENV)
+    p = None
+    try:
+        path = write_campaign(tmp_path, {'name': 'lost', 'scenario': 'paper', 'duration': 3.0, 'samples': 400})
+        out = tmp_path / 'out'
+        p = subprocess.Popen([str(BIN / 'auv-campaign'), str(path), '--out', str(out), '--scheduler', addr,
+                              '--engine', 'scalar', '--no-figures', '--no-progress'], stdout=subprocess.DEVNULL,
+                             stderr=subprocess.PIPE, text=True, env=_ENV)
+        journal = out / 'runs.jsonl'
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and p.poll() is None:
+            if journal.exists() and journal.read_bytes().count(b'\n') >= 3:
+                break
+            time.sleep(0.05)
+        assert p.poll() is None, p.stderr.read()
+        sched.kill()
+        sched.wait(timeout=10)
+        err = p.communicate(timeout=90)[1]
+        assert p.returncode == 1, err
+        # the last line (above it, distributed's client logs its reconnection attempts)
+        assert err.splitlines()[-1] == (f'auv-campaign: ConnectionError: lost the Dask scheduler at {addr}; the '
+                                        f'finished runs are kept: run the same command to resume'), err
+        done = [json.loads(x)['run'] for x in journal.read_text().splitlines()]
+        assert 3 <= len(done) < 400
+        rows = read_table(out).to_pylist()
+        assert sorted(r['run'] for r in rows) == sorted(done) and {r['status'] for r in rows} == {'ok'}
+    finally:
+        if p is not None and p.poll() is None:
+            p.kill()
+            p.wait(timeout=10)
+        _stop(worker)
+        _stop(sched)
+
+
 def test_dry_run_and_scenario_of(tmp_path, capsys):
     from auv_bringup.campaign_cli import main
     from auv_bringup.scenarios import load_scenario

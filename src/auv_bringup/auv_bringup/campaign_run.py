@@ -107,6 +107,28 @@ class Progress:
                 self.stream.flush()
 
 
+_GONE = ('closing', 'closed', 'failed')
+
+
+def _lost(address: str) -> ConnectionError:
+    return ConnectionError(f'lost the Dask scheduler at {address}; the finished runs are kept: run the same '
+                           f'command to resume')
+
+
+def _completed(ac, client, address: str):
+    """The futures of ``ac`` (``distributed.as_completed``) as they finish, like iterating it, but a client
+    that lost its scheduler (it gives up reconnecting after its timeout and closes) raises ConnectionError
+    instead of waiting forever for futures that can no longer finish."""
+    while not ac.is_empty():
+        batch = ac.next_batch(block=False)
+        if batch:
+            yield from batch
+        elif client.status in _GONE:
+            raise _lost(address)
+        else:
+            time.sleep(0.05)
+
+
 def _batch_key(campaign: Campaign, row: dict, engine: str):
     if engine != 'vectorised':
         return None
@@ -144,6 +166,9 @@ def run_campaign(campaign: Campaign, out_dir, *, client=None, scheduler: str | N
         store.close()
         raise
     threads = max(1, sum(client.nthreads().values()))
+    n_workers = len(client.nthreads())
+    # read now: once the scheduler is lost the client has neither (``client.scheduler`` is None)
+    address = scheduler or (cluster.scheduler_address if cluster is not None else client.scheduler.address)
     todo_n = campaign.n_rows - store.n_done if max_runs is None else min(int(max_runs), campaign.n_rows - store.n_done)
     # vectorised: batches of at most batch_size, at least one per worker thread (none idles)
     unit = 1 if engine == 'scalar' else max(1, min(int(batch_size), -(-todo_n // threads)))
@@ -201,8 +226,12 @@ def run_campaign(campaign: Campaign, out_dir, *, client=None, scheduler: str | N
                     submit(groups.pop(key))
 
         top_up()
-        for fut in ac:
+        for fut in _completed(ac, client, address):
             rows = in_flight.pop(fut)
+            if fut.status == 'cancelled' or client.status in _GONE:
+                # the client cancels its futures when it loses the scheduler: these rows did not run (no
+                # row for them: a resume runs them), and nothing more can be submitted
+                raise _lost(address)
             try:
                 records = fut.result()
             except Exception as exc:          # noqa: BLE001 - a lost worker, an unpicklable result: rows
@@ -224,12 +253,14 @@ def run_campaign(campaign: Campaign, out_dir, *, client=None, scheduler: str | N
             top_up()
     except KeyboardInterrupt:
         interrupted = True
+    except Exception:
+        if client.status not in _GONE:
+            raise
+        raise _lost(address) from None     # e.g. distributed's ClosedClientError from a submit
     finally:
         wall = time.perf_counter() - t0
         prog.close()
         store.close()
-        address = scheduler or (cluster.scheduler_address if cluster is not None else client.scheduler.address)
-        n_workers = len(client.nthreads())
         if own:
             try:
                 client.close(timeout=10)
