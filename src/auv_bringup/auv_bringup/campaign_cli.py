@@ -22,7 +22,8 @@ where every row is supported, else scalar.
 
 Exit status: 0 when every run has a row (failed runs are rows too), 2 bad input (one line naming
 the field and the value; also a ``DIR`` holding another campaign without ``--overwrite``), 1 when the
-cluster cannot be reached, 130 when interrupted (the finished runs are kept: run it again to resume).
+cluster cannot be reached or is lost, 130 when interrupted (in both, the finished runs are kept: run it
+again to resume).
 """
 
 from __future__ import annotations

@@ -99,7 +99,8 @@ def unsupported_disturbances(dist: Disturbances) -> str | None:
 class DisturbanceStack:
     """The disturbance forces of ``N`` runs (``Disturbances`` objects, one per run, same plant step).
 
-    ``force(t)`` / ``smooth(t)``: six (N,) arrays, each run's ``force_tuple(t)`` / ``smooth_tuple(t)``.
+    ``force_and_smooth(t)``: six (N,) arrays each, every run's ``force_tuple(t)`` and ``smooth_tuple(t)``;
+    ``forces_into`` the same as (N, 6) arrays (the compiled path).
     """
 
     def __init__(self, dists: list[Disturbances]):
@@ -162,10 +163,6 @@ class DisturbanceStack:
                     blk[j] = _block_uniform(seed, _STREAM_RANDOM, b, 6) * self._amp[j]
             self._block_index, self._block = b, blk
         return self._block
-
-    def force(self, t: float) -> list:
-        """Every run's ``force_tuple(t)``."""
-        return self.force_and_smooth(t)[0]
 
     def force_and_smooth(self, t: float) -> tuple[list, list]:
         """``(force(t), smooth(t))``, the smooth part computed once."""
