@@ -235,6 +235,10 @@ def run_campaign(campaign: Campaign, out_dir, *, client=None, scheduler: str | N
             try:
                 records = fut.result()
             except Exception as exc:          # noqa: BLE001 - a lost worker, an unpicklable result: rows
+                if fut.status != 'error' or isinstance(exc, OSError):
+                    # not the task's own error: a finished run whose result could not be fetched (the
+                    # scheduler died between; distributed's CommClosedError is an OSError): no row, a resume runs it
+                    raise _lost(address) from None
                 reason = f'{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ""}'
                 records = [failure_record(r, 'error', reason, engine) for r in rows]
             finally:

@@ -29,7 +29,7 @@ import numpy as np
 from auv_msgs_py import se3, se3_kernels
 
 from .disturbances import _BLOCK, _STREAM_RANDOM, Disturbances, _block_uniform
-from .plant import _dexpinv_s
+from .plant import _dexpinv_s, _rkmk4_increment
 from .remus100 import Remus100
 
 __all__ = ['ModelStack', 'DisturbanceStack', 'PlantStack', 'unsupported_model', 'unsupported_disturbances']
@@ -286,35 +286,9 @@ class PlantStack:
         """``Plant._advance_fast`` on arrays: the same RKMK4 stages, operations and order."""
         h, h2, h6 = self._h            # the scalar's dt, 0.5 dt, dt / 6.0 as arrays (the same values)
         g = self.g
-        k_row = (g[:, 2, 0], g[:, 2, 1], g[:, 2, 2])
-        k0, k1, k2 = k_row
-        f0, f1, f2, f3, f4, f5 = f
-        u, v, w, p, q, r = self.nu
-        acc = self.model.nu_dot
-        rotate = se3.so3_rotate_many
-        a10, a11, a12, a13, a14, a15 = acc(u, v, w, p, q, r, k0, k1, k2, f0, f1, f2, f3, f4, f5)
-        t0, t1, t2, t3, t4, t5 = h2 * u, h2 * v, h2 * w, h2 * p, h2 * q, h2 * r
-        n0, n1, n2, n3, n4, n5 = u + h2 * a10, v + h2 * a11, w + h2 * a12, p + h2 * a13, q + h2 * a14, r + h2 * a15
-        j0, j1, j2 = rotate((-t3, -t4, -t5), k_row)
-        a20, a21, a22, a23, a24, a25 = acc(n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
-        K20, K21, K22, K23, K24, K25 = _dexpinv_s(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
-        t0, t1, t2, t3, t4, t5 = h2 * K20, h2 * K21, h2 * K22, h2 * K23, h2 * K24, h2 * K25
-        n0, n1, n2, n3, n4, n5 = u + h2 * a20, v + h2 * a21, w + h2 * a22, p + h2 * a23, q + h2 * a24, r + h2 * a25
-        j0, j1, j2 = rotate((-t3, -t4, -t5), k_row)
-        a30, a31, a32, a33, a34, a35 = acc(n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
-        K30, K31, K32, K33, K34, K35 = _dexpinv_s(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
-        t0, t1, t2, t3, t4, t5 = h * K30, h * K31, h * K32, h * K33, h * K34, h * K35
-        n0, n1, n2, n3, n4, n5 = u + h * a30, v + h * a31, w + h * a32, p + h * a33, q + h * a34, r + h * a35
-        j0, j1, j2 = rotate((-t3, -t4, -t5), k_row)
-        a40, a41, a42, a43, a44, a45 = acc(n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
-        K40, K41, K42, K43, K44, K45 = _dexpinv_s(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
-        c2 = self._two
-        theta = (h6 * (u + c2 * (K20 + K30) + K40), h6 * (v + c2 * (K21 + K31) + K41),
-                 h6 * (w + c2 * (K22 + K32) + K42), h6 * (p + c2 * (K23 + K33) + K43),
-                 h6 * (q + c2 * (K24 + K34) + K44), h6 * (r + c2 * (K25 + K35) + K45))
-        self.nu = [u + h6 * (a10 + c2 * (a20 + a30) + a40), v + h6 * (a11 + c2 * (a21 + a31) + a41),
-                   w + h6 * (a12 + c2 * (a22 + a32) + a42), p + h6 * (a13 + c2 * (a23 + a33) + a43),
-                   q + h6 * (a14 + c2 * (a24 + a34) + a44), r + h6 * (a15 + c2 * (a25 + a35) + a45)]
+        theta, nu = _rkmk4_increment(self.model.nu_dot, se3.so3_rotate_many, self.nu,
+                                     (g[:, 2, 0], g[:, 2, 1], g[:, 2, 2]), f, h, h2, h6, self._two)
+        self.nu = list(nu)
         self.g = np.matmul(g, se3.exp_many(theta))
         self.steps += 1
 

@@ -279,40 +279,10 @@ class Plant:
         same order (so the same bits, tested), without building and indexing lists of 6 in between.
         ``acc`` is the model's fused ``nu'`` (``Remus100._nu_dot_fast``)."""
         h = self.dt
-        h2 = 0.5 * h
         g = self.g
-        k_row = g[2, :3].tolist()                       # R^T e3 = row 2 of R
-        k0, k1, k2 = k_row
-        f0, f1, f2, f3, f4, f5 = f
-        u, v, w, p, q, r = self._nu
-        rotate = se3.so3_rotate_single
-        # Stage 1 at Theta = 0: K1 = nu0.
-        a10, a11, a12, a13, a14, a15 = acc(u, v, w, p, q, r, k0, k1, k2, f0, f1, f2, f3, f4, f5)
-        # Stage 2: Theta = h/2 K1, nu = nu0 + h/2 a1.
-        t0, t1, t2, t3, t4, t5 = h2 * u, h2 * v, h2 * w, h2 * p, h2 * q, h2 * r
-        n0, n1, n2, n3, n4, n5 = u + h2 * a10, v + h2 * a11, w + h2 * a12, p + h2 * a13, q + h2 * a14, r + h2 * a15
-        j0, j1, j2 = rotate((-t3, -t4, -t5), k_row)
-        a20, a21, a22, a23, a24, a25 = acc(n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
-        K20, K21, K22, K23, K24, K25 = _dexpinv_s(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
-        # Stage 3: Theta = h/2 K2, nu = nu0 + h/2 a2.
-        t0, t1, t2, t3, t4, t5 = h2 * K20, h2 * K21, h2 * K22, h2 * K23, h2 * K24, h2 * K25
-        n0, n1, n2, n3, n4, n5 = u + h2 * a20, v + h2 * a21, w + h2 * a22, p + h2 * a23, q + h2 * a24, r + h2 * a25
-        j0, j1, j2 = rotate((-t3, -t4, -t5), k_row)
-        a30, a31, a32, a33, a34, a35 = acc(n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
-        K30, K31, K32, K33, K34, K35 = _dexpinv_s(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
-        # Stage 4: Theta = h K3, nu = nu0 + h a3.
-        t0, t1, t2, t3, t4, t5 = h * K30, h * K31, h * K32, h * K33, h * K34, h * K35
-        n0, n1, n2, n3, n4, n5 = u + h * a30, v + h * a31, w + h * a32, p + h * a33, q + h * a34, r + h * a35
-        j0, j1, j2 = rotate((-t3, -t4, -t5), k_row)
-        a40, a41, a42, a43, a44, a45 = acc(n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
-        K40, K41, K42, K43, K44, K45 = _dexpinv_s(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
-        h6 = h / 6.0
-        theta = (h6 * (u + 2.0 * (K20 + K30) + K40), h6 * (v + 2.0 * (K21 + K31) + K41),
-                 h6 * (w + 2.0 * (K22 + K32) + K42), h6 * (p + 2.0 * (K23 + K33) + K43),
-                 h6 * (q + 2.0 * (K24 + K34) + K44), h6 * (r + 2.0 * (K25 + K35) + K45))
-        self._nu = [u + h6 * (a10 + 2.0 * (a20 + a30) + a40), v + h6 * (a11 + 2.0 * (a21 + a31) + a41),
-                    w + h6 * (a12 + 2.0 * (a22 + a32) + a42), p + h6 * (a13 + 2.0 * (a23 + a33) + a43),
-                    q + h6 * (a14 + 2.0 * (a24 + a34) + a44), r + h6 * (a15 + 2.0 * (a25 + a35) + a45)]
+        theta, nu = _rkmk4_increment(acc, se3.so3_rotate_single, self._nu, g[2, :3].tolist(), f,
+                                     h, 0.5 * h, h / 6.0, 2.0)
+        self._nu = list(nu)
         self.g = g @ se3.exp_single(theta)
         self.steps += 1
 
@@ -377,6 +347,43 @@ def _dexpinv(theta, xi):
     return [xi[0] + 0.5 * b1[0] + b2[0] / 12.0, xi[1] + 0.5 * b1[1] + b2[1] / 12.0,
             xi[2] + 0.5 * b1[2] + b2[2] / 12.0, xi[3] + 0.5 * b1[3] + b2[3] / 12.0,
             xi[4] + 0.5 * b1[4] + b2[4] / 12.0, xi[5] + 0.5 * b1[5] + b2[5] / 12.0]
+
+
+def _rkmk4_increment(acc, rotate, nu, k_row, f, h, h2, h6, two):
+    """One RKMK4 step of (4) from ``nu`` (six components) with ``k_row = R^T e3``: ``(theta, nu_next)``, the
+    increment ``g <- g exp(theta)``.  The components are floats (``Plant._advance_fast``, with
+    ``so3_rotate_single``) or arrays along a run axis (``fleet.PlantStack``, with ``so3_rotate_many``): the
+    same operations in the same order, so the same bits per run."""
+    k0, k1, k2 = k_row
+    f0, f1, f2, f3, f4, f5 = f
+    u, v, w, p, q, r = nu
+    # Stage 1 at Theta = 0: K1 = nu0.
+    a10, a11, a12, a13, a14, a15 = acc(u, v, w, p, q, r, k0, k1, k2, f0, f1, f2, f3, f4, f5)
+    # Stage 2: Theta = h/2 K1, nu = nu0 + h/2 a1.
+    t0, t1, t2, t3, t4, t5 = h2 * u, h2 * v, h2 * w, h2 * p, h2 * q, h2 * r
+    n0, n1, n2, n3, n4, n5 = u + h2 * a10, v + h2 * a11, w + h2 * a12, p + h2 * a13, q + h2 * a14, r + h2 * a15
+    j0, j1, j2 = rotate((-t3, -t4, -t5), k_row)
+    a20, a21, a22, a23, a24, a25 = acc(n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
+    K20, K21, K22, K23, K24, K25 = _dexpinv_s(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
+    # Stage 3: Theta = h/2 K2, nu = nu0 + h/2 a2.
+    t0, t1, t2, t3, t4, t5 = h2 * K20, h2 * K21, h2 * K22, h2 * K23, h2 * K24, h2 * K25
+    n0, n1, n2, n3, n4, n5 = u + h2 * a20, v + h2 * a21, w + h2 * a22, p + h2 * a23, q + h2 * a24, r + h2 * a25
+    j0, j1, j2 = rotate((-t3, -t4, -t5), k_row)
+    a30, a31, a32, a33, a34, a35 = acc(n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
+    K30, K31, K32, K33, K34, K35 = _dexpinv_s(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
+    # Stage 4: Theta = h K3, nu = nu0 + h a3.
+    t0, t1, t2, t3, t4, t5 = h * K30, h * K31, h * K32, h * K33, h * K34, h * K35
+    n0, n1, n2, n3, n4, n5 = u + h * a30, v + h * a31, w + h * a32, p + h * a33, q + h * a34, r + h * a35
+    j0, j1, j2 = rotate((-t3, -t4, -t5), k_row)
+    a40, a41, a42, a43, a44, a45 = acc(n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
+    K40, K41, K42, K43, K44, K45 = _dexpinv_s(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
+    theta = (h6 * (u + two * (K20 + K30) + K40), h6 * (v + two * (K21 + K31) + K41),
+             h6 * (w + two * (K22 + K32) + K42), h6 * (p + two * (K23 + K33) + K43),
+             h6 * (q + two * (K24 + K34) + K44), h6 * (r + two * (K25 + K35) + K45))
+    nu_next = (u + h6 * (a10 + two * (a20 + a30) + a40), v + h6 * (a11 + two * (a21 + a31) + a41),
+               w + h6 * (a12 + two * (a22 + a32) + a42), p + h6 * (a13 + two * (a23 + a33) + a43),
+               q + h6 * (a14 + two * (a24 + a34) + a44), r + h6 * (a15 + two * (a25 + a35) + a45))
+    return theta, nu_next
 
 
 def _dexpinv_s(t0, t1, t2, t3, t4, t5, x0, x1, x2, x3, x4, x5):
