@@ -514,6 +514,12 @@ class Remus100:
         return np.einsum('ij,...j->...i', self.M, nu_dot) - self.N(nu, R, nu_c)
 
     # -- the lean single-state path ------------------------------------------------------------------
+    def N_terms(self, u, v, w, p, q, r, k1, k2, k3) -> tuple:
+        """``N(nu, eta)`` (paper (6)) summed term by term on any arithmetic: floats, numpy arrays or
+        symbols (CasADi ``SX``: the planner's dynamic stage differentiates this very sum).  ``k = R^T e3``;
+        no current.  The same operations as :meth:`N_single`."""
+        return self._N0(u, v, w, p, q, r, k1, k2, k3)
+
     def N_single(self, nu, k, v_c=None) -> tuple[float, ...]:
         """:meth:`N` for one state with Python floats (no input checks): ``nu`` 6 floats, ``k`` the 3
         floats ``R^T e3`` (row 2 of ``R``), ``v_c`` None or the body-frame current velocity (3)."""

@@ -1,0 +1,695 @@
+"""The dynamic stage: the paper's extremal turned into a trajectory of the vehicle's own dynamics.
+
+The kinematic plan (paper (8)-(9), Steps 1-4) chooses surge, pitch rate and yaw rate and never
+looks at the forces; its time law only stretches time.  The underactuated REMUS (only X, M, N act)
+cannot fly most such plans: a kinematic plan has no sideslip in a turn, no angle of attack to hold
+depth against the 7 N of buoyancy, pitches as steeply as the path asks (beyond ~55 deg even the
+hydrostatic moment exceeds M_max) and slows down where the vehicle needs speed for lift.
+
+This stage solves the optimal control problem of the model itself (``auv_sim.remus100``, paper (5)
+without disturbance): state ``x = (r, q, nu, tau_a)`` (position, unit quaternion body-to-NED in
+``(x, y, z, w)``, body twist, the actuated forces ``tau_a = (X, M, N)``), control ``tau_a'``,
+
+    ``r' = R(q) nu_v``,  ``q' = q (x) (omega, 0) / 2``,
+    ``M nu' = tau + N(nu, eta)``,  ``tau = (X, 0, 0, 0, M, N)``          (paper (5)-(7), Y = Z = K = 0),
+
+minimising the actuator effort ``J = int sum_i (tau_i / tau_max_i)^2 + eps (tau_i' / tau_max_i)^2 dt``
+over ``i in {X, M, N}`` (the energy measure of (9)-(11) carried from the twist to the force that
+the actuators spend; each axis in units of its own limit, so surge and moments are commensurate;
+the small ``eps`` keeps ``tau*`` smooth for the feed-forward), with ``|tau_i| <= margin tau_max_i``,
+from rest at the start pose to the goal position with the goal heading, at rest in surge, sway,
+roll, pitch and yaw rates (see :class:`Terminal` for why heave and the attitude's pitch and roll
+are left free by default).  ``T_f`` is fixed per solve (the kinematic time law's, or the forward
+path's); a solve that fails is retried with a longer horizon.
+
+Transcription: direct collocation, Legendre-Gauss-Radau of degree 3 on ``n_intervals`` intervals
+(order 5 at the mesh points, L-stable: the lightly damped 0.8 Hz roll mode, far faster than any
+manoeuvre, is not resolved on a 1-2 s mesh and must not ring numerically), the NLP laid out stage
+by stage (states, then controls and collocation states, constraints gap-closing first) so that
+IPOPT's sparse solver and fatrop's Riccati recursion both see its banded structure.  CasADi 3.8
+builds the expression graph and its exact derivatives once per problem size and process.
+
+Initial guesses: the kinematic extremal (the paper's first stage, re-timed to ``T``), and a forward
+guess (a Dubins path in the horizontal plane with helical turns for steep depth changes, flown at a
+cruise speed with the heave row trimmed by the angle of attack).  The kinematic guess is tried
+first when it is flyable (forward, within the pitch the moment budget holds), else the forward one.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from auv_msgs_py import se3
+
+__all__ = ['DynamicStageError', 'DynamicTrajectory', 'DynamicResult', 'Terminal', 'solve_dynamic',
+           'hold_pitch_bound', 'DEFAULTS', 'feasibility_residual']
+
+ACTUATED = (0, 4, 5)          # X, M, N in tau = (X, Y, Z, K, M, N)
+NX = 16                       # r (3), q (4), nu (6), tau_a (3)
+DEGREE = 3                    # Radau collocation points per interval
+SIZES = (16, 24, 32, 48, 64, 96, 128)   # interval counts with a cached NLP
+
+DEFAULTS = {
+    'interval_s': 1.5,        # target mesh width [s]: n_intervals = T / interval_s, rounded up to SIZES
+    'smoothing': 0.1,         # eps of the cost [s^2]
+    'solver': 'ipopt',        # 'ipopt' or 'fatrop'
+    'max_iter': 300,
+    'tol': 1e-7,
+    'retries': 2,             # longer horizons tried after a failed solve (x 1.5 each)
+    'cruise_speed': 0.8,      # forward guess [m/s]
+    'turn_radius': 4.0,       # forward guess [m]
+    'glide_max_deg': 15.0,    # forward guess: steeper depth changes get helical turns
+}
+
+
+class DynamicStageError(RuntimeError):
+    """No dynamically feasible plan was found; the message names the goal and the reason."""
+
+
+def _collocation():
+    """Radau points ``tau_0 = 0 < tau_1 < .. < tau_d = 1`` and the matrices of the Lagrange basis on them:
+    ``C[j, r]`` = derivative of basis ``j`` at point ``r``, ``D[j]`` = basis ``j`` at 1, ``B[j]`` its integral."""
+    import casadi as ca
+    tau = np.append(0.0, ca.collocation_points(DEGREE, 'radau'))
+    C = np.zeros((DEGREE + 1, DEGREE + 1))
+    D = np.zeros(DEGREE + 1)
+    B = np.zeros(DEGREE + 1)
+    for j in range(DEGREE + 1):
+        p = np.poly1d([1.0])
+        for r in range(DEGREE + 1):
+            if r != j:
+                p *= np.poly1d([1.0, -tau[r]]) / (tau[j] - tau[r])
+        D[j] = p(1.0)
+        dp = np.polyder(p)
+        C[j] = [dp(t) for t in tau]
+        B[j] = np.polyint(p)(1.0)
+    return tau, C, D, B
+
+
+def _lagrange(tau, s):
+    """Basis values ``(len(s), d + 1)`` and derivatives at local times ``s`` in ``[0, 1]``."""
+    s = np.asarray(s, dtype=float)[:, None]
+    n = len(tau)
+    L = np.ones((s.shape[0], n))
+    dL = np.zeros((s.shape[0], n))
+    for j in range(n):
+        for r in range(n):
+            if r == j:
+                continue
+            f = (s[:, 0] - tau[r]) / (tau[j] - tau[r])
+            # product rule for the derivative, accumulated alongside the product
+            dL[:, j] = dL[:, j] * f + L[:, j] / (tau[j] - tau[r])
+            L[:, j] = L[:, j] * f
+    return L, dL
+
+
+def hold_pitch_bound(model, limits, margin: float) -> float:
+    """Largest ``|theta|`` whose hydrostatic pitch moment ``|W z_G - B z_B| sin(theta)`` the plan's
+    share ``margin M_max`` of the pitch moment can hold at rest [rad] (pi/2 if any)."""
+    p = model.params
+    wz = abs(p.W * p.z_G - p.B * p.z_B)
+    m = margin * float(limits.tau_max[4])
+    return math.pi / 2 if wz <= m else math.asin(m / wz)
+
+
+@dataclass(frozen=True)
+class Terminal:
+    """The end condition of the dynamic plan.
+
+    Always: the goal position, the goal heading (the nose in the goal's vertical plane, pointing
+    forward), surge, sway and all three body rates zero.  ``pitch``: None (free: the vehicle arrives
+    with the attitude that costs least) or the pitch to arrive with [rad].  Heave is free: a 7 N
+    positively buoyant vehicle without heave force cannot be at rest *and* at a depth (there is no
+    static balance in calm water: ``W z_G > M_max`` at the nose-down tilt that would balance the
+    buoyancy with thrust), so at the goal it rises at most at its terminal rate; what holds it there
+    afterwards is the station keeper's steady state.  Roll is not actuated and is free.
+    """
+
+    pitch: float | None = None
+
+
+@functools.lru_cache(maxsize=1)
+def _ca():
+    import casadi
+    return casadi
+
+
+class _NLP:
+    """One collocation NLP for a vehicle, its limits and a number of intervals (built once, reused)."""
+
+    def __init__(self, model, tau_max, n: int, smoothing: float, solver: str, pitch_fixed: bool,
+                 max_iter: int, tol: float):
+        ca = _ca()
+        self.n = n
+        self.tau_c, C, D, B = _collocation()
+        tmax = np.asarray(tau_max, dtype=float)
+        self.tmax = tmax
+        Mi = ca.DM(np.asarray(model.M_inv))
+        xs = ca.SX.sym('x', NX)
+        us = ca.SX.sym('u', 3)
+        q, nu, ta = xs[3:7], xs[7:13], xs[13:16]
+        R = _quat_R(ca, q)
+        n0 = model.N_terms(nu[0], nu[1], nu[2], nu[3], nu[4], nu[5], R[2, 0], R[2, 1], R[2, 2])
+        force = ca.vertcat(ta[0] + n0[0], n0[1], n0[2], n0[3], ta[1] + n0[4], ta[2] + n0[5])
+        w = nu[3:6]
+        qd = ca.vertcat(0.5 * (q[3] * w + ca.cross(q[0:3], w)), -0.5 * ca.dot(q[0:3], w))
+        f = ca.Function('f', [xs, us], [ca.vertcat(R @ nu[0:3], qd, Mi @ force, us)])
+        self.f = f
+        P = ca.SX.sym('P', 14)      # r0 (3), q0 (4), r_d (3), cos psi_d, sin psi_d, nose_z, h
+        h = P[13]
+        w_, g_, eq = [], [], []
+        lbg, ubg = [], []
+
+        def con(expr, lo, hi):
+            expr = ca.vec(expr)
+            m = expr.numel()
+            g_.append(expr)
+            lo = np.broadcast_to(np.asarray(lo, dtype=float), (m,))
+            hi = np.broadcast_to(np.asarray(hi, dtype=float), (m,))
+            lbg.append(lo)
+            ubg.append(hi)
+            eq.extend(bool(a == b) for a, b in zip(lo, hi))
+
+        X = [ca.SX.sym(f'x{k}', NX) for k in range(n + 1)]
+        U = [ca.SX.sym(f'u{k}', 3 + DEGREE * NX) for k in range(n)]
+        J = 0
+        for k in range(n):
+            w_ += [X[k], U[k]]
+            xk, uk = X[k], U[k][:3]
+            Xc = [U[k][3 + j * NX:3 + (j + 1) * NX] for j in range(DEGREE)]
+            x_end = D[0] * xk
+            for j in range(1, DEGREE + 1):
+                x_end = x_end + D[j] * Xc[j - 1]
+                J += B[j] * h * (ca.sumsqr(Xc[j - 1][13:16] / tmax) + smoothing * ca.sumsqr(uk / tmax))
+            con(X[k + 1] - x_end, 0.0, 0.0)                         # gap-closing first (stage layout)
+            if k == 0:
+                con(xk[0:7] - P[0:7], 0.0, 0.0)
+                con(xk[7:13], 0.0, 0.0)                              # from rest
+            for j in range(1, DEGREE + 1):
+                xp = C[0, j] * xk
+                for r in range(DEGREE):
+                    xp = xp + C[r + 1, j] * Xc[r]
+                con(h * f(Xc[j - 1], uk) - xp, 0.0, 0.0)
+        xn = X[n]
+        w_.append(xn)
+        con(xn[0:3] - P[7:10], 0.0, 0.0)
+        con(ca.vertcat(xn[7], xn[8], xn[10], xn[11], xn[12]), 0.0, 0.0)   # u, v, p, q, r; heave free
+        Rn = _quat_R(ca, xn[3:7])
+        nose = Rn[:, 0]
+        con(-P[11] * nose[0] + P[10] * nose[1], 0.0, 0.0)                   # in the goal's vertical plane
+        if pitch_fixed:
+            con(nose[2] - P[12], 0.0, 0.0)
+        con(P[10] * nose[0] + P[11] * nose[1], 0.0, np.inf)                 # pointing forward
+        self.equality = eq
+        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
+        xlb = np.full(NX, -np.inf)
+        xub = np.full(NX, np.inf)
+        xlb[13:16], xub[13:16] = -tmax, tmax
+        ulb = np.full(3 + DEGREE * NX, -np.inf)
+        uub = np.full(3 + DEGREE * NX, np.inf)
+        for j in range(DEGREE):
+            ulb[3 + j * NX + 13:3 + j * NX + 16] = -tmax
+            uub[3 + j * NX + 13:3 + j * NX + 16] = tmax
+        self.lbx = np.concatenate([np.concatenate([xlb, ulb])] * n + [xlb])
+        self.ubx = np.concatenate([np.concatenate([xub, uub])] * n + [xub])
+        nlp = {'x': ca.vertcat(*w_), 'f': J, 'g': ca.vertcat(*g_), 'p': P}
+        if solver == 'fatrop':
+            opts = {'structure_detection': 'auto', 'equality': eq, 'expand': True, 'print_time': False,
+                    'fatrop.print_level': 0, 'fatrop.max_iter': max_iter, 'fatrop.tol': tol}
+        elif solver == 'ipopt':
+            opts = {'print_time': False, 'ipopt.print_level': 0, 'ipopt.sb': 'yes', 'ipopt.max_iter': max_iter,
+                    'ipopt.tol': tol, 'ipopt.mumps_pivot_order': 5}
+        else:
+            raise ValueError(f"dynamic stage solver must be 'ipopt' or 'fatrop', got {solver!r}")
+        self.solver_name = solver
+        self.solver = ca.nlpsol('dynamic_stage', solver, nlp, opts)
+        self.per = NX + 3 + DEGREE * NX
+        self.lock = threading.Lock()      # one solve at a time per NLP instance (planner node's worker + callers)
+
+    def unpack(self, z):
+        z = np.asarray(z, dtype=float).ravel()
+        n, per = self.n, self.per
+        blocks = z[:n * per].reshape(n, per)
+        nodes = np.vstack([blocks[:, :NX], z[n * per:][None, :]])
+        udot = blocks[:, NX:NX + 3]
+        coll = blocks[:, NX + 3:].reshape(n, DEGREE, NX)
+        return nodes, coll, udot
+
+    def pack(self, nodes, coll, udot):
+        n = self.n
+        blocks = np.concatenate([nodes[:n], udot, coll.reshape(n, DEGREE * NX)], axis=1)
+        return np.concatenate([blocks.ravel(), nodes[n]])
+
+
+def _quat_R(ca, q):
+    """Rotation of a (not necessarily unit) quaternion ``(x, y, z, w)``: the homogeneous form, divided by
+    ``|q|^2``, is a rotation for any ``q != 0`` (collocation does not keep ``|q| = 1`` exactly)."""
+    x, y, z, w = q[0], q[1], q[2], q[3]
+    s = 1.0 / (x * x + y * y + z * z + w * w)
+    return s * ca.vertcat(
+        ca.horzcat(w * w + x * x - y * y - z * z, 2 * (x * y - z * w), 2 * (x * z + y * w)),
+        ca.horzcat(2 * (x * y + z * w), w * w - x * x + y * y - z * z, 2 * (y * z - x * w)),
+        ca.horzcat(2 * (x * z - y * w), 2 * (y * z + x * w), w * w - x * x - y * y + z * z))
+
+
+_NLPS: dict = {}
+_NLPS_LOCK = threading.Lock()
+
+
+def _nlp(model, tau_max, n, opts, pitch_fixed) -> _NLP:
+    key = (tuple(model.params.to_dict().items()), tuple(float(x) for x in tau_max), n, opts['smoothing'],
+           opts['solver'], pitch_fixed, opts['max_iter'], opts['tol'])
+    with _NLPS_LOCK:
+        nlp = _NLPS.get(key)
+        if nlp is None:
+            nlp = _NLPS[key] = _NLP(model, tau_max, n, opts['smoothing'], opts['solver'], pitch_fixed,
+                                    opts['max_iter'], opts['tol'])
+    return nlp
+
+
+def _intervals(T: float, interval_s: float) -> int:
+    want = T / interval_s
+    for n in SIZES:
+        if n >= want:
+            return n
+    return SIZES[-1]
+
+
+# -- initial guesses ---------------------------------------------------------------------------------
+def _states_from_path(model, tmax, t, g, nu, nu_dot):
+    """Guess states ``(len(t), 16)`` from poses, twists and accelerations along a path."""
+    q = se3.rotmat_to_quat(g[:, :3, :3])
+    # one hemisphere: the quaternion is continuous along the path
+    for i in range(1, len(q)):
+        if np.dot(q[i], q[i - 1]) < 0.0:
+            q[i] = -q[i]
+    tau = model.tau_required(nu, nu_dot, g[:, :3, :3])
+    return np.concatenate([g[:, :3, 3], q, nu, np.clip(tau[:, ACTUATED], -tmax, tmax)], axis=1)
+
+
+def _guess(nlp: _NLP, sample, T: float):
+    """The NLP vector from ``sample(t) -> states (len(t), 16)`` at the mesh and collocation times."""
+    n, tau = nlp.n, nlp.tau_c
+    h = T / n
+    tk = np.arange(n + 1) * h
+    tc = (np.arange(n)[:, None] + tau[None, 1:]) * h
+    X = sample(np.concatenate([tk, tc.ravel()]))
+    nodes = X[:n + 1]
+    coll = X[n + 1:].reshape(n, DEGREE, NX)
+    for k in range(n):                    # collocation quaternions in the node's hemisphere
+        for j in range(DEGREE):
+            if np.dot(coll[k, j, 3:7], nodes[k, 3:7]) < 0.0:
+                coll[k, j, 3:7] *= -1.0
+        if np.dot(nodes[k + 1, 3:7], nodes[k, 3:7]) < 0.0:
+            nodes[k + 1:, 3:7] *= -1.0
+    udot = np.diff(nodes[:, 13:16], axis=0) / h
+    return nlp.pack(nodes, coll, udot)
+
+
+def kinematic_sampler(model, tmax, trajectory, T: float):
+    """States of the kinematic plan re-timed from its ``T_f`` to ``T`` (speeds scaled by ``T_f / T``)."""
+    c = trajectory.T_f / T
+
+    def sample(t):
+        g, V, Vd = trajectory.sample_many(np.clip(t * c, 0.0, trajectory.T_f))
+        return _states_from_path(model, tmax, t, g, V * c, Vd * c * c)
+    return sample
+
+
+def forward_sampler(model, tmax, g0, gd, opts):
+    """A forward guess and its duration: the shortest Dubins path (turn radius ``turn_radius``) from the
+    start's heading to the goal's in the horizontal plane, full helical turns added to the first arc
+    while the depth change is steeper than ``glide_max_deg``, flown at ``cruise_speed`` with quintic
+    speed ramps; attitude from the heading, the glide angle and the angle of attack that balances the
+    heave row (:func:`_trim`)."""
+    from .time_law import smooth_profile
+    rho = float(opts['turn_radius'])
+    psi0 = math.atan2(g0[1, 0], g0[0, 0])
+    psi1 = math.atan2(gd[1, 0], gd[0, 0])
+    q0 = (float(g0[0, 3]), float(g0[1, 3]), psi0)
+    word, seg, L_h = _dubins((q0[0], q0[1], psi0), (float(gd[0, 3]), float(gd[1, 3]), psi1), rho)
+    dz = float(gd[2, 3] - g0[2, 3])
+    tan_max = math.tan(math.radians(float(opts['glide_max_deg'])))
+    if abs(dz) > tan_max * L_h:
+        loops = math.ceil((abs(dz) / tan_max - L_h) / (2.0 * math.pi * rho))
+        seg = (seg[0] + 2.0 * math.pi * loops, seg[1], seg[2])
+        L_h += 2.0 * math.pi * rho * loops
+    L = math.hypot(L_h, dz)
+    ramp = 0.15
+    T = max(L / float(opts['cruise_speed']) / (1.0 - ramp), 1.0)
+    gamma = math.atan2(dz, L_h) if L_h > 0.0 else 0.0
+
+    ts = np.linspace(0.0, T, 801)
+    sig, sd, _ = smooth_profile(ts / T, ramp)
+    pts = _dubins_sample(q0, word, seg, rho, sig * L_h)
+    r = np.stack([pts[:, 0], pts[:, 1], g0[2, 3] + sig * dz], axis=1)
+    R, nu = _trim(model, ts, np.unwrap(pts[:, 2]), gamma, sd / T * L)
+    g = np.zeros((len(ts), 4, 4))
+    g[:, :3, :3], g[:, :3, 3], g[:, 3, 3] = R, r, 1.0
+    table = _states_from_path(model, tmax, ts, g, nu, np.gradient(nu, ts, axis=0))
+
+    def sample(t):
+        t = np.clip(np.asarray(t, dtype=float), 0.0, T)
+        out = np.stack([np.interp(t, ts, table[:, i]) for i in range(NX)], axis=1)
+        out[:, 3:7] /= np.linalg.norm(out[:, 3:7], axis=1, keepdims=True)
+        return out
+    return sample, T
+
+
+def _trim(model, t, psi, gamma, speed, alpha_max=math.radians(40.0)):
+    """Attitude and twist flying heading ``psi``, glide angle ``gamma`` at ``speed`` with the heave row
+    balanced: the angle of attack ``alpha`` solves ``Z(s cos a, 0, s sin a, 0, 0, 0; theta = a - gamma) = 0``
+    (hull lift and cross-flow drag against the buoyancy; Newton, capped at ``alpha_max``)."""
+    n = len(t)
+    alpha = np.zeros(n)
+    a = 0.0
+    for i in range(n):
+        s = float(speed[i])
+        for _ in range(20):
+            th = a - gamma
+            f0 = model.N_single((s * math.cos(a), 0.0, s * math.sin(a), 0.0, 0.0, 0.0),
+                                (-math.sin(th), 0.0, math.cos(th)))[2]
+            b = a + 1e-6
+            th = b - gamma
+            f1 = model.N_single((s * math.cos(b), 0.0, s * math.sin(b), 0.0, 0.0, 0.0),
+                                (-math.sin(th), 0.0, math.cos(th)))[2]
+            df = (f1 - f0) / 1e-6
+            if abs(df) < 1e-9:
+                break
+            step = f0 / df
+            a = max(-alpha_max, min(alpha_max, a - step))
+            if abs(step) < 1e-10:
+                break
+        alpha[i] = a
+    th = alpha - gamma
+    R = se3.rpy_to_rotmat(np.stack([np.zeros(n), th, psi], axis=1))
+    psid = np.gradient(psi, t) if n > 1 else np.zeros(n)
+    thd = np.gradient(th, t) if n > 1 else np.zeros(n)
+    nu = np.zeros((n, 6))
+    nu[:, 0] = speed * np.cos(alpha)
+    nu[:, 2] = speed * np.sin(alpha)
+    nu[:, 3] = -np.sin(th) * psid
+    nu[:, 4] = thd
+    nu[:, 5] = np.cos(th) * psid
+    return R, nu
+
+
+# -- Dubins paths (Shkel and Lumelsky, "Classification of the Dubins set", 2001) ----------------------
+def _mod2pi(a):
+    return a % (2.0 * math.pi)
+
+
+def _dubins(q0, q1, rho):
+    """The shortest of the six Dubins words from ``(x, y, psi)`` to ``(x, y, psi)`` with turn radius
+    ``rho`` (``L``: heading increasing, i.e. to starboard in NED): ``(word, (t, p, q), length)``."""
+    dx, dy = q1[0] - q0[0], q1[1] - q0[1]
+    D = math.hypot(dx, dy)
+    d = D / rho
+    th = _mod2pi(math.atan2(dy, dx)) if D > 1e-12 else 0.0
+    a, b = _mod2pi(q0[2] - th), _mod2pi(q1[2] - th)
+    sa, sb, ca, cb = math.sin(a), math.sin(b), math.cos(a), math.cos(b)
+    cab = math.cos(a - b)
+    words = {}
+    p2 = 2 + d * d - 2 * cab + 2 * d * (sa - sb)
+    if p2 >= 0:
+        t = math.atan2(cb - ca, d + sa - sb)
+        words['LSL'] = (_mod2pi(-a + t), math.sqrt(p2), _mod2pi(b - t))
+    p2 = 2 + d * d - 2 * cab + 2 * d * (sb - sa)
+    if p2 >= 0:
+        t = math.atan2(ca - cb, d - sa + sb)
+        words['RSR'] = (_mod2pi(a - t), math.sqrt(p2), _mod2pi(-b + t))
+    p2 = -2 + d * d + 2 * cab + 2 * d * (sa + sb)
+    if p2 >= 0:
+        p = math.sqrt(p2)
+        t = math.atan2(-ca - cb, d + sa + sb) - math.atan2(-2.0, p)
+        words['LSR'] = (_mod2pi(-a + t), p, _mod2pi(-_mod2pi(b) + t))
+    p2 = -2 + d * d + 2 * cab - 2 * d * (sa + sb)
+    if p2 >= 0:
+        p = math.sqrt(p2)
+        t = math.atan2(ca + cb, d - sa - sb) - math.atan2(2.0, p)
+        words['RSL'] = (_mod2pi(a - t), p, _mod2pi(b - t))
+    c = (6 - d * d + 2 * cab + 2 * d * (sa - sb)) / 8
+    if abs(c) <= 1:
+        p = _mod2pi(2 * math.pi - math.acos(c))
+        t = _mod2pi(a - math.atan2(ca - cb, d - sa + sb) + p / 2)
+        words['RLR'] = (t, p, _mod2pi(a - b - t + p))
+    c = (6 - d * d + 2 * cab + 2 * d * (sb - sa)) / 8
+    if abs(c) <= 1:
+        p = _mod2pi(2 * math.pi - math.acos(c))
+        t = _mod2pi(-a - math.atan2(ca - cb, d + sa - sb) + p / 2)
+        words['LRL'] = (t, p, _mod2pi(b - a - t + p))
+    word, seg = min(words.items(), key=lambda kv: sum(kv[1]))
+    return word, seg, sum(seg) * rho
+
+
+def _advance(x, y, psi, ch, L, rho):
+    if ch == 'S':
+        return x + L * math.cos(psi), y + L * math.sin(psi), psi
+    sg = 1.0 if ch == 'L' else -1.0
+    cx, cy = x - sg * rho * math.sin(psi), y + sg * rho * math.cos(psi)
+    psi2 = psi + sg * L / rho
+    return cx + sg * rho * math.sin(psi2), cy - sg * rho * math.cos(psi2), psi2
+
+
+def _dubins_sample(q0, word, seg, rho, s):
+    """``(x, y, psi)`` at arc lengths ``s`` (sorted) along a Dubins path."""
+    lengths = [v * rho for v in seg]
+    starts = [0.0, lengths[0], lengths[0] + lengths[1]]
+    states = [q0]
+    for k in range(2):
+        states.append(_advance(*states[k], word[k], lengths[k], rho))
+    out = np.zeros((len(s), 3))
+    for i, si in enumerate(s):
+        k = 2 if si >= starts[2] else (1 if si >= starts[1] else 0)
+        out[i] = _advance(*states[k], word[k], min(max(si - starts[k], 0.0), lengths[k]), rho)
+    return out
+
+
+# -- the result ----------------------------------------------------------------------------------------
+class DynamicTrajectory:
+    """The dynamic plan as the controller consumes it (``auv_planner.reference.Trajectory``).
+
+    ``sample(t)``: the collocation polynomials of the solution (the Lagrange basis on the Radau points
+    of each interval) give ``r``, ``q`` (normalised) and ``nu``; ``V*' = M^-1 (tau* + N(V*, eta*))``, the
+    model's own acceleration under the planned force, so that the outer loop's feed-forward
+    ``M V*' - N(V*, eta*)`` is ``tau*`` with ``Y = Z = K = 0`` exactly.  Before 0: the start at rest;
+    after ``T_f``: the end pose at rest.  Attributes as :class:`time_law.Trajectory` (``T_f``,
+    ``time_law = 'dynamic'``, ``margin``, ``tau_limit``, ``tau_peak``, ``tau_unactuated_peak`` (zero:
+    the plan asks for no Y, Z, K), ``feasible``, ``actuated``) plus ``feasibility_residual`` (see
+    :func:`feasibility_residual`).
+    """
+
+    time_law = 'dynamic'
+    rho = None
+
+    def __init__(self, model, limits, margin, T, tau_c, nodes, coll):
+        self.model = model
+        self.limits = limits
+        self.margin = float(margin)
+        self.actuated = np.asarray(limits.actuated, dtype=bool)
+        self.tau_limit = np.where(self.actuated, self.margin * np.asarray(limits.tau_max, dtype=float), 0.0)
+        self.T_f = float(T)
+        self.n = nodes.shape[0] - 1
+        self.h = self.T_f / self.n
+        self._tau = np.asarray(tau_c)
+        # (n, d + 1, 16): the states at the interval's start and its collocation points
+        self._pts = np.concatenate([nodes[:-1, None, :], coll], axis=1)
+        self._end = nodes[-1]
+        self.g_start = self._pose(nodes[:1])[0]
+        self.g_end = self._pose(nodes[-1:])[0]
+        self.feasible = True
+        tt = np.linspace(0.0, self.T_f, 8 * self.n + 1)
+        tau = self.tau_star(tt)
+        self.tau_peak = np.max(np.abs(tau), axis=0)
+        self.tau_unactuated_peak = np.where(self.actuated, 0.0, self.tau_peak)
+
+    @staticmethod
+    def _pose(states):
+        q = states[:, 3:7] / np.linalg.norm(states[:, 3:7], axis=1, keepdims=True)
+        g = np.zeros((len(states), 4, 4))
+        g[:, :3, :3] = se3.quat_to_rotmat(q)
+        g[:, :3, 3] = states[:, :3]
+        g[:, 3, 3] = 1.0
+        return g
+
+    def states(self, t, derivative=False):
+        """Interpolated states ``(len(t), 16)`` for ``t`` in ``[0, T_f]`` (and their time derivative)."""
+        t = np.clip(np.asarray(t, dtype=float).reshape(-1), 0.0, self.T_f)
+        k = np.minimum((t / self.h).astype(int), self.n - 1)
+        s = t / self.h - k
+        L, dL = _lagrange(self._tau, s)
+        pts = self._pts[k]                               # (K, d + 1, 16)
+        x = np.einsum('kj,kjs->ks', L, pts)
+        if not derivative:
+            return x
+        return x, np.einsum('kj,kjs->ks', dL, pts) / self.h
+
+    def sample_many(self, t):
+        t = np.asarray(t, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(t)):
+            raise ValueError(f't: must be finite, got {t[~np.isfinite(t)][:3].tolist()}')
+        x = self.states(t)
+        g = self._pose(x)
+        V = x[:, 7:13].copy()
+        tau = np.zeros((len(t), 6))
+        tau[:, ACTUATED] = x[:, 13:16]
+        Vd = self.model.nu_dot(V, g[:, :3, :3], tau)
+        before, after = t < 0.0, t > self.T_f
+        g[before], g[after] = self.g_start, self.g_end
+        V[before | after] = 0.0
+        Vd[before | after] = 0.0
+        return g, V, Vd
+
+    def sample(self, t: float):
+        g, V, Vd = self.sample_many(np.array([float(t)]))
+        return g[0], V[0], Vd[0]
+
+    def tau_star(self, t):
+        """The planned force ``(X, 0, 0, 0, M, N)`` at ``t`` (zero outside ``[0, T_f]`` but the hydrostatic
+        balance is then the hold's business); (6,) or (K, 6)."""
+        scalar = np.ndim(t) == 0
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        x = self.states(tt)
+        tau = np.zeros((len(tt), 6))
+        tau[:, ACTUATED] = x[:, 13:16]
+        tau[(tt < 0.0) | (tt > self.T_f)] = 0.0
+        return tau[0] if scalar else tau
+
+    def times(self, n: int = 201) -> np.ndarray:
+        return np.linspace(0.0, self.T_f, n)
+
+    def path(self, n: int = 201) -> np.ndarray:
+        return self.sample_many(self.times(n))[0]
+
+    def euler(self, n: int = 201) -> np.ndarray:
+        g = self.path(n)
+        return np.concatenate([g[:, :3, 3], se3.rotmat_to_rpy(g[:, :3, :3])], axis=1)
+
+
+def feasibility_residual(traj: DynamicTrajectory, per_interval: int = 16) -> dict:
+    """How far the plan is from a trajectory of the model, between the collocation points.
+
+    At ``per_interval`` points of each interval the inverse dynamics of the interpolated motion,
+    ``tau_req = M nu_poly' - N(nu, eta)`` (``nu_poly'`` the derivative of the collocation polynomial),
+    is compared with the planned force: ``Y, Z, K`` should be zero (``max_unactuated`` [N, N m], the
+    number ``auv-plan`` reports), ``X, M, N`` equal to ``tau*`` (``max_actuated``).  Also the largest
+    position defect ``|r' - R nu_v|`` [m/s] and the quaternion norm error.
+    """
+    t = np.linspace(0.0, traj.T_f, per_interval * traj.n + 1)
+    x, dx = traj.states(t, derivative=True)
+    g = traj._pose(x)
+    R = g[:, :3, :3]
+    req = traj.model.tau_required(x[:, 7:13], dx[:, 7:13], R)
+    planned = np.zeros_like(req)
+    planned[:, ACTUATED] = x[:, 13:16]
+    err = req - planned
+    un = [1, 2, 3]
+    kin = np.linalg.norm(dx[:, 0:3] - np.einsum('kij,kj->ki', R, x[:, 7:10]), axis=1)
+    return {'max_unactuated': float(np.max(np.abs(err[:, un]))),
+            'max_actuated': float(np.max(np.abs(err[:, list(ACTUATED)]))),
+            'max_velocity_defect': float(np.max(kin)),
+            'quaternion_norm_error': float(np.max(np.abs(np.linalg.norm(x[:, 3:7], axis=1) - 1.0)))}
+
+
+@dataclass
+class DynamicResult:
+    """Outcome of :func:`solve_dynamic`: the trajectory, its cost (``effort``, the NLP objective),
+    ``energy_J`` (actuator work ``int |X u| + |M q| + |N r| dt``), the solver's report, which guess won
+    (``'kinematic'``/``'forward'``), the horizons tried, the solve time and the feasibility residual."""
+
+    trajectory: DynamicTrajectory
+    effort: float
+    energy_J: float
+    guess: str
+    iterations: int
+    solve_time_s: float
+    attempts: list = field(default_factory=list)
+    residual: dict = field(default_factory=dict)
+    reverse_fraction: float = 0.0
+
+
+def _flyable(traj, model, limits, margin) -> bool:
+    """Is the kinematic plan a sensible guess: forward on nearly all of it, within the pitch the share of
+    the pitch moment holds (plus 10 deg)?"""
+    g, V, _ = traj.sample_many(np.linspace(0.0, traj.T_f, 101))
+    forward = np.mean(V[:, 0] >= -1e-3) >= 0.9
+    pitch = np.abs(np.arcsin(np.clip(-g[:, 2, 0], -1.0, 1.0)))
+    return bool(forward and np.max(pitch) <= hold_pitch_bound(model, limits, margin) + math.radians(10.0))
+
+
+def solve_dynamic(g0, gd, model, limits, margin: float, kinematic=None, terminal: Terminal | None = None,
+                  options: dict | None = None, deadline: float | None = None) -> DynamicResult:
+    """The dynamic plan from ``g0`` (at rest) to ``gd`` (module docstring).
+
+    ``kinematic``: the kinematic plan's trajectory (``time_law.Trajectory``), the first guess and the
+    first horizon; ``terminal``: :class:`Terminal`; ``options``: over :data:`DEFAULTS`; ``deadline``: a
+    ``time.perf_counter()`` value after which no further attempt starts (an attempt in progress is
+    bounded by IPOPT's ``max_wall_time``).  Raises :class:`DynamicStageError` naming the goal and what
+    each attempt reached.
+    """
+    opts = dict(DEFAULTS, **(options or {}))
+    terminal = terminal or Terminal()
+    t_start = time.perf_counter()
+    tmax = margin * np.asarray(limits.tau_max, dtype=float)[list(ACTUATED)]
+    psi_d = math.atan2(gd[1, 0], gd[0, 0])
+    nose_z = 0.0 if terminal.pitch is None else -math.sin(terminal.pitch)
+    q0 = se3.rotmat_to_quat(g0[:3, :3])
+    fwd, T_fwd = forward_sampler(model, tmax, g0, gd, opts)
+    guesses = []
+    if kinematic is not None and kinematic.T_f > 0.0:
+        kin = ('kinematic', lambda T: kinematic_sampler(model, tmax, kinematic, T), kinematic.T_f)
+        if _flyable(kinematic, model, limits, margin):
+            guesses = [kin, ('forward', lambda T: fwd if T == T_fwd else _stretched(fwd, T_fwd, T), T_fwd)]
+        else:
+            guesses = [('forward', lambda T: fwd if T == T_fwd else _stretched(fwd, T_fwd, T), T_fwd), kin]
+    else:
+        guesses = [('forward', lambda T: fwd if T == T_fwd else _stretched(fwd, T_fwd, T), T_fwd)]
+    attempts = []
+    for name, make, T0 in guesses:
+        T = T0
+        for _ in range(int(opts['retries']) + 1):
+            if deadline is not None and time.perf_counter() > deadline:
+                break
+            n = _intervals(T, float(opts['interval_s']))
+            nlp = _nlp(model, tmax, n, opts, terminal.pitch is not None)
+            z0 = _guess(nlp, make(T), T)
+            p = np.concatenate([g0[:3, 3], q0, gd[:3, 3], [math.cos(psi_d), math.sin(psi_d), nose_z, T / n]])
+            call = {'x0': z0, 'p': p, 'lbx': nlp.lbx, 'ubx': nlp.ubx, 'lbg': nlp.lbg, 'ubg': nlp.ubg}
+            with nlp.lock:
+                sol = nlp.solver(**call)
+                stats = nlp.solver.stats()
+            ok = bool(stats.get('success'))
+            attempts.append({'guess': name, 'T': T, 'intervals': n, 'success': ok,
+                             'status': str(stats.get('return_status')), 'iterations': int(stats.get('iter_count', -1)),
+                             'effort': float(sol['f'])})
+            if ok:
+                nodes, coll, _ = nlp.unpack(sol['x'])
+                traj = DynamicTrajectory(model, limits, margin, T, nlp.tau_c, nodes, coll)
+                tt = np.linspace(0.0, T, 8 * n + 1)
+                g, V, _ = traj.sample_many(tt)
+                tau = traj.tau_star(tt)
+                power = np.abs(tau[:, 0] * V[:, 0]) + np.abs(tau[:, 4] * V[:, 4]) + np.abs(tau[:, 5] * V[:, 5])
+                energy = float(np.trapezoid(power, tt))
+                return DynamicResult(traj, float(sol['f']), energy, name, attempts[-1]['iterations'],
+                                     time.perf_counter() - t_start, attempts, feasibility_residual(traj),
+                                     float(np.mean(V[:, 0] < -0.05)))
+            T *= 1.5
+    tried = '; '.join(f"{a['guess']} T={a['T']:.1f} s: {a['status']}" for a in attempts) or 'no attempt (deadline)'
+    raise DynamicStageError(f'dynamic stage: no feasible plan to {np.round(gd[:3, 3], 3).tolist()} '
+                            f'(heading {math.degrees(psi_d):.1f} deg) within the limits x {margin:g} ({tried})')
+
+
+def _stretched(sample, T_from, T_to):
+    c = T_from / T_to
+
+    def s(t):
+        x = sample(np.asarray(t) * c)
+        x[:, 7:13] *= c          # slower along the same path (accelerations are re-derived by the solver)
+        return x
+    return s
