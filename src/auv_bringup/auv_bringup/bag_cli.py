@@ -26,7 +26,7 @@ from pathlib import Path
 
 from auv_msgs_py import bag_cli as generic
 from auv_msgs_py.bag import BagError, BagInfo, bag_info, node_parameters_file, topic_in_bag
-from auv_msgs_py.cli_support import cli_main
+from auv_msgs_py.cli_support import cli_main, output_path
 
 __all__ = ['main', 'add_commands', 'replay_controller', 'bag_series', 'plot_bag', 'controller_parameters']
 
@@ -40,15 +40,17 @@ def parse_overrides(overrides: str | None) -> dict:
     ``los.lookahead``, or ``ControllerConfig`` entries), e.g. ``"{k3: 25.0, K0: 3.0}"``."""
     import yaml
 
+    from auv_msgs_py.inputs import excerpt
     from auv_msgs_py.params import ParameterError
+    from auv_msgs_py.yaml_files import parse_yaml
     if not overrides:
         return {}
     try:
-        extra = yaml.safe_load(overrides)
+        extra = parse_yaml(overrides)
     except yaml.YAMLError as exc:
         raise ParameterError(f'--overrides: not valid YAML ({str(exc).splitlines()[0]})') from None
     if not isinstance(extra, dict):
-        raise ParameterError(f'--overrides: expected a YAML mapping like "{{k3: 25.0}}", got {overrides!r}')
+        raise ParameterError(f'--overrides: expected a YAML mapping like "{{k3: 25.0}}", got {excerpt(overrides)}')
     return extra
 
 
@@ -122,8 +124,9 @@ def replay_controller(path, *, params_file=None, overrides=None, epoch_ns=None, 
         if stored and not explicit_params:
             # The effective ControllerConfig of the run, stored by the recorder's owner: a record of
             # what ran, whatever the defaults installed now (and whatever the params say it was).
+            from auv_msgs_py.yaml_files import parse_yaml
             try:
-                doc = yaml.safe_load(stored)
+                doc = parse_yaml(stored)
             except yaml.YAMLError as exc:
                 raise ParameterError(f'custom_data controller_config: not valid YAML ({exc})'.splitlines()[0]) \
                     from None
@@ -440,17 +443,17 @@ def add_commands(sub) -> None:
     s.add_argument('--epoch-ns', type=int, default=None, help="core time 0 (default: controller_log.npz's, "
                    'else the first odometry stamp)')
     s.add_argument('--namespace', default='', help='namespace of the recorded topics')
-    s.add_argument('--out', default=None, help='write the replayed series (.npz)')
+    s.add_argument('--out', type=output_path, default=None, help='write the replayed series (.npz)')
     s.add_argument('--check', action='store_true', help='exit 1 unless bit-identical')
     s.add_argument('--recover', action='store_true')
     s.set_defaults(func=_cmd_replay_controller)
 
     s = sub.add_parser('plot', help="the mission's figures from the bag alone")
     s.add_argument('bag')
-    s.add_argument('--out', required=True, help='folder for the PNGs')
+    s.add_argument('--out', type=output_path, required=True, help='folder for the PNGs')
     s.add_argument('--params', default=None, help='controller_node parameters file (default: from the bag)')
     s.add_argument('--sim-params', default=None, help='sim_node parameters file (default: from the bag)')
-    s.add_argument('--metrics', default=None, help='also write the metrics as JSON here')
+    s.add_argument('--metrics', type=output_path, default=None, help='also write the metrics as JSON here')
     s.add_argument('--recover', action='store_true')
     s.set_defaults(func=_cmd_plot)
 

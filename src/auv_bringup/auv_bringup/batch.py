@@ -42,6 +42,7 @@ import numpy as np
 
 from auv_controller.core import ControllerConfig, ControllerCore
 from auv_controller.settings import as_config_overrides
+from auv_msgs_py.inputs import excerpt
 from auv_planner.reference import PrecomputedTrajectory
 from auv_sim.vehicle import load_vehicle
 
@@ -88,7 +89,7 @@ def controller_config(scenario: Scenario, variant: str = 'full', overrides: dict
     of ``auv_controller.settings.as_config_overrides``).  The batch loop runs with it; the ROS
     mission gives it to ``controller_node`` as typed parameters (``mission.node_parameters``)."""
     if variant not in VARIANTS:
-        raise ScenarioError(f'unknown variant {variant!r}; expected one of {", ".join(VARIANTS)}')
+        raise ScenarioError(f'unknown variant {excerpt(variant)}; expected one of {", ".join(VARIANTS)}')
     cfg = ControllerConfig.from_yaml()
     origin = f'{scenario.source or scenario.name}: controller'
     cfg = cfg.merged(as_config_overrides(scenario.controller, origin), origin=origin)
@@ -161,7 +162,7 @@ def run_scenario(scenario: Scenario | str, *, variant: str = 'full', seed: int |
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     if variant not in VARIANTS:
-        raise ScenarioError(f'unknown variant {variant!r}; expected one of {", ".join(VARIANTS)}')
+        raise ScenarioError(f'unknown variant {excerpt(variant)}; expected one of {", ".join(VARIANTS)}')
     changes = {}
     if seed is not None:
         changes['seed'] = seed

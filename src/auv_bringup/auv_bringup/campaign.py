@@ -60,6 +60,7 @@ from pathlib import Path
 
 import numpy as np
 
+from auv_msgs_py.inputs import excerpt
 from auv_msgs_py.yaml_files import load_yaml
 
 from .scenarios import Scenario, ScenarioError, ScenarioPose, load_scenario
@@ -120,36 +121,37 @@ def _check_axis_value(axis: str, v, where: str, variants) -> object:
             return None
         if not _is_int(v) or not 0 <= v <= _MAX_SEED:
             raise CampaignError(f'{where}: {axis} must be an integer >= 0{" or null" if axis == "model_seed" else ""}, '
-                                f'got {v!r}')
+                                f'got {excerpt(v)}')
         return v
     if axis == 'variant':
         if v not in variants:
-            raise CampaignError(f'{where}: unknown variant {v!r}; expected one of {", ".join(variants)}')
+            raise CampaignError(f'{where}: unknown variant {excerpt(v)}; expected one of {", ".join(variants)}')
         return v
     if axis == 'actuation':
         if v not in ('underactuated', 'full'):
-            raise CampaignError(f"{where}: actuation must be 'underactuated' or 'full', got {v!r}")
+            raise CampaignError(f"{where}: actuation must be 'underactuated' or 'full', got {excerpt(v)}")
         return v
     if axis == 'disturbance_scale':
         if not _is_number(v) or v < 0:
-            raise CampaignError(f'{where}: disturbance_scale must be a number >= 0, got {v!r}')
+            raise CampaignError(f'{where}: disturbance_scale must be a number >= 0, got {excerpt(v)}')
         return float(v)
     if axis == 'model_scale':
         if not _is_number(v) or v <= 0:
-            raise CampaignError(f'{where}: model_scale must be a number > 0, got {v!r}')
+            raise CampaignError(f'{where}: model_scale must be a number > 0, got {excerpt(v)}')
         return float(v)
     if axis in _VECTOR_AXES:
         if not isinstance(v, list) or len(v) != 3 or not all(_is_number(x) for x in v):
-            raise CampaignError(f'{where}: {axis} must be a list of 3 finite numbers, got {v!r}')
+            raise CampaignError(f'{where}: {axis} must be a list of 3 finite numbers, got {excerpt(v)}')
         return [float(x) for x in v]
     # controller.<setting>: checked against the controller's own validation by Campaign._check_controller
     if isinstance(v, float) and not math.isfinite(v):
-        raise CampaignError(f'{where}: {axis} must be finite, got {v!r}')
+        raise CampaignError(f'{where}: {axis} must be finite, got {excerpt(v)}')
     if isinstance(v, list) and not all(_is_number(x) for x in v):
         raise CampaignError(f'{where}: {axis} must be a number, a list of finite numbers, a string or a boolean, '
-                            f'got {v!r}')
+                            f'got {excerpt(v)}')
     if not (_is_number(v) or isinstance(v, (str, bool, list))):
-        raise CampaignError(f'{where}: {axis} must be a number, a list of numbers, a string or a boolean, got {v!r}')
+        raise CampaignError(f'{where}: {axis} must be a number, a list of numbers, a string or a boolean, '
+                            f'got {excerpt(v)}')
     return float(v) if _is_number(v) and not isinstance(v, int) else v
 
 
@@ -158,28 +160,29 @@ def _grid_values(axis: str, spec, where: str, variants) -> list:
     if isinstance(spec, dict):
         if len(spec) != 1 or next(iter(spec)) not in ('range', 'linspace'):
             raise CampaignError(f'{where}: a grid axis is a list of values, {{range: [start, stop]}} or '
-                                f'{{linspace: [a, b, n]}}, got {spec!r}')
+                                f'{{linspace: [a, b, n]}}, got {excerpt(spec)}')
         kind, args = next(iter(spec.items()))
         if kind == 'range':
             if (not isinstance(args, list) or len(args) not in (2, 3) or not all(_is_int(a) for a in args)
                     or (len(args) == 3 and args[2] == 0)):
                 raise CampaignError(f'{where}: range must be [start, stop] or [start, stop, step] of integers '
-                                    f'(step != 0), got {args!r}')
+                                    f'(step != 0), got {excerpt(args)}')
             if len(range(*args)) > _MAX_ROWS:          # before the list is made: a typo must not fill the memory
-                raise CampaignError(f'{where}: range {args!r} has {len(range(*args))} values, more than {_MAX_ROWS}')
+                raise CampaignError(f'{where}: range {excerpt(args)} has {len(range(*args))} values, '
+                                    f'more than {_MAX_ROWS}')
             values = list(range(*args))
         else:
             if (not isinstance(args, list) or len(args) != 3 or not all(_is_number(a) for a in args[:2])
                     or not _is_int(args[2]) or args[2] < 1):
-                raise CampaignError(f'{where}: linspace must be [a, b, n] with n an integer >= 1, got {args!r}')
+                raise CampaignError(f'{where}: linspace must be [a, b, n] with n an integer >= 1, got {excerpt(args)}')
             if args[2] > _MAX_ROWS:
-                raise CampaignError(f'{where}: linspace {args!r} has {args[2]} values, more than {_MAX_ROWS}')
+                raise CampaignError(f'{where}: linspace {excerpt(args)} has {args[2]} values, more than {_MAX_ROWS}')
             values = np.linspace(float(args[0]), float(args[1]), args[2]).tolist()
     elif isinstance(spec, list):
         values = spec
     else:
         raise CampaignError(f'{where}: a grid axis is a list of values, {{range: [...]}} or {{linspace: [...]}}, '
-                            f'got {spec!r}')
+                            f'got {excerpt(spec)}')
     if not values:
         raise CampaignError(f'{where}: no values (an empty axis would make an empty campaign)')
     return [_check_axis_value(axis, v, f'{where}[{i}]', variants) for i, v in enumerate(values)]
@@ -217,37 +220,38 @@ class _Sampled:
 def _sampled(axis: str, spec, where: str, variants) -> _Sampled:
     if not isinstance(spec, dict) or len(spec) != 1 or next(iter(spec)) not in _DISTRIBUTIONS:
         raise CampaignError(f'{where}: a sampled axis is one of {{uniform: [lo, hi]}}, {{loguniform: [lo, hi]}}, '
-                            f'{{integers: [lo, hi]}}, {{choice: [...]}}; got {spec!r}')
+                            f'{{integers: [lo, hi]}}, {{choice: [...]}}; got {excerpt(spec)}')
     kind, args = next(iter(spec.items()))
     if kind == 'choice':
         if not isinstance(args, list) or not args:
-            raise CampaignError(f'{where}: choice needs a non-empty list of values, got {args!r}')
+            raise CampaignError(f'{where}: choice needs a non-empty list of values, got {excerpt(args)}')
         return _Sampled(axis, kind, tuple(_check_axis_value(axis, v, f'{where}.choice[{i}]', variants)
                                           for i, v in enumerate(args)))
     if axis in _VECTOR_AXES:
         if kind != 'uniform':
             raise CampaignError(f'{where}: {axis} is sampled from a box, {{uniform: [[lo, hi], [lo, hi], [lo, hi]]}} '
-                                f'(or {{choice: [...]}}), got {spec!r}')
+                                f'(or {{choice: [...]}}), got {excerpt(spec)}')
         if (not isinstance(args, list) or len(args) != 3
                 or not all(isinstance(p, list) and len(p) == 2 and all(_is_number(x) for x in p) and p[0] <= p[1]
                            for p in args)):
             raise CampaignError(f'{where}: uniform box must be three [lo, hi] pairs of numbers with lo <= hi, '
-                                f'got {args!r}')
+                                f'got {excerpt(args)}')
         return _Sampled(axis, kind, tuple((float(p[0]), float(p[1])) for p in args))
     if not isinstance(args, list) or len(args) != 2:
-        raise CampaignError(f'{where}: {kind} needs [lo, hi], got {args!r}')
+        raise CampaignError(f'{where}: {kind} needs [lo, hi], got {excerpt(args)}')
     if kind == 'integers':
         if not all(_is_int(a) for a in args) or args[0] >= args[1]:
-            raise CampaignError(f'{where}: integers needs [lo, hi] integers with lo < hi (hi excluded), got {args!r}')
+            raise CampaignError(f'{where}: integers needs [lo, hi] integers with lo < hi (hi excluded), '
+                                f'got {excerpt(args)}')
         _check_axis_value(axis, args[0], f'{where}.integers[0]', variants)
         _check_axis_value(axis, args[1] - 1, f'{where}.integers[1]', variants)
         return _Sampled(axis, kind, (args[0], args[1]))
     if axis in ('seed', 'model_seed', 'variant', 'actuation'):
         raise CampaignError(f'{where}: {axis} takes integers or choice, not {kind}')
     if not all(_is_number(a) for a in args) or args[0] > args[1]:
-        raise CampaignError(f'{where}: {kind} needs [lo, hi] numbers with lo <= hi, got {args!r}')
+        raise CampaignError(f'{where}: {kind} needs [lo, hi] numbers with lo <= hi, got {excerpt(args)}')
     if kind == 'loguniform' and args[0] <= 0:
-        raise CampaignError(f'{where}: loguniform needs lo > 0, got {args!r}')
+        raise CampaignError(f'{where}: loguniform needs lo > 0, got {excerpt(args)}')
     lo = _check_axis_value(axis, args[0], f'{where}.{kind}[0]', variants)
     hi = _check_axis_value(axis, args[1], f'{where}.{kind}[1]', variants)
     return _Sampled(axis, kind, (float(lo), float(hi)))
@@ -373,7 +377,8 @@ class Campaign:
         distinct row up to the seed (memoised, bounded), the seed is checked and set alone."""
         seed = row['seed']
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ScenarioError(f'{self.source}: run {row.get("run")}: seed must be an integer >= 0, got {seed!r}')
+            raise ScenarioError(f'{self.source}: run {row.get("run")}: seed must be an integer >= 0, '
+                                f'got {excerpt(seed)}')
         key = json.dumps([row[k] for k in ('duration', 'actuation', 'model_scale', 'model_seed', 'goal_xyz',
                                            'goal_rpy_deg', 'disturbance_scale', 'controller')],
                          sort_keys=True, default=repr)
@@ -484,7 +489,7 @@ class Campaign:
                         settings_from_config(controller_config(sc, var), 'controller')   # the typed ranges
                 except (ScenarioError, ValueError) as exc:
                     msg = str(exc).splitlines()[0]
-                    raise CampaignError(f'{where}: value {v!r}: {msg}') from None
+                    raise CampaignError(f'{where}: value {excerpt(v)}: {msg}') from None
 
 
 def _shell_quote(s: str) -> str:
@@ -500,13 +505,13 @@ def campaign_from_dict(d, source: str = 'campaign', base_dir: Path | None = None
         raise CampaignError(f'{source}: a campaign must be a mapping, got {type(d).__name__}')
     unknown = [k for k in d if k not in _TOP_KEYS]
     if unknown:
-        raise CampaignError(f'{source}: unknown campaign key {unknown[0]!r} (expected {", ".join(_TOP_KEYS)})')
+        raise CampaignError(f'{source}: unknown campaign key {excerpt(unknown[0])} (expected {", ".join(_TOP_KEYS)})')
     name = d.get('name')
     if not isinstance(name, str) or not name or any(c in name for c in '/\\\n'):
-        raise CampaignError(f'{source}: name must be a non-empty string without slashes, got {name!r}')
+        raise CampaignError(f'{source}: name must be a non-empty string without slashes, got {excerpt(name)}')
     ref = d.get('scenario')
     if not isinstance(ref, str) or not ref:
-        raise CampaignError(f'{source}: scenario must name a base scenario (a name or a file), got {ref!r}')
+        raise CampaignError(f'{source}: scenario must name a base scenario (a name or a file), got {excerpt(ref)}')
     base_ref = ref
     if base_dir is not None and not Path(ref).is_absolute() and (base_dir / ref).is_file():
         base_ref = str((base_dir / ref).resolve())
@@ -518,36 +523,37 @@ def campaign_from_dict(d, source: str = 'campaign', base_dir: Path | None = None
         raise CampaignError(f'{source}: scenario: {str(exc).splitlines()[0]}') from None
     duration = d.get('duration', base.duration)
     if not _is_number(duration) or duration <= 0:
-        raise CampaignError(f'{source}: duration must be a positive number of seconds, got {duration!r}')
+        raise CampaignError(f'{source}: duration must be a positive number of seconds, got {excerpt(duration)}')
     seed = d.get('seed', 0)
     if not _is_int(seed) or not 0 <= seed <= _MAX_SEED:
-        raise CampaignError(f'{source}: seed must be an integer >= 0, got {seed!r}')
+        raise CampaignError(f'{source}: seed must be an integer >= 0, got {excerpt(seed)}')
     threshold = d.get('success_threshold_m', 0.3)
     if not _is_number(threshold) or threshold <= 0:
-        raise CampaignError(f'{source}: success_threshold_m must be a number > 0, got {threshold!r}')
+        raise CampaignError(f'{source}: success_threshold_m must be a number > 0, got {excerpt(threshold)}')
     worst = d.get('worst', 10)
     if not _is_int(worst) or worst < 0:
-        raise CampaignError(f'{source}: worst must be an integer >= 0 (runs listed in the summary), got {worst!r}')
+        raise CampaignError(f'{source}: worst must be an integer >= 0 (runs listed in the summary), '
+                            f'got {excerpt(worst)}')
     grid_spec = d.get('grid') or {}
     sample_spec = d.get('sample') or {}
     for key, spec in (('grid', grid_spec), ('sample', sample_spec)):
         if not isinstance(spec, dict):
-            raise CampaignError(f'{source}: {key} must be a mapping of axes, got {spec!r}')
+            raise CampaignError(f'{source}: {key} must be a mapping of axes, got {excerpt(spec)}')
         for axis in spec:
             if not isinstance(axis, str) or not (axis in AXES or (axis.startswith('controller.')
                                                                    and len(axis) > len('controller.'))):
-                raise CampaignError(f'{source}: {key}: unknown axis {axis!r} (expected {", ".join(AXES)} or '
+                raise CampaignError(f'{source}: {key}: unknown axis {excerpt(axis)} (expected {", ".join(AXES)} or '
                                     f'controller.<setting>)')
             if axis == 'controller.dt':
                 raise CampaignError(f'{source}: {key}: controller.dt is the scenario\'s control_dt, not an axis')
     both = sorted(set(grid_spec) & set(sample_spec))
     if both:
-        raise CampaignError(f'{source}: axis {both[0]!r} is both in grid and in sample')
+        raise CampaignError(f'{source}: axis {excerpt(both[0])} is both in grid and in sample')
     grid = {a: _grid_values(a, s, f'{source}: grid.{a}', variants) for a, s in grid_spec.items()}
     sampled = {a: _sampled(a, s, f'{source}: sample.{a}', variants) for a, s in sample_spec.items()}
     samples = d.get('samples', 1)
     if not _is_int(samples) or samples < 1:
-        raise CampaignError(f'{source}: samples must be an integer >= 1, got {samples!r}')
+        raise CampaignError(f'{source}: samples must be an integer >= 1, got {excerpt(samples)}')
     if samples > 1 and not sampled and 'seed' in grid:
         raise CampaignError(f'{source}: samples = {samples} with no sampled axis and a seed grid repeats every run '
                             f'{samples} times; drop samples or sample an axis')
@@ -557,7 +563,7 @@ def campaign_from_dict(d, source: str = 'campaign', base_dir: Path | None = None
                       'bool' if isinstance(v, bool) else 'number') for v in values}
             if len(kinds) > 1:
                 raise CampaignError(f'{source}: grid.{axis}: values must all be numbers, all lists, all strings or all '
-                                    f'booleans (one column type), got {values!r}')
+                                    f'booleans (one column type), got {excerpt(values)}')
     spec = dict(d)
     c = Campaign(spec, base, base_ref, source, grid, sampled, samples, seed, float(duration), float(threshold), worst)
     if c.n_rows > _MAX_ROWS:

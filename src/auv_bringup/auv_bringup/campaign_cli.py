@@ -32,7 +32,8 @@ import json
 import signal
 import sys
 
-from auv_msgs_py.cli_support import ArgumentParser, cli_main
+from auv_msgs_py.cli_support import ArgumentParser, cli_main, output_path
+from auv_msgs_py.inputs import excerpt
 
 __all__ = ['main', 'build_parser']
 
@@ -40,7 +41,7 @@ __all__ = ['main', 'build_parser']
 def build_parser():
     p = ArgumentParser(prog='auv-campaign', description='Monte-Carlo campaigns of closed-loop missions on Dask.')
     p.add_argument('campaign', help='campaign YAML file (format: auv_bringup/campaign.py)')
-    p.add_argument('--out', default=None, help='results folder (created; a re-run resumes it)')
+    p.add_argument('--out', type=output_path, default=None, help='results folder (created; a re-run resumes it)')
     p.add_argument('--scheduler', default=None, metavar='tcp://HOST:PORT',
                    help='run on this existing Dask scheduler (default: a local cluster on all cores)')
     p.add_argument('--workers', type=int, default=None, help='worker processes of the local cluster (default: cores)')
@@ -126,7 +127,7 @@ def main(argv=None) -> int:
     if args.max_runs is not None and args.max_runs < 0:
         return _err(f'--max-runs must be >= 0, got {args.max_runs}')
     if args.scheduler is not None and (why := _scheduler_problem(args.scheduler)):
-        return _err(f'--scheduler {why}, got {args.scheduler!r}')
+        return _err(f'--scheduler {why}, got {excerpt(args.scheduler)}')
     try:
         engine = _engine(campaign, args.engine)
     except ValueError as exc:

@@ -147,6 +147,28 @@ def run_campaign(campaign: Campaign, out_dir, *, client=None, scheduler: str | N
     ``'vectorised'``; ``max_runs``: stop after this many new runs (resumable); ``window``: runs in flight
     (default: ``2 x threads`` units).  KeyboardInterrupt stops it after writing what finished.
     """
+    from auv_msgs_py.atomic import OutputLock, RunFolderError
+
+    # the folder's one lock (auv_msgs_py.atomic.OutputLock), held until the report is written: a second
+    # campaign into the same folder is refused at once, instead of both running every row into one journal
+    lock = OutputLock(out_dir, 'auv-campaign')
+    try:
+        lock.acquire()
+    except RunFolderError as exc:
+        raise CampaignError(f'--out {exc}') from None
+    except OSError as exc:
+        raise CampaignError(f'--out {out_dir}: cannot create the folder ({exc.strerror or exc})') from None
+    try:
+        return _run_locked(campaign, out_dir, client=client, scheduler=scheduler, workers=workers,
+                           processes=processes, engine=engine, batch_size=batch_size, window=window,
+                           max_runs=max_runs, progress=progress, overwrite=overwrite, plan_cache=plan_cache,
+                           figures=figures, stream=stream)
+    finally:
+        lock.release()
+
+
+def _run_locked(campaign: Campaign, out_dir, *, client, scheduler, workers, processes, engine, batch_size, window,
+                max_runs, progress, overwrite, plan_cache, figures, stream) -> dict:
     from distributed import as_completed
 
     from .campaign_report import write_report

@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 from auv_msgs_py.atomic import atomic_write, fsync_dir
+from auv_msgs_py.inputs import excerpt
 
 from .campaign import Campaign, CampaignError, input_columns, metric_columns_cached
 
@@ -76,9 +77,10 @@ class ResultStore:
                 theirs = None
             if theirs != campaign.fingerprint:
                 if not overwrite:
-                    what = (f'campaign {meta.get("name")!r} ({theirs})' if theirs else 'an unreadable campaign.json')
+                    what = (f'campaign {excerpt(meta.get("name"))} ({theirs})' if theirs
+                            else 'an unreadable campaign.json')
                     raise CampaignError(f'--out {self.dir}: holds the results of {what}, not of this definition '
-                                        f'of {campaign.name!r} ({campaign.fingerprint}); use another folder or '
+                                        f'of {excerpt(campaign.name)} ({campaign.fingerprint}); use another folder or '
                                         f'--overwrite')
                 self._clear()
         elif self.dir.exists() and any(self.dir.iterdir()) and not overwrite:

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from auv_msgs_py.cli_support import ArgumentParser, cli_main
+from auv_msgs_py.cli_support import ArgumentParser, cli_main, output_path
 
 __all__ = ['main', 'build_parser']
 
@@ -45,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--seed', type=int, default=None, help='disturbance seed (default: the scenario\'s)')
     p.add_argument('--duration', type=float, default=None, help='run length [s] (default: the scenario\'s)')
     p.add_argument('--variant', default='full', choices=sorted(VARIANTS), help='controller variant (ablations)')
-    p.add_argument('--out', default=None, help='folder for summary.json, series.npz and the figures')
+    p.add_argument('--out', type=output_path, default=None, help='folder for summary.json, series.npz and the figures')
     p.add_argument('--json', action='store_true', help='print the summary as one JSON object')
     p.add_argument('--no-figures', action='store_true', help='with --out: skip the PNG figures')
     p.add_argument('--overwrite', action='store_true',
@@ -59,7 +59,7 @@ def _write_batch_output(args, result, summ: dict, limits) -> int:
     all written under temporary names and renamed at the end, so a failure (a full disk, a read-only folder)
     leaves the folder as it was; a previous run's files of the same names are replaced together.  Returns
     the exit status (0, or 2: ``--out`` is not a folder, 1: the output could not be written)."""
-    from auv_msgs_py.atomic import FileSet, write_error_line
+    from auv_msgs_py.atomic import WRITE_WAIT_S, FileSet, OutputBusyError, OutputLock, write_error_line
 
     from .figures import FIGURE_NAMES, save_figures
     from .metrics import jsonable
@@ -69,12 +69,17 @@ def _write_batch_output(args, result, summ: dict, limits) -> int:
         sys.stderr.write(f'auv-mission: error: --out {args.out}: exists and is not a folder\n')
         return 2
     try:
-        with FileSet(out, [*FIGURE_NAMES, 'series.npz', 'summary.json']) as files:
+        # the folder's one lock: a ROS run or a campaign writing there refuses this, a batch writer is waited for
+        with OutputLock(out, 'auv-mission', wait_s=WRITE_WAIT_S), \
+                FileSet(out, [*FIGURE_NAMES, 'series.npz', 'summary.json']) as files:
             if not args.no_figures:
                 save_figures(result, out, limits=limits, files=files)
             np.savez_compressed(files.path('series.npz'), **result.series)
             files.write('summary.json', json.dumps(dict(summ, variant=result.variant, seed=result.scenario.seed,
                                                         details=jsonable(result.metrics)), indent=2) + '\n')
+    except OutputBusyError as exc:
+        sys.stderr.write(f'auv-mission: error: --out {exc} (nothing of this run was written)\n')
+        return 2
     except OSError as exc:
         sys.stderr.write(f'auv-mission: {write_error_line(exc)} (nothing of this run was written to {args.out})\n')
         return 1

@@ -39,7 +39,8 @@ import yaml
 
 from auv_bringup.graph import NODES, RECORDER, clock_start, fixed_parameters, node_parameters
 from auv_bringup.metrics import jsonable
-from auv_msgs_py.cli_support import ArgumentParser
+from auv_msgs_py.cli_support import ArgumentParser, output_path
+from auv_msgs_py.inputs import excerpt
 
 __all__ = ['run_mission', 'main_ros', 'node_parameters', 'MissionError']
 
@@ -842,7 +843,8 @@ def _open_run_folder(out: Path, overwrite: bool):
     except RunFolderError as exc:
         raise RunFolderError(f'--out {exc}') from None
     except OSError as exc:       # e.g. a read-only parent: the output cannot be made, bad input (exit 2)
-        raise RunFolderError(f'out_dir (--out) {str(out)!r}: cannot create the folder ({exc.strerror})') from None
+        raise RunFolderError(f'out_dir (--out) {excerpt(str(out))}: cannot create the folder '
+                             f'({exc.strerror})') from None
     return folder
 
 
@@ -953,7 +955,7 @@ def main_ros(argv=None) -> int:
     ap = ArgumentParser(prog='auv-mission', description='Run the closed-loop mission with the ROS 2 planner, '
                         'controller and simulator nodes (lockstep, sim time); --batch runs it without ROS.')
     ap.add_argument('--scenario', default='paper', help='scenario name or YAML file (default: paper)')
-    ap.add_argument('--out', default='out/mission', help='output folder (default: out/mission)')
+    ap.add_argument('--out', type=output_path, default='out/mission', help='output folder (default: out/mission)')
     ap.add_argument('--processes', action='store_true', help='one OS process per node over DDS')
     ap.add_argument('--json', action='store_true', help='print the summary as JSON on stdout')
     ap.add_argument('--no-bag', action='store_true', help='do not record the bag')

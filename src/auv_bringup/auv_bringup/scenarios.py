@@ -60,6 +60,7 @@ import numpy as np
 from auv_controller.core import ConfigError
 from auv_controller.settings import as_config_overrides
 from auv_msgs_py import se3
+from auv_msgs_py.inputs import excerpt
 from auv_msgs_py.yaml_files import load_yaml
 
 __all__ = ['Scenario', 'ScenarioPose', 'ScenarioError', 'load_scenario', 'list_scenarios', 'scenario_from_dict',
@@ -170,22 +171,22 @@ class Scenario:
 
 def _number(v, where: str, *, positive=False, minimum=None, maximum=None) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ScenarioError(f'{where} must be a number, got {v!r}')
+        raise ScenarioError(f'{where} must be a number, got {excerpt(v)}')
     v = float(v)
     if not math.isfinite(v):
-        raise ScenarioError(f'{where} must be finite, got {v!r}')
+        raise ScenarioError(f'{where} must be finite, got {excerpt(v)}')
     if positive and v <= 0:
-        raise ScenarioError(f'{where} must be > 0, got {v!r}')
+        raise ScenarioError(f'{where} must be > 0, got {excerpt(v)}')
     if minimum is not None and v < minimum:
-        raise ScenarioError(f'{where} must be >= {minimum}, got {v!r}')
+        raise ScenarioError(f'{where} must be >= {minimum}, got {excerpt(v)}')
     if maximum is not None and v > maximum:
-        raise ScenarioError(f'{where} must be <= {maximum}, got {v!r}')
+        raise ScenarioError(f'{where} must be <= {maximum}, got {excerpt(v)}')
     return v
 
 
 def _vector(v, n: int, where: str) -> np.ndarray:
     if not isinstance(v, (list, tuple)) or len(v) != n:
-        raise ScenarioError(f'{where} must be a list of {n} numbers, got {v!r}')
+        raise ScenarioError(f'{where} must be a list of {n} numbers, got {excerpt(v)}')
     return np.array([_number(x, f'{where}[{i}]') for i, x in enumerate(v)])
 
 
@@ -193,10 +194,10 @@ def _pose(d, where: str) -> ScenarioPose:
     if d is None:
         d = {}
     if not isinstance(d, dict):
-        raise ScenarioError(f'{where} must be a mapping with xyz and rpy_deg, got {d!r}')
+        raise ScenarioError(f'{where} must be a mapping with xyz and rpy_deg, got {excerpt(d)}')
     unknown = sorted(set(d) - {'xyz', 'rpy_deg'})
     if unknown:
-        raise ScenarioError(f'{where}: unknown key {unknown[0]!r} (expected xyz, rpy_deg)')
+        raise ScenarioError(f'{where}: unknown key {excerpt(unknown[0])} (expected xyz, rpy_deg)')
     xyz = _vector(d.get('xyz', [0.0, 0.0, 0.0]), 3, f'{where}.xyz')
     rpy = _vector(d.get('rpy_deg', [0.0, 0.0, 0.0]), 3, f'{where}.rpy_deg')
     return ScenarioPose(tuple(float(x) for x in xyz), tuple(float(a) for a in rpy))
@@ -208,24 +209,24 @@ def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
         raise ScenarioError(f'{origin}: a scenario must be a mapping, got {type(d).__name__}')
     unknown = sorted(set(d) - _TOP_KEYS)
     if unknown:
-        raise ScenarioError(f'{origin}: unknown scenario key {unknown[0]!r}')
+        raise ScenarioError(f'{origin}: unknown scenario key {excerpt(unknown[0])}')
     name = d.get('name')
     if not isinstance(name, str) or not name:
-        raise ScenarioError(f'{origin}: name must be a non-empty string, got {name!r}')
+        raise ScenarioError(f'{origin}: name must be a non-empty string, got {excerpt(name)}')
     where = f'{origin}'
     actuation = d.get('actuation', 'underactuated')
     if actuation not in ('underactuated', 'full'):
-        raise ScenarioError(f"{where}: actuation must be 'underactuated' or 'full', got {actuation!r}")
+        raise ScenarioError(f"{where}: actuation must be 'underactuated' or 'full', got {excerpt(actuation)}")
     pl = d.get('planner') or {}
     if not isinstance(pl, dict):
-        raise ScenarioError(f'{where}: planner must be a mapping, got {pl!r}')
+        raise ScenarioError(f'{where}: planner must be a mapping, got {excerpt(pl)}')
     unknown = sorted(set(pl) - _PLANNER_KEYS)
     if unknown:
-        raise ScenarioError(f'{where}: unknown planner key {unknown[0]!r} (expected {sorted(_PLANNER_KEYS)})')
+        raise ScenarioError(f'{where}: unknown planner key {excerpt(unknown[0])} (expected {sorted(_PLANNER_KEYS)})')
     raw_w = pl.get('weights', [1.0] * 6)
     if isinstance(raw_w, str):
         if raw_w != 'energy':
-            raise ScenarioError(f"{where}: planner.weights must be 6 numbers or 'energy', got {raw_w!r}")
+            raise ScenarioError(f"{where}: planner.weights must be 6 numbers or 'energy', got {excerpt(raw_w)}")
         weights = raw_w
     else:
         weights = _vector(raw_w, 6, f'{where}: planner.weights')
@@ -234,19 +235,19 @@ def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
         weights = weights.tolist()
     steps = pl.get('steps')
     if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int) or steps < 1):
-        raise ScenarioError(f'{where}: planner.steps must be null or an integer >= 1, got {steps!r}')
+        raise ScenarioError(f'{where}: planner.steps must be null or an integer >= 1, got {excerpt(steps)}')
     integrator = pl.get('integrator')
     if integrator is not None and not isinstance(integrator, str):
-        raise ScenarioError(f'{where}: planner.integrator must be null or a name, got {integrator!r}')
+        raise ScenarioError(f'{where}: planner.integrator must be null or a name, got {excerpt(integrator)}')
     time_law = pl.get('time_law', 'rest-to-rest')
     if time_law not in ('uniform', 'rest-to-rest'):
-        raise ScenarioError(f"{where}: planner.time_law must be 'uniform' or 'rest-to-rest', got {time_law!r}")
+        raise ScenarioError(f"{where}: planner.time_law must be 'uniform' or 'rest-to-rest', got {excerpt(time_law)}")
     planner = {'weights': weights, 'steps': steps, 'integrator': integrator, 'time_law': time_law,
                'limit_fraction': _number(pl.get('limit_fraction', 0.5), f'{where}: planner.limit_fraction',
                                          positive=True, maximum=1.0)}
     dist = d.get('disturbances', 'paper')
     if not (dist in ('paper', 'none') or isinstance(dist, dict)):
-        raise ScenarioError(f"{where}: disturbances must be 'paper', 'none' or a mapping, got {dist!r}")
+        raise ScenarioError(f"{where}: disturbances must be 'paper', 'none' or a mapping, got {excerpt(dist)}")
     if isinstance(dist, dict):
         from auv_sim.disturbances import DisturbanceConfig
         try:
@@ -255,7 +256,7 @@ def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
             raise ScenarioError(f'{where}: disturbances: {exc}') from None
     seed = d.get('seed', 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ScenarioError(f'{where}: seed must be an integer >= 0, got {seed!r}')
+        raise ScenarioError(f'{where}: seed must be an integer >= 0, got {excerpt(seed)}')
     duration = _number(d.get('duration', 100.0), f'{where}: duration', positive=True)
     plant_dt = _number(d.get('plant_dt', 0.01), f'{where}: plant_dt', positive=True)
     control_dt = _number(d.get('control_dt', plant_dt), f'{where}: control_dt', positive=True)
@@ -267,7 +268,7 @@ def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
                             f'(control_dt = {control_dt} s)')
     ctl = d.get('controller') or {}
     if not isinstance(ctl, dict):
-        raise ScenarioError(f'{where}: controller must be a mapping of controller settings, got {ctl!r}')
+        raise ScenarioError(f'{where}: controller must be a mapping of controller settings, got {excerpt(ctl)}')
     if 'dt' in ctl:
         raise ScenarioError(f'{where}: controller.dt is set by control_dt, remove it')
     try:
@@ -276,16 +277,16 @@ def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
         raise ScenarioError(str(exc)) from None
     model = d.get('model') or {}
     if not isinstance(model, dict) or set(model) - {'scale', 'seed'}:
-        raise ScenarioError(f'{where}: model must be a mapping with scale and seed, got {model!r}')
+        raise ScenarioError(f'{where}: model must be a mapping with scale and seed, got {excerpt(model)}')
     scale = _number(model.get('scale', 1.0), f'{where}: model.scale', positive=True)
     mseed = model.get('seed')
     if mseed is not None and (isinstance(mseed, bool) or not isinstance(mseed, int) or mseed < 0):
-        raise ScenarioError(f'{where}: model.seed must be null or an integer >= 0, got {mseed!r}')
+        raise ScenarioError(f'{where}: model.seed must be null or an integer >= 0, got {excerpt(mseed)}')
     goal = d.get('goal')
     if not isinstance(goal, dict) or 'xyz' not in goal:
         # no default goal: one would be the origin, and the run would silently fly back to the start
-        raise ScenarioError(f'{where}: goal is required, with xyz (and rpy_deg, default 0): got {goal!r}')
-    vehicle = _vehicle_file(d.get('vehicle'), where, origin)
+        raise ScenarioError(f'{where}: goal is required, with xyz (and rpy_deg, default 0): got {excerpt(goal)}')
+    vehicle = _vehicle_file(d.get('vehicle'), where, origin, actuation)
     sc = Scenario(name=name, start=_pose(d.get('start'), f'{where}: start'), goal=_pose(goal, f'{where}: goal'),
                   actuation=actuation, planner=planner, disturbances=dist, seed=seed, duration=duration,
                   plant_dt=plant_dt, control_dt=control_dt, controller=dict(ctl), model_scale=scale,
@@ -295,12 +296,12 @@ def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
     return sc
 
 
-def _vehicle_file(value, where: str, origin: str) -> str:
+def _vehicle_file(value, where: str, origin: str, actuation: str = 'underactuated') -> str:
     """The scenario's ``vehicle`` as an absolute path ('' for the default), checked by loading it."""
     if value is None or value == '':
         return ''
     if not isinstance(value, str):
-        raise ScenarioError(f'{where}: vehicle must be a vehicle file name or path, got {value!r}')
+        raise ScenarioError(f'{where}: vehicle must be a vehicle file name or path, got {excerpt(value)}')
     cands = [Path(value)]
     if not Path(value).is_absolute():
         base = Path(origin).parent if Path(origin).is_file() else Path.cwd()
@@ -312,11 +313,11 @@ def _vehicle_file(value, where: str, origin: str) -> str:
             pass
     path = next((c for c in cands if c.is_file()), None)
     if path is None:
-        raise ScenarioError(f'{where}: vehicle {value!r} not found (looked in: '
+        raise ScenarioError(f'{where}: vehicle {excerpt(value)} not found (looked in: '
                             f'{", ".join(str(c.parent) for c in cands)})')
     from auv_sim.vehicle import VehicleError, load_vehicle
     try:
-        load_vehicle(path)
+        load_vehicle(path, actuation)
     except VehicleError as exc:
         raise ScenarioError(f'{where}: vehicle: {exc}') from None
     return str(path.resolve())
@@ -362,7 +363,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
                 break
         if path is None:
             known = ', '.join(list_scenarios()) or 'none found'
-            raise ScenarioError(f'unknown scenario {text!r} (known: {known})')
+            raise ScenarioError(f'unknown scenario {excerpt(text)} (known: {known})')
     doc = load_yaml(path, 'scenario file', ScenarioError)
     if not isinstance(doc, dict) or 'scenario' not in doc:
         raise ScenarioError(f'{path}: missing top-level key "scenario"')

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from auv_msgs_py.inputs import excerpt
+
 from .guidance import GUIDANCE_NAMES, make_guidance, model_N
 from .observer import DisturbanceObserver, as_gain_matrix
 from .tracking import OuterLoop
@@ -68,7 +70,7 @@ class ControllerConfig:
         names = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - names)
         if unknown:
-            raise ConfigError(f'{origin}: unknown controller setting {unknown[0]!r}')
+            raise ConfigError(f'{origin}: unknown controller setting {excerpt(unknown[0])}')
         cfg = cls(**d)
         cfg.validate(origin)
         return cfg
@@ -88,16 +90,16 @@ class ControllerConfig:
         names = {f.name for f in fields(self)}
         unknown = sorted(set(overrides) - names)
         if unknown:
-            raise ConfigError(f'{origin}: unknown controller setting {unknown[0]!r}')
+            raise ConfigError(f'{origin}: unknown controller setting {excerpt(unknown[0])}')
         gp = {k: dict(v) for k, v in self.guidance_params.items()}
         for law, params in (overrides.pop('guidance_params', None) or {}).items():
             if not isinstance(params, dict):
-                raise ConfigError(f'{origin}: guidance_params.{law} must be a mapping, got {params!r}')
+                raise ConfigError(f'{origin}: guidance_params.{law} must be a mapping, got {excerpt(params)}')
             gp.setdefault(law, {}).update(params)
         hp = dict(self.station_params)
         extra = overrides.pop('station_params', None) or {}
         if not isinstance(extra, dict):
-            raise ConfigError(f'{origin}: station_params must be a mapping, got {extra!r}')
+            raise ConfigError(f'{origin}: station_params must be a mapping, got {excerpt(extra)}')
         hp.update(extra)
         cfg = replace(self, guidance_params=gp, station_params=hp, **overrides)
         cfg.validate(origin)
@@ -106,27 +108,28 @@ class ControllerConfig:
     def validate(self, origin: str = 'controller') -> None:
         if isinstance(self.dt, bool) or not isinstance(self.dt, (int, float)) or not (np.isfinite(self.dt)
                                                                                       and self.dt > 0):
-            raise ConfigError(f'{origin}: dt must be a positive number of seconds, got {self.dt!r}')
+            raise ConfigError(f'{origin}: dt must be a positive number of seconds, got {excerpt(self.dt)}')
         try:
             as_gain_matrix(self.k3, 'k3', lower=0.5)
             as_gain_matrix(self.K0, 'K0')
         except ValueError as exc:
             raise ConfigError(f'{origin}: {exc}') from None
         if not isinstance(self.observer, bool):
-            raise ConfigError(f'{origin}: observer must be true or false, got {self.observer!r}')
+            raise ConfigError(f'{origin}: observer must be true or false, got {excerpt(self.observer)}')
         if self.observer_hold not in ('foh', 'zoh'):
-            raise ConfigError(f"{origin}: observer_hold must be 'foh' or 'zoh', got {self.observer_hold!r}")
+            raise ConfigError(f"{origin}: observer_hold must be 'foh' or 'zoh', got {excerpt(self.observer_hold)}")
         if self.guidance not in ('auto',) + GUIDANCE_NAMES:
             raise ConfigError(f'{origin}: guidance must be one of auto, {", ".join(GUIDANCE_NAMES)}, '
-                              f'got {self.guidance!r}')
+                              f'got {excerpt(self.guidance)}')
         if self.feedforward not in ('instant', 'step-average'):
-            raise ConfigError(f"{origin}: feedforward must be 'instant' or 'step-average', got {self.feedforward!r}")
+            raise ConfigError(f"{origin}: feedforward must be 'instant' or 'step-average', "
+                              f'got {excerpt(self.feedforward)}')
         if self.hold not in ('auto', 'station', 'guidance'):
-            raise ConfigError(f"{origin}: hold must be 'auto', 'station' or 'guidance', got {self.hold!r}")
+            raise ConfigError(f"{origin}: hold must be 'auto', 'station' or 'guidance', got {excerpt(self.hold)}")
         if not isinstance(self.station_params, dict):
-            raise ConfigError(f'{origin}: station_params must be a mapping, got {self.station_params!r}')
+            raise ConfigError(f'{origin}: station_params must be a mapping, got {excerpt(self.station_params)}')
         if not isinstance(self.guidance_params, dict):
-            raise ConfigError(f'{origin}: guidance_params must be a mapping, got {self.guidance_params!r}')
+            raise ConfigError(f'{origin}: guidance_params must be a mapping, got {excerpt(self.guidance_params)}')
 
     def hold_law(self, actuation: str) -> str:
         if self.hold != 'auto':
@@ -179,7 +182,7 @@ class ControllerCore:
     def __init__(self, trajectory, model, limits=None, config: ControllerConfig | None = None,
                  actuation: str = 'underactuated'):
         if actuation not in ('underactuated', 'full'):
-            raise ConfigError(f"actuation must be 'underactuated' or 'full', got {actuation!r}")
+            raise ConfigError(f"actuation must be 'underactuated' or 'full', got {excerpt(actuation)}")
         self.config = config = config or ControllerConfig()
         config.validate()
         if not callable(getattr(trajectory, 'sample', None)):

@@ -87,6 +87,7 @@ import math
 import numpy as np
 
 from auv_msgs_py import se3
+from auv_msgs_py.inputs import excerpt
 
 __all__ = ['model_N', 'trim_pitch_bound', 'PaperLiteral', 'FullPoseFeedback', 'UnderactuatedLOS', 'make_guidance',
            'GUIDANCE_NAMES']
@@ -128,9 +129,9 @@ def _positive(name: str, value, allow_zero: bool = False) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f'guidance parameter {name} must be a number, got {value!r}') from None
+        raise ValueError(f'guidance parameter {name} must be a number, got {excerpt(value)}') from None
     if not math.isfinite(v) or v < 0.0 or (v == 0.0 and not allow_zero):
-        raise ValueError(f'guidance parameter {name} must be {">= 0" if allow_zero else "> 0"}, got {value!r}')
+        raise ValueError(f'guidance parameter {name} must be {">= 0" if allow_zero else "> 0"}, got {excerpt(value)}')
     return v
 
 
@@ -238,14 +239,16 @@ class UnderactuatedLOS:
         self.psi_max = _positive('psi_max', psi_max)
         self.theta_max = _positive('theta_max', theta_max)
         if self.psi_max >= math.pi / 2 or self.theta_max >= math.pi / 2:
-            raise ValueError(f'guidance parameters psi_max, theta_max must be < pi/2, got {psi_max!r}, {theta_max!r}')
+            raise ValueError(f'guidance parameters psi_max, theta_max must be < pi/2, got {excerpt(psi_max)}, '
+                             f'{excerpt(theta_max)}')
         self.u_min = _positive('u_min', u_min)
         if crab not in ('observer', 'measured', 'none'):
-            raise ValueError(f"guidance parameter crab must be 'observer', 'measured' or 'none', got {crab!r}")
+            raise ValueError(f"guidance parameter crab must be 'observer', 'measured' or 'none', got {excerpt(crab)}")
         self.crab = crab
         self._tan_max = math.tan(max(self.psi_max, self.theta_max))
         if hold_mode not in ('loiter', 'shuttle', 'none'):
-            raise ValueError(f"guidance parameter hold_mode must be 'loiter', 'shuttle' or 'none', got {hold_mode!r}")
+            raise ValueError(f"guidance parameter hold_mode must be 'loiter', 'shuttle' or 'none', "
+                             f'got {excerpt(hold_mode)}')
         self.hold_mode = hold_mode
         self.loiter_radius = _positive('loiter_radius', loiter_radius)
         self.loiter_speed = _positive('loiter_speed', loiter_speed)
@@ -255,11 +258,11 @@ class UnderactuatedLOS:
         self.u_hold = _positive('u_hold', u_hold, allow_zero=True)
         self.hold_band = _positive('hold_band', hold_band, allow_zero=True)
         if trim not in ('pitch', 'crab'):
-            raise ValueError(f"guidance parameter trim must be 'pitch' or 'crab', got {trim!r}")
+            raise ValueError(f"guidance parameter trim must be 'pitch' or 'crab', got {excerpt(trim)}")
         self.trim = trim
         self.trim_max = _positive('trim_max', trim_max)
         if self.trim_max >= math.pi / 2:
-            raise ValueError(f'guidance parameter trim_max must be < pi/2, got {trim_max!r}')
+            raise ValueError(f'guidance parameter trim_max must be < pi/2, got {excerpt(trim_max)}')
         self.trim_moment_margin = _positive('trim_moment_margin', trim_moment_margin, allow_zero=True)
         self.trim_step = _positive('trim_step', trim_step)
         self.trim_reverse_max = _positive('trim_reverse_max', trim_reverse_max, allow_zero=True)
@@ -502,6 +505,6 @@ def make_guidance(name: str, **params):
             import inspect
             known = [k for k in inspect.signature(cls).parameters]
             bad = sorted(set(params) - set(known))
-            raise ValueError(f'guidance {name}: unknown parameter {bad[0] if bad else params!r} '
+            raise ValueError(f'guidance {name}: unknown parameter {excerpt(bad[0] if bad else params)} '
                              f'(expected {", ".join(known)})') from None
-    raise ValueError(f'unknown guidance {name!r}; expected one of {", ".join(GUIDANCE_NAMES)}')
+    raise ValueError(f'unknown guidance {excerpt(name)}; expected one of {", ".join(GUIDANCE_NAMES)}')

@@ -51,6 +51,7 @@ from auv_controller.core import ConfigError, ControllerCore
 from auv_controller.settings import SETTING_NAMES, SETTINGS, config_from_settings
 from auv_msgs_py import conversions, topics
 from auv_msgs_py.diagnostics import ERROR, OK, WARN, DropCounter, make_array, make_status
+from auv_msgs_py.inputs import excerpt
 from auv_msgs_py.nodes import HistoryNode, run_node
 from auv_msgs_py.params import ParameterError, ParamSpec
 from auv_planner.reference import LatestSample, SampledReference
@@ -196,7 +197,7 @@ class ControllerNode(HistoryNode):
             self.p.update(changed)
             self.config, self.core = config, core
             self.get_logger().info('controller settings changed: '
-                                   + ', '.join(f'{n} = {changed[n]!r}' for n in settings)
+                                   + ', '.join(f'{n} = {excerpt(changed[n])}' for n in settings)
                                    + ('; observer restarted' if core is not None else ''))
         self.p.update(changed)
         if 'reference_source' in changed:
@@ -374,7 +375,7 @@ class ControllerNode(HistoryNode):
         try:
             step = self.core.step((stamp_ns - self._epoch_ns) * 1e-9, g, nu)
             if not (np.all(np.isfinite(step.tau)) and np.all(np.isfinite(step.d_hat))):
-                raise FloatingPointError(f'non-finite command {step.tau!r}')
+                raise FloatingPointError(f'non-finite command {excerpt(step.tau)}')
         except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
             self.stats['core_errors'] += 1
             self.get_logger().error(f'controller core failed, commanding zero: {exc}', throttle_duration_sec=2.0)

@@ -38,6 +38,8 @@ from collections.abc import Callable
 import numpy as np
 from scipy.linalg import expm
 
+from auv_msgs_py.inputs import excerpt
+
 __all__ = ['DisturbanceObserver', 'as_gain_matrix']
 
 
@@ -50,7 +52,7 @@ def as_gain_matrix(value, name: str, n: int = 6, *, lower: float = 0.0) -> np.nd
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f'{name} must be a number, {n} numbers or an {n}x{n} matrix, got {value!r}') from None
+        raise ValueError(f'{name} must be a number, {n} numbers or an {n}x{n} matrix, got {excerpt(value)}') from None
     if arr.ndim == 0:
         mat = float(arr) * np.eye(n)
     elif arr.shape == (n,):
@@ -60,9 +62,9 @@ def as_gain_matrix(value, name: str, n: int = 6, *, lower: float = 0.0) -> np.nd
     else:
         raise ValueError(f'{name} must be a number, {n} numbers or an {n}x{n} matrix, got shape {arr.shape}')
     if not np.all(np.isfinite(mat)):
-        raise ValueError(f'{name} must be finite, got {value!r}')
+        raise ValueError(f'{name} must be finite, got {excerpt(value)}')
     if not np.allclose(mat, mat.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(mat).max())):
-        raise ValueError(f'{name} must be symmetric, got {value!r}')
+        raise ValueError(f'{name} must be symmetric, got {excerpt(value)}')
     mat = 0.5 * (mat + mat.T)
     eig = np.linalg.eigvalsh(mat)
     if eig.min() <= lower:
@@ -96,11 +98,11 @@ class DisturbanceObserver:
         if M.shape != (6, 6) or not np.all(np.isfinite(M)):
             raise ValueError(f'M must be a finite 6x6 matrix, got shape {M.shape}')
         if not callable(N):
-            raise ValueError(f'N must be callable N(nu, R), got {N!r}')
+            raise ValueError(f'N must be callable N(nu, R), got {excerpt(N)}')
         if not (np.isfinite(dt) and dt > 0.0):
-            raise ValueError(f'dt must be a positive number of seconds, got {dt!r}')
+            raise ValueError(f'dt must be a positive number of seconds, got {excerpt(dt)}')
         if hold not in ('foh', 'zoh'):
-            raise ValueError(f"hold must be 'foh' or 'zoh', got {hold!r}")
+            raise ValueError(f"hold must be 'foh' or 'zoh', got {excerpt(hold)}")
         self.M = M
         self.N = N
         self.K0 = as_gain_matrix(K0, 'K0')
@@ -113,7 +115,7 @@ class DisturbanceObserver:
         self._cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._d0 = np.zeros(6) if d0 is None else np.asarray(d0, dtype=float).copy()
         if self._d0.shape != (6,) or not np.all(np.isfinite(self._d0)):
-            raise ValueError(f'd0 must be 6 finite numbers, got {d0!r}')
+            raise ValueError(f'd0 must be 6 finite numbers, got {excerpt(d0)}')
         self.reset()
 
     def reset(self, d0: np.ndarray | None = None) -> None:
@@ -130,7 +132,7 @@ class DisturbanceObserver:
         if dt is None or abs(dt - self.dt) <= 1e-9 * self.dt:
             return self.Phi, self._I_minus_Phi, self._M_over_dt
         if not (np.isfinite(dt) and dt > 0.0):
-            raise ValueError(f'observer step dt must be a positive number of seconds, got {dt!r}')
+            raise ValueError(f'observer step dt must be a positive number of seconds, got {excerpt(dt)}')
         key = round(float(dt), 12)
         hit = self._cache.get(key)
         if hit is None:

@@ -28,6 +28,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from auv_msgs_py.inputs import excerpt
 from auv_msgs_py.params import ParameterError, ParamSpec, load_defaults, validate_value
 
 from .core import ConfigError, ControllerConfig
@@ -221,25 +222,25 @@ def as_config_overrides(overrides: Mapping[str, Any] | None, origin: str = 'cont
     out: dict[str, Any] = {}
     for key, value in dict(overrides or {}).items():
         if not isinstance(key, str):
-            raise ConfigError(f'{origin}: a controller setting name must be a string, got {key!r}')
+            raise ConfigError(f'{origin}: a controller setting name must be a string, got {excerpt(key)}')
         if '.' in key:
             prefix, sub = key.split('.', 1)
             if key not in _BY_NAME:
-                raise ConfigError(f'{origin}: unknown controller setting {key!r}')
+                raise ConfigError(f'{origin}: unknown controller setting {excerpt(key)}')
             if prefix == STATION_PREFIX:
                 out.setdefault('station_params', {})[sub] = value
             else:
                 out.setdefault('guidance_params', {}).setdefault(_LAW_OF_PREFIX[prefix], {})[sub] = value
         elif key == 'guidance_params':
             if not isinstance(value, Mapping):
-                raise ConfigError(f'{origin}: guidance_params must be a mapping, got {value!r}')
+                raise ConfigError(f'{origin}: guidance_params must be a mapping, got {excerpt(value)}')
             for law, params in value.items():
                 if not isinstance(params, Mapping):
-                    raise ConfigError(f'{origin}: guidance_params.{law} must be a mapping, got {params!r}')
+                    raise ConfigError(f'{origin}: guidance_params.{law} must be a mapping, got {excerpt(params)}')
                 out.setdefault('guidance_params', {}).setdefault(law, {}).update(params)
         elif key == 'station_params':
             if not isinstance(value, Mapping):
-                raise ConfigError(f'{origin}: station_params must be a mapping, got {value!r}')
+                raise ConfigError(f'{origin}: station_params must be a mapping, got {excerpt(value)}')
             out.setdefault('station_params', {}).update(value)
         else:
             out[key] = value

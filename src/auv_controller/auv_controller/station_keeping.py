@@ -66,6 +66,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from auv_msgs_py.inputs import excerpt
+
 from .guidance import UnderactuatedLOS, model_N
 
 __all__ = ['StationKeeping', 'HoldState', 'HOLD_MODES', 'smoothstep']
@@ -91,17 +93,17 @@ def smoothstep(x: float) -> float:
 
 def _number(name: str, value, *, low: float | None = 0.0, strict: bool = False, high: float | None = None) -> float:
     if isinstance(value, bool):
-        raise ValueError(f'hold parameter {name} must be a number, got {value!r}')
+        raise ValueError(f'hold parameter {name} must be a number, got {excerpt(value)}')
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f'hold parameter {name} must be a number, got {value!r}') from None
+        raise ValueError(f'hold parameter {name} must be a number, got {excerpt(value)}') from None
     if not math.isfinite(v) or (low is not None and (v < low or (strict and v == low))) or \
             (high is not None and v > high):
         rng = f'{">" if strict else ">="} {low}' if low is not None else 'finite'
         if high is not None:
             rng += f' and <= {high}'
-        raise ValueError(f'hold parameter {name} must be {rng}, got {value!r}')
+        raise ValueError(f'hold parameter {name} must be {rng}, got {excerpt(value)}')
     return v
 
 
@@ -173,7 +175,7 @@ class StationKeeping:
                  filter_time: float = 2.0, decision_time: float = 10.0, decision_margin: float = -1.0,
                  loiter_radius: float = 0.2, loiter_speed: float = 0.07, los_params: dict | None = None):
         if mode not in HOLD_MODES:
-            raise ValueError(f"hold parameter mode must be one of {', '.join(HOLD_MODES)}, got {mode!r}")
+            raise ValueError(f"hold parameter mode must be one of {', '.join(HOLD_MODES)}, got {excerpt(mode)}")
         self.mode = mode
         self.model = model
         p = model.params

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from auv_msgs_py.inputs import excerpt
+
 from .observer import as_gain_matrix
 
 __all__ = ['OuterLoop', 'OuterLoopOutput']
@@ -86,7 +88,8 @@ class OuterLoop:
         if d_hat is not None:
             tau = tau - d_hat
         if not np.isfinite(tau).all():
-            raise FloatingPointError(f'outer loop produced a non-finite force {tau!r} (nu={nu!r}, V_ref={V_ref!r})')
+            raise FloatingPointError(f'outer loop produced a non-finite force {excerpt(tau)} (nu={excerpt(nu)}, '
+                                     f'V_ref={excerpt(V_ref)})')
         if self.limits is None:
             return OuterLoopOutput(tau, tau.copy(), np.zeros(6, dtype=bool))
         if self._single is not None:

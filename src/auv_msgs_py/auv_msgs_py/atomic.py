@@ -16,6 +16,12 @@ tables, plan files, bag metadata) goes through here:
   are all written under temporary names first and renamed at the end, the marker of completeness
   (``summary.json``) last; nothing is renamed if any of them fails, so a folder never holds half of
   one run and half of another.
+* :class:`OutputLock`: the one lock of an output folder (``flock`` on the folder itself): a command that
+  writes into a folder holds it while it writes, so a second writer of the same folder (two
+  ``auv-campaign ... --out D`` at once: both ran all 400 runs, the table ended unreadable and the journal
+  held every row twice) is refused at once with one line naming the process that holds it, or, for the
+  commands that write one file in a moment, waits a few seconds for it.  The kernel drops the lock when its
+  holder dies, however it dies: nothing stale is left to clean up.
 * :class:`RunFolder`: a folder that holds a whole run written over minutes by several processes (the
   mission: bag, logs, parameters).  An earlier run in it is refused, or with ``overwrite`` moved
   aside before the run starts and deleted only when the new run has completed (restored if it
@@ -36,7 +42,10 @@ import time
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
-__all__ = ['WriteError', 'RunFolderError', 'atomic_write', 'atomic_file', 'atomic_path', 'atomic_directory',
+from auv_msgs_py.inputs import excerpt
+
+__all__ = ['WriteError', 'RunFolderError', 'OutputBusyError', 'OutputLock', 'WRITE_WAIT_S',
+           'atomic_write', 'atomic_file', 'atomic_path', 'atomic_directory',
            'temp_name', 'FileSet', 'RunFolder', 'fsync_dir', 'write_error_line']
 
 
@@ -49,6 +58,107 @@ class WriteError(OSError):
 
 class RunFolderError(ValueError):
     """An output folder cannot take the run (it holds an earlier run, it is a file, ...): bad input."""
+
+
+#: How long a command that writes its output in a moment (``auv-simulate``, ``auv-plan``, ``auv-mission --batch``)
+#: waits for another writer's :class:`OutputLock` on the folder [s].
+WRITE_WAIT_S = 10.0
+
+
+class OutputBusyError(RunFolderError):
+    """Another process holds the output folder's :class:`OutputLock` (bad input: wait, or choose another folder)."""
+
+
+def _lock_holder(st: os.stat_result) -> str:
+    """``'auv-campaign (process 1234)'``: who holds an flock on the file of ``st`` (Linux ``/proc/locks``)."""
+    want = f'{os.major(st.st_dev):02x}:{os.minor(st.st_dev):02x}:{st.st_ino}'
+    try:
+        with open('/proc/locks') as fh:
+            lines = fh.read().splitlines()
+    except OSError:
+        return 'another process'
+    for line in lines:
+        f = line.split()
+        if len(f) >= 6 and f[1] == 'FLOCK' and f[5] == want and f[4].isdigit():
+            pid = int(f[4])
+            try:
+                argv = Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
+                names = [Path(a.decode(errors='replace')).name for a in argv[:3] if a]
+                name = next((n for n in names if n.startswith('auv-')), None) or (
+                    next((n for n in names[1:] if not n.startswith('-')), names[0]) if names else 'a process')
+            except OSError:
+                name = 'a process'
+            return f'{name} (process {pid})'
+    return 'another process'
+
+
+class OutputLock:
+    """The exclusive lock of an output folder: ``flock`` on the folder (module docstring).
+
+    ``OutputLock(folder, holder).acquire()`` creates the folder if needed (unless ``create=False``) and locks
+    it, or raises :class:`OutputBusyError` naming the process that holds it (``wait_s > 0``: after waiting that long for
+    it; for writers that hold it only while they write one file).  :meth:`release` (or the end of a ``with``
+    block) unlocks it; so does the process's death.  The lock is the process's own (not inherited by the
+    node processes a mission starts).  Re-acquiring a lock this object holds is a no-op.
+    """
+
+    def __init__(self, folder: str | os.PathLike, holder: str = 'this command', *, wait_s: float = 0.0,
+                 create: bool = True):
+        self.folder = Path(folder)
+        self.holder = holder
+        self.wait_s = float(wait_s)
+        self.create = create
+        self._fd: int | None = None
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
+
+    def acquire(self) -> OutputLock:
+        import fcntl
+        if self._fd is not None:
+            return self
+        p = self.folder
+        if p.exists() and not p.is_dir():
+            raise RunFolderError(f'{p}: exists and is not a folder')
+        try:
+            if self.create:
+                p.mkdir(parents=True, exist_ok=True)
+            fd = os.open(str(p), os.O_RDONLY | getattr(os, 'O_DIRECTORY', 0))
+        except OSError as exc:
+            raise _as_write_error(exc, p) from None
+        deadline = time.monotonic() + self.wait_s
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() >= deadline:
+                    who = _lock_holder(os.fstat(fd))
+                    os.close(fd)
+                    waited = f' (waited {self.wait_s:g} s)' if self.wait_s > 0 else ''
+                    raise OutputBusyError(f'{p}: {who} is writing into this folder{waited}; two writers of one '
+                                          'output would mix their files: wait for it to end, or choose another '
+                                          'folder') from None
+                time.sleep(0.05)
+            except OSError:          # a file system without flock (some network ones): no lock, as before
+                break
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        fd, self._fd = self._fd, None
+        if fd is not None:
+            os.close(fd)             # closing the last descriptor of the open file drops its flock
+
+    def __enter__(self) -> OutputLock:
+        return self.acquire()
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+    def __del__(self):
+        self.release()
 
 
 def write_error_line(exc: OSError) -> str:
@@ -135,7 +245,7 @@ def atomic_file(path: str | os.PathLike, mode: str = 'w', *, fsync: bool = True,
                 newline: str | None = None, mkdir: bool = True):
     """``open(path, mode)`` that writes a temporary file and renames it onto ``path`` when the block ends."""
     if not mode.startswith(('w', 'x')):
-        raise ValueError(f'atomic_file: mode must be a write mode, got {mode!r}')
+        raise ValueError(f'atomic_file: mode must be a write mode, got {excerpt(mode)}')
     if 'b' not in mode and encoding is None:
         encoding = 'utf-8'
     with atomic_path(path, fsync=fsync, mkdir=mkdir) as tmp:
@@ -309,6 +419,7 @@ class RunFolder:
         self.flag = flag
         self.previous: Path | None = None
         self.failed: Path | None = None
+        self.lock = OutputLock(self.path, 'auv-mission')
 
     def held(self) -> list[str]:
         """The run entries present in the folder now (with the marker, if any)."""
@@ -343,6 +454,15 @@ class RunFolder:
         p = self.path
         if p.exists() and not p.is_dir():
             raise RunFolderError(f'{p}: exists and is not a folder')
+        self.lock.acquire()              # held until complete() or fail(): one writer per folder
+        try:
+            self._start()
+        except BaseException:
+            self.lock.release()
+            raise
+
+    def _start(self) -> None:
+        p = self.path
         held = self.held()
         if held:
             pid = self._live_writer()
@@ -381,10 +501,17 @@ class RunFolder:
         if self.previous is not None:
             shutil.rmtree(self.previous, ignore_errors=True)
             self.previous = None
+        self.lock.release()
 
     def fail(self) -> Path | None:
         """The run could not finish: restore the previous run if there was one; return where the new run's
         files are (the folder itself, under its marker, or ``.failed-run-<pid>/``)."""
+        try:
+            return self._fail()
+        finally:
+            self.lock.release()
+
+    def _fail(self) -> Path | None:
         if self.previous is None:
             return self.path
         try:

@@ -40,6 +40,8 @@ from zlib import crc32
 
 import yaml
 
+from auv_msgs_py.inputs import excerpt
+
 __all__ = ['BagError', 'BagRecorder', 'BagInfo', 'TopicInfo', 'read_bag', 'read_bag_raw', 'bag_info',
            'recover_bag', 'select_topics', 'normalize_type', 'message_class', 'type_hash', 'qos_to_rosbags',
            'qos_from_rosbags', 'STORAGES', 'topic_in_bag', 'node_parameters_file']
@@ -62,13 +64,13 @@ def normalize_type(msgtype: Any) -> str:
         pkg = msgtype.__module__.split('.')[0]
         return f'{pkg}/msg/{msgtype.__name__}'
     if not isinstance(msgtype, str):
-        raise BagError(f'message type must be a string like "nav_msgs/msg/Odometry" or a class, got {msgtype!r}')
+        raise BagError(f'message type must be a string like "nav_msgs/msg/Odometry" or a class, got {excerpt(msgtype)}')
     parts = msgtype.strip('/').split('/')
     if len(parts) == 2 and all(parts):
         return f'{parts[0]}/msg/{parts[1]}'
     if len(parts) == 3 and all(parts) and parts[1] == 'msg':
         return '/'.join(parts)
-    raise BagError(f'message type {msgtype!r} is not of the form "pkg/msg/Name"')
+    raise BagError(f'message type {excerpt(msgtype)} is not of the form "pkg/msg/Name"')
 
 
 @cache
@@ -78,7 +80,7 @@ def message_class(msgtype: str):
     try:
         return getattr(importlib.import_module(f'{pkg}.msg'), name)
     except (ImportError, AttributeError):
-        raise BagError(f'message type {msgtype!r} is not installed (no {pkg}.msg.{name})') from None
+        raise BagError(f'message type {excerpt(msgtype)} is not installed (no {pkg}.msg.{name})') from None
 
 
 @lru_cache(maxsize=1)
@@ -123,7 +125,7 @@ def type_hash(msgtype: str) -> str:
     try:
         return _typestore().hash_rihs01(msgtype)
     except Exception as exc:  # rosbags raises its own TypesysError subclasses
-        raise BagError(f'no type description for {msgtype!r}: {exc}') from None
+        raise BagError(f'no type description for {excerpt(msgtype)}: {exc}') from None
 
 
 @cache
@@ -131,7 +133,7 @@ def _msgdef(msgtype: str) -> str:
     try:
         return _typestore().generate_msgdef(msgtype, ros_version=2)[0]
     except Exception as exc:  # noqa: BLE001 - any typestore failure means "unknown type"
-        raise BagError(f'no message definition for {msgtype!r} in the Jazzy type store: {exc}') from None
+        raise BagError(f'no message definition for {excerpt(msgtype)} in the Jazzy type store: {exc}') from None
 
 
 def _qos_time(duration) -> Any:
@@ -149,7 +151,7 @@ def qos_to_rosbags(profile=None):
     if profile is None:
         profile = QoSProfile(depth=10)
     if not isinstance(profile, QoSProfile):
-        raise BagError(f'qos_profile must be an rclpy QoSProfile, got {profile!r}')
+        raise BagError(f'qos_profile must be an rclpy QoSProfile, got {excerpt(profile)}')
     return Qos(history=QosHistory[profile.history.name], depth=int(profile.depth),
                reliability=QosReliability[profile.reliability.name],
                durability=QosDurability[profile.durability.name],
@@ -240,9 +242,9 @@ class BagRecorder:
     def __init__(self, path: str | os.PathLike, storage: str = 'mcap', *, flush_period_s: float = 1.0,
                  fsync: bool = False):
         if storage not in STORAGES:
-            raise BagError(f'storage: {storage!r} is not one of {", ".join(STORAGES)}')
+            raise BagError(f'storage: {excerpt(storage)} is not one of {", ".join(STORAGES)}')
         if not (isinstance(flush_period_s, (int, float)) and 0 < flush_period_s < float('inf')):
-            raise BagError(f'flush_period_s: must be a positive number of seconds, got {flush_period_s!r}')
+            raise BagError(f'flush_period_s: must be a positive number of seconds, got {excerpt(flush_period_s)}')
         self.path = Path(path)
         if self.path.exists():
             raise BagError(f'{self.path}: already exists (a bag is never overwritten)')
@@ -270,7 +272,7 @@ class BagRecorder:
     def add_topic(self, name: str, msgtype: Any, qos_profile=None) -> None:
         """Register topic ``name`` of ``msgtype`` offered with ``qos_profile`` (rclpy ``QoSProfile``)."""
         if not isinstance(name, str) or not name:
-            raise BagError(f'topic name must be a non-empty string, got {name!r}')
+            raise BagError(f'topic name must be a non-empty string, got {excerpt(name)}')
         msgtype = normalize_type(msgtype)
         with self._lock:
             self._check_open()
@@ -291,7 +293,7 @@ class BagRecorder:
         """Append ``msg`` (an rclpy message of the topic's type, or its CDR bytes) at ``t_ns``."""
         conn = self._conns.get(topic)
         if conn is None:
-            raise BagError(f'topic {topic!r} was not added to bag {self.path} '
+            raise BagError(f'topic {excerpt(topic)} was not added to bag {self.path} '
                            f'(known: {", ".join(self._conns) or "none"})')
         if isinstance(msg, (bytes, bytearray, memoryview)):
             data = bytes(msg)
@@ -304,9 +306,9 @@ class BagRecorder:
             try:
                 t_ns = int(t_ns)
             except (TypeError, ValueError):
-                raise BagError(f'topic {topic}: t_ns must be a non-negative integer, got {t_ns!r}') from None
+                raise BagError(f'topic {topic}: t_ns must be a non-negative integer, got {excerpt(t_ns)}') from None
             if t_ns < 0:
-                raise BagError(f'topic {topic}: t_ns must be a non-negative integer, got {t_ns!r}')
+                raise BagError(f'topic {topic}: t_ns must be a non-negative integer, got {excerpt(t_ns)}')
         with self._lock:
             self._check_open()
             try:
@@ -379,7 +381,7 @@ class BagRecorder:
     def set_custom_data(self, key: str, value: str) -> None:
         """Store ``key: value`` (strings) in ``metadata.yaml``'s ``custom_data`` (and the MCAP metadata)."""
         if not isinstance(key, str) or not isinstance(value, str):
-            raise BagError(f'custom data must be string: string, got {key!r}: {type(value).__name__}')
+            raise BagError(f'custom data must be string: string, got {excerpt(key)}: {type(value).__name__}')
         with self._lock:
             self._check_open()
             self._writer.set_custom_data(key, value)
@@ -497,6 +499,12 @@ class _Opened:
     messages: Any  # callable(topics: set[str] | None) -> iterator of (topic, t_ns, bytes)
 
 
+def _metadata(meta: Path) -> dict:
+    """``rosbag2_bagfile_information`` of a ``metadata.yaml`` (the suite's bounded YAML reader)."""
+    from auv_msgs_py.yaml_files import load_yaml
+    return load_yaml(meta, 'rosbag2 metadata file', BagError)['rosbag2_bagfile_information']
+
+
 def _storage_file(path: Path) -> tuple[str, list[Path], bool]:
     """(storage id, storage files, compressed) of a bag directory or a bare ``.mcap`` / ``.db3`` file."""
     if not path.exists():
@@ -509,15 +517,17 @@ def _storage_file(path: Path) -> tuple[str, list[Path], bool]:
     meta = path / 'metadata.yaml'
     if meta.is_file():
         try:
-            info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+            info = _metadata(meta)
             storage = info['storage_identifier']
             files = [path / Path(p).name for p in info['relative_file_paths']]
             compressed = bool(info.get('compression_mode')) and str(info.get('compression_mode')).lower() != 'none'
+        except BagError:
+            raise
         except Exception as exc:  # noqa: BLE001 - yaml errors, wrong layout
             raise BagError(f'{meta}: not a rosbag2 metadata file ({type(exc).__name__}: {exc})'.splitlines()[0]) \
                 from None
         if storage not in STORAGES:
-            raise BagError(f'{path}: storage {storage!r} is not supported (only {", ".join(STORAGES)})')
+            raise BagError(f'{path}: storage {excerpt(storage)} is not supported (only {", ".join(STORAGES)})')
         if not files:
             raise BagError(f'{path}: metadata.yaml lists no storage file')
         missing = [f.name for f in files if not f.is_file()]
@@ -765,7 +775,7 @@ def _metadata_topics(path: Path) -> dict[int, tuple[str, str, list]]:
     if not (path.is_dir() and meta.is_file()):
         return {}
     try:
-        info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+        info = _metadata(meta)
         out = {}
         for i, entry in enumerate(info.get('topics_with_message_count') or [], start=1):
             tm = entry['topic_metadata']
@@ -834,7 +844,7 @@ def _custom_data(path: Path) -> dict:
     if not (path.is_dir() and meta.is_file()):
         return {}
     try:
-        data = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information'].get('custom_data') or {}
+        data = _metadata(meta).get('custom_data') or {}
     except Exception:  # noqa: BLE001 - a broken metadata file was reported by _storage_file already
         return {}
     return {str(k): str(v) for k, v in data.items()} if isinstance(data, dict) else {}
@@ -936,7 +946,7 @@ def _open_storage(path: Path, recover: bool) -> _Opened:
             except OSError as exc:
                 raise BagError(f'{path}: cannot open {file.name}: {exc.strerror}') from None
             if head != _MCAP_MAGIC:
-                raise BagError(f'{path}: {file.name} is not an MCAP file (bad magic {head!r})')
+                raise BagError(f'{path}: {file.name} is not an MCAP file (bad magic {excerpt(head)})')
             complete = complete and _mcap_complete(file)
         else:
             complete = _sqlite_complete(path, file) and complete
@@ -999,7 +1009,8 @@ def select_topics(info: BagInfo, topics: Iterable[str] | None) -> set[str] | Non
                 wanted.add(candidate)
                 break
         else:
-            raise BagError(f'{info.path}: no topic {name!r} in the bag (topics: {", ".join(sorted(info.topics))})')
+            raise BagError(f'{info.path}: no topic {excerpt(name)} in the bag '
+                           f'(topics: {", ".join(sorted(info.topics))})')
     return wanted
 
 

@@ -32,7 +32,8 @@ from pathlib import Path
 
 from auv_msgs_py.bag import BagError, BagInfo, bag_info, message_class, qos_from_rosbags, read_bag_raw, recover_bag
 from auv_msgs_py.bag import select_topics as _select
-from auv_msgs_py.cli_support import ArgumentParser, cli_main
+from auv_msgs_py.cli_support import ArgumentParser, cli_main, output_path
+from auv_msgs_py.inputs import excerpt
 
 __all__ = ['main', 'run', 'build_parser', 'play_bag', 'format_info']
 
@@ -87,7 +88,7 @@ def play_bag(path, *, rate: float = 1.0, topics=None, clock: bool = False, delay
     from rclpy.node import Node
 
     if not (isinstance(rate, (int, float)) and rate >= 0 and rate < float('inf')):
-        raise BagError(f'rate: must be a finite number >= 0, got {rate!r}')
+        raise BagError(f'rate: must be a finite number >= 0, got {excerpt(rate)}')
     info = bag_info(path, recover=recover)
     selected = _select(info, topics) if topics is not None else set(info.topics)
     if clock:
@@ -218,7 +219,7 @@ def build_parser(extensions: Sequence[Callable] = ()) -> argparse.ArgumentParser
 
     s = sub.add_parser('recover', help='rewrite the intact part of an unfinished or damaged bag as a closed bag')
     s.add_argument('bag')
-    s.add_argument('--out', default=None, help='new bag folder (default BAG_recovered)')
+    s.add_argument('--out', type=output_path, default=None, help='new bag folder (default BAG_recovered)')
     s.add_argument('--storage', choices=['mcap', 'sqlite3'], default=None)
     s.set_defaults(func=_cmd_recover)
 

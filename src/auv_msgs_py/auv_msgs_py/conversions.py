@@ -48,6 +48,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 
 from auv_msgs_py import se3
 from auv_msgs_py.frames import BODY_FRAME_ID, WORLD_FRAME_ID
+from auv_msgs_py.inputs import excerpt
 
 __all__ = [
     'ConversionError', 'QUATERNION_TOLERANCE', 'GOAL_QUATERNION_TOLERANCE', 'ROTATION_TOLERANCE', 'NS_PER_S',
@@ -131,13 +132,13 @@ def _vector_names(field: str, parts: tuple[str, str]) -> list[str]:
 
 def _check_frame(actual: str, expected: str | None, field: str) -> str:
     if expected is not None and actual != expected:
-        raise ConversionError(f'{field}: {actual!r} is not the expected frame {expected!r}')
+        raise ConversionError(f'{field}: {excerpt(actual)} is not the expected frame {excerpt(expected)}')
     return actual
 
 
 def _frame_id(frame_id, field: str) -> str:
     if not isinstance(frame_id, str) or not frame_id:
-        raise ConversionError(f'{field}: expected a non-empty frame id, got {frame_id!r}')
+        raise ConversionError(f'{field}: expected a non-empty frame id, got {excerpt(frame_id)}')
     return frame_id
 
 
@@ -166,7 +167,7 @@ def _int_ns(ns, field: str) -> int:
         return int(ns)
     x = float(ns)
     if not (math.isfinite(x) and x.is_integer()):
-        raise ConversionError(f'{field}: expected integer nanoseconds, got {x!r}')
+        raise ConversionError(f'{field}: expected integer nanoseconds, got {excerpt(x)}')
     return int(x)
 
 
@@ -295,7 +296,7 @@ def _six_from_msg(kind: str, msg, field: str, frame_id: str | None) -> np.ndarra
         raise ConversionError(f'{field}: expected {cls.__name__} or {stamped_cls.__name__}, '
                               f'got {type(msg).__name__}')
     elif frame_id is not None:
-        raise ConversionError(f'{field}: a bare {cls.__name__} has no frame id to check against {frame_id!r}')
+        raise ConversionError(f'{field}: a bare {cls.__name__} has no frame id to check against {excerpt(frame_id)}')
     a, b = getattr(msg, parts[0]), getattr(msg, parts[1])
     out = np.array([a.x, a.y, a.z, b.x, b.y, b.z], dtype=float)
     _check_finite(out, _vector_names(field, parts))
@@ -581,8 +582,8 @@ def path_to_arrays(msg: Path, frame_id: str | None = None) -> PathData:
     stamps = np.empty(K, dtype=np.int64)
     for k, ps in enumerate(msg.poses):
         if ps.header.frame_id not in ('', frame):
-            raise ConversionError(f'poses[{k}].header.frame_id: {ps.header.frame_id!r} is not the path '
-                                  f'frame {frame!r}')
+            raise ConversionError(f'poses[{k}].header.frame_id: {excerpt(ps.header.frame_id)} is not the path '
+                                  f'frame {excerpt(frame)}')
         poses[k] = pose_to_matrix(ps.pose, f'poses[{k}].pose')
         stamps[k] = stamp_to_ns(ps.header.stamp, f'poses[{k}].header.stamp')
     return PathData(poses, stamps, stamp_to_ns(msg.header.stamp), frame)

@@ -15,6 +15,8 @@ import os
 import tempfile
 from pathlib import Path
 
+from auv_msgs_py.inputs import excerpt
+
 __all__ = ['DomainClaim', 'DomainInUse', 'claim_domain_id', 'isolation_environment', 'PRIVATE_RANGE',
            'MAX_DOMAIN_ID']
 
@@ -84,7 +86,7 @@ def claim_domain_id(domain: int | None = None, *, first: int = PRIVATE_RANGE[0],
     to a refused claimant)."""
     if domain is not None:
         if isinstance(domain, bool) or not isinstance(domain, int) or not 0 <= domain <= MAX_DOMAIN_ID:
-            raise ValueError(f'domain id: must be an integer in [0, {MAX_DOMAIN_ID}], got {domain!r}')
+            raise ValueError(f'domain id: must be an integer in [0, {MAX_DOMAIN_ID}], got {excerpt(domain)}')
         handle, who = _try_lock(domain, holder)
         if handle is None:
             raise DomainInUse(f'ROS domain {domain} is in use by {who or "another process"} on this machine')

@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from auv_msgs_py.inputs import excerpt
+
 __all__ = [
     'WORLD_FRAME_ID', 'BODY_FRAME_ID', 'ENU_WORLD_FRAME_ID', 'FLU_BODY_FRAME_ID',
     'R_ENU_NED', 'R_FLU_FRD', 'T_MAP_MAP_NED', 'T_BASE_LINK_BASE_LINK_FRD',
@@ -232,7 +234,7 @@ def ned_to_enu_frame_id(frame_id: str) -> str:
         if frame_id.endswith(suffix) and len(frame_id) > len(suffix):
             return frame_id[:-len(suffix)]
     raise FrameConversionError(
-        f"frame_id: {frame_id!r} is not a NED/FRD frame (no '{_NED_SUFFIX}' or '{_FRD_SUFFIX}' suffix); "
+        f"frame_id: {excerpt(frame_id)} is not a NED/FRD frame (no '{_NED_SUFFIX}' or '{_FRD_SUFFIX}' suffix); "
         'refusing to convert it to ENU/FLU (it would be converted twice)')
 
 
@@ -242,10 +244,10 @@ def enu_to_ned_frame_id(frame_id: str, kind: str) -> str:
     Raises :class:`FrameConversionError` for a frame id that is already NED/FRD.
     """
     if kind not in ('world', 'body'):
-        raise FrameConversionError(f"kind: expected 'world' or 'body', got {kind!r}")
+        raise FrameConversionError(f"kind: expected 'world' or 'body', got {excerpt(kind)}")
     if not isinstance(frame_id, str) or not frame_id:
-        raise FrameConversionError(f'frame_id: expected a non-empty string, got {frame_id!r}')
+        raise FrameConversionError(f'frame_id: expected a non-empty string, got {excerpt(frame_id)}')
     if frame_id.endswith(_NED_SUFFIX) or frame_id.endswith(_FRD_SUFFIX):
         raise FrameConversionError(
-            f'frame_id: {frame_id!r} is already a NED/FRD frame; refusing to convert it again')
+            f'frame_id: {excerpt(frame_id)} is already a NED/FRD frame; refusing to convert it again')
     return frame_id + (_NED_SUFFIX if kind == 'world' else _FRD_SUFFIX)

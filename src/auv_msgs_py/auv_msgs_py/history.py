@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from auv_msgs_py.inputs import excerpt
+
 __all__ = ['History', 'write_npz_streamed']
 
 
@@ -44,9 +46,9 @@ class History:
     def __init__(self, columns: Mapping[str, tuple], chunk_rows: int = 4096, max_rows: int | None = None,
                  spill_dir: str | os.PathLike | None = None):
         if chunk_rows < 1:
-            raise ValueError(f'chunk_rows: must be >= 1, got {chunk_rows!r}')
+            raise ValueError(f'chunk_rows: must be >= 1, got {excerpt(chunk_rows)}')
         if max_rows is not None and max_rows < 1:
-            raise ValueError(f'max_rows: must be >= 1 or None, got {max_rows!r}')
+            raise ValueError(f'max_rows: must be >= 1 or None, got {excerpt(max_rows)}')
         self.columns = {name: (tuple(shape), np.dtype(dtype)) for name, (shape, dtype) in columns.items()}
         self.chunk_rows = int(chunk_rows)
         self.max_rows = max_rows

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from auv_msgs_py.inputs import excerpt
 from auv_msgs_py.yaml_files import load_yaml
 
 __all__ = ['ParamSpec', 'ParameterError', 'load_defaults', 'validate_value', 'declare_parameters',
@@ -80,7 +81,7 @@ def nest_parameters(values: Mapping[str, Any]) -> dict[str, Any]:
         for space in spaces:
             level = level.setdefault(space, {})
             if not isinstance(level, dict):
-                raise ParameterError(f'{name}: {space!r} is both a parameter and a namespace')
+                raise ParameterError(f'{name}: {excerpt(space)} is both a parameter and a namespace')
         level[leaf] = value
     return out
 
@@ -107,57 +108,57 @@ def validate_value(spec: ParamSpec, value: Any) -> Any:
     """Return ``value`` normalised to the spec's kind, or raise :class:`ParameterError`."""
     name = spec.name
     if spec.kind not in _KINDS:
-        raise ParameterError(f'{name}: unknown parameter kind {spec.kind!r}')
+        raise ParameterError(f'{name}: unknown parameter kind {excerpt(spec.kind)}')
     if spec.kind == 'bool':
         if not isinstance(value, bool):
-            raise ParameterError(f'{name}: expected true or false, got {value!r}')
+            raise ParameterError(f'{name}: expected true or false, got {excerpt(value)}')
         out: Any = value
     elif spec.kind == 'string':
         if not isinstance(value, str):
-            raise ParameterError(f'{name}: expected a string, got {value!r}')
+            raise ParameterError(f'{name}: expected a string, got {excerpt(value)}')
         out = value
     elif spec.kind in ('double', 'int'):
         if not _is_number(value) or (spec.kind == 'int' and not float(value).is_integer()):
             raise ParameterError(f'{name}: expected {"an integer" if spec.kind == "int" else "a number"}, '
-                                 f'got {value!r}')
+                                 f'got {excerpt(value)}')
         if not math.isfinite(float(value)):
-            raise ParameterError(f'{name}: must be finite, got {value!r}')
+            raise ParameterError(f'{name}: must be finite, got {excerpt(value)}')
         out = int(value) if spec.kind == 'int' else float(value)
         _check_range(spec, out, name)
     else:
         if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) and not hasattr(value, 'tolist'):
-            raise ParameterError(f'{name}: expected a list, got {value!r}')
+            raise ParameterError(f'{name}: expected a list, got {excerpt(value)}')
         items = list(value.tolist() if hasattr(value, 'tolist') else value)
         if spec.length is not None and len(items) != spec.length:
-            raise ParameterError(f'{name}: expected {spec.length} values, got {len(items)}: {items!r}')
+            raise ParameterError(f'{name}: expected {spec.length} values, got {len(items)}: {excerpt(items)}')
         if spec.kind == 'string_array':
             if not all(isinstance(s, str) for s in items):
-                raise ParameterError(f'{name}: expected a list of strings, got {items!r}')
+                raise ParameterError(f'{name}: expected a list of strings, got {excerpt(items)}')
             out = items
         else:
             for i, x in enumerate(items):
                 if not _is_number(x) or not math.isfinite(float(x)):
-                    raise ParameterError(f'{name}[{i}]: expected a finite number, got {x!r}')
+                    raise ParameterError(f'{name}[{i}]: expected a finite number, got {excerpt(x)}')
                 _check_range(spec, float(x), f'{name}[{i}]')
             out = [float(x) for x in items]
     if spec.choices is not None:
         bad = [v for v in (out if isinstance(out, list) else [out]) if v not in spec.choices]
         if bad:
-            raise ParameterError(f'{name}: {bad[0]!r} is not one of {", ".join(spec.choices)}')
+            raise ParameterError(f'{name}: {excerpt(bad[0])} is not one of {", ".join(spec.choices)}')
     if spec.check is not None:
         msg = spec.check(out)
         if msg:
-            raise ParameterError(f'{name}: {msg} (got {out!r})')
+            raise ParameterError(f'{name}: {msg} (got {excerpt(out)})')
     return out
 
 
 def _check_range(spec: ParamSpec, x: float, label: str) -> None:
     if spec.low is not None and spec.low_open and x <= spec.low:
-        raise ParameterError(f'{label}: {x!r} must be above {spec.low!r}')
+        raise ParameterError(f'{label}: {excerpt(x)} must be above {excerpt(spec.low)}')
     if spec.low is not None and x < spec.low:
-        raise ParameterError(f'{label}: {x!r} is below the minimum {spec.low!r}')
+        raise ParameterError(f'{label}: {excerpt(x)} is below the minimum {excerpt(spec.low)}')
     if spec.high is not None and x > spec.high:
-        raise ParameterError(f'{label}: {x!r} is above the maximum {spec.high!r}')
+        raise ParameterError(f'{label}: {excerpt(x)} is above the maximum {excerpt(spec.high)}')
 
 
 def _descriptor(spec: ParamSpec):

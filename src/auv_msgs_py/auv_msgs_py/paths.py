@@ -12,6 +12,8 @@ import importlib.util
 import os
 from pathlib import Path
 
+from auv_msgs_py.inputs import excerpt
+
 __all__ = ['config_dir', 'config_file']
 
 
@@ -34,12 +36,12 @@ def config_dir(package: str) -> Path:
             return share
     except Exception:  # noqa: BLE001 - ament index absent or package not registered
         pass
-    raise FileNotFoundError(f'no config folder found for package {package!r}')
+    raise FileNotFoundError(f'no config folder found for package {excerpt(package)}')
 
 
 def config_file(package: str, name: str) -> Path:
     """Path of ``config/<name>`` shipped by ``package``; a clear error when it is missing."""
     path = config_dir(package) / name
     if not path.is_file():
-        raise FileNotFoundError(f'{package}: config file {name!r} not found in {path.parent}')
+        raise FileNotFoundError(f'{package}: config file {excerpt(name)} not found in {path.parent}')
     return path

@@ -36,6 +36,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile
 
 from auv_msgs_py import topics as contract
 from auv_msgs_py.bag import STORAGES, BagError, BagRecorder, message_class, normalize_type
+from auv_msgs_py.inputs import excerpt
 from auv_msgs_py.params import ParameterError, ParamSpec, declare_parameters, load_defaults
 from auv_msgs_py.paths import config_file
 
@@ -112,11 +113,11 @@ class BagSubscriber:
             sep = '=' if '=' in entry else ':'
             name, _, explicit = entry.partition(sep)
             if not name:
-                raise BagError(f'topics: {entry!r} has no topic name')
+                raise BagError(f'topics: {excerpt(entry)} has no topic name')
             try:
                 resolved = node.resolve_topic_name(name)
             except Exception as exc:  # noqa: BLE001 - rclpy raises InvalidTopicNameException & co.
-                raise BagError(f'topics: {name!r} is not a valid topic name ({exc})'.splitlines()[0]) from None
+                raise BagError(f'topics: {excerpt(name)} is not a valid topic name ({exc})'.splitlines()[0]) from None
             if explicit:
                 message_class(normalize_type(explicit))  # fail now on an unknown type
             if resolved in known and not explicit:
@@ -276,7 +277,7 @@ def attach_recorder(node_or_executor, out_dir: str | Path, topics: Sequence[str]
         not isinstance(node_or_executor, Node) and all(hasattr(node_or_executor, a)
                                                        for a in ('add_node', 'remove_node', 'context')))
     if not (is_executor or isinstance(node_or_executor, Node)):
-        raise BagError(f'attach_recorder: expected an rclpy Node or Executor, got {node_or_executor!r}')
+        raise BagError(f'attach_recorder: expected an rclpy Node or Executor, got {excerpt(node_or_executor)}')
     recorder = BagRecorder(out_dir, storage, flush_period_s=flush_period_s)
     node = None
     try:

@@ -33,6 +33,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from auv_msgs_py.frames import BODY_FRAME_ID, WORLD_FRAME_ID
+from auv_msgs_py.inputs import excerpt
 
 __all__ = [
     'QosSpec', 'RELIABLE', 'LATCHED', 'CLOCK_QOS', 'DEFAULT', 'Topic', 'TOPICS',
@@ -147,7 +148,7 @@ def get(key: str | Topic) -> Topic:
     try:
         return TOPICS[key]
     except (KeyError, TypeError):
-        raise UnknownTopicError(f'unknown topic key {key!r}; the contract has: {", ".join(TOPICS)}') from None
+        raise UnknownTopicError(f'unknown topic key {excerpt(key)}; the contract has: {", ".join(TOPICS)}') from None
 
 
 def by_name(name: str) -> Topic:
@@ -155,7 +156,7 @@ def by_name(name: str) -> Topic:
     for t in TOPICS.values():
         if t.name == name:
             return t
-    raise UnknownTopicError(f'unknown topic name {name!r}; the contract has: '
+    raise UnknownTopicError(f'unknown topic name {excerpt(name)}; the contract has: '
                             f'{", ".join(t.name for t in TOPICS.values())}')
 
 
@@ -200,6 +201,6 @@ def declare_frame_parameters(node) -> dict[str, str]:
                                          read_only=True)
         value = node.declare_parameter(p.name, p.default, descriptor).value
         if not isinstance(value, str) or not value:
-            raise ValueError(f'parameter {p.name}: expected a non-empty frame id, got {value!r}')
+            raise ValueError(f'parameter {p.name}: expected a non-empty frame id, got {excerpt(value)}')
         values[p.name] = value
     return values

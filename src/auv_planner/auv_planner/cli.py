@@ -25,7 +25,9 @@ import tempfile
 import numpy as np
 
 from auv_msgs_py import se3
-from auv_msgs_py.cli_support import ArgumentParser, cli_main
+from auv_msgs_py.atomic import WRITE_WAIT_S, OutputBusyError, OutputLock
+from auv_msgs_py.cli_support import ArgumentParser, cli_main, output_path
+from auv_msgs_py.inputs import excerpt
 
 from . import kernels
 from .integrators import INTEGRATORS
@@ -57,7 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--max-time', type=float, default=None, metavar='S',
                    help='give up after S seconds of planning, exit 3 (default: config/planner.yaml max_time, 30 s)')
     p.add_argument('--json', action='store_true', help='print one JSON object')
-    p.add_argument('--out', default=None,
+    p.add_argument('--out', type=output_path, default=None,
                    help="write the plan (sampled reference and extremal) to an .npz file ('.npz' is appended "
                         'when missing; an existing directory is refused)')
     return p
@@ -80,7 +82,8 @@ def _out_path(path: str) -> str:
     target = path if path.endswith('.npz') else path + '.npz'
     for p in (path, target):
         if os.path.isdir(p):
-            raise PlanInputError(f'--out {path!r}: is an existing directory (give a file name, e.g. {path}/plan.npz)')
+            raise PlanInputError(f'--out {excerpt(path)}: is an existing directory '
+                                 f'(give a file name, e.g. {path}/plan.npz)')
     return target
 
 
@@ -186,9 +189,14 @@ def _main(argv=None) -> int:
         return EXIT_NO_PLAN
     if out_path:
         try:
-            _save(out_path, result)
+            # the folder's one lock (auv_msgs_py.atomic.OutputLock): no write into a folder another command fills
+            with OutputLock(os.path.dirname(os.path.abspath(out_path)), 'auv-plan', wait_s=WRITE_WAIT_S, create=False):
+                _save(out_path, result)
+        except OutputBusyError as e:
+            sys.stderr.write(f'auv-plan: bad input: --out {e} (nothing written)\n')
+            return EXIT_INPUT
         except OSError as e:
-            sys.stderr.write(f'auv-plan: cannot write --out {out_path!r}: {e.strerror or e} (nothing written)\n')
+            sys.stderr.write(f'auv-plan: cannot write --out {excerpt(out_path)}: {e.strerror or e} (nothing written)\n')
             return EXIT_WRITE
     d = result.to_dict()
     if args.json:

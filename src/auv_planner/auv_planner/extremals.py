@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from auv_msgs_py import se3
+from auv_msgs_py.inputs import excerpt
 
 __all__ = [
     'ACTUATION_MODES', 'PAPER_BASIS_TO_NU', 'actuated_mask', 'check_weights', 'inverse_weights',
@@ -54,7 +55,7 @@ def actuated_mask(actuation: str) -> np.ndarray:
         return ACTUATION_MODES[actuation].copy()
     except (KeyError, TypeError):
         raise ExtremalInputError(
-            f'actuation: unknown mode {actuation!r} (expected one of {sorted(ACTUATION_MODES)})') from None
+            f'actuation: unknown mode {excerpt(actuation)} (expected one of {sorted(ACTUATION_MODES)})') from None
 
 
 def check_weights(weights) -> np.ndarray:
@@ -62,7 +63,7 @@ def check_weights(weights) -> np.ndarray:
     try:
         c = np.asarray(weights, dtype=float).reshape(-1)
     except (TypeError, ValueError):
-        raise ExtremalInputError(f'weights: not a list of 6 numbers: {weights!r}') from None
+        raise ExtremalInputError(f'weights: not a list of 6 numbers: {excerpt(weights)}') from None
     if c.shape != (6,):
         raise ExtremalInputError(f'weights: expected 6 values (c_u c_v c_w c_p c_q c_r), got {c.size}')
     if not np.all(np.isfinite(c)):

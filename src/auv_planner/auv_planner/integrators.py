@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from auv_msgs_py import se3
+from auv_msgs_py.inputs import excerpt
 
 from .extremals import hamiltonian, running_cost, spatial_momentum
 
@@ -53,16 +54,16 @@ class IntegratorInputError(ValueError):
 def check_integrator(name: str, steps) -> tuple[str, int]:
     """Validate an integrator name and a step count (an integer >= 1)."""
     if name not in INTEGRATORS:
-        raise IntegratorInputError(f'integrator: unknown name {name!r} (expected one of {list(INTEGRATORS)})')
+        raise IntegratorInputError(f'integrator: unknown name {excerpt(name)} (expected one of {list(INTEGRATORS)})')
     try:
         n = int(steps)
         ok = float(steps) == n
     except (TypeError, ValueError, OverflowError):
         ok = False
     if not ok or n < 1:
-        raise IntegratorInputError(f'steps: must be an integer >= 1, got {steps!r}')
+        raise IntegratorInputError(f'steps: must be an integer >= 1, got {excerpt(steps)}')
     if n > MAX_STEPS:
-        raise IntegratorInputError(f'steps: at most {MAX_STEPS}, got {steps!r}')
+        raise IntegratorInputError(f'steps: at most {MAX_STEPS}, got {excerpt(steps)}')
     return name, n
 
 

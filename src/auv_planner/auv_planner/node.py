@@ -49,6 +49,7 @@ import numpy as np
 
 from auv_msgs_py import conversions, frames, se3, topics
 from auv_msgs_py.diagnostics import ERROR, OK, WARN, DropCounter, make_array, make_status
+from auv_msgs_py.inputs import excerpt
 from auv_msgs_py.markers import mission_markers
 from auv_msgs_py.nodes import ConfiguredNode, run_node
 from auv_msgs_py.params import ParameterError, ParamSpec
@@ -346,7 +347,7 @@ class PlannerNode(ConfiguredNode):
             raise PlanningError(f'shooting did not converge (residual {result.residual_norm:.3g})')
         traj = result.trajectory
         if not (math.isfinite(traj.T_f) and traj.T_f > 0.0):
-            raise PlanningError(f'the time law gave T_f = {traj.T_f!r}')
+            raise PlanningError(f'the time law gave T_f = {excerpt(traj.T_f)}')
         return result
 
     def _outputs(self, result, job: _PlanJob) -> tuple:

@@ -34,6 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from auv_msgs_py import se3
+from auv_msgs_py.inputs import excerpt
 
 __all__ = ['TIME_LAWS', 'Trajectory', 'TimeLawError', 'check_time_law', 'smooth_profile']
 
@@ -48,13 +49,13 @@ class TimeLawError(ValueError):
 
 def check_time_law(name: str, margin) -> tuple[str, float]:
     if name not in TIME_LAWS:
-        raise TimeLawError(f'time_law: unknown name {name!r} (expected one of {list(TIME_LAWS)})')
+        raise TimeLawError(f'time_law: unknown name {excerpt(name)} (expected one of {list(TIME_LAWS)})')
     try:
         mg = float(margin)
     except (TypeError, ValueError):
-        raise TimeLawError(f'margin: not a number: {margin!r}') from None
+        raise TimeLawError(f'margin: not a number: {excerpt(margin)}') from None
     if not np.isfinite(mg) or not 0.0 < mg <= 1.0:
-        raise TimeLawError(f'margin: must be in (0, 1], got {margin!r}')
+        raise TimeLawError(f'margin: must be in (0, 1], got {excerpt(margin)}')
     return name, mg
 
 

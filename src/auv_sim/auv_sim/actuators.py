@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from auv_msgs_py.inputs import excerpt
+
 from .remus100 import Remus100Params
 
 __all__ = ['AXES', 'MODES', 'ActuatorLimits', 'SaturationMonitor']
@@ -51,7 +53,7 @@ class ActuatorLimits:
             raise ValueError(f'tau_max and actuated must have shape (6,), got {tau_max.shape} and {actuated.shape}')
         for i, name in enumerate(AXES):
             if not np.isfinite(tau_max[i]) or tau_max[i] < 0.0:
-                raise ValueError(f'tau_max[{name}] must be a finite number >= 0, got {tau_max[i]!r}')
+                raise ValueError(f'tau_max[{name}] must be a finite number >= 0, got {excerpt(tau_max[i])}')
         tau_max = np.where(actuated, tau_max, 0.0)
         tau_max.setflags(write=False)
         actuated.setflags(write=False)
@@ -63,7 +65,7 @@ class ActuatorLimits:
     def for_mode(cls, mode: str = 'underactuated', params: Remus100Params | None = None) -> ActuatorLimits:
         """Limits of ``mode`` (``'underactuated'`` or ``'full'``) from the vehicle parameters."""
         if mode not in _ACTUATED:
-            raise ValueError(f'actuation mode must be one of {MODES}, got {mode!r}')
+            raise ValueError(f'actuation mode must be one of {MODES}, got {excerpt(mode)}')
         if params is None:
             params = Remus100Params.from_yaml()
         p = params
@@ -82,7 +84,7 @@ class ActuatorLimits:
         bad = ~np.isfinite(tau)
         if np.any(bad):
             axis = AXES[int(np.argwhere(bad)[0][-1])]
-            raise ValueError(f'tau[{axis}] is not finite: {tau!r}')
+            raise ValueError(f'tau[{axis}] is not finite: {excerpt(tau)}')
         applied = np.clip(tau, -self.tau_max, self.tau_max)
         saturated = self.actuated & (np.abs(tau) > self.tau_max)
         return applied, saturated
@@ -101,7 +103,7 @@ class ActuatorLimits:
         for i in range(6):
             x = float(tau[i])
             if not -_INF < x < _INF:
-                raise ValueError(f'tau[{AXES[i]}] is not finite: {x!r}')
+                raise ValueError(f'tau[{AXES[i]}] is not finite: {excerpt(x)}')
             if act[i]:
                 c = lim[i]
                 if x > c:

@@ -30,8 +30,9 @@ from pathlib import Path
 import numpy as np
 
 from auv_msgs_py import se3
-from auv_msgs_py.atomic import atomic_file
-from auv_msgs_py.cli_support import cli_main
+from auv_msgs_py.atomic import WRITE_WAIT_S, OutputBusyError, OutputLock, atomic_file
+from auv_msgs_py.cli_support import cli_main, output_path
+from auv_msgs_py.inputs import MAX_TABLE_BYTES, excerpt, read_bytes
 
 from .actuators import MODES
 from .disturbances import DisturbanceConfig, DisturbanceConfigError, Disturbances
@@ -66,10 +67,9 @@ class TauTable:
 def read_tau_csv(path: str | Path) -> TauTable:
     """Read and check ``tau.csv``; raise :class:`InputError` naming the row and the column."""
     path = Path(path)
+    data = read_bytes(path, 'force table (CSV)', InputError, MAX_TABLE_BYTES)    # /dev/zero: one line, not 24 GB
     try:
-        text = path.read_text(encoding='utf-8-sig')   # a spreadsheet's byte-order mark is not part of 't'
-    except OSError as exc:
-        raise InputError(f'{path}: cannot read ({exc.strerror})') from None
+        text = data.decode('utf-8-sig')   # a spreadsheet's byte-order mark is not part of 't'
     except UnicodeDecodeError as exc:
         raise InputError(f'{path}: not a text CSV file (byte {exc.start} is not UTF-8)') from None
     rows = list(csv.reader(line for line in text.splitlines() if line.strip() and not line.lstrip().startswith('#')))
@@ -78,10 +78,10 @@ def read_tau_csv(path: str | Path) -> TauTable:
     header = [h.strip() for h in rows[0]]
     for col in TAU_COLUMNS:
         if col not in header:
-            raise InputError(f'{path}: missing column {col!r} (header: {",".join(header)})')
+            raise InputError(f'{path}: missing column {excerpt(col)} (header: {",".join(header)})')
     for col in header:
         if col not in TAU_COLUMNS:
-            raise InputError(f'{path}: unknown column {col!r} (expected {",".join(TAU_COLUMNS)})')
+            raise InputError(f'{path}: unknown column {excerpt(col)} (expected {",".join(TAU_COLUMNS)})')
     if len(set(header)) != len(header):
         raise InputError(f'{path}: duplicate column in header {",".join(header)}')
     index = [header.index(c) for c in TAU_COLUMNS]
@@ -96,13 +96,13 @@ def read_tau_csv(path: str | Path) -> TauTable:
             try:
                 value = float(cell)
             except ValueError:
-                raise InputError(f'{path}: row {r}, column {col!r}: not a number ({cell!r})') from None
+                raise InputError(f'{path}: row {r}, column {excerpt(col)}: not a number ({excerpt(cell)})') from None
             if not math.isfinite(value):
-                raise InputError(f'{path}: row {r}, column {col!r}: not finite ({cell!r})')
+                raise InputError(f'{path}: row {r}, column {excerpt(col)}: not finite ({excerpt(cell)})')
             data[r - 1, j] = value
         if r > 1 and data[r - 1, 0] < data[r - 2, 0]:
-            raise InputError(f"{path}: row {r}, column 't': time decreases ({float(data[r - 1, 0])!r} after "
-                             f'{float(data[r - 2, 0])!r})')
+            raise InputError(f"{path}: row {r}, column 't': time decreases ({excerpt(float(data[r - 1, 0]))} after "
+                             f'{excerpt(float(data[r - 2, 0]))})')
     return TauTable(data[:, 0].copy(), data[:, 1:].copy())
 
 
@@ -121,14 +121,14 @@ def _parser() -> argparse.ArgumentParser:
                    help='initial roll, pitch, yaw (deg, zyx)')
     p.add_argument('--init-nu', nargs=6, type=float, metavar=('u', 'v', 'w', 'p', 'q', 'r'),
                    default=(0.0,) * 6, help='initial body velocities (m/s, rad/s)')
-    p.add_argument('--out', required=True, help='output CSV of states')
+    p.add_argument('--out', type=output_path, required=True, help='output CSV of states')
     return p
 
 
 def _finite(name: str, values) -> None:
     for v in np.atleast_1d(values):
         if not math.isfinite(v):
-            raise InputError(f'{name} must be finite, got {float(v)!r}')
+            raise InputError(f'{name} must be finite, got {excerpt(float(v))}')
 
 
 def run(args: argparse.Namespace) -> str:
@@ -136,11 +136,11 @@ def run(args: argparse.Namespace) -> str:
     _finite('--duration', args.duration)
     _finite('--dt', args.dt)
     if args.duration <= 0:
-        raise InputError(f'--duration must be > 0, got {args.duration!r}')
+        raise InputError(f'--duration must be > 0, got {excerpt(args.duration)}')
     if args.dt <= 0:
-        raise InputError(f'--dt must be > 0, got {args.dt!r}')
+        raise InputError(f'--dt must be > 0, got {excerpt(args.dt)}')
     if not DT_MIN <= args.dt <= DT_MAX:
-        raise InputError(f'--dt must lie in [{DT_MIN:g}, {DT_MAX:g}] s, got {args.dt!r}')
+        raise InputError(f'--dt must lie in [{DT_MIN:g}, {DT_MAX:g}] s, got {excerpt(args.dt)}')
     if args.seed < 0:
         raise InputError(f'--seed must be >= 0, got {args.seed}')
     _finite('--init-xyz', args.init_xyz)
@@ -169,16 +169,20 @@ def run(args: argparse.Namespace) -> str:
     try:
         out = np.empty((steps + 1, len(STATE_COLUMNS)))
     except (MemoryError, ValueError, OverflowError):     # e.g. a typo in --duration: not numpy's traceback
-        raise InputError(f'--duration {args.duration!r} / --dt {args.dt!r}: too many steps ({steps}) '
+        raise InputError(f'--duration {excerpt(args.duration)} / --dt {excerpt(args.dt)}: too many steps ({steps}) '
                          'to hold the output in memory') from None
     with warnings.catch_warnings():
         # a blow-up is detected on each row below and reported in one line, not as numpy warnings
         warnings.simplefilter('ignore', RuntimeWarning)
         _integrate(plant, table, out, steps)
     try:
-        with atomic_file(args.out, 'w', newline='', mkdir=False) as fh:
+        # the folder's one lock (auv_msgs_py.atomic.OutputLock): no write into a folder another command fills
+        with OutputLock(Path(args.out).parent, 'auv-simulate', wait_s=WRITE_WAIT_S, create=False), \
+                atomic_file(args.out, 'w', newline='', mkdir=False) as fh:
             fh.write(','.join(STATE_COLUMNS) + '\n')
             np.savetxt(fh, out, delimiter=',', fmt='%.17g')
+    except OutputBusyError as exc:
+        raise InputError(f'--out: {exc}') from None
     except OSError as exc:
         raise InputError(f'--out: cannot write {args.out} ({exc.strerror})') from None
     return plant.saturation_report()

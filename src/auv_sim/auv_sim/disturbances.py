@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from auv_msgs_py.inputs import excerpt
 from auv_msgs_py.yaml_files import load_yaml
 
 __all__ = ['DisturbanceConfig', 'Disturbances', 'GaussMarkovProcessConfig', 'DisturbanceConfigError']
@@ -55,11 +56,11 @@ class DisturbanceConfigError(ValueError):
 
 def _vec(value, key: str, n: int) -> tuple[float, ...]:
     if not isinstance(value, (list, tuple)) or len(value) != n:
-        raise DisturbanceConfigError(f'disturbance config: {key} must be a list of {n} numbers, got {value!r}')
+        raise DisturbanceConfigError(f'disturbance config: {key} must be a list of {n} numbers, got {excerpt(value)}')
     out = []
     for i, x in enumerate(value):
         if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-            raise DisturbanceConfigError(f'disturbance config: {key}[{i}] must be a finite number, got {x!r}')
+            raise DisturbanceConfigError(f'disturbance config: {key}[{i}] must be a finite number, got {excerpt(x)}')
         out.append(float(x))
     return tuple(out)
 
@@ -68,9 +69,9 @@ def _num(value, key: str, minimum: float | None = None, allow_none: bool = False
     if value is None and allow_none:
         return None
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise DisturbanceConfigError(f'disturbance config: {key} must be a finite number, got {value!r}')
+        raise DisturbanceConfigError(f'disturbance config: {key} must be a finite number, got {excerpt(value)}')
     if minimum is not None and value < minimum:
-        raise DisturbanceConfigError(f'disturbance config: {key} must be >= {minimum}, got {value!r}')
+        raise DisturbanceConfigError(f'disturbance config: {key} must be >= {minimum}, got {excerpt(value)}')
     return float(value)
 
 
@@ -79,7 +80,7 @@ def _section(d: Mapping, name: str, allowed: set[str]) -> dict:
     if sec is None:
         return {}
     if not isinstance(sec, Mapping):
-        raise DisturbanceConfigError(f'disturbance config: {name} must be a mapping, got {sec!r}')
+        raise DisturbanceConfigError(f'disturbance config: {name} must be a mapping, got {excerpt(sec)}')
     unknown = sorted(set(sec) - allowed)
     if unknown:
         raise DisturbanceConfigError(f'disturbance config: unknown key {name}.{unknown[0]}')
@@ -90,7 +91,7 @@ def _enabled(sec: dict, key: str) -> bool:
     # A section that is present is on unless it says otherwise.
     val = sec.get('enabled', bool(sec))
     if not isinstance(val, bool):
-        raise DisturbanceConfigError(f'disturbance config: {key}.enabled must be true or false, got {val!r}')
+        raise DisturbanceConfigError(f'disturbance config: {key}.enabled must be true or false, got {excerpt(val)}')
     return val
 
 
@@ -109,7 +110,7 @@ class GaussMarkovProcessConfig:
         if d is None:
             return cls()
         if not isinstance(d, Mapping):
-            raise DisturbanceConfigError(f'disturbance config: {key} must be a mapping, got {d!r}')
+            raise DisturbanceConfigError(f'disturbance config: {key} must be a mapping, got {excerpt(d)}')
         unknown = sorted(set(d) - {'mean', 'min', 'max', 'mu', 'noise'})
         if unknown:
             raise DisturbanceConfigError(f'disturbance config: unknown key {key}.{unknown[0]}')
@@ -152,7 +153,7 @@ class DisturbanceConfig:
         if name == 'paper':
             from auv_msgs_py.paths import config_file
             return cls.from_yaml(config_file('auv_sim', 'disturbances_paper.yaml'), name='paper')
-        raise DisturbanceConfigError(f"disturbance preset must be 'paper' or 'none', got {name!r}")
+        raise DisturbanceConfigError(f"disturbance preset must be 'paper' or 'none', got {excerpt(name)}")
 
     @classmethod
     def from_yaml(cls, path: str | Path, name: str | None = None) -> DisturbanceConfig:
@@ -170,11 +171,11 @@ class DisturbanceConfig:
     def from_dict(cls, d: Mapping, name: str = 'custom') -> DisturbanceConfig:
         """Sections ``sinusoid, constant, random, current_constant, current_gauss_markov``; absent = off."""
         if not isinstance(d, Mapping):
-            raise DisturbanceConfigError(f'disturbance config must be a mapping, got {d!r}')
+            raise DisturbanceConfigError(f'disturbance config must be a mapping, got {excerpt(d)}')
         known = {'sinusoid', 'constant', 'random', 'current_constant', 'current_gauss_markov'}
         unknown = sorted(set(d) - known)
         if unknown:
-            raise DisturbanceConfigError(f'disturbance config: unknown section {unknown[0]!r} '
+            raise DisturbanceConfigError(f'disturbance config: unknown section {excerpt(unknown[0])} '
                                          f'(expected {sorted(known)})')
         s = _section(d, 'sinusoid', {'enabled', 'amplitude', 'frequency_hz', 'phase_rad'})
         c = _section(d, 'constant', {'enabled', 'value'})
@@ -184,7 +185,7 @@ class DisturbanceConfig:
                                                   'vertical_angle'})
         if r.get('distribution', 'uniform') != 'uniform':
             raise DisturbanceConfigError(f"disturbance config: random.distribution must be 'uniform', "
-                                         f"got {r['distribution']!r}")
+                                         f"got {excerpt(r['distribution'])}")
         hold = _num(r.get('hold_time'), 'random.hold_time', allow_none=True)
         if hold is not None and hold <= 0:
             raise DisturbanceConfigError(f'disturbance config: random.hold_time must be > 0, got {hold}')
@@ -239,9 +240,9 @@ class Disturbances:
         if not isinstance(config, DisturbanceConfig):
             raise TypeError(f'config must be a DisturbanceConfig, got {type(config).__name__}')
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ValueError(f'seed must be an integer >= 0, got {seed!r}')
+            raise ValueError(f'seed must be an integer >= 0, got {excerpt(seed)}')
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
-            raise ValueError(f'dt must be a positive number, got {dt!r}')
+            raise ValueError(f'dt must be a positive number, got {excerpt(dt)}')
         self.config = c = config
         self.seed = int(seed)
         self.dt = float(dt)
@@ -270,7 +271,7 @@ class Disturbances:
     @staticmethod
     def _index(t: float, hold: float) -> int:
         if not t >= 0.0:
-            raise ValueError(f'disturbance time t must be >= 0, got {t!r}')
+            raise ValueError(f'disturbance time t must be >= 0, got {excerpt(t)}')
         # The 1e-9 guard keeps t = k * hold (accumulated in floating point) in interval k.
         return int(math.floor(t / hold + 1e-9))
 
@@ -317,7 +318,7 @@ class Disturbances:
         if not self._random_on:
             return s
         if not t >= 0.0:
-            raise ValueError(f'disturbance time t must be >= 0, got {t!r}')
+            raise ValueError(f'disturbance time t must be >= 0, got {excerpt(t)}')
         b, j = divmod(int(math.floor(t / self.random_hold_time + 1e-9)), _BLOCK)     # _index
         blk = self._blocks.get(b)
         if blk is None:
@@ -327,7 +328,7 @@ class Disturbances:
     def smooth(self, t: float) -> np.ndarray:
         """Sinusoid + constant part at ``t`` (6,): the deterministic, smooth part of ``d``."""
         if not t >= 0.0:
-            raise ValueError(f'disturbance time t must be >= 0, got {t!r}')
+            raise ValueError(f'disturbance time t must be >= 0, got {excerpt(t)}')
         return np.array(self.smooth_tuple(t))
 
     def random(self, t: float) -> np.ndarray:
@@ -369,7 +370,7 @@ class Disturbances:
     def current_ned(self, t: float) -> np.ndarray:
         """Current velocity in NED at ``t`` (3,), m/s (constant + Gauss-Markov parts)."""
         if not t >= 0.0:
-            raise ValueError(f'disturbance time t must be >= 0, got {t!r}')
+            raise ValueError(f'disturbance time t must be >= 0, got {excerpt(t)}')
         v = self._vc_const.copy()
         if self.config.current_gm_enabled:
             s, ha, va = self.gauss_markov_state(t)

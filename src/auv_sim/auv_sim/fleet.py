@@ -27,6 +27,7 @@ import math
 import numpy as np
 
 from auv_msgs_py import se3, se3_kernels
+from auv_msgs_py.inputs import excerpt
 
 from .disturbances import _BLOCK, _STREAM_RANDOM, Disturbances, _block_uniform
 from .plant import _dexpinv_s, _rkmk4_increment
@@ -142,7 +143,7 @@ class DisturbanceStack:
             row, use_random = self._no_row, False
         else:
             if not t >= 0.0:
-                raise ValueError(f'disturbance time t must be >= 0, got {t!r}')
+                raise ValueError(f'disturbance time t must be >= 0, got {excerpt(t)}')
             b, j = divmod(int(math.floor(t / self.hold + 1e-9)), _BLOCK)
             row, use_random = self._random_block(b)[:, j, :], True
         _forces(t, applied, self._const_rm, self._sin_rm[0], self._sin_rm[1], self._sin_on, self.omega, row,
@@ -170,7 +171,7 @@ class DisturbanceStack:
         if self.hold is None:
             return s, s
         if not t >= 0.0:
-            raise ValueError(f'disturbance time t must be >= 0, got {t!r}')
+            raise ValueError(f'disturbance time t must be >= 0, got {excerpt(t)}')
         b, j = divmod(int(math.floor(t / self.hold + 1e-9)), _BLOCK)
         row = self._random_block(b)[:, j, :]
         if self._all_random:

@@ -44,6 +44,7 @@ from rclpy.clock import Clock, ClockType
 
 from auv_msgs_py import conversions, se3, topics
 from auv_msgs_py.diagnostics import ERROR, OK, WARN, DropCounter, make_array, make_status
+from auv_msgs_py.inputs import excerpt
 from auv_msgs_py.nodes import HistoryNode, run_node
 from auv_msgs_py.params import ParameterError, ParamSpec
 from auv_sim.disturbances import DisturbanceConfig, Disturbances
@@ -201,7 +202,7 @@ class SimNode(HistoryNode):
     def _check_combination(p: dict) -> None:
         if not p['lockstep'] and p['real_time_factor'] <= 0.0:
             raise ParameterError('real_time_factor: must be > 0 when lockstep is false '
-                                 f"(got {p['real_time_factor']!r}): a free-running sim needs a pace")
+                                 f"(got {excerpt(p['real_time_factor'])}): a free-running sim needs a pace")
 
     def _on_params(self, changed: dict) -> None:
         # Called inside the one on-set wrapper (auv_msgs_py.params): raising refuses the change with the

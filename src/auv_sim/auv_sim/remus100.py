@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from auv_msgs_py.inputs import excerpt
 from auv_msgs_py.se3 import skew
 from auv_msgs_py.yaml_files import load_yaml
 
@@ -143,14 +144,14 @@ class Remus100Params:
         for f in fields(self):
             raw = getattr(self, f.name)
             if isinstance(raw, bool) or not isinstance(raw, (int, float, np.floating, np.integer)):
-                raise ParameterError(f'vehicle parameter {f.name!r} must be a number, got {raw!r}')
+                raise ParameterError(f'vehicle parameter {excerpt(f.name)} must be a number, got {excerpt(raw)}')
             value = float(raw)
             if not math.isfinite(value):
-                raise ParameterError(f'vehicle parameter {f.name!r} must be finite, got {raw!r}')
+                raise ParameterError(f'vehicle parameter {excerpt(f.name)} must be finite, got {excerpt(raw)}')
             if f.name in _POSITIVE and value <= 0.0:
-                raise ParameterError(f'vehicle parameter {f.name!r} must be > 0, got {value!r}')
+                raise ParameterError(f'vehicle parameter {excerpt(f.name)} must be > 0, got {excerpt(value)}')
             if f.name in _NON_NEGATIVE and value < 0.0:
-                raise ParameterError(f'vehicle parameter {f.name!r} must be >= 0, got {value!r}')
+                raise ParameterError(f'vehicle parameter {excerpt(f.name)} must be >= 0, got {excerpt(value)}')
             object.__setattr__(self, f.name, value)
 
     # -- construction ----------------------------------------------------------------------------
@@ -166,15 +167,15 @@ class Remus100Params:
         names = cls.field_names()
         unknown = sorted(set(entries) - set(names))
         if unknown:
-            raise ParameterError(f'{origin}: unknown parameter {unknown[0]!r}')
+            raise ParameterError(f'{origin}: unknown parameter {excerpt(unknown[0])}')
         values = {}
         for name in names:
             if name not in entries:
-                raise ParameterError(f'{origin}: missing parameter {name!r}')
+                raise ParameterError(f'{origin}: missing parameter {excerpt(name)}')
             entry = entries[name]
             if isinstance(entry, Mapping):
                 if 'value' not in entry:
-                    raise ParameterError(f'{origin}: parameter {name!r} has no "value"')
+                    raise ParameterError(f'{origin}: parameter {excerpt(name)} has no "value"')
                 entry = entry['value']
             values[name] = entry
         return cls(**values)
@@ -199,7 +200,7 @@ class Remus100Params:
         names = set(self.field_names())
         for key in changes:
             if key not in names:
-                raise ParameterError(f'unknown vehicle parameter {key!r}')
+                raise ParameterError(f'unknown vehicle parameter {excerpt(key)}')
         return dataclasses.replace(self, **changes)
 
     def scaled(self, factor: float, rng: np.random.Generator | None = None) -> Remus100Params:
@@ -212,7 +213,7 @@ class Remus100Params:
         """
         factor = float(factor)
         if not math.isfinite(factor) or factor <= 0.0:
-            raise ParameterError(f'scale factor must be a positive number, got {factor!r}')
+            raise ParameterError(f'scale factor must be a positive number, got {excerpt(factor)}')
         if rng is None:
             mult = np.full(len(_SCALED_FIELDS), factor)
         else:
@@ -240,11 +241,11 @@ def _check(name: str, a, tail: tuple[int, ...]) -> np.ndarray:
     try:
         a = np.asarray(a, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f'{name} must be a numeric array, got {a!r}') from None
+        raise ValueError(f'{name} must be a numeric array, got {excerpt(a)}') from None
     if a.ndim < len(tail) or a.shape[a.ndim - len(tail):] != tail:
         raise ValueError(f'{name} must have shape (..., {", ".join(map(str, tail))}), got {a.shape}')
     if not np.all(np.isfinite(a)):
-        raise ValueError(f'{name} contains a non-finite value: {a!r}')
+        raise ValueError(f'{name} contains a non-finite value: {excerpt(a)}')
     return a
 
 
@@ -486,7 +487,7 @@ class Remus100:
         if nu_c is not None:
             nu_c = _check('nu_c', nu_c, (6,))
             if np.any(nu_c[..., 3:] != 0.0):
-                raise ValueError(f'nu_c must be irrotational (angular part zero), got {nu_c!r}')
+                raise ValueError(f'nu_c must be irrotational (angular part zero), got {excerpt(nu_c)}')
             nu_r = nu - nu_c
         k = R[..., 2, :]
         if nu_r.ndim == 1 and k.ndim == 1:
