@@ -8,7 +8,8 @@
     auv-campaign CAMPAIGN.yaml --scenario-of RUN    # run RUN's scenario file on stdout, its command on stderr
 
 The campaign file is described in ``auv_bringup/campaign.py``.  Default: a local Dask cluster with
-one single-threaded worker process per core, set up and torn down by the command; ``--scheduler``
+one single-threaded worker process per core (``--workers N``: at most the cores), set up and torn down by the
+command; ``--scheduler``
 runs the same campaign on an existing cluster (``dask scheduler`` / ``dask worker``; the workers need
 this suite installed).  ``DIR`` gets ``runs.parquet`` (a row per run: its inputs and every metric of
 the batch summary, under the same names), ``runs.jsonl`` (the journal a re-run resumes from),
@@ -22,17 +23,16 @@ where every row is supported, else scalar.
 
 Exit status: 0 when every run has a row (failed runs are rows too), 2 bad input (one line naming
 the field and the value; also a ``DIR`` holding another campaign without ``--overwrite``), 1 when the
-cluster cannot be reached or is lost, 130 when interrupted (in both, the finished runs are kept: run it
-again to resume).
+cluster cannot be reached or is lost, 130 when interrupted (Ctrl-C, SIGTERM or SIGHUP; in both, the finished
+runs are kept: run it again to resume).
 """
 
 from __future__ import annotations
 
 import json
-import signal
 import sys
 
-from auv_msgs_py.cli_support import ArgumentParser, cli_main, output_path
+from auv_msgs_py.cli_support import ArgumentParser, StopSignals, cli_main, output_path
 from auv_msgs_py.inputs import excerpt
 
 __all__ = ['main', 'build_parser']
@@ -98,6 +98,16 @@ def _engine(campaign, requested: str) -> str:
 @cli_main
 def main(argv=None) -> int:
     args = build_parser().parse_args(sys.argv[1:] if argv is None else list(argv))
+    # Ctrl-C, SIGTERM and SIGHUP alike, from here on: stop, keep the finished runs (cli_support.StopSignals)
+    with StopSignals():
+        try:
+            return _main(args)
+        except KeyboardInterrupt:
+            sys.stderr.write('auv-campaign: interrupted before any run started\n')
+            return 130
+
+
+def _main(args) -> int:
     from .campaign import CampaignError, load_campaign
     try:
         campaign = load_campaign(args.campaign)
@@ -122,6 +132,13 @@ def main(argv=None) -> int:
         return _err('--out DIR is required (or --dry-run / --scenario-of)')
     if args.workers is not None and args.workers < 1:
         return _err(f'--workers must be >= 1, got {args.workers}')
+    from .campaign_run import usable_cores
+    cores = usable_cores()
+    if args.workers is not None and args.workers > cores and args.scheduler is None:
+        # one single-threaded worker process per core: more only compete for the cores (1000 on 2 cores: load
+        # 90, no run finished in 300 s); a bigger cluster is --scheduler's
+        return _err(f'--workers {args.workers}: more than the {cores} cores this process may use (the local '
+                    'cluster runs one single-threaded worker per core; use --scheduler for more machines)')
     if args.batch_size < 1:
         return _err(f'--batch-size must be >= 1, got {args.batch_size}')
     if args.max_runs is not None and args.max_runs < 0:
@@ -134,10 +151,6 @@ def main(argv=None) -> int:
         return _err(str(exc))
 
     from .campaign_run import run_campaign
-
-    def _term(signum, frame):
-        raise KeyboardInterrupt
-    old = signal.signal(signal.SIGTERM, _term)
     try:
         summary = run_campaign(campaign, args.out, scheduler=args.scheduler, workers=args.workers, engine=engine,
                                batch_size=args.batch_size, max_runs=args.max_runs, progress=not args.no_progress,
@@ -151,8 +164,6 @@ def main(argv=None) -> int:
     except OSError as exc:
         sys.stderr.write(f'auv-campaign: {type(exc).__name__}: {exc}\n')
         return 1
-    finally:
-        signal.signal(signal.SIGTERM, old)
     if args.json:
         print(json.dumps(summary))
     else:

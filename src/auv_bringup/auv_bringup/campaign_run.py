@@ -23,10 +23,12 @@ import sys
 import time
 from collections import OrderedDict
 
+from auv_msgs_py.cli_support import check_stop, stop_deferred
+
 from .campaign import Campaign, CampaignError, failure_record, plan_for, run_row
 from .campaign_store import ResultStore
 
-__all__ = ['run_campaign', 'make_client', 'Progress', 'run_unit']
+__all__ = ['run_campaign', 'make_client', 'Progress', 'run_unit', 'usable_cores']
 
 
 def run_unit(campaign: Campaign, rows: list[dict], plans: list, engine: str) -> list[dict]:
@@ -38,6 +40,15 @@ def run_unit(campaign: Campaign, rows: list[dict], plans: list, engine: str) -> 
     return [run_row(campaign, row, plan) for row, plan in zip(rows, plans)]
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity; ``os.cpu_count()`` where that is unknown): the
+    local cluster's default worker count and its bound (``auv-campaign --workers``)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 def make_client(scheduler: str | None = None, workers: int | None = None, processes: bool = True):
     """``(client, cluster)``: a client of the scheduler at ``scheduler`` (``tcp://HOST:PORT``; cluster
     None), or of a new local cluster of ``workers`` single-threaded processes (default: one per core;
@@ -45,10 +56,18 @@ def make_client(scheduler: str | None = None, workers: int | None = None, proces
     from distributed import Client, LocalCluster
     if scheduler:
         return Client(scheduler, timeout='20s'), None
-    n = workers or os.cpu_count() or 1
+    n = workers or usable_cores()
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=processes, dashboard_address='127.0.0.1:0',
                            silence_logs=logging.ERROR)
     return Client(cluster), cluster
+
+
+def _close_client(client, cluster) -> None:
+    try:
+        client.close(timeout=10)
+    finally:
+        if cluster is not None:
+            cluster.close(timeout=10)
 
 
 def _fmt_time(s: float) -> str:
@@ -120,6 +139,7 @@ def _completed(ac, client, address: str):
     that lost its scheduler (it gives up reconnecting after its timeout and closes) raises ConnectionError
     instead of waiting forever for futures that can no longer finish."""
     while not ac.is_empty():
+        check_stop()          # the one place a stop signal ends the loop: between results, never inside Dask
         batch = ac.next_batch(block=False)
         if batch:
             yield from batch
@@ -178,12 +198,18 @@ def _run_locked(campaign: Campaign, out_dir, *, client, scheduler, workers, proc
     cluster = None
     try:
         if own:
-            client, cluster = make_client(scheduler, workers, processes)
+            with stop_deferred():         # a stop signal waits for the cluster to be up, then closes it whole
+                client, cluster = make_client(scheduler, workers, processes)
     except ValueError as exc:             # distributed's word for a malformed address
         store.close()
         if not scheduler:
             raise
         raise CampaignError(f'--scheduler {scheduler}: {str(exc).splitlines()[0]}') from None
+    except KeyboardInterrupt:
+        store.close()
+        if own:
+            _close_client(client, cluster)
+        raise
     except BaseException:
         store.close()
         raise
@@ -201,82 +227,83 @@ def _run_locked(campaign: Campaign, out_dir, *, client, scheduler, workers, proc
     session_sim_s = 0.0
     interrupted = False
     try:
-        camp_f = client.scatter(campaign, broadcast=True, hash=False)
-        plans: OrderedDict[str, object] = OrderedDict()
+        with stop_deferred():     # stop signals land in _completed (check_stop), between results
+            camp_f = client.scatter(campaign, broadcast=True, hash=False)
+            plans: OrderedDict[str, object] = OrderedDict()
 
-        def plan_future(row):
-            key = campaign.plan_key(row)
-            f = plans.get(key)
-            if f is None:
-                f = client.submit(plan_for, camp_f, row, pure=False)
-                plans[key] = f
-                if len(plans) > plan_cache:
-                    plans.popitem(last=False)
-            else:
-                plans.move_to_end(key)
-            return f
+            def plan_future(row):
+                key = campaign.plan_key(row)
+                f = plans.get(key)
+                if f is None:
+                    f = client.submit(plan_for, camp_f, row, pure=False)
+                    plans[key] = f
+                    if len(plans) > plan_cache:
+                        plans.popitem(last=False)
+                else:
+                    plans.move_to_end(key)
+                return f
 
-        todo = (r for r in campaign.rows() if not store.done(r['run']))
-        budget = [campaign.n_rows if max_runs is None else int(max_runs)]
-        groups: dict[object, list] = {}
-        in_flight = {}
-        ac = as_completed()
+            todo = (r for r in campaign.rows() if not store.done(r['run']))
+            budget = [campaign.n_rows if max_runs is None else int(max_runs)]
+            groups: dict[object, list] = {}
+            in_flight = {}
+            ac = as_completed()
 
-        def submit(rows):
-            fut = client.submit(run_unit, camp_f, rows, [plan_future(r) for r in rows], engine, pure=False,
-                                retries=1)
-            in_flight[fut] = rows
-            ac.add(fut)
+            def submit(rows):
+                fut = client.submit(run_unit, camp_f, rows, [plan_future(r) for r in rows], engine, pure=False,
+                                    retries=1)
+                in_flight[fut] = rows
+                ac.add(fut)
 
-        def top_up():
-            n = sum(len(r) for r in in_flight.values())
-            exhausted = False
-            while n < window and budget[0] > 0:
-                row = next(todo, None)
-                if row is None:
-                    exhausted = True
-                    break
-                budget[0] -= 1
-                key = _batch_key(campaign, row, engine)
-                g = groups.setdefault(key, [])
-                g.append(row)
-                if len(g) >= unit:
-                    submit(groups.pop(key))
-                    n += unit
-            if exhausted or budget[0] <= 0:
-                for key in list(groups):
-                    submit(groups.pop(key))
+            def top_up():
+                n = sum(len(r) for r in in_flight.values())
+                exhausted = False
+                while n < window and budget[0] > 0:
+                    row = next(todo, None)
+                    if row is None:
+                        exhausted = True
+                        break
+                    budget[0] -= 1
+                    key = _batch_key(campaign, row, engine)
+                    g = groups.setdefault(key, [])
+                    g.append(row)
+                    if len(g) >= unit:
+                        submit(groups.pop(key))
+                        n += unit
+                if exhausted or budget[0] <= 0:
+                    for key in list(groups):
+                        submit(groups.pop(key))
 
-        top_up()
-        for fut in _completed(ac, client, address):
-            rows = in_flight.pop(fut)
-            if fut.status == 'cancelled' or client.status in _GONE:
-                # the client cancels its futures when it loses the scheduler: these rows did not run (no
-                # row for them: a resume runs them), and nothing more can be submitted
-                raise _lost(address)
-            try:
-                records = fut.result()
-            except Exception as exc:          # noqa: BLE001 - a lost worker, an unpicklable result: rows
-                if fut.status != 'error' or isinstance(exc, OSError):
-                    # not the task's own error: a finished run whose result could not be fetched (the
-                    # scheduler died between; distributed's CommClosedError is an OSError): no row, a resume runs it
-                    raise _lost(address) from None
-                reason = f'{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ""}'
-                records = [failure_record(r, 'error', reason, engine) for r in rows]
-            finally:
-                fut.release()
-            n_ok = n_bad = 0
-            for rec in records:
-                if store.add(rec):
-                    if rec['status'] == 'ok':
-                        n_ok += 1
-                    else:
-                        n_bad += 1
-                    if rec['status'] == 'ok':      # a failed plan simulated nothing: not vehicle-seconds
-                        session_sim_s += float(rec.get('duration') or 0.0)
-            session_runs += n_ok + n_bad
-            prog.update(ok=n_ok, failed=n_bad)      # a unit's rows at once (a vectorised batch comes back whole)
             top_up()
+            for fut in _completed(ac, client, address):
+                rows = in_flight.pop(fut)
+                if fut.status == 'cancelled' or client.status in _GONE:
+                    # the client cancels its futures when it loses the scheduler: these rows did not run (no
+                    # row for them: a resume runs them), and nothing more can be submitted
+                    raise _lost(address)
+                try:
+                    records = fut.result()
+                except Exception as exc:          # noqa: BLE001 - a lost worker, an unpicklable result: rows
+                    if fut.status != 'error' or isinstance(exc, OSError):
+                        # not the task's own error: a finished run whose result could not be fetched (the
+                        # scheduler died between; distributed's CommClosedError is an OSError): no row, a resume runs it
+                        raise _lost(address) from None
+                    reason = f'{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ""}'
+                    records = [failure_record(r, 'error', reason, engine) for r in rows]
+                finally:
+                    fut.release()
+                n_ok = n_bad = 0
+                for rec in records:
+                    if store.add(rec):
+                        if rec['status'] == 'ok':
+                            n_ok += 1
+                        else:
+                            n_bad += 1
+                        if rec['status'] == 'ok':      # a failed plan simulated nothing: not vehicle-seconds
+                            session_sim_s += float(rec.get('duration') or 0.0)
+                session_runs += n_ok + n_bad
+                prog.update(ok=n_ok, failed=n_bad)      # a unit's rows at once (a vectorised batch comes back whole)
+                top_up()
     except KeyboardInterrupt:
         interrupted = True
     except Exception:
@@ -285,14 +312,11 @@ def _run_locked(campaign: Campaign, out_dir, *, client, scheduler, workers, proc
         raise _lost(address) from None     # e.g. distributed's ClosedClientError from a submit
     finally:
         wall = time.perf_counter() - t0
-        prog.close()
-        store.close()
-        if own:
-            try:
-                client.close(timeout=10)
-            finally:
-                if cluster is not None:
-                    cluster.close(timeout=10)
+        with stop_deferred(drop=interrupted):     # a signal does not cut the clean-up (the table's footer) short
+            prog.close()
+            store.close()
+            if own:
+                _close_client(client, cluster)
     session = {'runs': session_runs, 'wall_s': wall, 'vehicle_seconds': session_sim_s,
                'vehicle_seconds_per_s': session_sim_s / wall if wall > 0 else None, 'engine': engine,
                'scheduler': 'local' if scheduler is None and own else address, 'workers': n_workers,

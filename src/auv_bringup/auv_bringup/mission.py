@@ -39,7 +39,7 @@ import yaml
 
 from auv_bringup.graph import NODES, RECORDER, clock_start, fixed_parameters, node_parameters
 from auv_bringup.metrics import jsonable
-from auv_msgs_py.cli_support import ArgumentParser, output_path
+from auv_msgs_py.cli_support import STOP_SIGNALS, ArgumentParser, on_stop_signal, output_path
 from auv_msgs_py.inputs import excerpt
 
 __all__ = ['run_mission', 'main_ros', 'node_parameters', 'MissionError']
@@ -181,9 +181,10 @@ def _proc_cpu_s(pid: int) -> float | None:
 # The run
 
 class _Interrupt:
-    """Ctrl-C (SIGINT) or SIGTERM while the mission runs: set :attr:`requested`; the spin loop then stops
-    between two callbacks and the mission writes what ran (no exception inside a node's callback, so no
-    traceback).  A second Ctrl-C raises ``KeyboardInterrupt`` (e.g. to abort a long planning)."""
+    """Ctrl-C (SIGINT), SIGTERM or SIGHUP (a closed terminal; ``auv_msgs_py.cli_support.STOP_SIGNALS``) while
+    the mission runs: set :attr:`requested`; the spin loop then stops between two callbacks and the mission
+    writes what ran (no exception inside a node's callback, so no traceback).  A second Ctrl-C raises
+    ``KeyboardInterrupt`` (e.g. to abort a long planning)."""
 
     def __init__(self):
         self.requested = False
@@ -192,11 +193,12 @@ class _Interrupt:
     def __enter__(self):
         import threading
         if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
+            for sig in STOP_SIGNALS:
                 self._old[sig] = signal.signal(sig, self._handle)
         return self
 
     def _handle(self, signum, frame):
+        on_stop_signal(signum)
         if self.requested and signum == signal.SIGINT:
             raise KeyboardInterrupt
         self.requested = True

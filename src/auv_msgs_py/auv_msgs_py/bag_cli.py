@@ -32,7 +32,7 @@ from pathlib import Path
 
 from auv_msgs_py.bag import BagError, BagInfo, bag_info, message_class, qos_from_rosbags, read_bag_raw, recover_bag
 from auv_msgs_py.bag import select_topics as _select
-from auv_msgs_py.cli_support import ArgumentParser, cli_main, output_path
+from auv_msgs_py.cli_support import ArgumentParser, StopSignals, cli_main, output_path
 from auv_msgs_py.inputs import excerpt
 
 __all__ = ['main', 'run', 'build_parser', 'play_bag', 'format_info']
@@ -166,16 +166,26 @@ def _cmd_info(args) -> int:
 
 def _cmd_play(args) -> int:
     import rclpy
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=None)
-    try:
-        counts = play_bag(args.bag, rate=args.rate, topics=args.topics, clock=args.clock, delay_s=args.delay,
-                          wait_for_subscribers=args.wait_for_subscribers, recover=args.recover,
-                          log=lambda s: print(s, file=sys.stderr), clock_topic=args.clock_topic)
-    except KeyboardInterrupt:
-        return 130
-    finally:
-        rclpy.try_shutdown()
+    from auv_msgs_py.topics import topic_name_problem
+    problem = topic_name_problem(args.clock_topic)
+    if problem:
+        raise BagError(f'--clock-topic {excerpt(args.clock_topic)}: {problem}')
+    # rclpy's own handlers only flag a shutdown, which a long sleep (--rate 1e-9, --delay 1000) never looks at:
+    # ours raise KeyboardInterrupt, which ends any wait at once (Ctrl-C, SIGTERM and SIGHUP alike)
+    with StopSignals():
+        try:
+            rclpy.init(args=None, signal_handler_options=SignalHandlerOptions.NO)
+            try:
+                counts = play_bag(args.bag, rate=args.rate, topics=args.topics, clock=args.clock, delay_s=args.delay,
+                                  wait_for_subscribers=args.wait_for_subscribers, recover=args.recover,
+                                  log=lambda s: print(s, file=sys.stderr), clock_topic=args.clock_topic)
+            finally:
+                rclpy.try_shutdown()
+        except KeyboardInterrupt:
+            print('auv-bag: play interrupted', file=sys.stderr)
+            return 130
     if args.json:
         print(json.dumps(counts))
     return 0

@@ -175,7 +175,7 @@ def _die_with_parent(stop: list) -> int | None:
 
 
 def run_node(factory, name: str, args=None) -> int:
-    """Console-script body shared by the nodes: build ``factory()`` and spin it until Ctrl-C or SIGTERM.
+    """Console-script body shared by the nodes: build ``factory()`` and spin it until Ctrl-C, SIGTERM or SIGHUP.
 
     rclpy's own signal handlers are off: a first signal sets a flag that the ``spin_once`` loop polls
     (an ``EventsExecutor`` spin would ignore it, TOOLCHAIN.md), so the node stops between callbacks,
@@ -186,9 +186,14 @@ def run_node(factory, name: str, args=None) -> int:
     """
     from rclpy.signals import SignalHandlerOptions
 
+    from auv_msgs_py.cli_support import STOP_SIGNALS, on_stop_signal
+
+    def _stop(signum, frame):
+        on_stop_signal(signum)
+        stop.append(signum)
+
     stop = []
-    previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: signal.signal(sig, _stop) for sig in STOP_SIGNALS}    # Ctrl-C, SIGTERM, SIGHUP alike
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # noqa: BLE001 - rclpy raises RCLError on bad --ros-args (e.g. a malformed --params-file)

@@ -37,7 +37,7 @@ from auv_msgs_py.inputs import excerpt
 
 __all__ = [
     'QosSpec', 'RELIABLE', 'LATCHED', 'CLOCK_QOS', 'DEFAULT', 'Topic', 'TOPICS',
-    'UnknownTopicError', 'get', 'by_name', 'create_publisher', 'create_subscription',
+    'UnknownTopicError', 'get', 'by_name', 'create_publisher', 'create_subscription', 'topic_name_problem',
     'FrameParameter', 'FRAME_PARAMETERS', 'declare_frame_parameters',
     'ODOM', 'WRENCH', 'PATH', 'REFERENCE', 'TWIST_REF', 'ACCEL_REF', 'POSE_REF', 'GOAL_POSE', 'MARKERS',
     'DISTURBANCE_ESTIMATE', 'SIM_DISTURBANCE', 'DIAGNOSTICS', 'CLOCK',
@@ -158,6 +158,20 @@ def by_name(name: str) -> Topic:
             return t
     raise UnknownTopicError(f'unknown topic name {excerpt(name)}; the contract has: '
                             f'{", ".join(t.name for t in TOPICS.values())}')
+
+
+def topic_name_problem(name: str) -> str | None:
+    """Why ``name`` is not a valid ROS 2 topic name (one line), or None (rclpy's own rules: ``"bad topic!!"`` and
+    ``""`` were an ``InvalidTopicNameException`` traceback of ``auv-bag play --clock-topic``)."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_topic_name import validate_topic_name
+    if not isinstance(name, str) or not name:
+        return 'a topic name must not be empty'
+    try:
+        validate_topic_name(name)
+    except InvalidTopicNameException as exc:
+        return str(exc).strip().splitlines()[0].split(": '")[0].rstrip(':') or 'not a valid topic name'
+    return None
 
 
 def create_publisher(node, key: str | Topic, **kwargs):
