@@ -113,7 +113,8 @@ def replay_controller(path, *, params_file=None, overrides=None, epoch_ns=None, 
               ('estimate', topics.DISTURBANCE_ESTIMATE))}
     for key in ('odom', 'reference'):
         if names[key] is None:
-            raise BagError(f'{path}: no {getattr(topics, key.upper()).name} topic in the bag '
+            wanted_name = '/'.join(p for p in (namespace.strip('/'), getattr(topics, key.upper()).name) if p)
+            raise BagError(f'{path}: no {wanted_name} topic in the bag '
                            f'(topics: {", ".join(sorted(info.topics))}); cannot replay the controller')
     params_file, params_source = node_parameters_file(path, 'controller_node', info, params_file)
     explicit_params = params_file is not None
@@ -145,6 +146,9 @@ def replay_controller(path, *, params_file=None, overrides=None, epoch_ns=None, 
     model, limits = vehicle.model, vehicle.limits
     world, body = p['world_frame'], p['body_frame']
 
+    if epoch_ns is not None and not (0 <= epoch_ns <= info.end_ns):
+        # core time 0 outside the bag's time: every replayed step would be at a nonsense core time
+        raise ParameterError(f'--epoch-ns {epoch_ns}: must be a stamp within the bag, 0..{info.end_ns} ns')
     if epoch_ns is None:
         log = Path(path).parent / 'controller_log.npz'
         if log.is_file():

@@ -112,7 +112,9 @@ def make_plan(scenario: Scenario, planner_overrides: dict | None = None):
 
     The time law is computed against ``limit_fraction`` x the actuator limits (module docstring).
     """
+    from auv_planner import kernels
     from auv_planner.planner import PlanningError, plan
+    kernels.settled()           # one code path for every plan of the process: bit for bit run to run
     pl = dict(scenario.planner, **(planner_overrides or {}))
     vehicle = load_vehicle(scenario.vehicle or None, scenario.actuation)
     weights = pl['weights'] if isinstance(pl['weights'], str) else tuple(pl['weights'])

@@ -122,10 +122,9 @@ def scenario_parameters(scenario, out_dir: str | Path) -> dict[str, dict]:
 def _scenario_values(sc, disturbances: str) -> dict[str, dict]:
     from auv_bringup.batch import controller_config
     from auv_controller.settings import settings_from_config
-    from auv_planner.planner import load_defaults as planner_defaults
 
-    defaults = planner_defaults()
-    pl = {k: (defaults.get(k) if v is None else v) for k, v in sc.planner.items()}   # null: planner default
+    # null steps / integrator: the planner's own choice (node values 0 / 'auto'), as the batch runner calls it
+    pl = dict(sc.planner, steps=sc.planner['steps'] or 0, integrator=sc.planner['integrator'] or 'auto')
     return {
         'planner_node': {
             'start_position': sc.start.position, 'start_rpy': sc.start.rpy,

@@ -443,6 +443,38 @@ class _StartGate:
                  'first step)')
 
 
+class _RunClock:
+    """The run's ``/clock`` under ``auv_msgs_py.clock_guard.ClockGuard``: one source (the sim), never backwards,
+    never past the run's end; :meth:`check` (in the runner's loop) raises :class:`MissionError` on the first
+    violation (the bag is then closed as failed, the folder stays incomplete).  ``subscribe``: a raw ``/clock``
+    subscription of ``node`` feeds the guard (the in-process mode; the processes mode feeds it from its own)."""
+
+    def __init__(self, sc, node, subscribe: bool = False):
+        from auv_msgs_py.clock_guard import ClockGuard
+        t0 = clock_start()
+        self.guard = ClockGuard(start_ns=int(round(t0 * 1e9)), end_ns=int(round((t0 + sc.duration) * 1e9)))
+        self.node = node
+        self._next = 0.0
+        if subscribe:
+            self.guard.attach(node)
+
+    def check(self) -> None:
+        now = time.monotonic()
+        if now >= self._next:               # the graph query at most once a wall second
+            self._next = now + 1.0
+            self.guard.poll(self.node)
+        if self.guard.error:
+            raise MissionError(f'{self.guard.error}: stopping the run (leave --domain-id out for a private domain)')
+
+
+def _monitor_node(context, executor):
+    """A node of the runner that watches the run's ``/clock`` (in-process mode)."""
+    from rclpy.node import Node
+    node = Node('mission_clock_monitor', context=context)
+    executor.add_node(node)
+    return node
+
+
 def _run_in_process(sc, out: Path, params: dict, record_bag: bool, progress: _Progress, timeout_s: float | None,
                     intr: _Interrupt, domain: MissionDomain):
     from auv_msgs_py.nodes import make_executor
@@ -478,6 +510,8 @@ def _run_in_process(sc, out: Path, params: dict, record_bag: bool, progress: _Pr
             executor.add_node(n)
         gate = _in_process_gate(bag, sim)
         stall = _StallLog()
+        clock = _RunClock(sc, monitor := _monitor_node(context, executor), subscribe=True)
+        nodes.append(monitor)
         _freeze_heap()
         loop0 = time.perf_counter()
         while not sim.finished and not intr.requested:
@@ -488,6 +522,7 @@ def _run_in_process(sc, out: Path, params: dict, record_bag: bool, progress: _Pr
                 planner.wait_for_plan(stop=lambda: intr.requested)
             progress.update(sim.sim_time)
             domain.check_alone(sim)
+            clock.check()
             _check_bag(bag)
             if gate is not None:
                 gate.poll()
@@ -566,8 +601,11 @@ def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Pro
         executor = make_executor(context)
         monitor = Node('mission_monitor', context=context, parameter_overrides=[Parameter('use_sim_time', value=True)])
 
+        clock = _RunClock(sc, monitor)
+
         def on_clock(msg):
             sim_t[0] = conversions.stamp_to_ns(msg.clock) * 1e-9 - t0
+            clock.guard.stamp(conversions.stamp_to_ns(msg.clock))
 
         planner_error = []
 
@@ -596,6 +634,10 @@ def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Pro
         stall = _StallLog()
 
         def waiting_for():
+            stopped = [n for n, p in procs.items() if p.poll() is None and _proc_state(p.pid) in ('T', 't')]
+            if stopped:
+                return (f'{", ".join(stopped)}: stopped (SIGSTOP; the run goes on when it gets SIGCONT, see '
+                        f'{logs}/)')
             if sim_t[0] <= 0.0:
                 return 'the nodes to start and the sim to publish /clock (see logs/*.log)'
             return (f'sim_node: the sim time has stood at {sim_t[0]:.2f} s (a stopped or stalled sim, or a '
@@ -612,6 +654,7 @@ def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Pro
                 loop0 = time.perf_counter()
             progress.update(sim_t[0])
             domain.check_alone(monitor)
+            clock.check()
             if planner_error:
                 from auv_planner.planner import PlanningError
                 raise PlanningError(planner_error[-1])
@@ -633,6 +676,14 @@ def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Pro
         info['wall_s_with_start'] = time.perf_counter() - wall0
         progress.update(sim_t[0], force=True)
         info['cpu_s'] = {name: _proc_cpu_s(p.pid) for name, p in procs.items()}
+        # inside the try: a node that cannot stop cleanly fails the run before the bag is labelled
+        problems = _stop_processes(procs)
+        if problems:
+            raise MissionError('; '.join(problems))
+        missing = [f for f in ('sim_log.npz', 'controller_log.npz', 'plan.json') if not (out / f).is_file()]
+        if missing:
+            raise MissionError(f'a node did not leave its log in {out}: {", ".join(missing)} missing '
+                               f'(see {logs}/)')
     finally:
         _stop_processes(procs)
         for handle in log_handles:
@@ -730,18 +781,36 @@ def _tail(path: Path, n: int = 3) -> str:
     return ' | '.join(lines[-n:])
 
 
-def _stop_processes(procs: dict, timeout_s: float = 10.0) -> None:
-    """SIGINT each child (they write their logs and exit), then wait; kill what hangs."""
-    for p in procs.values():
+def _proc_state(pid: int) -> str:
+    """The state letter of a live process (Linux ``/proc``: ``R``, ``S``, ``T`` stopped, ``t`` traced, ...)."""
+    try:
+        return Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0]
+    except (OSError, IndexError):
+        return ''
+
+
+def _stop_processes(procs: dict, timeout_s: float = 10.0) -> list[str]:
+    """SIGINT each child (they write their logs and exit), then wait; kill what hangs.  Returns one phrase per
+    node that did not stop cleanly: stopped (SIGSTOP, never continued: it cannot take SIGINT, so it is killed at
+    once), or still running ``timeout_s`` after SIGINT."""
+    problems = []
+    for name, p in procs.items():
         if p.poll() is None:
-            p.send_signal(signal.SIGINT)
+            if _proc_state(p.pid) in ('T', 't'):
+                problems.append(f'{name} (process {p.pid}) was stopped (SIGSTOP) and never continued: it answered '
+                                'nothing since and left no log; killed')
+                p.kill()
+            else:
+                p.send_signal(signal.SIGINT)
     deadline = time.monotonic() + timeout_s
-    for p in procs.values():
+    for name, p in procs.items():
         try:
             p.wait(timeout=max(deadline - time.monotonic(), 0.1))
         except subprocess.TimeoutExpired:
+            problems.append(f'{name} (process {p.pid}) did not stop within {timeout_s:g} s of SIGINT; killed')
             p.kill()
             p.wait(timeout=5)
+    return problems
 
 
 def run_mission(scenario='paper', out_dir='out/mission', processes: bool = False, record_bag: bool = True,
@@ -984,8 +1053,11 @@ def main_ros(argv=None) -> int:
     if args.seed is not None and args.seed < 0:
         print(f'auv-mission: error: --seed must be >= 0, got {args.seed}', file=sys.stderr)
         return 2
-    if not (np.isfinite(args.real_time_factor) and args.real_time_factor >= 0):
-        print(f'auv-mission: error: --real-time-factor must be >= 0, got {args.real_time_factor}', file=sys.stderr)
+    from auv_sim.node import MIN_REAL_TIME_FACTOR
+    if not (np.isfinite(args.real_time_factor) and (args.real_time_factor == 0
+                                                    or MIN_REAL_TIME_FACTOR <= args.real_time_factor <= 1000)):
+        print(f'auv-mission: error: --real-time-factor must be 0 (as fast as possible) or in '
+              f'[{MIN_REAL_TIME_FACTOR:g}, 1000], got {args.real_time_factor}', file=sys.stderr)
         return 2
     if args.timeout is not None and not (np.isfinite(args.timeout) and args.timeout > 0):
         print(f'auv-mission: error: --timeout must be > 0, got {args.timeout}', file=sys.stderr)

@@ -9,6 +9,9 @@ planner_node:
     plan_on_start: true          # plan the scenario's start -> goal at once, before the sim starts
     reference_rate: 10.0         # [Hz] of pose_ref / twist_ref / accel_ref (= 1 / sim clock_period)
     start_time: 1.0              # the initial plan's t = 0 stamp (= sim clock_start)
+    # the batch runner's deadline (auv_planner config/planner.yaml max_time): a goal plans, or fails, alike in
+    # every mode (the lockstep holds the world while it plans)
+    max_planning_time: 30.0
 controller_node:
   ros__parameters:
     use_sim_time: true

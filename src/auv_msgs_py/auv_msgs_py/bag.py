@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import itertools
 import json
 import os
 import shutil
@@ -729,6 +730,8 @@ def _recover_mcap(path: Path, file: Path) -> tuple[dict[str, TopicInfo], list, s
         finally:
             if size:
                 buf.close()
+    if not footer and not tail:                 # cut exactly between two records: still no end
+        tail = 'truncated: no footer (the writer stopped before closing it, or the file was cut)'
     if not msgs and not channels and (losses or tail):
         raise BagError(f'{path}: corrupt MCAP file {file.name} ({(losses[0]["reason"] if losses else tail)})')
     fallback = _metadata_topics(path)
@@ -755,8 +758,38 @@ def _recover_mcap(path: Path, file: Path) -> tuple[dict[str, TopicInfo], list, s
         if unknown:
             lost = -1               # a part whose message count could not be read: lost, number unknown
     if tail:
-        notes.append(tail)
+        # a truncated tail is a loss too (a complete bag cut in half was "complete, lost 0" with 40 % of it):
+        # what metadata.yaml declared for this file beyond what was read, else an unknown number
+        declared = _declared_count(path, file)
+        if declared is None:
+            lost = -1
+            notes.append(tail + '; an unknown number of messages after it lost')
+        elif declared > len(out) + max(lost, 0):
+            missing = declared - len(out) - max(lost, 0)
+            lost = -1 if lost < 0 else lost + missing
+            notes.append(f'{tail}; {missing} of the {declared} messages metadata.yaml declares lost')
+        else:
+            notes.append(tail)
     return topics, [(t, topic, data) for t, topic, data in out], '; '.join(notes), (footer and not losses, lost)
+
+
+def _declared_count(path: Path, file: Path) -> int | None:
+    """The message count ``metadata.yaml`` declares for storage ``file`` of bag ``path`` (None: none declared; a
+    killed recorder's metadata declares what it had flushed)."""
+    meta = path / 'metadata.yaml'
+    if not (path.is_dir() and meta.is_file()):
+        return None
+    try:
+        info = _metadata(meta)
+        for entry in info.get('files') or []:
+            if Path(str(entry.get('path', ''))).name == file.name and isinstance(entry.get('message_count'), int):
+                return int(entry['message_count'])
+        paths = info.get('relative_file_paths') or []
+        if len(paths) == 1 and isinstance(info.get('message_count'), int):
+            return int(info['message_count'])
+    except Exception:  # noqa: BLE001 - unreadable metadata: nothing declared
+        return None
+    return None
 
 
 def _loss_text(loss: dict, names: dict) -> str:
@@ -1080,13 +1113,31 @@ def recover_bag(src: str | os.PathLike, dst: str | os.PathLike, storage: str | N
 
 
 def topic_in_bag(info: BagInfo, contract_name: str, namespace: str = '') -> str | None:
-    """The bag's name of a contract topic (``odom`` -> ``/odom`` or ``/<namespace>/odom``), or None."""
+    """The bag's name of a contract topic (``odom`` -> ``/odom`` or ``/<namespace>/odom``), or None.
+
+    Without a namespace, the one topic of the bag that ends in the contract name (a namespaced recording); with
+    one, exactly ``/<namespace>/<name>``."""
     name = contract_name.lstrip('/')
     want = '/' + '/'.join(p for p in (namespace.strip('/'), name) if p)
     if want in info.topics:
         return want
+    if namespace.strip('/'):
+        return None                     # a namespace given is the one asked for (`--namespace /nope` was ignored)
     ends = [t for t in info.topics if t.endswith('/' + name)]
     return ends[0] if len(ends) == 1 else None
+
+
+_SCRATCH: list = []
+_SCRATCH_COUNT = itertools.count()
+
+
+def _scratch_dir() -> Path:
+    """This process's scratch folder for parameter files taken from a bag (``auv-bag replay-controller``,
+    ``plot``): one ``tempfile.TemporaryDirectory``, removed when the process ends (it left a
+    ``/tmp/auv_bag_params_*`` folder behind per call)."""
+    if not _SCRATCH:
+        _SCRATCH.append(tempfile.TemporaryDirectory(prefix='auv_bag_params_'))
+    return Path(_SCRATCH[0].name)
 
 
 def node_parameters_file(path, node_name: str, info: BagInfo | None = None, params_file=None):
@@ -1096,14 +1147,12 @@ def node_parameters_file(path, node_name: str, info: BagInfo | None = None, para
     mission); else ``<bag>/../params/<node>.yaml`` (the mission's output layout); else ``None``
     (the package defaults).
     """
-    import tempfile
-
     if params_file is not None:
         return Path(params_file), str(params_file)
     info = info or bag_info(path)
     text = info.custom_data.get(f'params/{node_name}')
     if text:
-        tmp = Path(tempfile.mkdtemp(prefix='auv_bag_params_')) / f'{node_name}.yaml'
+        tmp = _scratch_dir() / f'{node_name}.{next(_SCRATCH_COUNT)}.yaml'
         tmp.write_text(text)
         return tmp, f'bag custom_data params/{node_name}'
     beside = Path(path).resolve().parent / 'params' / f'{node_name}.yaml'

@@ -202,6 +202,7 @@ def run_node(factory, name: str, args=None) -> int:
         print(f'{name}: bad ROS arguments ({str(exc).splitlines()[0]})', file=sys.stderr)
         return 2
     node = None
+    code = 0
     parent = _die_with_parent(stop)
     try:
         node = factory()
@@ -218,6 +219,12 @@ def run_node(factory, name: str, args=None) -> int:
     except ParameterError as exc:
         print(f'{name}: {exc}', file=sys.stderr)
         return 2
+    except OSError as exc:
+        # a write that failed in a callback (a full disk under the history spill): one line and exit 1, not a
+        # traceback; what the node holds is still written on the way out if it can be
+        from auv_msgs_py.atomic import write_error_line
+        print(f'{name}: {write_error_line(exc)}; stopping', file=sys.stderr)
+        code = 1
     except KeyboardInterrupt:
         pass
     finally:
@@ -229,4 +236,4 @@ def run_node(factory, name: str, args=None) -> int:
             signal.signal(sig, handler)
         if parent is not None:
             signal.signal(signal.SIGUSR1, signal.SIG_IGN)      # stopping anyway: a late one must not kill us
-    return 0
+    return code

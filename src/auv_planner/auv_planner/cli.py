@@ -168,6 +168,7 @@ def _main(argv=None) -> int:
         if not max_time > 0.0:
             raise PlanInputError(f'--max-time: must be a positive number of seconds, got {args.max_time}')
         out_path = _out_path(args.out) if args.out else None
+        kernels.settled()       # one code path: the bits of the batch runner's plan (kernels.settled)
         try:
             result = plan(_pose(args.start_xyz, args.start_rpy_deg), _pose(args.goal_xyz, args.goal_rpy_deg),
                           weights=weights, actuation=args.actuation, steps=args.steps,

@@ -30,7 +30,7 @@ import numpy as np
 
 __all__ = ['AVAILABLE', 'INTEGRATOR_IDS', 'flow', 'flow_nodes', 'ms_evaluate', 'arrow_solve', 'apply_step',
            'conservation', 'assemble', 'lu_factor', 'lu_solve', 'orthonormalize', 'matmul', 'warm_up', 'ready',
-           'wait_compiled', 'cache_dir']
+           'wait_compiled', 'settled', 'cache_dir', 'SETTLE_S']
 
 INTEGRATOR_IDS = {'paper': 0, 'rkmk4': 1, 'split4': 2}
 _Y1 = 1.0 / (2.0 - 2.0 ** (1.0 / 3.0))
@@ -1025,6 +1025,30 @@ def ready(wait: float = 0.0) -> bool:
             _THREAD = threading.Thread(target=_warm_up_thread, name='auv_planner-numba-warm-up', daemon=True)
             _THREAD.start()
     return _READY.wait(wait) if wait > 0.0 else _READY.is_set()
+
+
+#: How long :func:`settled` waits for the kernels [s] (a cold cache compiles in ~10 s on the 2-core machine).
+SETTLE_S = 600.0
+
+
+def settled(timeout: float = SETTLE_S) -> bool:
+    """Wait until the kernels are ready (compiled, or loaded from the cache) or have failed to compile; True when
+    the compiled path is in use.
+
+    Afterwards every plan of the process runs one path.  The compiled kernels and the numpy path agree to
+    round-off, not bit for bit (``tau_unactuated_peak`` of ``paper``: 2.5e-7 relative), so a plan made while
+    the cache was still loading (:func:`ready` waits 1 s, then plans on the numpy path) gave another run's rows
+    other bits: two runs of one campaign differed in 300 of 400 rows (issue 22, item 14).  The runners whose
+    results are compared (``auv-mission --batch``, campaigns, the planner node, ``auv-plan``) call this first.
+    """
+    if not AVAILABLE:
+        return False
+    if ready():
+        return True
+    thread = _THREAD
+    if thread is not None:
+        thread.join(timeout)
+    return _READY.is_set()
 
 
 def wait_compiled(timeout: float | None = None) -> bool:

@@ -53,6 +53,7 @@ from auv_msgs_py.inputs import excerpt
 from auv_msgs_py.markers import mission_markers
 from auv_msgs_py.nodes import ConfiguredNode, run_node
 from auv_msgs_py.params import ParameterError, ParamSpec
+from auv_planner import kernels
 from auv_planner.planner import PlanningError, PlanningTimeout, plan
 from auv_planner.reference import SampledReference
 from auv_sim.vehicle import VehicleError, load_vehicle
@@ -62,6 +63,7 @@ __all__ = ['PlannerNode', 'PARAMS', 'main', 'reference_times', 'REPLAN_SERVICE']
 NODE_NAME = 'planner_node'
 REPLAN_SERVICE = '~/replan'
 HANDOFF_PERIOD_S = 0.01     # wall seconds between checks for a finished plan
+LOG_THROTTLE_S = 1.0        # wall seconds between two "planning goal" (or "dropped the plan") lines
 PATH_MARKER_PERIOD_NS = 5_000_000_000    # node time between repeats of the path and goal markers
 OUTPUT_SLICE = 2000         # points per slice of the plan's messages (deadline and cancel checked between)
 _ANGLE = 2 * math.pi
@@ -69,6 +71,10 @@ _ANGLE = 2 * math.pi
 
 def _nonempty(s: str) -> str | None:
     return None if s.strip() else 'must not be empty'
+
+
+def _steps_problem(n: int) -> str | None:
+    return 'must be 0 (the planner chooses) or at least 2' if n == 1 else None
 
 
 PARAMS = [
@@ -83,10 +89,11 @@ PARAMS = [
     ParamSpec('weights', 'double_array', 'cost weights c_i of J = int sum c_i u_i^2 (paper (9)), order u v w p q r',
               length=6, low=1e-9, high=1e9),
     ParamSpec('actuation', 'string', 'admissible twist directions', choices=('underactuated', 'full')),
-    ParamSpec('steps', 'int', 'integrator steps N on virtual time [0, 1] (paper (13))', low=2, high=1_000_000),
+    ParamSpec('steps', 'int', "integrator steps N on virtual time [0, 1] (paper (13)); 0: the planner's own choice "
+              '(as auv-plan and the batch runner without --steps)', low=0, high=1_000_000, check=_steps_problem),
     ParamSpec('integrator', 'string', "Lie group integrator of the extremals ('paper': (13), order 1; 'split4': "
-              'order 4, conserves the roll costate, underactuated with c_q = c_r only)',
-              choices=('paper', 'rkmk4', 'split4')),
+              "order 4, conserves the roll costate, underactuated with c_q = c_r only; 'auto': the planner's own "
+              'choice)', choices=('paper', 'rkmk4', 'split4', 'auto')),
     ParamSpec('time_law', 'string', 'time law s(t) (paper Step 4)', choices=('uniform', 'rest-to-rest')),
     ParamSpec('limit_fraction', 'double', 'fraction of the actuator limits the time law may use (the rest is '
               "the controller's authority)", low=1e-3, high=1.0),
@@ -231,6 +238,10 @@ class PlannerNode(ConfiguredNode):
             self.pub_markers = self.create_publisher(topics.MARKERS.type, topics.MARKERS.name, topics.MARKERS.qos)
             self.create_timer(1.0 / self.p['markers.rate'], self._publish_markers)
         self.create_timer(self.p['diagnostics_period'], self._publish_diagnostics)
+        # Before the first plan the node clock may stand still (the sim holds its first step for the plan): a
+        # failure must still reach a late subscriber (a runner in another process), so it is repeated on wall time.
+        self.create_timer(self.p['diagnostics_period'], self._diagnose_without_plan,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
 
         if not self.p['plan_on_start']:
             goal_topic = self.resolve_topic_name(topics.GOAL_POSE.name)
@@ -277,7 +288,9 @@ class PlannerNode(ConfiguredNode):
             self._pending = job
             self._lock.notify_all()
         self._handoff.reset()
-        self.get_logger().info(f'planning goal {_goal_text(job.gd)} from {_position_text(job.g0)} ({reason})')
+        # at most one line a wall second (a 1 kHz goal flood wrote 14 000 in a minute); the request number counts
+        self.get_logger().info(f'planning goal {_goal_text(job.gd)} from {_position_text(job.g0)} ({reason}; '
+                               f'request {job.seq})', throttle_duration_sec=LOG_THROTTLE_S)
         return job
 
     @property
@@ -339,14 +352,19 @@ class PlannerNode(ConfiguredNode):
         prev = job.previous
         # Replanning to the goal in force (~/replan, the same goal_pose again) continues its extremal's family.
         warm = prev if prev is not None and np.array_equal(prev.gd, job.gd) else None
-        result = plan(job.g0, job.gd, weights=tuple(p['weights']), actuation=p['actuation'], steps=p['steps'],
-                      integrator=p['integrator'], time_law=p['time_law'], model=self.model, limits=limits,
+        kernels.settled()       # the compiled kernels or none, never a mix: the batch runner's bits (kernels.settled)
+        # steps 0 / integrator 'auto': the planner's own choice, exactly as auv-plan and the batch runner call it
+        # (a scenario's null; they disagreed on 20 m ahead with yaw 180 deg, issue 22 item 13)
+        result = plan(job.g0, job.gd, weights=tuple(p['weights']), actuation=p['actuation'],
+                      steps=p['steps'] or None, integrator=None if p['integrator'] == 'auto' else p['integrator'],
+                      time_law=p['time_law'], model=self.model, limits=limits,
                       margin=p['limit_fraction'], max_time=p['max_planning_time'], cancel=job.cancel,
                       warm_start=warm)
         if not result.converged:
             raise PlanningError(f'shooting did not converge (residual {result.residual_norm:.3g})')
         traj = result.trajectory
-        if not (math.isfinite(traj.T_f) and traj.T_f > 0.0):
+        # T_f = 0 is a plan (a goal at the start pose: hold it), as auv-plan and the batch runner take it
+        if not (math.isfinite(traj.T_f) and traj.T_f >= 0.0):
             raise PlanningError(f'the time law gave T_f = {excerpt(traj.T_f)}')
         return result
 
@@ -413,7 +431,8 @@ class PlannerNode(ConfiguredNode):
                 latest = job.seq == self._seq
             if not latest:
                 self.stats['superseded'] += 1
-                self.get_logger().info(f'dropped the plan for goal {_goal_text(job.gd)}: a newer goal came')
+                self.get_logger().info(f'dropped the plan for goal {_goal_text(job.gd)}: a newer goal came '
+                                       f'({self.stats["superseded"]} so far)', throttle_duration_sec=LOG_THROTTLE_S)
                 continue
             self._applied_seq = job.seq
             if job.result is None:
@@ -568,6 +587,10 @@ class PlannerNode(ConfiguredNode):
             path=self._path_xyz if resend else None,
             disturbance=forces.get('sim_disturbance'), disturbance_estimate=forces.get('disturbance_estimate'),
             force_scale=self.p['markers.force_scale'], hull=(self.model.params.L, self.model.params.d)))
+
+    def _diagnose_without_plan(self) -> None:
+        if self.plan is None and self.stats['failures']:
+            self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
         s = self.stats

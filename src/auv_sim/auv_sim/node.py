@@ -60,6 +60,16 @@ def _nonempty(s: str) -> str | None:
     return None if s.strip() else 'must not be empty'
 
 
+#: The slowest pace [simulated s per wall s]: 1e-300 was accepted and froze the sim (a step every 1e298 s).
+MIN_REAL_TIME_FACTOR = 1e-3
+
+
+def _pace_problem(value: float) -> str | None:
+    if 0.0 < value < MIN_REAL_TIME_FACTOR:
+        return f'must be 0 (as fast as possible) or at least {MIN_REAL_TIME_FACTOR:g}, got {value:g}'
+    return None
+
+
 PARAMS = [
     ParamSpec('dt', 'double', 'plant integration step = odometry period [s]', low=DT_MIN, high=DT_MAX,
               read_only=True),
@@ -77,7 +87,8 @@ PARAMS = [
     ParamSpec('resend_period', 'double', 'while waiting for a command, re-send the odometry and clock of the '
               'current step every this many wall seconds', low=1e-3, high=10.0),
     ParamSpec('real_time_factor', 'double', 'simulated seconds per wall second (0: as fast as possible; '
-              'required > 0 without lockstep)', low=0.0, high=1000.0),
+              f'required > 0 without lockstep; else at least {MIN_REAL_TIME_FACTOR:g})', low=0.0, high=1000.0,
+              check=_pace_problem),
     ParamSpec('vehicle_file', 'string', "vehicle description YAML ('' = auv_sim config/remus100.yaml)",
               read_only=True),
     ParamSpec('actuation', 'string', 'which generalised forces the vehicle can apply', read_only=True,
