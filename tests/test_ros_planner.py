@@ -67,7 +67,7 @@ def test_rejects_invalid_parameters_at_start(ctx, name, value, needle):
 
 def test_rejects_invalid_parameters_on_set(ctx):
     node = make(ctx, plan_on_start=False)
-    for name, value in [('weights', [1.0] * 5), ('steps', 0), ('limit_fraction', 2.0), ('time_law', 'x')]:
+    for name, value in [('weights', [1.0] * 5), ('steps', 1), ('limit_fraction', 2.0), ('time_law', 'x')]:
         result = node.set_parameters([Parameter(name, value=value)])[0]
         assert not result.successful and name in result.reason
     assert node.set_parameters([Parameter('steps', value=96)])[0].successful and node.p['steps'] == 96

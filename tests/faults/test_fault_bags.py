@@ -145,3 +145,28 @@ def test_a_bag_that_starts_after_the_runs_first_step_is_labelled_incomplete(tmp_
     assert not info.complete and 'first 5.000 s were not recorded' in info.note, info.note
     r = run([PY, '-m', 'auv_bringup.bag_cli', 'info', str(bag)], 60)
     assert r.returncode == 0 and 'INCOMPLETE' in r.stdout and 'not recorded' in r.stdout, r.stdout
+
+
+@pytest.mark.parametrize('cut', ['mid-record', 'record-boundary'])
+def test_recover_of_a_complete_bag_cut_in_half_counts_the_tail_as_lost(tmp_path, cut):
+    """Issue 22, item 7: a closed bag truncated to half its size was rebuilt "(complete)" with ``lost_messages:
+    0`` while it held 1694 of 4234 messages: a truncated tail is a loss (``metadata.yaml`` says how many)."""
+    bag = tmp_path / 'b'
+    _bag(bag, custom={'run_status': 'complete'})
+    total = sum(1 for _ in read_bag_raw(bag))
+    f = bag / 'b.mcap'
+    chunks = _chunks(f)
+    off, length = chunks[len(chunks) // 2]
+    size = off + (9 + length if cut == 'record-boundary' else length // 2)
+    with open(f, 'r+b') as fh:
+        fh.truncate(size)
+    out = tmp_path / 'fixed'
+    r = run([PY, '-m', 'auv_bringup.bag_cli', 'recover', str(bag), '--out', str(out)], 60)
+    assert r.returncode == 0, r.stderr
+    info = bag_info(out)
+    kept = info.message_count
+    assert 0 < kept < total
+    assert not info.complete and info.lost_messages == total - kept, (info.lost_messages, total, kept)
+    assert f'{total - kept} of the {total} messages metadata.yaml declares lost' in info.note, info.note
+    r = run([PY, '-m', 'auv_bringup.bag_cli', 'info', str(out)], 60)
+    assert 'INCOMPLETE' in r.stdout and '(complete)' not in r.stdout, r.stdout

@@ -27,7 +27,7 @@ from auv_msgs_py.inputs import MAX_DOCUMENT_BYTES, excerpt, read_text
 __all__ = ['load_yaml', 'parse_yaml', 'YAMLLimitError', 'MAX_NODES']
 
 #: Most values (scalars, lists, mappings) a document may hold once its aliases are expanded.
-MAX_NODES = 1_000_000
+MAX_NODES = 2_000_000
 _MERGE = 'tag:yaml.org,2002:merge'
 
 
@@ -94,7 +94,7 @@ def _check_expansion(root, limit: int = MAX_NODES) -> None:
         open_.discard(key)
         total = 1 + sum(size[id(c)] for c in children)
         if total > limit:
-            raise YAMLLimitError(f'aliases expand it beyond {limit} values, the limit of a document')
+            raise YAMLLimitError(f'more than {limit} values once its aliases are expanded, the limit of a document')
         size[key] = total
 
 

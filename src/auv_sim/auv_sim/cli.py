@@ -31,7 +31,7 @@ import numpy as np
 
 from auv_msgs_py import se3
 from auv_msgs_py.atomic import WRITE_WAIT_S, OutputBusyError, OutputLock, atomic_file
-from auv_msgs_py.cli_support import cli_main, output_path
+from auv_msgs_py.cli_support import ArgumentParser, cli_main, output_path
 from auv_msgs_py.inputs import MAX_TABLE_BYTES, excerpt, read_bytes
 
 from .actuators import MODES
@@ -107,7 +107,7 @@ def read_tau_csv(path: str | Path) -> TauTable:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog='auv-simulate', description='Open-loop REMUS 100 run from a force table.')
+    p = ArgumentParser(prog='auv-simulate', description='Open-loop REMUS 100 run from a force table.')
     p.add_argument('--tau', required=True, help='CSV with columns t,X,Y,Z,K,M,N (body frame, piecewise constant)')
     p.add_argument('--duration', required=True, type=float, help='simulated time T (s)')
     p.add_argument('--dt', type=float, default=0.01, help='integration step h (s, default 0.01)')
