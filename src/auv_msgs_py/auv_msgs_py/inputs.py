@@ -20,8 +20,9 @@ __all__ = ['excerpt', 'read_bytes', 'read_text', 'MAX_DOCUMENT_BYTES', 'MAX_TABL
 #: Characters of a value shown in an error message (then ``...`` and its size).
 EXCERPT_CHARS = 80
 #: Largest YAML document read (a vehicle, scenario, campaign, disturbance or node parameters file): the
-#: shipped ones are below 20 kB; a campaign listing thousands of goals stays far below it.
-MAX_DOCUMENT_BYTES = 8 * 1024 * 1024
+#: shipped ones are below 20 kB; a campaign listing 10 000 goals is about 300 kB.  (Parsing costs about 15 s
+#: per million values on the 2-core machine, so the cap also bounds the time a bad file can take.)
+MAX_DOCUMENT_BYTES = 1024 * 1024
 #: Largest force table (``auv-simulate --tau``): about a million rows, three hours at 100 Hz.
 MAX_TABLE_BYTES = 64 * 1024 * 1024
 #: Longest one-line error a command prints (a last guard: the excerpts keep messages far shorter).

@@ -26,8 +26,9 @@ from auv_msgs_py.inputs import MAX_DOCUMENT_BYTES, excerpt, read_text
 
 __all__ = ['load_yaml', 'parse_yaml', 'YAMLLimitError', 'MAX_NODES']
 
-#: Most values (scalars, lists, mappings) a document may hold once its aliases are expanded.
-MAX_NODES = 2_000_000
+#: Most values (scalars, lists, mappings) a document may hold once its aliases are expanded (a document of
+#: ``MAX_DOCUMENT_BYTES`` holds at most about this many without aliases).
+MAX_NODES = 500_000
 _MERGE = 'tag:yaml.org,2002:merge'
 
 
