@@ -189,3 +189,44 @@ def test_a_rep105_goal_in_map_enu_is_converted_once(ctx):
     ex.shutdown()
     node.destroy_node()
     listener.destroy_node()
+
+
+def test_a_goal_flood_logs_at_most_a_line_a_second(ctx, tmp_path):
+    """Issue 22, item 15: a 1 kHz goal flood wrote a "planning goal" line per goal (14 000 in a minute); now
+    at most one a wall second, the request number counting the rest.  A real node process, its log counted."""
+    import subprocess
+    import sys
+    import time
+
+    from geometry_msgs.msg import PoseStamped
+    log = tmp_path / 'planner.log'
+    with open(log, 'w') as handle:
+        proc = subprocess.Popen([sys.executable, '-m', 'auv_planner.node', '--ros-args', '-p', 'plan_on_start:=false',
+                                 '-p', 'use_sim_time:=false'], stdout=handle, stderr=subprocess.STDOUT)
+    node = Node('goal_flood', context=ctx)
+    pub = node.create_publisher(PoseStamped, topics.GOAL_POSE.name, topics.GOAL_POSE.qos)
+    try:
+        t0 = time.monotonic()
+        while pub.get_subscription_count() == 0 and time.monotonic() - t0 < 60:
+            time.sleep(0.05)
+        assert pub.get_subscription_count() > 0, log.read_text()
+        msg = PoseStamped()
+        msg.header.frame_id = 'map_ned'
+        msg.pose.orientation.w = 1.0
+        sent, t0 = 0, time.monotonic()
+        while time.monotonic() - t0 < 3.0:
+            msg.pose.position.x = 5.0 + (sent % 7)
+            pub.publish(msg)
+            sent += 1
+            time.sleep(0.001)
+        time.sleep(1.5)
+    finally:
+        node.destroy_node()
+        proc.send_signal(2)
+        proc.wait(timeout=30)
+    text = log.read_text()
+    lines = [ln for ln in text.splitlines() if 'planning goal' in ln]
+    requests = [int(m) for m in re.findall(r'request (\d+)\)', text)]
+    assert sent > 500 and len(lines) <= 6, f'{len(lines)} "planning goal" lines for {sent} goals'
+    assert requests and max(requests) > 100, (sent, requests, text[-2000:])     # the lines count the requests
+    assert len([ln for ln in text.splitlines() if 'dropped the plan' in ln]) <= 6

@@ -15,11 +15,11 @@ import time
 import pytest
 from fault_helpers import PY, shm_clean, text, wait_for
 
-from auv_msgs_py.clock_guard import ClockGuard
 from auv_msgs_py.domain import claim_domain_id
 
 
 def test_the_guard_takes_the_sims_clock_and_refuses_a_jump_back_one_past_the_end_and_a_second_source():
+    from auv_msgs_py.clock_guard import ClockGuard
     g = ClockGuard(start_ns=1_000_000_000, end_ns=31_000_000_000)
     for t in (1_000_000_000, 1_000_000_000, 1_100_000_000, 25_000_000_000, 31_000_000_000, 31_500_000_000):
         g.stamp(t)                                     # resends repeat a time; dropped samples skip ahead

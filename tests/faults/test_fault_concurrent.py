@@ -17,8 +17,6 @@ import time
 import yaml
 from fault_helpers import BIN, one_line, run, wait_for
 
-from auv_msgs_py.atomic import WRITE_WAIT_S, OutputLock
-
 ENV = dict(os.environ, MPLBACKEND='Agg')
 
 
@@ -53,6 +51,7 @@ def test_a_second_campaign_into_the_same_folder_is_refused_and_the_first_complet
 
 
 def test_the_one_file_writers_wait_for_the_folder_lock_then_refuse_in_one_line(tmp_path):
+    from auv_msgs_py.atomic import WRITE_WAIT_S, OutputLock
     tau = tmp_path / 'tau.csv'
     tau.write_text('t,X,Y,Z,K,M,N\n0,1,0,0,0,0,0\n')
     folder = tmp_path / 'shared'
@@ -86,7 +85,7 @@ def test_the_one_file_writers_wait_for_the_folder_lock_then_refuse_in_one_line(t
 
 def test_a_ros_mission_holds_its_folder_for_the_whole_run(tmp_path):
     from auv_bringup.mission import RUN_ENTRIES, _open_run_folder
-    from auv_msgs_py.atomic import OutputBusyError
+    from auv_msgs_py.atomic import OutputBusyError, OutputLock
     out = tmp_path / 'm'
     folder = _open_run_folder(out, overwrite=False)
     try:

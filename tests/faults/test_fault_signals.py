@@ -64,17 +64,23 @@ def test_campaign_workers_are_bounded_by_the_cores(tmp_path):
     assert not (tmp_path / 'o').exists()
 
 
-@pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGHUP])
-def test_a_campaign_stops_within_seconds_of_sigterm_or_sighup_and_resumes(tmp_path, sig):
+@pytest.mark.parametrize('when', ['starting', 'running'])   # (SIGINT, SIGHUP: the same handler, test_cli_support.py)
+def test_a_campaign_stops_within_seconds_of_sigterm(tmp_path, when):
+    """SIGTERM while the local cluster starts (it was cut in half: a traceback at exit) or while runs come
+    back: exit 130 within seconds, one line, the finished runs kept."""
     path, out = _campaign(tmp_path), tmp_path / 'out'
     cmd = [f'{BIN}/auv-campaign', str(path), '--out', str(out), '--workers', '2', '--no-figures', '--no-progress']
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV,
                          start_new_session=True)
     try:
         journal = out / 'runs.jsonl'
-        assert wait_for(lambda: journal.exists() and journal.read_bytes().count(b'\n') >= 3, 90), 'no run finished'
+        if when == 'starting':           # the folder is claimed just before the cluster starts
+            assert wait_for(lambda: (out / 'campaign.json').exists(), 90), 'the campaign never started'
+            time.sleep(0.3)
+        else:
+            assert wait_for(lambda: journal.exists() and journal.read_bytes().count(b'\n') >= 3, 90), 'no run'
         t0 = time.monotonic()
-        p.send_signal(sig)
+        p.send_signal(signal.SIGTERM)
         _, err = p.communicate(timeout=30)
         stopped = time.monotonic() - t0
     finally:
@@ -87,9 +93,11 @@ def test_a_campaign_stops_within_seconds_of_sigterm_or_sighup_and_resumes(tmp_pa
     assert len(lines) == 1 and 'interrupted' in lines[0], err
     time.sleep(1.0)
     assert [c for c in child_pids(p.pid) if alive(c)] == []
-    assert (out / 'runs.parquet').exists()
-    done = [json.loads(x)['run'] for x in (out / 'runs.jsonl').read_text().splitlines() if x.strip()]
-    assert len(done) == len(set(done)) and 3 <= len(done) < 200
+    done = [json.loads(x)['run'] for x in (out / 'runs.jsonl').read_text().splitlines() if x.strip()] \
+        if (out / 'runs.jsonl').exists() else []
+    assert len(done) == len(set(done)) and len(done) < 200
+    if when == 'running':
+        assert (out / 'runs.parquet').exists() and len(done) >= 3
 
 
 def _wait_for_run(log, proc, what='mission: 10%', timeout=90):
