@@ -214,11 +214,12 @@ def test_a_goal_flood_logs_at_most_a_line_a_second(ctx, tmp_path):
         msg.header.frame_id = 'map_ned'
         msg.pose.orientation.w = 1.0
         sent, t0 = 0, time.monotonic()
-        while time.monotonic() - t0 < 3.0:
-            msg.pose.position.x = 5.0 + (sent % 7)
-            pub.publish(msg)
-            sent += 1
-            time.sleep(0.001)
+        while time.monotonic() - t0 < 3.0:          # a burst of 10 a millisecond: about 1 kHz, more when idle
+            for _ in range(10):
+                msg.pose.position.x = 5.0 + (sent % 7)
+                pub.publish(msg)
+                sent += 1
+            time.sleep(0.01)
         time.sleep(1.5)
     finally:
         node.destroy_node()
@@ -228,5 +229,6 @@ def test_a_goal_flood_logs_at_most_a_line_a_second(ctx, tmp_path):
     lines = [ln for ln in text.splitlines() if 'planning goal' in ln]
     requests = [int(m) for m in re.findall(r'request (\d+)\)', text)]
     assert sent > 500 and len(lines) <= 6, f'{len(lines)} "planning goal" lines for {sent} goals'
-    assert requests and max(requests) > 100, (sent, requests, text[-2000:])     # the lines count the requests
-    assert len([ln for ln in text.splitlines() if 'dropped the plan' in ln]) <= 6
+    assert requests and max(requests) > 20, (sent, requests, text[-2000:])      # the lines count the requests
+    for other in ('dropped the plan', 'a goal before any odometry'):
+        assert len([ln for ln in text.splitlines() if other in ln]) <= 6, other

@@ -47,8 +47,8 @@ def test_a_goal_at_the_start_pose_is_planned_in_every_mode(tmp_path, processes):
     ros = run([PY, '-m', 'auv_bringup.mission', '--scenario', str(path), '--no-progress', '--no-figures', '--json',
                '--out', str(out)] + (['--processes'] if processes else []), 150)
     assert ros.returncode == 0, ros.stderr[-3000:]
-    # no minute of "waiting" lines (39 of them before the exit 1): at most a few while the processes start
-    assert ros.stderr.count('mission: waiting') <= 4, ros.stderr[-3000:]
+    # the sim was released (before: 39 "waiting" lines for 60 s, then "is a node not starting?", exit 1)
+    assert 'did not match' not in ros.stderr and 'planning failed' not in ros.stderr, ros.stderr[-3000:]
     b, r = json.loads(batch.stdout), json.loads(ros.stdout.strip().splitlines()[-1])
     assert b['T_f'] == r['T_f'] == 0.0
     assert abs(b['final_position_error_m'] - r['final_position_error_m']) < 1e-6, (b, r)

@@ -635,11 +635,11 @@ def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Pro
 
         def waiting_for():
             stopped = [n for n, p in procs.items() if p.poll() is None and _proc_state(p.pid) in ('T', 't')]
-            if stopped:
-                return (f'{", ".join(stopped)}: stopped (SIGSTOP; the run goes on when it gets SIGCONT, see '
-                        f'{logs}/)')
             if sim_t[0] <= 0.0:
                 return 'the nodes to start and the sim to publish /clock (see logs/*.log)'
+            if stopped:           # named: the run goes on when it gets SIGCONT
+                return (f'sim_node: the sim time has stood at {sim_t[0]:.2f} s: {", ".join(stopped)} '
+                        f'{"is" if len(stopped) == 1 else "are"} stopped (SIGSTOP; see {logs}/)')
             return (f'sim_node: the sim time has stood at {sim_t[0]:.2f} s (a stopped or stalled sim, or a '
                     f'controller that does not answer? see {logs / "sim_node.log"})')
         sim_log = out / 'sim_log.npz'

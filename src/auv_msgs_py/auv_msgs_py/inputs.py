@@ -15,10 +15,13 @@ import reprlib
 from pathlib import Path
 
 __all__ = ['excerpt', 'read_bytes', 'read_text', 'MAX_DOCUMENT_BYTES', 'MAX_TABLE_BYTES', 'EXCERPT_CHARS',
+           'EXCERPT_STRING_CHARS',
            'size_text', 'one_line']
 
-#: Characters of a value shown in an error message (then ``...`` and its size).
+#: Characters of a value shown in an error message (then ``...`` and its size); a string (a file name, a
+#: topic) is shown whole up to ``EXCERPT_STRING_CHARS``.
 EXCERPT_CHARS = 80
+EXCERPT_STRING_CHARS = 300
 #: Largest YAML document read (a vehicle, scenario, campaign, disturbance or node parameters file): the
 #: shipped ones are below 20 kB; a campaign listing 10 000 goals is about 300 kB.  (Parsing costs about 15 s
 #: per million values on the 2-core machine, so the cap also bounds the time a bad file can take.)
@@ -32,17 +35,20 @@ _REPR = reprlib.Repr()
 _REPR.maxlevel = 3
 _REPR.maxlist = _REPR.maxtuple = _REPR.maxset = _REPR.maxfrozenset = _REPR.maxdeque = _REPR.maxarray = 8
 _REPR.maxdict = 6
-_REPR.maxstring = 60
+_REPR.maxstring = EXCERPT_STRING_CHARS
 _REPR.maxlong = 40
 _REPR.maxother = 60
 
 
-def excerpt(value, limit: int = EXCERPT_CHARS) -> str:
+def excerpt(value, limit: int | None = None) -> str:
     """``repr(value)`` when it is short, else its first ``limit`` characters, ``...`` and its size.
 
-    Bounded in time and memory whatever the value (nested containers are walked to depth 3, at most 8
-    items each): an error never builds the ``repr`` of a million-element list, or of an alias bomb.
+    ``limit``: :data:`EXCERPT_CHARS`, or :data:`EXCERPT_STRING_CHARS` for a string.  Bounded in time and
+    memory whatever the value (nested containers are walked to depth 3, at most 8 items each, strings in them
+    cut too): an error never builds the ``repr`` of a million-element list, or of an alias bomb.
     """
+    if limit is None:
+        limit = EXCERPT_STRING_CHARS + 2 if isinstance(value, (str, bytes)) else EXCERPT_CHARS
     try:
         text = _REPR.repr(value)
     except Exception:  # noqa: BLE001 - a value whose repr fails is still named

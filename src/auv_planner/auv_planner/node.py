@@ -273,7 +273,8 @@ class PlannerNode(ConfiguredNode):
             if latest is not None:
                 g0, start_ns = latest
             else:
-                self.get_logger().warning('a goal before any odometry: planning from the start parameters')
+                self.get_logger().warning('a goal before any odometry: planning from the start parameters',
+                                          throttle_duration_sec=LOG_THROTTLE_S)
                 g0 = se3.make_pose(se3.rpy_to_rotmat(np.array(self.p['start_rpy'])),
                                    np.array(self.p['start_position']))
                 start_ns = self.get_clock().now().nanoseconds
