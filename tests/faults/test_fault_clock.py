@@ -48,15 +48,18 @@ def test_a_foreign_clock_that_jumps_ends_the_run_in_one_line_and_the_bag_says_fa
     from auv_msgs_py import topics
     from auv_msgs_py.bag import bag_info
 
-    with claim_domain_id() as free:
-        n = free.domain_id
     out, log = tmp_path / 'run', tmp_path / 'mission.log'
-    handle = open(log, 'w')
-    proc = subprocess.Popen(['timeout', '-k', '5', '150', PY, '-m', 'auv_bringup.mission', '--scenario', 'calm',
-                             '--duration', '30', '--real-time-factor', '1', '--no-figures', '--domain-id', str(n),
-                             '--out', str(out)] + (['--processes'] if processes else []),
-                            stdout=handle, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
-    handle.close()
+    for _attempt in range(5):        # a free id can be claimed by another process between our release and its claim
+        with claim_domain_id() as free:
+            n = free.domain_id
+        handle = open(log, 'w')
+        proc = subprocess.Popen(['timeout', '-k', '5', '150', PY, '-m', 'auv_bringup.mission', '--scenario', 'calm',
+                                 '--duration', '30', '--real-time-factor', '1', '--no-figures', '--domain-id', str(n),
+                                 '--out', str(out)] + (['--processes'] if processes else []),
+                                stdout=handle, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        handle.close()
+        if not wait_for(lambda p=proc: p.poll() is not None and 'is in use by' in text(log), 3.0):
+            break
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=n, signal_handler_options=SignalHandlerOptions.NO)
     try:
