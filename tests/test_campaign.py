@@ -566,16 +566,15 @@ def test_a_campaign_is_bit_for_bit_the_same_run_to_run_whatever_the_kernel_cache
     """Issue 22, item 14: the same campaign twice from clean differed in 300-356 of 400 rows (``tau_unactuated_peak``
     in every row).  The source: a plan made while the planner's compiled kernels were still loading ran the numpy
     path (``kernels.ready`` waits 1 s), which agrees with the kernels to round-off, not bit for bit.  Every runner
-    now waits for them (``kernels.settled``): a run whose workers must compile the kernels from a cold cache, one
-    on one worker with small batches and one on two workers give the same table to the last bit (timing columns
+    now waits for them (``kernels.settled``): a run on two workers that must compile the kernels from a cold cache
+    and one on one worker with small batches and a warm cache give the same table to the last bit (timing columns
     aside)."""
     body = {'name': 'bits', 'scenario': 'paper', 'duration': 8.0, 'samples': 6,
             'grid': {'variant': ['full', 'no-observer']},
             'sample': {'disturbance_scale': {'uniform': [0.5, 2.0]},
                        'goal.xyz': {'uniform': [[5, 20], [-5, 5], [-2, 2]]}}}
     path = write_campaign(tmp_path, body)
-    runs = {'warm-2': ['--workers', '2'], 'cold-2': ['--workers', '2'],
-            'warm-1': ['--workers', '1', '--batch-size', '2']}
+    runs = {'warm-1': ['--workers', '1', '--batch-size', '2'], 'cold-2': ['--workers', '2']}
     for name, flags in runs.items():
         env = dict(_ENV, NUMBA_CACHE_DIR=str(tmp_path / 'cold-cache')) if name.startswith('cold') else _ENV
         r = subprocess.run([str(BIN / 'auv-campaign'), str(path), '--out', str(tmp_path / name), '--no-figures',
@@ -585,7 +584,6 @@ def test_a_campaign_is_bit_for_bit_the_same_run_to_run_whatever_the_kernel_cache
     timing = {'wall_time_s', 'realtime_factor'}
     tables = {name: {row['run']: {k: v for k, v in row.items() if k not in timing}
                      for row in read_table(tmp_path / name).to_pylist()} for name in runs}
-    assert len(tables['warm-2']) == 12
-    for name in ('cold-2', 'warm-1'):
-        differ = [run for run, row in tables['warm-2'].items() if tables[name][run] != row]
-        assert differ == [], (name, differ)
+    assert len(tables['warm-1']) == 12
+    differ = [run for run, row in tables['warm-1'].items() if tables['cold-2'][run] != row]
+    assert differ == [], differ

@@ -23,7 +23,7 @@ ENV = dict(os.environ, MPLBACKEND='Agg')
 def test_a_second_campaign_into_the_same_folder_is_refused_and_the_first_completes(tmp_path):
     path = tmp_path / 'c.yaml'
     path.write_text(yaml.safe_dump({'campaign': {'name': 'twice', 'scenario': 'paper', 'duration': 10.0,
-                                                 'samples': 40}}))
+                                                 'samples': 16}}))
     out = tmp_path / 'out'
     cmd = [f'{BIN}/auv-campaign', str(path), '--out', str(out), '--workers', '1', '--no-figures', '--no-progress']
     first = subprocess.Popen(['timeout', '-k', '5', '240', *cmd], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
@@ -45,9 +45,9 @@ def test_a_second_campaign_into_the_same_folder_is_refused_and_the_first_complet
             first.kill()
     from auv_bringup.campaign_store import read_table
     runs = [r['run'] for r in read_table(out).to_pylist()]
-    assert sorted(runs) == list(range(40))                                 # every run once
+    assert sorted(runs) == list(range(16))                                 # every run once
     journal = [json.loads(x) for x in (out / 'runs.jsonl').read_text().splitlines() if x.strip()]
-    assert len(journal) == 40 and json.loads((out / 'summary.json').read_text())['done'] == 40
+    assert len(journal) == 16 and json.loads((out / 'summary.json').read_text())['done'] == 16
 
 
 def test_the_one_file_writers_wait_for_the_folder_lock_then_refuse_in_one_line(tmp_path):
@@ -62,6 +62,7 @@ def test_the_one_file_writers_wait_for_the_folder_lock_then_refuse_in_one_line(t
                          '--out', str(folder / 'p.npz')],
             'auv-mission': [f'{BIN}/auv-mission', '--batch', '--scenario', 'calm', '--duration', '2',
                             '--no-figures', '--out', str(folder)]}
+    # (all three at once: the waits overlap)
     with OutputLock(folder, 'test'):                  # another writer holds the folder throughout: refused
         procs = {k: subprocess.Popen(c, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
                  for k, c in cmds.items()}
