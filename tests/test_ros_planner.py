@@ -232,3 +232,14 @@ def test_a_goal_flood_logs_at_most_a_line_a_second(ctx, tmp_path):
     assert requests and max(requests) > 20, (sent, requests, text[-2000:])      # the lines count the requests
     for other in ('dropped the plan', 'a goal before any odometry'):
         assert len([ln for ln in text.splitlines() if other in ln]) <= 6, other
+
+
+def test_a_plan_too_long_to_publish_is_a_failed_plan_before_anything_is_allocated(ctx, monkeypatch):
+    """Issue 22, item 11: a near-zero thrust limit gave T_f = 6.3e11 s, and the node tried to allocate 91 TiB
+    of reference; now the plan fails in one line naming T_f, before any allocation."""
+    monkeypatch.setattr(planner_node, 'MAX_REFERENCE_POINTS', 100)      # 100 points = 5 s at 0.05 s
+    node = make(ctx, plan_on_start=False, reference_dt=0.05)
+    ok = node.replan(np.eye(4), se3.make_pose(np.eye(3), np.array([20.0, 0.0, 0.0])), 1_000_000_000)
+    assert not ok and node.plan is None
+    assert 'points of planner/reference' in node.stats['last_error'] and 'T_f = ' in node.stats['last_error']
+    node.destroy_node()

@@ -63,6 +63,7 @@ __all__ = ['PlannerNode', 'PARAMS', 'main', 'reference_times', 'REPLAN_SERVICE']
 NODE_NAME = 'planner_node'
 REPLAN_SERVICE = '~/replan'
 HANDOFF_PERIOD_S = 0.01     # wall seconds between checks for a finished plan
+MAX_REFERENCE_POINTS = 2e7    # points of one planner/reference (2 GB of poses): beyond, the plan is refused
 LOG_THROTTLE_S = 1.0        # wall seconds between two "planning goal" (or "dropped the plan") lines
 PATH_MARKER_PERIOD_NS = 5_000_000_000    # node time between repeats of the path and goal markers
 OUTPUT_SLICE = 2000         # points per slice of the plan's messages (deadline and cancel checked between)
@@ -388,6 +389,10 @@ class PlannerNode(ConfiguredNode):
                                       'were built by then', now - job.started, result.residual_norm)
 
         stamp = conversions.time_from_ns(job.start_ns)
+        n_points = traj.T_f / p['reference_dt']
+        if n_points > MAX_REFERENCE_POINTS:       # before any allocation (a near-zero thrust limit: 91 TiB)
+            raise PlanningError(f'the plan lasts T_f = {traj.T_f:.6g} s: {n_points:.3g} points of planner/reference at '
+                                f'reference_dt = {p["reference_dt"]:g} s, more than {MAX_REFERENCE_POINTS:g}')
         t = reference_times(traj.T_f, p['reference_dt'])
         g, V, V_dot = np.empty((len(t), 4, 4)), np.empty((len(t), 6)), np.empty((len(t), 6))
         points = []
