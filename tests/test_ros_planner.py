@@ -67,7 +67,7 @@ def test_rejects_invalid_parameters_at_start(ctx, name, value, needle):
 
 def test_rejects_invalid_parameters_on_set(ctx):
     node = make(ctx, plan_on_start=False)
-    for name, value in [('weights', [1.0] * 5), ('steps', 0), ('limit_fraction', 2.0), ('time_law', 'x')]:
+    for name, value in [('weights', [1.0] * 5), ('steps', 1), ('limit_fraction', 2.0), ('time_law', 'x')]:
         result = node.set_parameters([Parameter(name, value=value)])[0]
         assert not result.successful and name in result.reason
     assert node.set_parameters([Parameter('steps', value=96)])[0].successful and node.p['steps'] == 96
@@ -189,3 +189,57 @@ def test_a_rep105_goal_in_map_enu_is_converted_once(ctx):
     ex.shutdown()
     node.destroy_node()
     listener.destroy_node()
+
+
+def test_a_goal_flood_logs_at_most_a_line_a_second(ctx, tmp_path):
+    """Issue 22, item 15: a 1 kHz goal flood wrote a "planning goal" line per goal (14 000 in a minute); now
+    at most one a wall second, the request number counting the rest.  A real node process, its log counted."""
+    import subprocess
+    import sys
+    import time
+
+    from geometry_msgs.msg import PoseStamped
+    log = tmp_path / 'planner.log'
+    with open(log, 'w') as handle:
+        proc = subprocess.Popen([sys.executable, '-m', 'auv_planner.node', '--ros-args', '-p', 'plan_on_start:=false',
+                                 '-p', 'use_sim_time:=false'], stdout=handle, stderr=subprocess.STDOUT)
+    node = Node('goal_flood', context=ctx)
+    pub = node.create_publisher(PoseStamped, topics.GOAL_POSE.name, topics.GOAL_POSE.qos)
+    try:
+        t0 = time.monotonic()
+        while pub.get_subscription_count() == 0 and time.monotonic() - t0 < 60:
+            time.sleep(0.05)
+        assert pub.get_subscription_count() > 0, log.read_text()
+        msg = PoseStamped()
+        msg.header.frame_id = 'map_ned'
+        msg.pose.orientation.w = 1.0
+        sent, t0 = 0, time.monotonic()
+        while time.monotonic() - t0 < 3.0:          # a burst of 10 a millisecond: about 1 kHz, more when idle
+            for _ in range(10):
+                msg.pose.position.x = 5.0 + (sent % 7)
+                pub.publish(msg)
+                sent += 1
+            time.sleep(0.01)
+        time.sleep(1.5)
+    finally:
+        node.destroy_node()
+        proc.send_signal(2)
+        proc.wait(timeout=30)
+    text = log.read_text()
+    lines = [ln for ln in text.splitlines() if 'planning goal' in ln]
+    requests = [int(m) for m in re.findall(r'request (\d+)\)', text)]
+    assert sent > 500 and len(lines) <= 6, f'{len(lines)} "planning goal" lines for {sent} goals'
+    assert requests and max(requests) > 20, (sent, requests, text[-2000:])      # the lines count the requests
+    for other in ('dropped the plan', 'a goal before any odometry'):
+        assert len([ln for ln in text.splitlines() if other in ln]) <= 6, other
+
+
+def test_a_plan_too_long_to_publish_is_a_failed_plan_before_anything_is_allocated(ctx, monkeypatch):
+    """Issue 22, item 11: a near-zero thrust limit gave T_f = 6.3e11 s, and the node tried to allocate 91 TiB
+    of reference; now the plan fails in one line naming T_f, before any allocation."""
+    monkeypatch.setattr(planner_node, 'MAX_REFERENCE_POINTS', 100)      # 100 points = 5 s at 0.05 s
+    node = make(ctx, plan_on_start=False, reference_dt=0.05)
+    ok = node.replan(np.eye(4), se3.make_pose(np.eye(3), np.array([20.0, 0.0, 0.0])), 1_000_000_000)
+    assert not ok and node.plan is None
+    assert 'points of planner/reference' in node.stats['last_error'] and 'T_f = ' in node.stats['last_error']
+    node.destroy_node()

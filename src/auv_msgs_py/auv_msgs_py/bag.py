@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import itertools
 import json
 import os
 import shutil
@@ -39,6 +40,8 @@ from typing import Any
 from zlib import crc32
 
 import yaml
+
+from auv_msgs_py.inputs import excerpt
 
 __all__ = ['BagError', 'BagRecorder', 'BagInfo', 'TopicInfo', 'read_bag', 'read_bag_raw', 'bag_info',
            'recover_bag', 'select_topics', 'normalize_type', 'message_class', 'type_hash', 'qos_to_rosbags',
@@ -62,13 +65,13 @@ def normalize_type(msgtype: Any) -> str:
         pkg = msgtype.__module__.split('.')[0]
         return f'{pkg}/msg/{msgtype.__name__}'
     if not isinstance(msgtype, str):
-        raise BagError(f'message type must be a string like "nav_msgs/msg/Odometry" or a class, got {msgtype!r}')
+        raise BagError(f'message type must be a string like "nav_msgs/msg/Odometry" or a class, got {excerpt(msgtype)}')
     parts = msgtype.strip('/').split('/')
     if len(parts) == 2 and all(parts):
         return f'{parts[0]}/msg/{parts[1]}'
     if len(parts) == 3 and all(parts) and parts[1] == 'msg':
         return '/'.join(parts)
-    raise BagError(f'message type {msgtype!r} is not of the form "pkg/msg/Name"')
+    raise BagError(f'message type {excerpt(msgtype)} is not of the form "pkg/msg/Name"')
 
 
 @cache
@@ -78,7 +81,7 @@ def message_class(msgtype: str):
     try:
         return getattr(importlib.import_module(f'{pkg}.msg'), name)
     except (ImportError, AttributeError):
-        raise BagError(f'message type {msgtype!r} is not installed (no {pkg}.msg.{name})') from None
+        raise BagError(f'message type {excerpt(msgtype)} is not installed (no {pkg}.msg.{name})') from None
 
 
 @lru_cache(maxsize=1)
@@ -123,7 +126,7 @@ def type_hash(msgtype: str) -> str:
     try:
         return _typestore().hash_rihs01(msgtype)
     except Exception as exc:  # rosbags raises its own TypesysError subclasses
-        raise BagError(f'no type description for {msgtype!r}: {exc}') from None
+        raise BagError(f'no type description for {excerpt(msgtype)}: {exc}') from None
 
 
 @cache
@@ -131,7 +134,7 @@ def _msgdef(msgtype: str) -> str:
     try:
         return _typestore().generate_msgdef(msgtype, ros_version=2)[0]
     except Exception as exc:  # noqa: BLE001 - any typestore failure means "unknown type"
-        raise BagError(f'no message definition for {msgtype!r} in the Jazzy type store: {exc}') from None
+        raise BagError(f'no message definition for {excerpt(msgtype)} in the Jazzy type store: {exc}') from None
 
 
 def _qos_time(duration) -> Any:
@@ -149,7 +152,7 @@ def qos_to_rosbags(profile=None):
     if profile is None:
         profile = QoSProfile(depth=10)
     if not isinstance(profile, QoSProfile):
-        raise BagError(f'qos_profile must be an rclpy QoSProfile, got {profile!r}')
+        raise BagError(f'qos_profile must be an rclpy QoSProfile, got {excerpt(profile)}')
     return Qos(history=QosHistory[profile.history.name], depth=int(profile.depth),
                reliability=QosReliability[profile.reliability.name],
                durability=QosDurability[profile.durability.name],
@@ -240,9 +243,9 @@ class BagRecorder:
     def __init__(self, path: str | os.PathLike, storage: str = 'mcap', *, flush_period_s: float = 1.0,
                  fsync: bool = False):
         if storage not in STORAGES:
-            raise BagError(f'storage: {storage!r} is not one of {", ".join(STORAGES)}')
+            raise BagError(f'storage: {excerpt(storage)} is not one of {", ".join(STORAGES)}')
         if not (isinstance(flush_period_s, (int, float)) and 0 < flush_period_s < float('inf')):
-            raise BagError(f'flush_period_s: must be a positive number of seconds, got {flush_period_s!r}')
+            raise BagError(f'flush_period_s: must be a positive number of seconds, got {excerpt(flush_period_s)}')
         self.path = Path(path)
         if self.path.exists():
             raise BagError(f'{self.path}: already exists (a bag is never overwritten)')
@@ -270,7 +273,7 @@ class BagRecorder:
     def add_topic(self, name: str, msgtype: Any, qos_profile=None) -> None:
         """Register topic ``name`` of ``msgtype`` offered with ``qos_profile`` (rclpy ``QoSProfile``)."""
         if not isinstance(name, str) or not name:
-            raise BagError(f'topic name must be a non-empty string, got {name!r}')
+            raise BagError(f'topic name must be a non-empty string, got {excerpt(name)}')
         msgtype = normalize_type(msgtype)
         with self._lock:
             self._check_open()
@@ -291,7 +294,7 @@ class BagRecorder:
         """Append ``msg`` (an rclpy message of the topic's type, or its CDR bytes) at ``t_ns``."""
         conn = self._conns.get(topic)
         if conn is None:
-            raise BagError(f'topic {topic!r} was not added to bag {self.path} '
+            raise BagError(f'topic {excerpt(topic)} was not added to bag {self.path} '
                            f'(known: {", ".join(self._conns) or "none"})')
         if isinstance(msg, (bytes, bytearray, memoryview)):
             data = bytes(msg)
@@ -304,9 +307,9 @@ class BagRecorder:
             try:
                 t_ns = int(t_ns)
             except (TypeError, ValueError):
-                raise BagError(f'topic {topic}: t_ns must be a non-negative integer, got {t_ns!r}') from None
+                raise BagError(f'topic {topic}: t_ns must be a non-negative integer, got {excerpt(t_ns)}') from None
             if t_ns < 0:
-                raise BagError(f'topic {topic}: t_ns must be a non-negative integer, got {t_ns!r}')
+                raise BagError(f'topic {topic}: t_ns must be a non-negative integer, got {excerpt(t_ns)}')
         with self._lock:
             self._check_open()
             try:
@@ -379,7 +382,7 @@ class BagRecorder:
     def set_custom_data(self, key: str, value: str) -> None:
         """Store ``key: value`` (strings) in ``metadata.yaml``'s ``custom_data`` (and the MCAP metadata)."""
         if not isinstance(key, str) or not isinstance(value, str):
-            raise BagError(f'custom data must be string: string, got {key!r}: {type(value).__name__}')
+            raise BagError(f'custom data must be string: string, got {excerpt(key)}: {type(value).__name__}')
         with self._lock:
             self._check_open()
             self._writer.set_custom_data(key, value)
@@ -497,6 +500,12 @@ class _Opened:
     messages: Any  # callable(topics: set[str] | None) -> iterator of (topic, t_ns, bytes)
 
 
+def _metadata(meta: Path) -> dict:
+    """``rosbag2_bagfile_information`` of a ``metadata.yaml`` (the suite's bounded YAML reader)."""
+    from auv_msgs_py.yaml_files import load_yaml
+    return load_yaml(meta, 'rosbag2 metadata file', BagError)['rosbag2_bagfile_information']
+
+
 def _storage_file(path: Path) -> tuple[str, list[Path], bool]:
     """(storage id, storage files, compressed) of a bag directory or a bare ``.mcap`` / ``.db3`` file."""
     if not path.exists():
@@ -509,15 +518,17 @@ def _storage_file(path: Path) -> tuple[str, list[Path], bool]:
     meta = path / 'metadata.yaml'
     if meta.is_file():
         try:
-            info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+            info = _metadata(meta)
             storage = info['storage_identifier']
             files = [path / Path(p).name for p in info['relative_file_paths']]
             compressed = bool(info.get('compression_mode')) and str(info.get('compression_mode')).lower() != 'none'
+        except BagError:
+            raise
         except Exception as exc:  # noqa: BLE001 - yaml errors, wrong layout
             raise BagError(f'{meta}: not a rosbag2 metadata file ({type(exc).__name__}: {exc})'.splitlines()[0]) \
                 from None
         if storage not in STORAGES:
-            raise BagError(f'{path}: storage {storage!r} is not supported (only {", ".join(STORAGES)})')
+            raise BagError(f'{path}: storage {excerpt(storage)} is not supported (only {", ".join(STORAGES)})')
         if not files:
             raise BagError(f'{path}: metadata.yaml lists no storage file')
         missing = [f.name for f in files if not f.is_file()]
@@ -719,6 +730,8 @@ def _recover_mcap(path: Path, file: Path) -> tuple[dict[str, TopicInfo], list, s
         finally:
             if size:
                 buf.close()
+    if not footer and not tail:                 # cut exactly between two records: still no end
+        tail = 'truncated: no footer (the writer stopped before closing it, or the file was cut)'
     if not msgs and not channels and (losses or tail):
         raise BagError(f'{path}: corrupt MCAP file {file.name} ({(losses[0]["reason"] if losses else tail)})')
     fallback = _metadata_topics(path)
@@ -745,8 +758,38 @@ def _recover_mcap(path: Path, file: Path) -> tuple[dict[str, TopicInfo], list, s
         if unknown:
             lost = -1               # a part whose message count could not be read: lost, number unknown
     if tail:
-        notes.append(tail)
+        # a truncated tail is a loss too (a complete bag cut in half was "complete, lost 0" with 40 % of it):
+        # what metadata.yaml declared for this file beyond what was read, else an unknown number
+        declared = _declared_count(path, file)
+        if declared is None:
+            lost = -1
+            notes.append(tail + '; an unknown number of messages after it lost')
+        elif declared > len(out) + max(lost, 0):
+            missing = declared - len(out) - max(lost, 0)
+            lost = -1 if lost < 0 else lost + missing
+            notes.append(f'{tail}; {missing} of the {declared} messages metadata.yaml declares lost')
+        else:
+            notes.append(tail)
     return topics, [(t, topic, data) for t, topic, data in out], '; '.join(notes), (footer and not losses, lost)
+
+
+def _declared_count(path: Path, file: Path) -> int | None:
+    """The message count ``metadata.yaml`` declares for storage ``file`` of bag ``path`` (None: none declared; a
+    killed recorder's metadata declares what it had flushed)."""
+    meta = path / 'metadata.yaml'
+    if not (path.is_dir() and meta.is_file()):
+        return None
+    try:
+        info = _metadata(meta)
+        for entry in info.get('files') or []:
+            if Path(str(entry.get('path', ''))).name == file.name and isinstance(entry.get('message_count'), int):
+                return int(entry['message_count'])
+        paths = info.get('relative_file_paths') or []
+        if len(paths) == 1 and isinstance(info.get('message_count'), int):
+            return int(info['message_count'])
+    except Exception:  # noqa: BLE001 - unreadable metadata: nothing declared
+        return None
+    return None
 
 
 def _loss_text(loss: dict, names: dict) -> str:
@@ -765,7 +808,7 @@ def _metadata_topics(path: Path) -> dict[int, tuple[str, str, list]]:
     if not (path.is_dir() and meta.is_file()):
         return {}
     try:
-        info = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information']
+        info = _metadata(meta)
         out = {}
         for i, entry in enumerate(info.get('topics_with_message_count') or [], start=1):
             tm = entry['topic_metadata']
@@ -834,7 +877,7 @@ def _custom_data(path: Path) -> dict:
     if not (path.is_dir() and meta.is_file()):
         return {}
     try:
-        data = yaml.safe_load(meta.read_text())['rosbag2_bagfile_information'].get('custom_data') or {}
+        data = _metadata(meta).get('custom_data') or {}
     except Exception:  # noqa: BLE001 - a broken metadata file was reported by _storage_file already
         return {}
     return {str(k): str(v) for k, v in data.items()} if isinstance(data, dict) else {}
@@ -936,7 +979,7 @@ def _open_storage(path: Path, recover: bool) -> _Opened:
             except OSError as exc:
                 raise BagError(f'{path}: cannot open {file.name}: {exc.strerror}') from None
             if head != _MCAP_MAGIC:
-                raise BagError(f'{path}: {file.name} is not an MCAP file (bad magic {head!r})')
+                raise BagError(f'{path}: {file.name} is not an MCAP file (bad magic {excerpt(head)})')
             complete = complete and _mcap_complete(file)
         else:
             complete = _sqlite_complete(path, file) and complete
@@ -999,7 +1042,8 @@ def select_topics(info: BagInfo, topics: Iterable[str] | None) -> set[str] | Non
                 wanted.add(candidate)
                 break
         else:
-            raise BagError(f'{info.path}: no topic {name!r} in the bag (topics: {", ".join(sorted(info.topics))})')
+            raise BagError(f'{info.path}: no topic {excerpt(name)} in the bag '
+                           f'(topics: {", ".join(sorted(info.topics))})')
     return wanted
 
 
@@ -1069,13 +1113,31 @@ def recover_bag(src: str | os.PathLike, dst: str | os.PathLike, storage: str | N
 
 
 def topic_in_bag(info: BagInfo, contract_name: str, namespace: str = '') -> str | None:
-    """The bag's name of a contract topic (``odom`` -> ``/odom`` or ``/<namespace>/odom``), or None."""
+    """The bag's name of a contract topic (``odom`` -> ``/odom`` or ``/<namespace>/odom``), or None.
+
+    Without a namespace, the one topic of the bag that ends in the contract name (a namespaced recording); with
+    one, exactly ``/<namespace>/<name>``."""
     name = contract_name.lstrip('/')
     want = '/' + '/'.join(p for p in (namespace.strip('/'), name) if p)
     if want in info.topics:
         return want
+    if namespace.strip('/'):
+        return None                     # a namespace given is the one asked for (`--namespace /nope` was ignored)
     ends = [t for t in info.topics if t.endswith('/' + name)]
     return ends[0] if len(ends) == 1 else None
+
+
+_SCRATCH: list = []
+_SCRATCH_COUNT = itertools.count()
+
+
+def _scratch_dir() -> Path:
+    """This process's scratch folder for parameter files taken from a bag (``auv-bag replay-controller``,
+    ``plot``): one ``tempfile.TemporaryDirectory``, removed when the process ends (it left a
+    ``/tmp/auv_bag_params_*`` folder behind per call)."""
+    if not _SCRATCH:
+        _SCRATCH.append(tempfile.TemporaryDirectory(prefix='auv_bag_params_'))
+    return Path(_SCRATCH[0].name)
 
 
 def node_parameters_file(path, node_name: str, info: BagInfo | None = None, params_file=None):
@@ -1085,14 +1147,12 @@ def node_parameters_file(path, node_name: str, info: BagInfo | None = None, para
     mission); else ``<bag>/../params/<node>.yaml`` (the mission's output layout); else ``None``
     (the package defaults).
     """
-    import tempfile
-
     if params_file is not None:
         return Path(params_file), str(params_file)
     info = info or bag_info(path)
     text = info.custom_data.get(f'params/{node_name}')
     if text:
-        tmp = Path(tempfile.mkdtemp(prefix='auv_bag_params_')) / f'{node_name}.yaml'
+        tmp = _scratch_dir() / f'{node_name}.{next(_SCRATCH_COUNT)}.yaml'
         tmp.write_text(text)
         return tmp, f'bag custom_data params/{node_name}'
     beside = Path(path).resolve().parent / 'params' / f'{node_name}.yaml'

@@ -33,10 +33,11 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from auv_msgs_py.frames import BODY_FRAME_ID, WORLD_FRAME_ID
+from auv_msgs_py.inputs import excerpt
 
 __all__ = [
     'QosSpec', 'RELIABLE', 'LATCHED', 'CLOCK_QOS', 'DEFAULT', 'Topic', 'TOPICS',
-    'UnknownTopicError', 'get', 'by_name', 'create_publisher', 'create_subscription',
+    'UnknownTopicError', 'get', 'by_name', 'create_publisher', 'create_subscription', 'topic_name_problem',
     'FrameParameter', 'FRAME_PARAMETERS', 'declare_frame_parameters',
     'ODOM', 'WRENCH', 'PATH', 'REFERENCE', 'TWIST_REF', 'ACCEL_REF', 'POSE_REF', 'GOAL_POSE', 'MARKERS',
     'DISTURBANCE_ESTIMATE', 'SIM_DISTURBANCE', 'DIAGNOSTICS', 'CLOCK',
@@ -147,7 +148,7 @@ def get(key: str | Topic) -> Topic:
     try:
         return TOPICS[key]
     except (KeyError, TypeError):
-        raise UnknownTopicError(f'unknown topic key {key!r}; the contract has: {", ".join(TOPICS)}') from None
+        raise UnknownTopicError(f'unknown topic key {excerpt(key)}; the contract has: {", ".join(TOPICS)}') from None
 
 
 def by_name(name: str) -> Topic:
@@ -155,8 +156,22 @@ def by_name(name: str) -> Topic:
     for t in TOPICS.values():
         if t.name == name:
             return t
-    raise UnknownTopicError(f'unknown topic name {name!r}; the contract has: '
+    raise UnknownTopicError(f'unknown topic name {excerpt(name)}; the contract has: '
                             f'{", ".join(t.name for t in TOPICS.values())}')
+
+
+def topic_name_problem(name: str) -> str | None:
+    """Why ``name`` is not a valid ROS 2 topic name (one line), or None (rclpy's own rules: ``"bad topic!!"`` and
+    ``""`` were an ``InvalidTopicNameException`` traceback of ``auv-bag play --clock-topic``)."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_topic_name import validate_topic_name
+    if not isinstance(name, str) or not name:
+        return 'a topic name must not be empty'
+    try:
+        validate_topic_name(name)
+    except InvalidTopicNameException as exc:
+        return str(exc).strip().splitlines()[0].split(": '")[0].rstrip(':') or 'not a valid topic name'
+    return None
 
 
 def create_publisher(node, key: str | Topic, **kwargs):
@@ -200,6 +215,6 @@ def declare_frame_parameters(node) -> dict[str, str]:
                                          read_only=True)
         value = node.declare_parameter(p.name, p.default, descriptor).value
         if not isinstance(value, str) or not value:
-            raise ValueError(f'parameter {p.name}: expected a non-empty frame id, got {value!r}')
+            raise ValueError(f'parameter {p.name}: expected a non-empty frame id, got {excerpt(value)}')
         values[p.name] = value
     return values

@@ -44,6 +44,7 @@ from rclpy.clock import Clock, ClockType
 
 from auv_msgs_py import conversions, se3, topics
 from auv_msgs_py.diagnostics import ERROR, OK, WARN, DropCounter, make_array, make_status
+from auv_msgs_py.inputs import excerpt
 from auv_msgs_py.nodes import HistoryNode, run_node
 from auv_msgs_py.params import ParameterError, ParamSpec
 from auv_sim.disturbances import DisturbanceConfig, Disturbances
@@ -57,6 +58,16 @@ NODE_NAME = 'sim_node'
 
 def _nonempty(s: str) -> str | None:
     return None if s.strip() else 'must not be empty'
+
+
+#: The slowest pace [simulated s per wall s]: 1e-300 was accepted and froze the sim (a step every 1e298 s).
+MIN_REAL_TIME_FACTOR = 1e-3
+
+
+def _pace_problem(value: float) -> str | None:
+    if 0.0 < value < MIN_REAL_TIME_FACTOR:
+        return f'must be 0 (as fast as possible) or at least {MIN_REAL_TIME_FACTOR:g}, got {value:g}'
+    return None
 
 
 PARAMS = [
@@ -76,7 +87,8 @@ PARAMS = [
     ParamSpec('resend_period', 'double', 'while waiting for a command, re-send the odometry and clock of the '
               'current step every this many wall seconds', low=1e-3, high=10.0),
     ParamSpec('real_time_factor', 'double', 'simulated seconds per wall second (0: as fast as possible; '
-              'required > 0 without lockstep)', low=0.0, high=1000.0),
+              f'required > 0 without lockstep; else at least {MIN_REAL_TIME_FACTOR:g})', low=0.0, high=1000.0,
+              check=_pace_problem),
     ParamSpec('vehicle_file', 'string', "vehicle description YAML ('' = auv_sim config/remus100.yaml)",
               read_only=True),
     ParamSpec('actuation', 'string', 'which generalised forces the vehicle can apply', read_only=True,
@@ -201,7 +213,7 @@ class SimNode(HistoryNode):
     def _check_combination(p: dict) -> None:
         if not p['lockstep'] and p['real_time_factor'] <= 0.0:
             raise ParameterError('real_time_factor: must be > 0 when lockstep is false '
-                                 f"(got {p['real_time_factor']!r}): a free-running sim needs a pace")
+                                 f"(got {excerpt(p['real_time_factor'])}): a free-running sim needs a pace")
 
     def _on_params(self, changed: dict) -> None:
         # Called inside the one on-set wrapper (auv_msgs_py.params): raising refuses the change with the
