@@ -1,5 +1,5 @@
 # rosdep keys of auv-se3 that rosdistro does not define (its rosdep/python.yaml has no rosbags, mcap, dask,
-# distributed or pyarrow; numba: the planner's compiled kernels need the pinned PyPI release, not the
+# distributed, pyarrow or casadi; numba: the planner's compiled kernels need the pinned PyPI release, not the
 # distribution's):
 # pure-Python packages from PyPI, named after rosdistro's convention for pip sources (python3-<name>-pip).
 # Register once, then `rosdep install --from-paths src --ignore-src`:
@@ -41,3 +41,10 @@ python3-pyarrow-pip:
   ubuntu:
     pip:
       packages: [pyarrow]
+python3-casadi-pip:
+  debian:
+    pip:
+      packages: [casadi]
+  ubuntu:
+    pip:
+      packages: [casadi]

@@ -30,7 +30,8 @@ LAYERS = {'auv_msgs_py': 1, 'auv_sim': 2, 'auv_planner': 3, 'auv_controller': 4,
 # found in the ament index) nor one of ours.  The -pip keys are defined in rosdep/auv_se3.yaml.
 ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
                'matplotlib': 'python3-matplotlib', 'rosbags': 'python3-rosbags-pip', 'mcap': 'python3-mcap-pip',
-               'numba': 'python3-numba-pip', 'distributed': 'python3-distributed-pip', 'pyarrow': 'python3-pyarrow-pip'}
+               'numba': 'python3-numba-pip', 'distributed': 'python3-distributed-pip', 'pyarrow': 'python3-pyarrow-pip',
+               'casadi': 'python3-casadi-pip'}
 # ROS 2 packages imported by the launch file that have no wheel here (TOOLCHAIN.md): launch, launch_ros.
 ROS_WITHOUT_WHEEL = {'launch', 'launch_ros'}
 DEPEND_TAGS = ('depend', 'build_depend', 'build_export_depend', 'exec_depend', 'test_depend', 'buildtool_depend',

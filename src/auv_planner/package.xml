@@ -13,6 +13,7 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-numba-pip</exec_depend>
+  <exec_depend>python3-casadi-pip</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <export>

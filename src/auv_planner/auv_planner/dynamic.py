@@ -58,6 +58,7 @@ SIZES = (16, 24, 32, 48, 64, 96, 128)   # interval counts with a cached NLP
 DEFAULTS = {
     'interval_s': 1.5,        # target mesh width [s]: n_intervals = T / interval_s, rounded up to SIZES
     'smoothing': 0.1,         # eps of the cost [s^2]
+    'abs_smoothing': 0.01,    # |x| ~ sqrt(x^2 + a^2) in the model's quadratic drag [m/s, rad/s]
     'solver': 'ipopt',        # 'ipopt' or 'fatrop'
     'max_iter': 300,
     'tol': 1e-7,
@@ -144,7 +145,7 @@ class _NLP:
     """One collocation NLP for a vehicle, its limits and a number of intervals (built once, reused)."""
 
     def __init__(self, model, tau_max, n: int, smoothing: float, solver: str, pitch_fixed: bool,
-                 max_iter: int, tol: float):
+                 max_iter: int, tol: float, abs_smoothing: float):
         ca = _ca()
         self.n = n
         self.tau_c, C, D, B = _collocation()
@@ -155,7 +156,11 @@ class _NLP:
         us = ca.SX.sym('u', 3)
         q, nu, ta = xs[3:7], xs[7:13], xs[13:16]
         R = _quat_R(ca, q)
-        n0 = model.N_terms(nu[0], nu[1], nu[2], nu[3], nu[4], nu[5], R[2, 0], R[2, 1], R[2, 2])
+        # |x| in the quadratic drag smoothed (sqrt(x^2 + eps^2)): x|x| is only C1, and the sign flips of its
+        # second derivative at 0 (sway, roll, pitch and yaw rates cross zero all the time) stall Newton's method
+        e2 = float(abs_smoothing) ** 2
+        n0 = model.N_terms(nu[0], nu[1], nu[2], nu[3], nu[4], nu[5], R[2, 0], R[2, 1], R[2, 2],
+                           absf=(lambda a: ca.sqrt(a * a + e2)) if e2 > 0.0 else abs)
         force = ca.vertcat(ta[0] + n0[0], n0[1], n0[2], n0[3], ta[1] + n0[4], ta[2] + n0[5])
         w = nu[3:6]
         qd = ca.vertcat(0.5 * (q[3] * w + ca.cross(q[0:3], w)), -0.5 * ca.dot(q[0:3], w))
@@ -228,6 +233,7 @@ class _NLP:
         else:
             raise ValueError(f"dynamic stage solver must be 'ipopt' or 'fatrop', got {solver!r}")
         self.solver_name = solver
+        self.problem = nlp
         self.solver = ca.nlpsol('dynamic_stage', solver, nlp, opts)
         self.per = NX + 3 + DEGREE * NX
         self.lock = threading.Lock()      # one solve at a time per NLP instance (planner node's worker + callers)
@@ -264,12 +270,12 @@ _NLPS_LOCK = threading.Lock()
 
 def _nlp(model, tau_max, n, opts, pitch_fixed) -> _NLP:
     key = (tuple(model.params.to_dict().items()), tuple(float(x) for x in tau_max), n, opts['smoothing'],
-           opts['solver'], pitch_fixed, opts['max_iter'], opts['tol'])
+           opts['solver'], pitch_fixed, opts['max_iter'], opts['tol'], opts['abs_smoothing'])
     with _NLPS_LOCK:
         nlp = _NLPS.get(key)
         if nlp is None:
             nlp = _NLPS[key] = _NLP(model, tau_max, n, opts['smoothing'], opts['solver'], pitch_fixed,
-                                    opts['max_iter'], opts['tol'])
+                                    opts['max_iter'], opts['tol'], opts['abs_smoothing'])
     return nlp
 
 
@@ -362,7 +368,10 @@ def forward_sampler(model, tmax, g0, gd, opts):
     return sample, T
 
 
-def _trim(model, t, psi, gamma, speed, alpha_max=math.radians(40.0)):
+_ALPHA_MAX = math.radians(40.0)
+
+
+def _trim(model, t, psi, gamma, speed, alpha_max=_ALPHA_MAX):
     """Attitude and twist flying heading ``psi``, glide angle ``gamma`` at ``speed`` with the heave row
     balanced: the angle of attack ``alpha`` solves ``Z(s cos a, 0, s sin a, 0, 0, 0; theta = a - gamma) = 0``
     (hull lift and cross-flow drag against the buoyancy; Newton, capped at ``alpha_max``)."""
@@ -398,6 +407,83 @@ def _trim(model, t, psi, gamma, speed, alpha_max=math.radians(40.0)):
     nu[:, 4] = thd
     nu[:, 5] = np.cos(th) * psid
     return R, nu
+
+
+# -- the rollout: a guess the model has flown --------------------------------------------------------
+def rollout(model, tmax, g0, sample, T: float, dt: float = 0.1, lookahead: float = 3.0):
+    """Fly the model (calm water) after a reference ``sample(t) -> states`` (the guess) for ``T`` seconds:
+    the guess's own force as feed-forward plus PD laws on surge, pitch and heading toward line-of-sight
+    targets (heading ``psi* - atan(e_y / lookahead)``, pitch ``theta* + atan(e_z / lookahead)``, ``e`` the
+    position error in the reference frame), saturated at ``tmax``; classical RK4 on ``(r, q, nu)`` with the
+    force held over each step.  Returns ``sample(t)`` of the flown states: a dynamically consistent guess
+    (Y = Z = K = 0, the limits kept), which the collocation NLP starts from nearly feasible."""
+    m = np.asarray(model.M)
+    i_th, i_psi, m_u = float(m[4, 4]), float(m[5, 5]), float(m[0, 0])
+    w_att, w_u = 0.8, 0.5
+    k_th, d_th = i_th * w_att ** 2, 2.0 * i_th * w_att
+    k_ps, d_ps = i_psi * w_att ** 2, 2.0 * i_psi * w_att
+    k_u = m_u * w_u
+    steps = max(1, int(math.ceil(T / dt)))
+    dt = T / steps
+    tt = np.arange(steps + 1) * dt
+    ref = sample(tt)
+    out = np.zeros((steps + 1, NX))
+    r = np.asarray(g0[:3, 3], dtype=float).copy()
+    q = se3.rotmat_to_quat(g0[:3, :3])
+    nu = np.zeros(6)
+    nu_dot = model.nu_dot_single
+
+    def deriv(qq, vv, f):
+        x, y, z, w = qq
+        R = _quat_matrix(qq)
+        dr = R @ vv[:3]
+        wx, wy, wz = vv[3], vv[4], vv[5]
+        dq = 0.5 * np.array([w * wx + y * wz - z * wy, w * wy + z * wx - x * wz, w * wz + x * wy - y * wx,
+                             -(x * wx + y * wy + z * wz)])
+        return dr, dq, np.array(nu_dot(vv.tolist(), (R[2, 0], R[2, 1], R[2, 2]), f))
+
+    for i in range(steps + 1):
+        R = _quat_matrix(q)
+        x_ref = ref[i]
+        Rs = _quat_matrix(x_ref[3:7])
+        e = Rs.T @ (r - x_ref[:3])
+        th, ps = math.asin(max(-1.0, min(1.0, -R[2, 0]))), math.atan2(R[1, 0], R[0, 0])
+        th_s, ps_s = math.asin(max(-1.0, min(1.0, -Rs[2, 0]))), math.atan2(Rs[1, 0], Rs[0, 0])
+        ps_d = ps_s - math.atan2(e[1], lookahead)
+        th_d = th_s + math.atan2(e[2], lookahead)
+        u_d = x_ref[7] - max(-0.3, min(0.3, 0.2 * e[0]))
+        dps = (ps_d - ps + math.pi) % (2.0 * math.pi) - math.pi
+        tau = x_ref[13:16] + np.array([k_u * (u_d - nu[0]),
+                                       k_th * (th_d - th) - d_th * (nu[4] - x_ref[11]),
+                                       k_ps * dps - d_ps * (nu[5] - x_ref[12])])
+        tau = np.clip(tau, -tmax, tmax)
+        out[i, :3], out[i, 3:7], out[i, 7:13], out[i, 13:16] = r, q, nu, tau
+        if i == steps:
+            break
+        f = (float(tau[0]), 0.0, 0.0, 0.0, float(tau[1]), float(tau[2]))
+        d1 = deriv(q, nu, f)
+        d2 = deriv(q + 0.5 * dt * d1[1], nu + 0.5 * dt * d1[2], f)
+        d3 = deriv(q + 0.5 * dt * d2[1], nu + 0.5 * dt * d2[2], f)
+        d4 = deriv(q + dt * d3[1], nu + dt * d3[2], f)
+        r = r + dt / 6.0 * (d1[0] + 2.0 * d2[0] + 2.0 * d3[0] + d4[0])
+        q = q + dt / 6.0 * (d1[1] + 2.0 * d2[1] + 2.0 * d3[1] + d4[1])
+        q /= np.linalg.norm(q)
+        nu = nu + dt / 6.0 * (d1[2] + 2.0 * d2[2] + 2.0 * d3[2] + d4[2])
+
+    def flown(t):
+        t = np.clip(np.asarray(t, dtype=float), 0.0, T)
+        x = np.stack([np.interp(t, tt, out[:, i]) for i in range(NX)], axis=1)
+        x[:, 3:7] /= np.linalg.norm(x[:, 3:7], axis=1, keepdims=True)
+        return x
+    flown.end = out[-1]
+    return flown
+
+
+def _quat_matrix(q):
+    x, y, z, w = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
 # -- Dubins paths (Shkel and Lumelsky, "Classification of the Dubins set", 2001) ----------------------

@@ -39,7 +39,8 @@ from .starts import chord_roll, initial_guesses, isotropic, joint_times, stiffne
 from .symmetric import Solution, orbit_seeds, solve_symmetric, symmetric_part
 from .time_law import TimeLawError, Trajectory, check_time_law
 
-__all__ = ['plan', 'Plan', 'PlanningError', 'PlanningTimeout', 'TimeLawInfeasible', 'PlanInputError',
+__all__ = ['plan', 'Plan', 'PlanningError', 'PlanningTimeout', 'TimeLawInfeasible', 'PlanInputError', 'PlanRefused',
+           'STAGES',
            'load_defaults', 'DEFAULTS', 'default_model', 'default_limits']
 
 
@@ -71,10 +72,21 @@ class PlanInputError(ValueError):
     """Bad input to :func:`plan` (the message names the field and the value)."""
 
 
+class PlanRefused(PlanningError):
+    """The kinematic plan converged but no dynamically feasible plan exists within the limits (or none was
+    found): the planner's third answer, a refusal naming the reason.  ``plan`` holds the kinematic plan."""
+
+    def __init__(self, message: str, plan: Plan):
+        super().__init__(message)
+        self.plan = plan
+
+
 DEFAULTS = {
     'steps': 128, 'integrator': 'rkmk4', 'time_law': 'uniform', 'margin': 1.0, 'segments': 32,
     'mesh': 'graded', 'tol': 1e-10, 'coarse_steps_per_segment': 2, 'max_iter': 120, 'max_time': 30.0,
+    'stage': 'kinematic',
 }
+STAGES = ('dynamic', 'kinematic')
 
 
 @functools.lru_cache(maxsize=1)
@@ -148,6 +160,22 @@ class Plan:
     candidates: list = field(default_factory=list)
     weights_mode: str = 'given'
     time_law_error: str | None = None
+    # the second stage (dynamic.py): 'dynamic' or 'kinematic' (the paper's plan alone, or a fully actuated
+    # vehicle, whose kinematic plan every axis can fly); the answer 'planned' | 'adjusted' and what was changed
+    stage: str = 'kinematic'
+    answer: str = 'planned'
+    changes: list = field(default_factory=list)
+    kinematic_trajectory: object = None
+    dynamic: object = None
+
+    @property
+    def feasibility_residual(self) -> float:
+        """Max ``|Y|, |Z|, |K|`` of the plan's inverse dynamics (the force the vehicle cannot apply): the
+        dynamic plan's between its collocation points, the kinematic plan's ``tau_unactuated_peak``."""
+        if self.dynamic is not None:
+            return float(self.dynamic.residual['max_unactuated'])
+        tr = self.trajectory
+        return None if tr is None else float(np.max(tr.tau_unactuated_peak))
 
     def to_dict(self) -> dict:
         """JSON-ready summary (the ``auv-plan --json`` keys)."""
@@ -171,6 +199,21 @@ class Plan:
         }
         if tr is None and self.time_law_error is not None:
             d['time_law_feasible'] = False
+        dyn = self.dynamic
+        kt = self.kinematic_trajectory
+        d.update({
+            'stage': self.stage, 'answer': self.answer, 'changes': list(self.changes),
+            'feasibility_residual': self.feasibility_residual,
+            'kinematic_T_f': None if kt is None else kt.T_f,
+            'energy': None if dyn is None else dyn.energy_J,
+            'dynamic_effort': None if dyn is None else dyn.effort,
+            'dynamic_solve_time_s': None if dyn is None else dyn.solve_time_s,
+            'dynamic_iterations': None if dyn is None else dyn.iterations,
+            'dynamic_guess': None if dyn is None else dyn.guess,
+            'dynamic_attempts': None if dyn is None else dyn.attempts,
+            'dynamic_residual': None if dyn is None else dyn.residual,
+            'reverse_fraction': None if dyn is None else dyn.reverse_fraction,
+        })
         return d
 
 
@@ -874,7 +917,7 @@ def _check_max_time(max_time) -> float | None:
 def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated', steps=None,
          integrator: str | None = None, time_law: str | None = 'default', model=None, limits=None,
          margin=None, segments=None, mesh=None, tol=None, max_iter=None, max_time='default',
-         cancel=None, warm_start=None) -> Plan:
+         cancel=None, warm_start=None, stage=None, terminal_pitch=None, dynamic_options=None) -> Plan:
     """Energy-optimal manoeuvre from ``g0`` to ``gd`` (paper (8), (9), Steps 1-4).
 
     Parameters
@@ -905,10 +948,21 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
         rest of its extremal, from the node nearest to ``g0``, is the only start tried first; when it
         converges that plan is returned (``start = 'warm-start'``: same family, other families not
         searched), else the usual starts run.
+    stage : ``'dynamic'`` (default, ``config/planner.yaml``): the underactuated vehicle's plan is then the
+        second stage's (:mod:`dynamic`), a trajectory of the vehicle's own dynamics from rest at ``g0`` to
+        the goal position and heading, with the kinematic plan (the paper's, kept in
+        ``kinematic_trajectory``) as its first guess and horizon; ``'kinematic'``: the paper's plan alone.
+        A fully actuated vehicle flies its kinematic plan as it is (every axis is actuated): stage
+        ``'kinematic'`` for it either way.  Needs a time law.
+    terminal_pitch : the pitch to arrive with [rad] (e.g. the hold's tilt), or None (free).
+    dynamic_options : over :data:`dynamic.DEFAULTS` (mesh width, solver, ...).
 
-    Returns a :class:`Plan`; raises :class:`PlanInputError` on bad input, :class:`PlanningError`
-    when no start converges (:class:`PlanningTimeout` at the deadline), and
-    :class:`TimeLawInfeasible` (with the converged plan in ``.plan``) when no finite ``T_f`` exists.
+    Returns a :class:`Plan` whose ``answer`` is ``'planned'`` (the goal as given) or ``'adjusted'`` (the
+    nearest goal the vehicle can hold: ``changes`` says what, e.g. a goal roll an X/M/N vehicle cannot
+    hold); raises :class:`PlanInputError` on bad input, :class:`PlanningError` when no start converges
+    (:class:`PlanningTimeout` at the deadline), :class:`TimeLawInfeasible` (with the converged plan in
+    ``.plan``) when no finite ``T_f`` exists and :class:`PlanRefused` when no dynamically feasible plan
+    was found (the reason in the message).
     """
     kernels.ready(wait=_KERNEL_WAIT_S)         # once per process: load (or start compiling) the kernels
     t_start = time.perf_counter()
@@ -926,6 +980,13 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
     tol = float(cfg['tol'] if tol is None else tol)
     max_iter = int(cfg['max_iter'] if max_iter is None else max_iter)
     max_time = _check_max_time(cfg['max_time'] if isinstance(max_time, str) and max_time == 'default' else max_time)
+    stage = cfg['stage'] if stage is None else stage
+    if stage not in STAGES:
+        raise PlanInputError(f'stage: unknown name {stage!r} (expected one of {list(STAGES)})')
+    if terminal_pitch is not None and not (isinstance(terminal_pitch, (int, float)) and math.isfinite(terminal_pitch)
+                                           and abs(terminal_pitch) < math.pi / 2):
+        raise PlanInputError(f'terminal_pitch: must be None or a number of radians in (-pi/2, pi/2), '
+                             f'got {terminal_pitch!r}')
 
     g0 = np.eye(4) if g0 is None else _check_pose('g0', g0)
     if gd is None:
@@ -992,4 +1053,42 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
     result.time_law_error = reason
     if time_law is not None and trajectory is None:
         raise TimeLawInfeasible(f'no time law for the converged plan: {reason}', result)
+    if stage == 'dynamic' and actuation == 'underactuated' and trajectory is not None and trajectory.T_f > 0.0:
+        _dynamic_stage(result, g0, gd, model, limits, margin, terminal_pitch, dynamic_options, budget)
     return result
+
+
+def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, options, budget) -> None:
+    """Replace the kinematic plan's trajectory by the dynamic stage's (:mod:`dynamic`), in place; the
+    answer and its changes from what the goal asks that the vehicle cannot hold."""
+    from . import dynamic
+    model = default_model() if model is None else model
+    limits = default_limits('underactuated') if limits is None else limits
+    changes = []
+    rpy = se3.rotmat_to_rpy(gd[:3, :3])
+    if abs(rpy[0]) > 1e-9:
+        changes.append(f'roll: the goal\'s {math.degrees(rpy[0]):.4g} deg is not held (roll is not actuated: the '
+                       f'vehicle arrives with the roll its righting moment leaves)')
+    bound = dynamic.hold_pitch_bound(model, limits, margin)
+    if terminal_pitch is not None and abs(terminal_pitch) > bound:
+        changes.append(f'pitch: {math.degrees(terminal_pitch):.4g} deg capped at {math.degrees(bound):.4g} deg, '
+                       f'what the pitch moment (x {margin:g}) holds')
+        terminal_pitch = math.copysign(bound, terminal_pitch)
+    if terminal_pitch is None and abs(rpy[1]) > 1e-9:
+        changes.append(f'pitch: the goal\'s {math.degrees(rpy[1]):.4g} deg is not held at rest (the vehicle arrives '
+                       f'with the pitch that costs least; --terminal-pitch sets one within '
+                       f'+-{math.degrees(bound):.4g} deg)')
+    deadline = None if budget.deadline is None else budget.deadline
+    try:
+        dyn = dynamic.solve_dynamic(g0, gd, model, limits, margin, kinematic=result.trajectory,
+                                    terminal=dynamic.Terminal(pitch=terminal_pitch), options=options,
+                                    deadline=deadline)
+    except dynamic.DynamicStageError as e:
+        result.stage, result.answer = 'dynamic', 'refused'
+        raise PlanRefused(str(e), result) from None
+    result.kinematic_trajectory = result.trajectory
+    result.trajectory = dyn.trajectory
+    result.dynamic = dyn
+    result.stage = 'dynamic'
+    result.answer = 'adjusted' if changes else 'planned'
+    result.changes = changes

@@ -406,12 +406,12 @@ class Remus100:
         return -np.concatenate([(p.W - p.B) * k, _cross(np.broadcast_to(lever, k.shape), k)], axis=-1)
 
     # -- summed form -------------------------------------------------------------------------------
-    def _N0_general(self, u, v, w, p, q, r, k1, k2, k3):
+    def _N0_general(self, u, v, w, p, q, r, k1, k2, k3, absf=abs):
         """``N(nu) = -C nu - D nu - g`` summed term by term (floats or arrays alike; no current)."""
         (Xuu, Yvv, Zww, Kpp, Mww, Mqq, Nvv, Nrr, Yrr, Zqq, Yuv, Zuw, Yur, Zuq, Muw, Nuv, Muq, Nur,
          Xwq, Xvr, Xqq, Xrr, Ywp, Zvp, Ypq, Zrp, Mrp, Npq, Mvp, Nwp) = self._hydro
         m, xg, yg, zg, Ix, Iy, Iz, WmB, lx, ly, lz = self._rigid
-        au, av, aw, ap, aq, ar = abs(u), abs(v), abs(w), abs(p), abs(q), abs(r)
+        au, av, aw, ap, aq, ar = absf(u), absf(v), absf(w), absf(p), absf(q), absf(r)
         # Rigid body, -C_RB(nu) nu = -m w x v + m w x (r_G x w) - m r_G x (w x v) - w x (I0 w).
         cx, cy, cz = q * w - r * v, r * u - p * w, p * v - q * u          # omega x v
         gx, gy, gz = q * zg - r * yg, r * xg - p * zg, p * yg - q * xg      # omega x r_G
@@ -431,20 +431,20 @@ class Remus100:
              - m * (xg * cy - yg * cx) - (Iy - Ix) * p * q)
         return X, Y, Z, K, M, N
 
-    def _N0_prestero(self, u, v, w, p, q, r, k1, k2, k3):
+    def _N0_prestero(self, u, v, w, p, q, r, k1, k2, k3, absf=abs):
         """:meth:`_N0_general` for ``x_G = y_G = 0`` and the origin at the CB: Prestero's form with the
         coefficients pre-combined (REMUS100.md), about 40 % fewer operations."""
         (WmB, Xuu, Xwq_m, Xqq, Xvr_m, Xrr, mzg, Yvv, Yrr, Yuv, Ywp_m, Yur_m, Ypq, Zww, Zqq, Zuw, Zuq_m, Zvp_m, Zrp,
          Kg, Kpp, Kqr, Mg, Mww, Mqq, Mrp_I, Muq, Muw, Mvp, Nvv, Nrr, Nuv, Npq_I, Nwp, Nur) = self._prestero
-        X = WmB * k1 + Xuu * u * abs(u) + Xwq_m * w * q + Xqq * q * q + Xvr_m * v * r + Xrr * r * r - mzg * p * r
-        Y = (WmB * k2 + Yvv * v * abs(v) + Yrr * r * abs(r) + Yuv * u * v + Ywp_m * w * p + Yur_m * u * r
+        X = WmB * k1 + Xuu * u * absf(u) + Xwq_m * w * q + Xqq * q * q + Xvr_m * v * r + Xrr * r * r - mzg * p * r
+        Y = (WmB * k2 + Yvv * v * absf(v) + Yrr * r * absf(r) + Yuv * u * v + Ywp_m * w * p + Yur_m * u * r
              - mzg * q * r + Ypq * p * q)
-        Z = (WmB * k3 + Zww * w * abs(w) + Zqq * q * abs(q) + Zuw * u * w + Zuq_m * u * q + Zvp_m * v * p
+        Z = (WmB * k3 + Zww * w * absf(w) + Zqq * q * absf(q) + Zuw * u * w + Zuq_m * u * q + Zvp_m * v * p
              + mzg * (p * p + q * q) + Zrp * r * p)
-        K = Kg * k2 + Kpp * p * abs(p) + Kqr * q * r + mzg * (u * r - w * p)
-        M = (Mg * k1 + Mww * w * abs(w) + Mqq * q * abs(q) + Mrp_I * r * p + mzg * (v * r - w * q) + Muq * u * q
+        K = Kg * k2 + Kpp * p * absf(p) + Kqr * q * r + mzg * (u * r - w * p)
+        M = (Mg * k1 + Mww * w * absf(w) + Mqq * q * absf(q) + Mrp_I * r * p + mzg * (v * r - w * q) + Muq * u * q
              + Muw * u * w + Mvp * v * p)
-        N = Nvv * v * abs(v) + Nrr * r * abs(r) + Nuv * u * v + Npq_I * p * q + Nwp * w * p + Nur * u * r
+        N = Nvv * v * absf(v) + Nrr * r * absf(r) + Nuv * u * v + Npq_I * p * q + Nwp * w * p + Nur * u * r
         return X, Y, Z, K, M, N
 
     def _make_nu_dot_fast(self):
@@ -515,11 +515,12 @@ class Remus100:
         return np.einsum('ij,...j->...i', self.M, nu_dot) - self.N(nu, R, nu_c)
 
     # -- the lean single-state path ------------------------------------------------------------------
-    def N_terms(self, u, v, w, p, q, r, k1, k2, k3) -> tuple:
+    def N_terms(self, u, v, w, p, q, r, k1, k2, k3, absf=abs) -> tuple:
         """``N(nu, eta)`` (paper (6)) summed term by term on any arithmetic: floats, numpy arrays or
         symbols (CasADi ``SX``: the planner's dynamic stage differentiates this very sum).  ``k = R^T e3``;
-        no current.  The same operations as :meth:`N_single`."""
-        return self._N0(u, v, w, p, q, r, k1, k2, k3)
+        no current.  The same operations as :meth:`N_single`; ``absf`` replaces ``|x|`` in the quadratic
+        drag terms ``x |x|`` (a smooth stand-in for a derivative-based solver)."""
+        return self._N0(u, v, w, p, q, r, k1, k2, k3, absf)
 
     def N_single(self, nu, k, v_c=None) -> tuple[float, ...]:
         """:meth:`N` for one state with Python floats (no input checks): ``nu`` 6 floats, ``k`` the 3
