@@ -131,7 +131,7 @@ def _scenario_values(sc, disturbances: str) -> dict[str, dict]:
             'goal_position': sc.goal.position, 'goal_rpy': sc.goal.rpy,
             'weights': _plan_weights(sc, pl['weights']), 'actuation': sc.actuation, 'steps': int(pl['steps']),
             'integrator': pl['integrator'], 'time_law': pl['time_law'], 'limit_fraction': float(pl['limit_fraction']),
-            'reference_dt': float(sc.control_dt), 'vehicle_file': sc.vehicle,
+            'stage': pl.get('stage', 'kinematic'), 'reference_dt': float(sc.control_dt), 'vehicle_file': sc.vehicle,
         },
         'controller_node': {
             **settings_from_config(controller_config(sc), origin=f'{sc.source or sc.name}: controller'),
@@ -155,7 +155,7 @@ _SCENARIO_FIELDS = {
     'planner_node': {'start_position': 'start.xyz', 'start_rpy': 'start.rpy_deg', 'goal_position': 'goal.xyz',
                      'goal_rpy': 'goal.rpy_deg', 'weights': 'planner.weights', 'steps': 'planner.steps',
                      'integrator': 'planner.integrator', 'time_law': 'planner.time_law',
-                     'limit_fraction': 'planner.limit_fraction', 'reference_dt': 'control_dt',
+                     'limit_fraction': 'planner.limit_fraction', 'stage': 'planner.stage', 'reference_dt': 'control_dt',
                      'actuation': 'actuation', 'vehicle_file': 'vehicle'},
     'controller_node': {'model_scale': 'model.scale', 'model_seed': 'model.seed', 'dt': 'control_dt',
                         'actuation': 'actuation', 'vehicle_file': 'vehicle'},

@@ -73,7 +73,7 @@ class ScenarioError(ConfigError):
 
 _TOP_KEYS = {'name', 'description', 'start', 'goal', 'actuation', 'planner', 'disturbances', 'seed', 'duration',
              'plant_dt', 'control_dt', 'controller', 'model', 'vehicle'}
-_PLANNER_KEYS = {'weights', 'steps', 'integrator', 'time_law', 'limit_fraction'}
+_PLANNER_KEYS = {'weights', 'steps', 'integrator', 'time_law', 'limit_fraction', 'stage'}
 
 
 @dataclass(frozen=True)
@@ -242,9 +242,13 @@ def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
     time_law = pl.get('time_law', 'rest-to-rest')
     if time_law not in ('uniform', 'rest-to-rest'):
         raise ScenarioError(f"{where}: planner.time_law must be 'uniform' or 'rest-to-rest', got {excerpt(time_law)}")
+    stage = pl.get('stage', 'kinematic')
+    if stage not in ('kinematic', 'dynamic'):
+        raise ScenarioError(f"{where}: planner.stage must be 'kinematic' or 'dynamic', got {excerpt(stage)}")
     planner = {'weights': weights, 'steps': steps, 'integrator': integrator, 'time_law': time_law,
                'limit_fraction': _number(pl.get('limit_fraction', 0.5), f'{where}: planner.limit_fraction',
-                                         positive=True, maximum=1.0)}
+                                         positive=True, maximum=1.0),
+               'stage': stage}
     dist = d.get('disturbances', 'paper')
     if not (dist in ('paper', 'none') or isinstance(dist, dict)):
         raise ScenarioError(f"{where}: disturbances must be 'paper', 'none' or a mapping, got {excerpt(dist)}")

@@ -148,6 +148,7 @@ class _LOSStack:
         self.m20 = _col([float(m.M[2, 0]) for m in models.models])
         self.m22 = _col([float(m.M[2, 2]) for m in models.models])
         self.m24 = _col([float(m.M[2, 4]) for m in models.models])
+        self.M_yz = [[_col([float(m.M[i, j]) for m in models.models]) for j in range(6)] for i in (1, 2)]
         self.trim_bound = _col([trim_pitch_bound(m, x.trim_max, x.trim_moment_margin)
                                 for m, x in zip(models.models, laws)])
         self.buoyant = np.array([m.params.W <= m.params.B for m in models.models])
@@ -205,7 +206,7 @@ class _LOSStack:
         V_t = [z + self.loiter_speed, z, z, z, z, yaw_rate]
         return S_t, V_t
 
-    def _crab_velocities(self, m, nu, k_row, u_ref, d_hat):
+    def _crab_velocities(self, m, nu, k_row, u_ref, d_hat, a_yz):
         if self.crab == 'none':
             z = np.zeros(self.n)
             return z, z
@@ -233,7 +234,7 @@ class _LOSStack:
             self.jac_ok = np.where(refresh, ok, self.jac_ok)
         self.calls = np.where(m, self.calls + 1, self.calls)
         i00, i01, i10, i11 = self.jac
-        r1, r2 = f0[1] + d_hat[:, 1], f0[2] + d_hat[:, 2]
+        r1, r2 = f0[1] + d_hat[:, 1] - a_yz[0], f0[2] + d_hat[:, 2] - a_yz[1]
         vmax = np.maximum(abs(u_ref), self.u_min) * self.tan_max
         v_new = _clip(v - _clip(i00 * r1 + i01 * r2, _CRAB_STEP), vmax)
         w_new = _clip(w - _clip(i10 * r1 + i11 * r2, _CRAB_STEP), vmax)
@@ -244,7 +245,7 @@ class _LOSStack:
             v_out, w_out = np.where(self.obs_on, v_out, nu[1]), np.where(self.obs_on, w_out, nu[2])
         return v_out, w_out
 
-    def _pitch_trim(self, m, nu, k_star, dpsi, u_ref, v_s, a_ref, d_hat):
+    def _pitch_trim(self, m, nu, k_star, dpsi, u_ref, v_s, a_ref, d_hat, w_star):
         dZ = d_hat[:, 2]                     # 0 without an observer, as the scalar law's
         dz_f = np.where(self.trim_init, self.dz_f + self.crab_alpha * (dZ - self.dz_f), dZ)
         self.dz_f = np.where(m, dz_f, self.dz_f)
@@ -261,7 +262,8 @@ class _LOSStack:
 
         def F(dl):
             c, s = np.cos(dl), np.sin(dl)
-            Z = N0(c * u_ref, v_s, s * u_ref, p, q, r, c * kx - s * kz, ky, s * kx + c * kz)[2]
+            Z = N0(c * u_ref - s * w_star, v_s, s * u_ref + c * w_star, p, q, r, c * kx - s * kz, ky,
+                   s * kx + c * kz)[2]
             abx, abz = c * ax - s * az, s * ax + c * az
             return Z + dz - (m20 * abx + m22 * abz + m24 * aq)
 
@@ -304,7 +306,15 @@ class _LOSStack:
         u_ref = u_star - _clip(self.k_x * x_b, self.du_max)
         dpsi_los = -sigma * np.arctan2(rho[1], self.lookahead)
         dth_los = sigma * np.arctan2(rho[2], self.lookahead)
-        v_s, w_s = self._crab_velocities(m, nu, (a20, a21, a22), u_ref, d_hat)
+        # the sway and heave rows of M V*' (the scalar law's a_yz, the same sums in the same order)
+        # (zero where the scalar law has no estimate: crab other than 'observer', or no observer)
+        a_yz = []
+        for row in self.M_yz:
+            acc = 0.0 + row[0] * Vsd[0]
+            for j in range(1, 6):
+                acc = acc + row[j] * Vsd[j]
+            a_yz.append(np.where(self.obs_on, acc, 0.0) if self.crab == 'observer' else np.zeros(self.n))
+        v_s, w_s = self._crab_velocities(m, nu, (a20, a21, a22), u_ref, d_hat, a_yz)
         if self.crab == 'observer' and self.filtered:
             vf, wf = self.vf, self.wf
             a = self.crab_alpha
@@ -312,9 +322,11 @@ class _LOSStack:
             self.vf, self.wf = np.where(m, v_s, vf), np.where(m, w_s, wf)
         au = abs(u_ref)
         u_eff = np.where(au < self.u_min, sigma * np.maximum(au, self.u_min), u_ref)
-        dpsi = _clip(dpsi_los - np.arctan(v_s / u_eff), self.psi_max)
+        aus = abs(u_star)
+        u_se = np.where(aus < self.u_min, sigma * np.maximum(aus, self.u_min), u_star)
+        dpsi = _clip(dpsi_los - np.arctan(v_s / u_eff) + np.arctan(Vs[1] / u_se), self.psi_max)
         if self.trim == 'pitch':
-            delta = self._pitch_trim(m, nu, (b20, b21, b22), dpsi, u_ref, v_s, Vsd, d_hat)
+            delta = self._pitch_trim(m, nu, (b20, b21, b22), dpsi, u_ref, v_s, Vsd, d_hat, Vs[2])
             dth = _clip(dth_los, self.theta_max) + delta
         else:
             dth = _clip(dth_los + np.arctan(w_s / u_eff), self.theta_max)

@@ -281,8 +281,12 @@ class UnderactuatedLOS:
         self._loiter_dir = 0.0     # loiter direction: 0 (not holding), +1 clockwise seen from above (NED), -1
         self.last = {}             # diagnostics of the latest call (offsets, crab velocities)
 
-    def _crab_velocities(self, nu, R, u_ref, d_hat, model) -> tuple[float, float]:
+    def _crab_velocities(self, nu, R, u_ref, d_hat, model, a_yz=(0.0, 0.0)) -> tuple[float, float]:
         """Sway/heave velocities where the unactuated rows balance: one chord-Newton step per call.
+
+        The rows balance with the planned acceleration: ``N_Y(nu_s) + d_Y = (M V*')_Y`` (``a_yz``, the
+        sway and heave rows of ``M V*'``), so that on a dynamically feasible plan without disturbance the
+        balance is the plan's own sideslip ``v*``.
 
         The 2x2 Jacobian of ``N_Y, N_Z`` in ``(v, w)`` (finite differences, damped by -1 N s/m because
         the hydrodynamic slope vanishes at rest) is refreshed every ``_JAC_EVERY`` calls; the
@@ -309,7 +313,7 @@ class UnderactuatedLOS:
         if self._jac is None:
             return v, w
         i00, i01, i10, i11 = self._jac
-        r1, r2 = f0[1] + float(d_hat[1]), f0[2] + float(d_hat[2])
+        r1, r2 = f0[1] + float(d_hat[1]) - a_yz[0], f0[2] + float(d_hat[2]) - a_yz[1]
         vmax = max(abs(u_ref), self.u_min) * self._tan_max
         # Steps limited to _CRAB_STEP: the v|v| terms make a full Newton step from rest overshoot wildly.
         v = _clip(v - _clip(i00 * r1 + i01 * r2, _CRAB_STEP), vmax)
@@ -317,11 +321,12 @@ class UnderactuatedLOS:
         self._vw = (v, w)
         return v, w
 
-    def _pitch_trim(self, nu, k_star, dpsi, u_ref, v_s, a_ref, d_hat, model) -> float:
+    def _pitch_trim(self, nu, k_star, dpsi, u_ref, v_s, a_ref, d_hat, model, w_star=0.0) -> float:
         """Pitch offset delta from the reference attitude at which the heave row balances (one Newton step).
 
-        The vehicle moves along the reference x axis at ``u_ref`` with its nose pitched by ``delta``:
-        body velocity ``Ry(delta)^T (u_ref, v_s, 0)``, body acceleration ``Ry(delta)^T a_ref``; the down
+        The vehicle moves with the reference's velocity ``(u_ref, v_s, w*)`` (reference frame; ``w* = 0`` on
+        a kinematic plan) with its nose pitched by ``delta``: body velocity ``Ry(delta)^T (u_ref, v_s, w*)``,
+        body acceleration ``Ry(delta)^T a_ref``; the down
         vector ``k = Ry(delta)^T Rz(dpsi)^T R*^T e3``.  Residual
         ``F(delta) = N_Z(nu_b, k) + d_Z - (M nu_b')_Z``: hydrostatics, hull lift and cross-flow drag
         against the net heave force and the planned acceleration.  At rest it is the hover balance
@@ -344,7 +349,7 @@ class UnderactuatedLOS:
 
         def F(dl):
             c, s = math.cos(dl), math.sin(dl)
-            nb = (c * u_ref, v_s, s * u_ref, p, q, r)
+            nb = (c * u_ref - s * w_star, v_s, s * u_ref + c * w_star, p, q, r)
             k = (c * kx - s * kz, ky, s * kx + c * kz)
             abx, abz = c * ax - s * az, s * ax + c * az
             return model_N(model, nb, ((0, 0, 0), (0, 0, 0), k))[2] + dz - (m20 * abx + m22 * abz + m24 * aq)
@@ -443,7 +448,12 @@ class UnderactuatedLOS:
         dpsi_los = -sigma * math.atan2(rho[1], self.lookahead)
         dth_los = sigma * math.atan2(rho[2], self.lookahead)
         # Crab compensation: keep the course, not the heading, on the path.
-        v_s, w_s = self._crab_velocities(nu, G, u_ref, d_hat, model)
+        a_yz = (0.0, 0.0)
+        if model is not None and d_hat is not None and self.crab == 'observer':
+            Mx = model.M
+            ad = np.asarray(V_star_dot, dtype=float).tolist()
+            a_yz = (sum(float(Mx[1, j]) * ad[j] for j in range(6)), sum(float(Mx[2, j]) * ad[j] for j in range(6)))
+        v_s, w_s = self._crab_velocities(nu, G, u_ref, d_hat, model, a_yz)
         if self.crab == 'observer' and self._crab_alpha < 1.0:
             # Low-pass the balance velocities: d_hat carries the white random part of d (K0 trades
             # lag for noise), which would otherwise shake the attitude reference.
@@ -452,9 +462,12 @@ class UnderactuatedLOS:
             v_s, w_s = vf + a * (v_s - vf), wf + a * (w_s - wf)
             self._crab_f = (v_s, w_s)
         u_eff = sigma * max(abs(u_ref), self.u_min) if abs(u_ref) < self.u_min else u_ref
-        dpsi = _clip(dpsi_los - math.atan(v_s / u_eff), self.psi_max)
+        # The course offset relative to the plan's own: a dynamically feasible plan already slips by v*.
+        u_se = sigma * max(abs(u_star), self.u_min) if abs(u_star) < self.u_min else u_star
+        v_star, w_star = Vs[1], Vs[2]
+        dpsi = _clip(dpsi_los - math.atan(v_s / u_eff) + math.atan(v_star / u_se), self.psi_max)
         if self.trim == 'pitch' and model is not None:
-            delta = self._pitch_trim(nu, (b20, b21, b22), dpsi, u_ref, v_s, V_star_dot, d_hat, model)
+            delta = self._pitch_trim(nu, (b20, b21, b22), dpsi, u_ref, v_s, V_star_dot, d_hat, model, w_star)
             dth = _clip(dth_los, self.theta_max) + delta
         else:
             dth = _clip(dth_los + math.atan(w_s / u_eff), self.theta_max)

@@ -31,7 +31,7 @@ from auv_msgs_py.inputs import excerpt
 
 from . import kernels
 from .integrators import INTEGRATORS
-from .planner import PlanInputError, PlanningError, TimeLawInfeasible, load_defaults, plan
+from .planner import STAGES, PlanInputError, PlanningError, PlanRefused, TimeLawInfeasible, load_defaults, plan
 from .time_law import TIME_LAWS
 
 EXIT_OK, EXIT_INPUT, EXIT_NO_PLAN, EXIT_TIME_LAW, EXIT_WRITE = 0, 2, 3, 4, 5
@@ -58,6 +58,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--mesh', default=None, help="'graded' or 'uniform'")
     p.add_argument('--max-time', type=float, default=None, metavar='S',
                    help='give up after S seconds of planning, exit 3 (default: config/planner.yaml max_time, 30 s)')
+    p.add_argument('--stage', default=None, choices=STAGES,
+                   help="'dynamic': the underactuated vehicle's plan is a trajectory of its own dynamics (X, M, N "
+                        "within limits, Y = Z = K = 0; auv_planner.dynamic), the paper's plan its first guess; "
+                        "'kinematic': the paper's plan alone (default: config/planner.yaml stage)")
+    p.add_argument('--terminal-pitch-deg', type=float, default=None, metavar='DEG',
+                   help='dynamic stage: the pitch to arrive with (default: free, the cheapest)')
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.add_argument('--out', type=output_path, default=None,
                    help="write the plan (sampled reference and extremal) to an .npz file ('.npz' is appended "
@@ -159,7 +165,8 @@ def _main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     time_law_failed = False
     try:
-        for name in ('goal_xyz', 'goal_rpy_deg', 'start_xyz', 'start_rpy_deg', 'margin', 'max_time'):
+        for name in ('goal_xyz', 'goal_rpy_deg', 'start_xyz', 'start_rpy_deg', 'margin', 'max_time',
+                     'terminal_pitch_deg'):
             _finite('--' + name.replace('_', '-'), getattr(args, name))
         weights = _weights(args.weights)
         if weights != 'energy':
@@ -173,10 +180,18 @@ def _main(argv=None) -> int:
             result = plan(_pose(args.start_xyz, args.start_rpy_deg), _pose(args.goal_xyz, args.goal_rpy_deg),
                           weights=weights, actuation=args.actuation, steps=args.steps,
                           integrator=args.integrator, time_law=args.time_law, margin=args.margin,
-                          segments=args.segments, mesh=args.mesh, max_time=max_time)
+                          segments=args.segments, mesh=args.mesh, max_time=max_time, stage=args.stage,
+                          terminal_pitch=None if args.terminal_pitch_deg is None
+                          else math.radians(args.terminal_pitch_deg))
         except TimeLawInfeasible as e:
             result = e.plan
             time_law_failed = True
+        except PlanRefused as e:
+            # the third answer: the converged kinematic plan is no plan the vehicle can fly
+            if args.json:
+                print(json.dumps(dict(e.plan.to_dict(), refusal=str(e))))
+            sys.stderr.write(f'auv-plan: no plan: {e}\n')
+            return EXIT_NO_PLAN
     except PlanInputError as e:
         sys.stderr.write(f'auv-plan: bad input: {e}\n')
         return EXIT_INPUT

@@ -56,7 +56,8 @@ DEGREE = 3                    # Radau collocation points per interval
 SIZES = (16, 24, 32, 48, 64, 96, 128)   # interval counts with a cached NLP
 
 DEFAULTS = {
-    'interval_s': 1.5,        # target mesh width [s]: n_intervals = T / interval_s, rounded up to SIZES
+    'interval_s': 2.5,        # target mesh width [s]: n_intervals = T / interval_s, rounded up to SIZES
+    'force_share': 0.75,      # the plan's X, M, N within this share of the limits (the rest is the feedback's)
     'smoothing': 0.1,         # eps of the cost [s^2]
     'abs_smoothing': 0.01,    # |x| ~ sqrt(x^2 + a^2) in the model's quadratic drag [m/s, rad/s]
     'solver': 'ipopt',        # 'ipopt' or 'fatrop'
@@ -396,6 +397,9 @@ def _trim(model, t, psi, gamma, speed, alpha_max=_ALPHA_MAX):
             if abs(step) < 1e-10:
                 break
         alpha[i] = a
+    # Below ~0.5 m/s no attitude within the pitch-moment budget balances the buoyancy: the guess flies
+    # level there (the vehicle rises a little; the NLP finds what it can do instead).
+    alpha *= np.clip(np.asarray(speed, dtype=float) / 0.5, 0.0, 1.0)
     th = alpha - gamma
     R = se3.rpy_to_rotmat(np.stack([np.zeros(n), th, psi], axis=1))
     psid = np.gradient(psi, t) if n > 1 else np.zeros(n)
@@ -722,20 +726,25 @@ def solve_dynamic(g0, gd, model, limits, margin: float, kinematic=None, terminal
     opts = dict(DEFAULTS, **(options or {}))
     terminal = terminal or Terminal()
     t_start = time.perf_counter()
-    tmax = margin * np.asarray(limits.tau_max, dtype=float)[list(ACTUATED)]
+    # The dynamic plan's own share of the limits, not the time law's margin (which bounds the kinematic
+    # plan): at 0.5 of the 7 N thruster the 7 N positively buoyant vehicle can hardly dive (README).
+    share = float(opts['force_share'])
+    tmax = share * np.asarray(limits.tau_max, dtype=float)[list(ACTUATED)]
     psi_d = math.atan2(gd[1, 0], gd[0, 0])
     nose_z = 0.0 if terminal.pitch is None else -math.sin(terminal.pitch)
     q0 = se3.rotmat_to_quat(g0[:3, :3])
     fwd, T_fwd = forward_sampler(model, tmax, g0, gd, opts)
-    guesses = []
+
+    # Each guess is flown by the model first (rollout): the NLP then starts nearly feasible, which is what
+    # makes it converge on goals whose paths the model cannot follow as drawn.
+    def forward(T):
+        return rollout(model, tmax, g0, fwd if T == T_fwd else _stretched(fwd, T_fwd, T), T)
+
+    guesses = [('forward', forward, T_fwd)]
     if kinematic is not None and kinematic.T_f > 0.0:
-        kin = ('kinematic', lambda T: kinematic_sampler(model, tmax, kinematic, T), kinematic.T_f)
-        if _flyable(kinematic, model, limits, margin):
-            guesses = [kin, ('forward', lambda T: fwd if T == T_fwd else _stretched(fwd, T_fwd, T), T_fwd)]
-        else:
-            guesses = [('forward', lambda T: fwd if T == T_fwd else _stretched(fwd, T_fwd, T), T_fwd), kin]
-    else:
-        guesses = [('forward', lambda T: fwd if T == T_fwd else _stretched(fwd, T_fwd, T), T_fwd)]
+        kin = ('kinematic', lambda T: rollout(model, tmax, g0, kinematic_sampler(model, tmax, kinematic, T), T),
+               kinematic.T_f)
+        guesses = [kin] + guesses if _flyable(kinematic, model, limits, share) else guesses + [kin]
     attempts = []
     for name, make, T0 in guesses:
         T = T0
@@ -756,7 +765,7 @@ def solve_dynamic(g0, gd, model, limits, margin: float, kinematic=None, terminal
                              'effort': float(sol['f'])})
             if ok:
                 nodes, coll, _ = nlp.unpack(sol['x'])
-                traj = DynamicTrajectory(model, limits, margin, T, nlp.tau_c, nodes, coll)
+                traj = DynamicTrajectory(model, limits, share, T, nlp.tau_c, nodes, coll)
                 tt = np.linspace(0.0, T, 8 * n + 1)
                 g, V, _ = traj.sample_many(tt)
                 tau = traj.tau_star(tt)
@@ -768,7 +777,7 @@ def solve_dynamic(g0, gd, model, limits, margin: float, kinematic=None, terminal
             T *= 1.5
     tried = '; '.join(f"{a['guess']} T={a['T']:.1f} s: {a['status']}" for a in attempts) or 'no attempt (deadline)'
     raise DynamicStageError(f'dynamic stage: no feasible plan to {np.round(gd[:3, 3], 3).tolist()} '
-                            f'(heading {math.degrees(psi_d):.1f} deg) within the limits x {margin:g} ({tried})')
+                            f'(heading {math.degrees(psi_d):.1f} deg) within the limits x {share:g} ({tried})')
 
 
 def _stretched(sample, T_from, T_to):

@@ -96,6 +96,9 @@ PARAMS = [
               "order 4, conserves the roll costate, underactuated with c_q = c_r only; 'auto': the planner's own "
               'choice)', choices=('paper', 'rkmk4', 'split4', 'auto')),
     ParamSpec('time_law', 'string', 'time law s(t) (paper Step 4)', choices=('uniform', 'rest-to-rest')),
+    ParamSpec('stage', 'string', "'dynamic': the underactuated plan is a trajectory of the vehicle's own dynamics "
+              "(auv_planner.dynamic: X, M, N within limits, Y = Z = K = 0); 'kinematic': the paper's plan alone",
+              choices=('kinematic', 'dynamic')),
     ParamSpec('limit_fraction', 'double', 'fraction of the actuator limits the time law may use (the rest is '
               "the controller's authority)", low=1e-3, high=1.0),
     ParamSpec('vehicle_file', 'string', "vehicle description YAML for the inverse dynamics ('' = auv_sim default)",
@@ -361,7 +364,7 @@ class PlannerNode(ConfiguredNode):
                       steps=p['steps'] or None, integrator=None if p['integrator'] == 'auto' else p['integrator'],
                       time_law=p['time_law'], model=self.model, limits=limits,
                       margin=p['limit_fraction'], max_time=p['max_planning_time'], cancel=job.cancel,
-                      warm_start=warm)
+                      warm_start=warm, stage=p['stage'])
         if not result.converged:
             raise PlanningError(f'shooting did not converge (residual {result.residual_norm:.3g})')
         traj = result.trajectory

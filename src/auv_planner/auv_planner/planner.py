@@ -161,7 +161,8 @@ class Plan:
     weights_mode: str = 'given'
     time_law_error: str | None = None
     # the second stage (dynamic.py): 'dynamic' or 'kinematic' (the paper's plan alone, or a fully actuated
-    # vehicle, whose kinematic plan every axis can fly); the answer 'planned' | 'adjusted' and what was changed
+    # vehicle, whose kinematic plan every axis can fly); the answer 'planned' | 'adjusted' (and what was
+    # changed) | 'refused' | 'unchecked' (the underactuated vehicle's kinematic plan: not checked)
     stage: str = 'kinematic'
     answer: str = 'planned'
     changes: list = field(default_factory=list)
@@ -1055,6 +1056,10 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
         raise TimeLawInfeasible(f'no time law for the converged plan: {reason}', result)
     if stage == 'dynamic' and actuation == 'underactuated' and trajectory is not None and trajectory.T_f > 0.0:
         _dynamic_stage(result, g0, gd, model, limits, margin, terminal_pitch, dynamic_options, budget)
+    elif actuation == 'underactuated' and trajectory is not None and trajectory.T_f > 0.0:
+        # the paper's plan alone: whether X, M, N can fly it is not checked (tau_unactuated_peak says
+        # what Y, Z, K it needs)
+        result.answer = 'unchecked'
     return result
 
 
@@ -1069,10 +1074,11 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
     if abs(rpy[0]) > 1e-9:
         changes.append(f'roll: the goal\'s {math.degrees(rpy[0]):.4g} deg is not held (roll is not actuated: the '
                        f'vehicle arrives with the roll its righting moment leaves)')
-    bound = dynamic.hold_pitch_bound(model, limits, margin)
+    share = float(dict(dynamic.DEFAULTS, **(options or {}))['force_share'])
+    bound = dynamic.hold_pitch_bound(model, limits, share)
     if terminal_pitch is not None and abs(terminal_pitch) > bound:
         changes.append(f'pitch: {math.degrees(terminal_pitch):.4g} deg capped at {math.degrees(bound):.4g} deg, '
-                       f'what the pitch moment (x {margin:g}) holds')
+                       f'what the plan\'s share of the pitch moment (x {share:g}) holds at rest')
         terminal_pitch = math.copysign(bound, terminal_pitch)
     if terminal_pitch is None and abs(rpy[1]) > 1e-9:
         changes.append(f'pitch: the goal\'s {math.degrees(rpy[1]):.4g} deg is not held at rest (the vehicle arrives '
