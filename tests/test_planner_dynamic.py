@@ -113,7 +113,7 @@ def test_a_goal_roll_the_vehicle_cannot_hold_is_adjusted_and_says_so():
 
 def test_a_terminal_pitch_beyond_the_moment_budget_is_capped():
     model, limits = default_model(), default_limits('underactuated')
-    bound = dynamic.hold_pitch_bound(model, limits, dynamic.DEFAULTS['force_share'])
+    bound = dynamic.hold_pitch_bound(model, limits, 0.9 * dynamic.DEFAULTS['force_share'])
     p = plan(gd=_goal([20.0, 0.0, 0.0]), stage='dynamic', terminal_pitch=math.radians(60.0))
     assert p.answer == 'adjusted' and p.changes[0].startswith('pitch: 60 deg capped at')
     g1, _, _ = p.trajectory.sample(p.trajectory.T_f)

@@ -58,6 +58,7 @@ SIZES = (16, 24, 32, 48, 64, 96, 128)   # interval counts with a cached NLP
 DEFAULTS = {
     'interval_s': 2.5,        # target mesh width [s]: n_intervals = T / interval_s, rounded up to SIZES
     'force_share': 0.75,      # the plan's X, M, N within this share of the limits (the rest is the feedback's)
+    'forward_only': True,     # surge u >= 0 throughout (README: reversing plans are what the LOS loop tracks worst)
     'smoothing': 0.1,         # eps of the cost [s^2]
     'abs_smoothing': 0.01,    # |x| ~ sqrt(x^2 + a^2) in the model's quadratic drag [m/s, rad/s]
     'solver': 'ipopt',        # 'ipopt' or 'fatrop'
@@ -146,7 +147,7 @@ class _NLP:
     """One collocation NLP for a vehicle, its limits and a number of intervals (built once, reused)."""
 
     def __init__(self, model, tau_max, n: int, smoothing: float, solver: str, pitch_fixed: bool,
-                 max_iter: int, tol: float, abs_smoothing: float):
+                 max_iter: int, tol: float, abs_smoothing: float, forward_only: bool = False):
         ca = _ca()
         self.n = n
         self.tau_c, C, D, B = _collocation()
@@ -217,11 +218,15 @@ class _NLP:
         xlb = np.full(NX, -np.inf)
         xub = np.full(NX, np.inf)
         xlb[13:16], xub[13:16] = -tmax, tmax
+        if forward_only:
+            xlb[7] = 0.0
         ulb = np.full(3 + DEGREE * NX, -np.inf)
         uub = np.full(3 + DEGREE * NX, np.inf)
         for j in range(DEGREE):
             ulb[3 + j * NX + 13:3 + j * NX + 16] = -tmax
             uub[3 + j * NX + 13:3 + j * NX + 16] = tmax
+            if forward_only:
+                ulb[3 + j * NX + 7] = 0.0
         self.lbx = np.concatenate([np.concatenate([xlb, ulb])] * n + [xlb])
         self.ubx = np.concatenate([np.concatenate([xub, uub])] * n + [xub])
         nlp = {'x': ca.vertcat(*w_), 'f': J, 'g': ca.vertcat(*g_), 'p': P}
@@ -271,12 +276,13 @@ _NLPS_LOCK = threading.Lock()
 
 def _nlp(model, tau_max, n, opts, pitch_fixed) -> _NLP:
     key = (tuple(model.params.to_dict().items()), tuple(float(x) for x in tau_max), n, opts['smoothing'],
-           opts['solver'], pitch_fixed, opts['max_iter'], opts['tol'], opts['abs_smoothing'])
+           opts['solver'], pitch_fixed, opts['max_iter'], opts['tol'], opts['abs_smoothing'],
+           bool(opts['forward_only']))
     with _NLPS_LOCK:
         nlp = _NLPS.get(key)
         if nlp is None:
             nlp = _NLPS[key] = _NLP(model, tau_max, n, opts['smoothing'], opts['solver'], pitch_fixed,
-                                    opts['max_iter'], opts['tol'], opts['abs_smoothing'])
+                                    opts['max_iter'], opts['tol'], opts['abs_smoothing'], bool(opts['forward_only']))
     return nlp
 
 

@@ -1074,7 +1074,9 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
     if abs(rpy[0]) > 1e-9:
         changes.append(f'roll: the goal\'s {math.degrees(rpy[0]):.4g} deg is not held (roll is not actuated: the '
                        f'vehicle arrives with the roll its righting moment leaves)')
-    share = float(dict(dynamic.DEFAULTS, **(options or {}))['force_share'])
+    # a tenth of the plan's pitch-moment share left to arrive with (at the bound itself the end is a single
+    # point of the feasible set, which the NLP does not find)
+    share = 0.9 * float(dict(dynamic.DEFAULTS, **(options or {}))['force_share'])
     bound = dynamic.hold_pitch_bound(model, limits, share)
     if terminal_pitch is not None and abs(terminal_pitch) > bound:
         changes.append(f'pitch: {math.degrees(terminal_pitch):.4g} deg capped at {math.degrees(bound):.4g} deg, '
