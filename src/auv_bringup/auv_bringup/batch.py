@@ -48,7 +48,8 @@ from auv_sim.vehicle import load_vehicle
 from .metrics import compute_metrics
 from .scenarios import Scenario, ScenarioError, load_scenario
 
-__all__ = ['run_scenario', 'MissionResult', 'VARIANTS', 'make_plan', 'make_models', 'controller_config']
+__all__ = ['run_scenario', 'MissionResult', 'VARIANTS', 'make_plan', 'make_models', 'controller_config',
+           'achievable']
 
 VARIANTS = {
     'full': {'controller': {}, 'planner': {}},
@@ -104,6 +105,19 @@ def make_models(scenario: Scenario):
     ctl = load_vehicle(scenario.vehicle or None, scenario.actuation, scale=scenario.model_scale,
                        seed=scenario.model_seed)
     return plant.model, ctl.model, plant.limits
+
+
+def achievable(scenario: Scenario, plant_model, limits, disturbance_config=None):
+    """What physics allows the run's hold: ``metrics.achievable_hold`` of the plant under the expected value
+    of the scenario's disturbance (``DisturbanceConfig.mean_force``), or None where the steady-state analysis
+    does not apply (full actuation, an ocean current, a vehicle outside Prestero's form)."""
+    from auv_sim.steady_state import unsupported_model
+
+    from .metrics import achievable_hold
+    cfg = scenario.disturbance_config() if disturbance_config is None else disturbance_config
+    if scenario.actuation != 'underactuated' or cfg.has_current or unsupported_model(plant_model):
+        return None
+    return achievable_hold(plant_model, limits, cfg.mean_force)
 
 
 def make_plan(scenario: Scenario, planner_overrides: dict | None = None):
@@ -227,7 +241,7 @@ def run_scenario(scenario: Scenario | str, *, variant: str = 'full', seed: int |
         raise FloatingPointError(f'scenario {scenario.name}: the closed loop diverged (non-finite state)')
     S['t'] = times
     metrics = compute_metrics(S, scenario.gd, T_f, scenario.control_dt, duration=scenario.duration,
-                              actuated=limits.actuated)
+                              actuated=limits.actuated, achievable=achievable(scenario, plant_model, limits, dist.config))
     metrics['wall_time_s'] = wall
     metrics['realtime_factor'] = scenario.duration / wall if wall > 0 else None
     metrics['variant'] = variant

@@ -12,7 +12,7 @@ variants of a grid meet the same random conditions: paired comparisons)::
       duration: 100.0                  # [s], optional: the scenario's otherwise
       samples: 200                     # draws of the `sample` axes (also without any: seeds 0..N-1)
       seed: 0                          # generator seed of the sampled axes
-      success_threshold_m: 0.3         # a run succeeds when final_position_error_m <= this
+      success_threshold_m: 0.3         # a run succeeds when its mean hold error over the last 60 s <= this
       grid:
         variant: [full, no-observer]
       sample:
@@ -609,10 +609,14 @@ def metric_columns() -> list[tuple[str, str]]:
               'd_hat': z, 'd': z, 'd_smooth': z, 'tau': z, 'tau_demand': z, 'saturated': np.zeros((K, 6), bool)}
     m = compute_metrics(series, np.eye(4), T_f=2.0, control_dt=1.0, t_skip=1.0, duration=float(K),
                         actuated=[True] * 6)
-    m.update(wall_time_s=0.0, realtime_factor=0.0, tau_unactuated_peak=[0.0] * 6)
+    m.update(wall_time_s=0.0, realtime_factor=0.0, tau_unactuated_peak=[0.0] * 6, achievable_hold_mode='hover')
     names = [k for k in SUMMARY_KEYS if k not in ('scenario', 'duration')]
     names += [k for k in m if k not in names and k != 'duration']
-    return [(k, 'list' if isinstance(m.get(k), list) else 'float') for k in names]
+
+    def kind(v):
+        return 'list' if isinstance(v, list) else 'bool' if isinstance(v, bool) else 'str' if isinstance(v, str) \
+            else 'float'
+    return [(k, kind(m.get(k))) for k in names]
 
 
 def _input_values(row: dict) -> dict:

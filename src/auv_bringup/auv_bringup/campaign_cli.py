@@ -156,9 +156,16 @@ def main(argv=None) -> int:
         print(json.dumps(summary))
     else:
         st = summary['status']
-        parts = [f'{v}: median final error {e["final_position_error_m"]["median"]:.3f} m, success '
-                 f'{e["success_rate"]:.0%}' if e['final_position_error_m'] else f'{v}: no finished run'
-                 for v, e in summary['variants'].items()]
+        def part(v, e):
+            if not e['final_position_error_m']:
+                return f'{v}: no finished run'
+            held = e.get('hold_mean_position_error_last_60s_m')
+            rate = e['success_rate']
+            return (f'{v}: median final error {e["final_position_error_m"]["median"]:.3f} m'
+                    + (f', mean hold error {held["median"]:.3f} m' if held else '')
+                    + (f', success {rate:.0%}' if rate is not None else ', no run scored')
+                    + (f' ({e["unfinished"]} unfinished)' if e.get('unfinished') else ''))
+        parts = [part(v, e) for v, e in summary['variants'].items()]
         s = summary.get('session') or {}
         print(f'{summary["campaign"]}: {summary["done"]}/{summary["runs"]} runs ({st["ok"]} ok, '
               f'{summary["done"] - st["ok"]} failed); ' + '; '.join(parts)

@@ -184,6 +184,7 @@ def _run_stack(group):
     from auv_controller.fleet import ControllerStack
     from auv_sim.fleet import DisturbanceStack, ModelStack, PlantStack
 
+    from .batch import achievable
     from .metrics import compute_metrics
 
     sc0 = group[0][2]
@@ -272,7 +273,7 @@ def _run_stack(group):
         traj = plan.trajectory
         try:
             metrics = compute_metrics(S, sc.gd, float(traj.T_f), control_dt, duration=sc.duration,
-                                      actuated=r[7].actuated)
+                                      actuated=r[7].actuated, achievable=achievable(sc, r[5], r[7], r[8].config))
         except FloatingPointError as exc:
             yield i, failure_record(row, 'diverged', f'FloatingPointError: {exc}', 'vectorised')
             continue

@@ -14,7 +14,15 @@ Definitions:
 * phases: ``manoeuvre`` = ``[5 s, T_f]`` (the first 5 s excluded: the observer's start-up),
   ``hold`` = ``[T_f, end]``; ``final`` = the last sample, against the goal ``gd``;
   ``hold_mean_position_error_m``: the mean position error over ``[T_f + 20 s, end]`` (the settled
-  hold; None when the run ends before);
+  hold; None when the run ends before); ``hold_mean_position_error_last_60s_m``: the mean over the
+  last 60 s of the run after ``T_f``, ``[max(T_f, end - 60 s), end]`` (what a run's success is judged
+  on; None when the plan outlasts the run); ``unfinished``: ``T_f > duration`` (the run ended while
+  still en route: not a failed hold);
+* what physics allows (issue 19): ``achievable_hold_error_m``, the least steady position error of the
+  plant under the run's mean disturbance (``auv_sim.steady_state.best_hold`` on the true model, the
+  actuator limits and the disturbance's expected value; None without one: a current, full actuation);
+  ``achievable_hold_mode`` (``hover``, ``circle`` or ``none``); ``hold_error_ratio``: the achieved
+  mean over the last 60 s against it;
 * observer error ``|d_hat - d|`` for ``t >= 5 s``; its smooth-part ratio
   ``RMS|d_hat - d_smooth| / RMS|d_smooth|`` (the random part is white at the plant step and
   cannot be estimated; ``NaN``-free: 0/0 is reported as ``None``);
@@ -32,14 +40,33 @@ import numpy as np
 
 from auv_msgs_py import se3
 
-__all__ = ['compute_metrics', 'SUMMARY_KEYS', 'HOLD_SETTLE_S', 'summary', 'jsonable']
+__all__ = ['compute_metrics', 'SUMMARY_KEYS', 'HOLD_SETTLE_S', 'HOLD_WINDOW_S', 'summary', 'jsonable',
+           'achievable_hold']
 
 HOLD_SETTLE_S = 20.0    # the hold's mean error counts from T_f + this (issue 12: [T_f + 20 s, end])
+HOLD_WINDOW_S = 60.0    # success is judged on the mean error over the last 60 s after T_f (issue 19)
 
 SUMMARY_KEYS = ('scenario', 'T_f', 'duration', 'final_position_error_m', 'max_position_error_m',
                 'hold_max_position_error_m', 'hold_mean_position_error_m', 'final_attitude_error_rad',
                 'rms_velocity_error', 'max_velocity_error', 'observer_rms_error', 'observer_rms_error_smooth_ratio',
-                'saturation_time_s', 'realtime_factor')
+                'saturation_time_s', 'realtime_factor', 'hold_mean_position_error_last_60s_m',
+                'achievable_hold_error_m', 'hold_error_ratio', 'unfinished')
+
+_ACHIEVABLE: dict = {}
+
+
+def achievable_hold(model, limits, d_mean):
+    """``auv_sim.steady_state.best_hold`` of the plant ``model`` within ``limits`` under the mean
+    disturbance ``d_mean`` (memoised: the campaigns ask for the same few again and again)."""
+    from auv_sim.steady_state import best_hold
+    key = (tuple(model.params.to_dict().values()), tuple(np.asarray(limits.tau_max, dtype=float).tolist()),
+           tuple(float(x) for x in d_mean))
+    sol = _ACHIEVABLE.get(key)
+    if sol is None:
+        if len(_ACHIEVABLE) > 4096:
+            _ACHIEVABLE.clear()
+        sol = _ACHIEVABLE[key] = best_hold(model, limits, d_mean)
+    return sol
 
 
 def _rms(x: np.ndarray) -> float | None:
@@ -51,8 +78,9 @@ def _max(x: np.ndarray) -> float | None:
 
 
 def compute_metrics(series: dict, gd: np.ndarray, T_f: float, control_dt: float, t_skip: float = 5.0,
-                    duration: float | None = None, actuated=None) -> dict:
-    """The metrics dict of a run (module docstring); plain floats, lists and None only (JSON-ready)."""
+                    duration: float | None = None, actuated=None, achievable=None) -> dict:
+    """The metrics dict of a run (module docstring); plain floats, lists and None only (JSON-ready).
+    ``achievable``: the run's :func:`achievable_hold` (a ``HoldSolution``) or None."""
     t = series['t']
     g, g_star = series['g'], series['g_star']
     pos_err = np.linalg.norm(g[:, :3, 3] - g_star[:, :3, 3], axis=1)
@@ -64,6 +92,7 @@ def compute_metrics(series: dict, gd: np.ndarray, T_f: float, control_dt: float,
     man = (t >= t_skip) & (t <= T_f)
     hold = t >= T_f
     settled = t >= T_f + HOLD_SETTLE_S
+    last = hold & (t >= t[-1] - HOLD_WINDOW_S) if len(t) else hold
     after = t >= t_skip
     g_end = g[-1]
     final_pos = float(np.linalg.norm(g_end[:3, 3] - gd[:3, 3]))
@@ -74,9 +103,13 @@ def compute_metrics(series: dict, gd: np.ndarray, T_f: float, control_dt: float,
     smooth_rms = _rms(smooth_mag)
     ratio = None if not smooth_rms else _rms(smooth_err) / smooth_rms
     sat_time = [round(float(c) * control_dt, 9) for c in np.sum(series['saturated'], axis=0)]
+    run_s = float(len(t) * control_dt if duration is None else duration)
+    last_mean = float(pos_err[last].mean()) if last.any() else None
+    ach = None if achievable is None else achievable.error_m
+    ach = ach if ach is None or math.isfinite(ach) else None
     out = {
         'T_f': float(T_f),
-        'duration': float(len(t) * control_dt if duration is None else duration),
+        'duration': run_s,
         'final_position_error_m': final_pos,
         'final_attitude_error_rad': final_att,
         'max_position_error_m': _max(pos_err[man]),
@@ -99,6 +132,12 @@ def compute_metrics(series: dict, gd: np.ndarray, T_f: float, control_dt: float,
         'observer_rms_error_smooth_ratio': ratio,
         'saturation_time_s': sat_time,
         'max_abs_tau': np.max(np.abs(series['tau']), axis=0).tolist(),
+        'hold_mean_position_error_last_60s_m': last_mean,
+        'unfinished': bool(T_f > run_s),
+        'achievable_hold_error_m': ach,
+        'achievable_hold_mode': None if achievable is None else achievable.mode,
+        # against a static hover (0 m) the ratio has no meaning: None
+        'hold_error_ratio': (last_mean / ach) if last_mean is not None and ach else None,
     }
     for k, v in out.items():
         if isinstance(v, float) and not math.isfinite(v):

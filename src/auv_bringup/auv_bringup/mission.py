@@ -849,7 +849,7 @@ def _open_run_folder(out: Path, overwrite: bool):
 def _mission_into(sc, out: Path, processes: bool, record_bag: bool, progress: bool, real_time_factor: float,
                   timeout_s: float | None, figures: bool, domain) -> dict:
     """The mission into the prepared folder ``out`` (:func:`run_mission`); returns the summary."""
-    from auv_bringup.batch import make_models
+    from auv_bringup.batch import achievable, make_models
     from auv_bringup.metrics import SUMMARY_KEYS, compute_metrics
     from auv_msgs_py.atomic import FileSet
 
@@ -866,7 +866,7 @@ def _mission_into(sc, out: Path, processes: bool, record_bag: bool, progress: bo
         bar.close()
     series, match = build_series(sc, sim_hist, ctl_hist)
     T_f = float(plan_doc['T_f'])
-    _, _, limits = make_models(sc)
+    plant_model, _, limits = make_models(sc)
     wall = info.get('loop_wall_s') or float('nan')
     sim_s = info.get('sim_time_s', 0.0)
     metrics: dict = {'T_f': T_f}
@@ -875,7 +875,8 @@ def _mission_into(sc, out: Path, processes: bool, record_bag: bool, progress: bo
         # exactly the batch runner's call (auv_bringup.batch.run_scenario), on the ROS run's series
         ran = None if info.get('interrupted') else sc.duration        # interrupted: the samples that ran
         try:
-            metrics = compute_metrics(series, sc.gd, T_f, sc.control_dt, duration=ran, actuated=limits.actuated)
+            metrics = compute_metrics(series, sc.gd, T_f, sc.control_dt, duration=ran, actuated=limits.actuated,
+                                      achievable=achievable(sc, plant_model, limits))
         except FloatingPointError:
             diverged = True
             metrics = {'T_f': T_f}

@@ -218,6 +218,15 @@ class DisturbanceConfig:
     def has_current(self) -> bool:
         return self.current_constant_enabled or self.current_gm_enabled
 
+    @property
+    def mean_force(self) -> tuple[float, ...]:
+        """The expected value of the force ``d`` (6,): the constant part (the random part is zero-mean,
+        the sinusoid too unless its frequency is 0, when it is the constant ``a sin(phase)``)."""
+        out = list(self.constant_value) if self.constant_enabled else [0.0] * 6
+        if self.sinusoid_enabled and self.sinusoid_frequency_hz == 0.0:
+            out = [x + a * math.sin(ph) for x, a, ph in zip(out, self.sinusoid_amplitude, self.sinusoid_phase_rad)]
+        return tuple(out)
+
 
 def _block_uniform(seed: int, stream: int, block: int, width: int) -> np.ndarray:
     """Uniform [-1, 1) samples of one block: a pure function of (seed, stream, block)."""
