@@ -248,5 +248,5 @@ def run_scenario(scenario: Scenario | str, *, variant: str = 'full', seed: int |
     metrics['seed'] = scenario.seed
     if hasattr(trajectory, 'tau_unactuated_peak'):
         metrics['tau_unactuated_peak'] = np.asarray(trajectory.tau_unactuated_peak, dtype=float).tolist()
-    hold_mode = core.station.state.mode if core.station is not None and core.station.active else None
+    hold_mode = core.station.hold_kind if core.station is not None else None
     return MissionResult(scenario, variant, plan_result, trajectory, S, metrics, cfg, wall, hold_mode)

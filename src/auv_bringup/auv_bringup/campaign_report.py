@@ -259,7 +259,9 @@ def success_figure(summary: dict, path: Path) -> Path | None:
         rate = np.array([np.nan if r is None else r for r in c['success_rate']])
         lo = rate - np.array(c['success_rate_95_lo'])
         hi = np.array(c['success_rate_95_hi']) - rate
-        ax.errorbar(x, rate, yerr=[np.nan_to_num(lo), np.nan_to_num(hi)], marker='o', ms=4, capsize=3, label=v)
+        # (the Wilson bounds can pass the rate by an ulp at 0 % and 100 %)
+        ax.errorbar(x, rate, yerr=[np.maximum(np.nan_to_num(lo), 0.0), np.maximum(np.nan_to_num(hi), 0.0)], marker='o',
+                    ms=4, capsize=3, label=v)
         if allow is None and c.get('achievable_rate'):
             allow = np.array([np.nan if r is None else r for r in c['achievable_rate']])
     if allow is not None:

@@ -96,33 +96,48 @@ SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('hold', 'string', 'what the vehicle does once the reference holds the goal: auto (station '
               'underactuated, guidance fully actuated), station (station keeping) or guidance (the law\'s own hold)',
               choices=('auto', 'station', 'guidance')),
-    ParamSpec('station.mode', 'string', 'station keeping: hover (pitched, heading turning), loiter, or auto (hover '
-              'where the tilt can balance heave and buoyancy)', choices=('auto', 'hover', 'loiter')),
-    ParamSpec('station.yaw_rate', 'double', 'heading turn rate while hovering [rad/s] (the body-fixed sway drift '
-              'circles at v / yaw_rate)', low=-1.0, high=1.0),
-    ParamSpec('station.k_x', 'double', 'along-body position gain of the hover [1/s]', low=0.0, high=100.0),
-    ParamSpec('station.du_max', 'double', 'saturation of the hover surge reference [m/s]', low=0.0, high=10.0),
+    ParamSpec('station.mode', 'string', 'station keeping: auto (the best steady state for the estimated disturbance: '
+              'a hover where one exists, else the tightest steady circle), hover (a fixed spin) or loiter',
+              choices=('auto', 'hover', 'loiter')),
+    ParamSpec('station.yaw_rate', 'double', 'spin of the fixed hover (mode hover, or auto without observer) [rad/s] '
+              '(the body-fixed sway drift circles at v / yaw_rate)', low=-1.0, high=1.0),
+    ParamSpec('station.k_x', 'double', 'along-body position gain of the hold [1/s]', low=0.0, high=100.0),
+    ParamSpec('station.du_max', 'double', 'saturation of the hold\'s surge correction [m/s]', low=0.0, high=10.0),
     ParamSpec('station.omega_z', 'double', 'natural frequency of the body-z position loop through the tilt '
               '[rad/s]', low=0.0, high=100.0, low_open=True),
     ParamSpec('station.zeta_z', 'double', 'damping ratio of that loop', low=0.0, high=10.0),
     ParamSpec('station.f_z_max', 'double', 'bound of the heave force that loop asks for [N]', low=0.0, high=1e3),
-    ParamSpec('station.k_i', 'double', 'depth-integral gain [1/s]', low=0.0, high=10.0),
-    ParamSpec('station.i_max', 'double', 'bound of the depth integral term k_i int(e_z) [m]', low=0.0, high=100.0),
-    ParamSpec('station.k_R', 'double', 'tilt gain of the hover [1/s]', low=0.0, high=100.0, low_open=True),
-    ParamSpec('station.pitch_max', 'double', 'bound of the hover tilt [rad]', low=0.0, high=_HALF_TURN,
-              low_open=True),
-    ParamSpec('station.moment_margin', 'double', 'share of M_max the hover tilt\'s hydrostatic pitch moment '
-              'leaves free [N m]', low=0.0, high=100.0),
-    ParamSpec('station.blend_time', 'double', 'blend from the tracking reference into the hold [s] (0: at once)',
+    ParamSpec('station.k_i', 'double', 'depth-trim gain [1/s] (the trim force integrates -k_i m33 omega_z^2 e_z)',
+              low=0.0, high=10.0),
+    ParamSpec('station.f_i_max', 'double', 'bound of the depth-trim force [N] (default the net buoyancy, 7 N)',
               low=0.0, high=1e3),
+    ParamSpec('station.k_R', 'double', 'tilt gain of the hold [1/s]', low=0.0, high=100.0, low_open=True),
+    ParamSpec('station.pitch_max', 'double', 'bound of the fixed hover\'s tilt [rad]', low=0.0, high=_HALF_TURN,
+              low_open=True),
+    ParamSpec('station.moment_margin', 'double', 'share of M_max and N_max a chosen steady state (and the fixed '
+              'hover\'s hydrostatic pitch moment) leaves free [N m]', low=0.0, high=100.0),
+    ParamSpec('station.thrust_margin', 'double', 'share of X_max a chosen steady state leaves free [N]', low=0.0,
+              high=100.0),
+    ParamSpec('station.tilt_margin', 'double', 'the depth loop may tilt on until the pitch moment leaves this of '
+              'M_max [N m]', low=0.0, high=100.0),
+    ParamSpec('station.hover_slack', 'double', 'the hover is chosen while its radius is within this of the best '
+              'circle\'s [m]', low=0.0, high=100.0),
+    ParamSpec('station.switch_margin', 'double', 'a new choice turns the other way only for a radius smaller by this '
+              '[m]', low=0.0, high=100.0),
+    ParamSpec('station.u_steady_max', 'double', 'fastest surge of a steady state the hold flies [m/s] (faster '
+              'circles rest on lift: it loiters)', low=0.0, high=10.0),
+    ParamSpec('station.blend_time', 'double', 'blend from the tracking reference into the hold, and between holds '
+              '[s] (0: at once)', low=0.0, high=1e3),
     ParamSpec('station.filter_time', 'double', 'low-pass time constant of d_hat for the tilt [s]', low=0.0,
               high=1e3),
-    ParamSpec('station.decision_time', 'double', 'averaging time of d_hat_Z for the hover/loiter decision [s]',
+    ParamSpec('station.decision_time', 'double', 'averaging time of d_hat for the choice of the steady state [s]',
               low=0.0, high=1e4),
-    ParamSpec('station.decision_margin', 'double', 'heave-force margin of that decision [N] (< 0: hover even a '
-              'little short of the balance)', low=-1e3, high=1e3),
-    ParamSpec('station.loiter_radius', 'double', 'loiter circle where no hover exists [m]', low=0.0, high=1e3,
+    ParamSpec('station.decision_period', 'double', 'how often the choice is reconsidered [s]', low=0.0, high=1e4,
               low_open=True),
+    ParamSpec('station.decision_tolerance', 'double', 'change of the estimate (any component) that makes it choose '
+              'again [N, N m]', low=0.0, high=1e3),
+    ParamSpec('station.loiter_radius', 'double', 'loiter circle (mode loiter, or where no steady state exists) [m]',
+              low=0.0, high=1e3, low_open=True),
     ParamSpec('station.loiter_speed', 'double', 'speed along that circle [m/s]', low=0.0, high=10.0, low_open=True),
 )
 STATION_PREFIX = 'station'     # station.<x>: StationKeeping keyword x (ControllerConfig.station_params)

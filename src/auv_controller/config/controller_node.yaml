@@ -49,23 +49,29 @@ controller_node:
     # law's own hold: los.hold_mode) when fully actuated.
     hold: auto                    # auto | station | guidance
     station:                      # station keeping (auv_controller.station_keeping.StationKeeping)
-      mode: auto                  # auto (hover where the tilt balances heave and buoyancy, else loiter) | hover | loiter
-      yaw_rate: 0.25              # [rad/s] heading turn while hovering: the 1 N sway drift circles at 0.11 m
+      mode: auto                  # auto (the best steady state for the estimated disturbance) | hover | loiter
+      yaw_rate: 0.25              # [rad/s] spin of the fixed hover (mode hover; auto without an observer)
       k_x: 0.4                    # [1/s] along-body position gain
       du_max: 0.3                 # [m/s]
       omega_z: 0.3                # [rad/s] body-z position loop through the tilt of the buoyancy
       zeta_z: 0.9
       f_z_max: 3.0                # [N]
-      k_i: 0.05                   # [1/s] depth integral (the tilt pushes down far less than up)
-      i_max: 0.5                  # [m]
+      k_i: 0.05                   # [1/s] depth trim (the tilt pushes down far less than up)
+      f_i_max: 7.0                # [N] bound of the trim force: the whole net buoyancy
       k_R: 1.0                    # [1/s] tilt gain
       pitch_max: 1.0471975511965976   # 60 deg; and W z_G sin(theta) leaves moment_margin of M_max (47.6 deg)
-      moment_margin: 0.5          # [N m]
-      blend_time: 8.0             # [s] smooth switch from tracking (no step in tau)
+      moment_margin: 0.2          # [N m] of M_max and N_max left to the feedback by a chosen steady state
+      thrust_margin: 0.5          # [N] of X_max left to the feedback by a chosen steady state
+      tilt_margin: 0.1            # [N m] the depth loop tilts on until the pitch moment leaves this of M_max
+      hover_slack: 0.02           # [m] hover while within this of the best circle
+      switch_margin: 0.05         # [m] a new choice reverses the spin only for this much less radius
+      u_steady_max: 0.1           # [m/s] faster steady circles rest on lift: loiter instead
+      blend_time: 8.0             # [s] smooth switch from tracking and between holds (no step in tau)
       filter_time: 2.0            # [s] low-pass of d_hat for the tilt
-      decision_time: 10.0         # [s] averaging of d_hat_Z for the hover/loiter decision
-      decision_margin: -1.0       # [N]
-      loiter_radius: 0.2          # [m] where no hover exists (calm); the drift makes the circle ~0.5 m
+      decision_time: 20.0         # [s] averaging of d_hat for the choice of the steady state
+      decision_period: 5.0        # [s] the choice is reconsidered this often ...
+      decision_tolerance: 0.5     # [N] ... and made again when the estimate moved by more than this
+      loiter_radius: 0.2          # [m] loiter where no steady state exists
       loiter_speed: 0.07          # [m/s]
     # ---- the node
     actuation: underactuated

@@ -54,7 +54,7 @@ from .fleet import _N0_j
 from .remus100 import Remus100
 
 __all__ = ['HoldSolution', 'best_hold', 'hold_options', 'static_hover', 'steady_rows', 'as_input_limits',
-           'unsupported_model']
+           'unsupported_model', 'tilt_bound']
 
 _DEPTH_SCALE = 100.0       # N per m/s: the depth condition's weight against the force rows
 _TOL = 1e-8                # residual of an accepted steady state [N]
@@ -528,11 +528,13 @@ _OM = np.array([-x for x in _OMEGA_GRID[::-1]] + list(_OMEGA_GRID))
 _US = np.array(_U_GRID)
 
 
-def hold_options(model, limits, d_body, *, margins=(0.0, 0.0, 0.0), nose: str | None = None) -> dict:
+def hold_options(model, limits, d_body, *, margins=(0.0, 0.0, 0.0), nose: str | None = None,
+                 spin: float | None = None) -> dict:
     """``{'hover': HoldSolution, 'circle': HoldSolution}``: the best steady state of each family (module
     docstring) for the disturbance ``d_body`` (6,) [N, N m], within ``limits`` less ``margins`` ``(X, M, N)``.
     ``nose``: ``'down'`` / ``'up'`` keeps one pitch branch (nose down: ``theta < 0`` for a buoyant vehicle);
-    None: both.  A family without a steady state within the limits has ``mode='none'``."""
+    None: both.  ``spin``: +1 / -1 keeps one turning direction (the sign of ``Omega``); None: both.  A family
+    without a steady state within the limits has ``mode='none'``."""
     d = np.array([float(x) for x in np.asarray(d_body, dtype=float).ravel()])
     if d.shape != (6,) or not np.isfinite(d).all():
         raise ValueError(f'd_body must be 6 finite numbers, got {d_body!r}')
@@ -541,7 +543,7 @@ def hold_options(model, limits, d_body, *, margins=(0.0, 0.0, 0.0), nose: str | 
     lim_t = as_input_limits(limits, margins)
     P = _coefficients(model)
     static = _static(model, d, lim_t)
-    if static is not None:
+    if static is not None:                 # no spin at all: either direction's
         return {'hover': static, 'circle': static}
     p = model.params
     delta = p.W - p.B
@@ -559,7 +561,7 @@ def hold_options(model, limits, d_body, *, margins=(0.0, 0.0, 0.0), nose: str | 
     for family in ('hover', 'circle'):
         rows = grid if family == 'circle' else grid[grid[:, 2] == 0.0]
         best = None
-        for s_om in (1.0, -1.0):
+        for s_om in ((1.0, -1.0) if spin is None else (1.0 if spin > 0.0 else -1.0,)):
             for s_th in (1.0, -1.0):
                 m = (np.sign(rows[:, 1]) == s_om) & (np.sign(rows[:, 5]) == s_th) & np.isfinite(rows[:, 0])
                 if not m.any():
@@ -579,13 +581,38 @@ def hold_options(model, limits, d_body, *, margins=(0.0, 0.0, 0.0), nose: str | 
     return out
 
 
+def tilt_bound(model, sol: HoldSolution, d_body, M_limit: float) -> float:
+    """The largest tilt ``|theta|`` [rad] on the side of ``sol``'s (its heel, speeds and spin kept) at which
+    the pitch moment that holds it, ``|M|`` of :func:`steady_rows`, stays within ``M_limit`` [N m]: how far
+    a depth loop may tilt the vehicle beyond the steady state before the fins saturate (at least
+    ``|sol.pitch|``, at most 85 deg)."""
+    u, v, w = sol.nu[:3]
+    side = 1.0 if sol.pitch >= 0.0 else -1.0
+    lo, hi = abs(sol.pitch), math.radians(85.0)
+
+    def moment(a):
+        return abs(steady_rows(model, d_body, u, v, w, side * a, sol.roll, sol.yaw_rate)[5])
+
+    if moment(hi) <= M_limit:
+        return hi
+    if moment(lo) > M_limit:
+        return lo
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if moment(mid) <= M_limit:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
 def best_hold(model, limits, d_body, *, margins=(0.0, 0.0, 0.0), hover_slack: float = 0.02,
-              nose: str | None = None) -> HoldSolution:
+              nose: str | None = None, spin: float | None = None) -> HoldSolution:
     """The steady state of least position error (module docstring) for ``model`` (``auv_sim.remus100.Remus100``)
     under the body-fixed disturbance ``d_body`` (6,) [N, N m] with the inputs within ``limits`` less
     ``margins`` ``(X, M, N)``: the hover where one exists within ``hover_slack`` [m] of the best circle,
-    else the best circle, else ``mode='none'`` (``error_m = inf``)."""
-    opts = hold_options(model, limits, d_body, margins=margins, nose=nose)
+    else the best circle, else ``mode='none'`` (``error_m = inf``); ``nose``, ``spin``: :func:`hold_options`."""
+    opts = hold_options(model, limits, d_body, margins=margins, nose=nose, spin=spin)
     h, c = opts['hover'], opts['circle']
     if h.feasible and h.error_m <= c.error_m + hover_slack:
         return h
