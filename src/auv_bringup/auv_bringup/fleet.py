@@ -282,9 +282,7 @@ def _run_stack(group):
         if hasattr(traj, 'tau_unactuated_peak'):
             metrics['tau_unactuated_peak'] = np.asarray(traj.tau_unactuated_peak, dtype=float).tolist()
         out = _input_values(row)
-        hold_mode = None
-        if ctl.station is not None and ctl.station.active[j]:
-            hold_mode = 'loiter' if ctl.station.mode[j] == 1 else 'hover'
+        hold_mode = None if ctl.station is None or not ctl.has_station[j] else ctl.station.kind(j)
         out.update(status='ok', reason='', engine='vectorised', hold_mode=hold_mode)
         out.update(metric_values(metrics))
         yield i, out

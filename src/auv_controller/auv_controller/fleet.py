@@ -27,11 +27,11 @@ import numpy as np
 from auv_msgs_py import se3, se3_kernels
 
 from .guidance import _CRAB_STEP, _JAC_EVERY, FullPoseFeedback, PaperLiteral, UnderactuatedLOS, trim_pitch_bound
-from .station_keeping import _WARMUP
+from .station_keeping import _SIN_FLOOR, _WARMUP, HoldState
 
 __all__ = ['ControllerStack', 'unsupported_core', 'structure_of', 'compatible']
 
-_HOVER, _LOITER, _NONE = 0, 1, -1
+_STEADY, _LOITER, _NONE = 0, 1, -1
 
 
 def _col(values):
@@ -421,41 +421,90 @@ def _smoothstep(x):
 
 
 class _StationStack:
-    """``StationKeeping`` for N runs: ``HoldState`` as arrays, the loiter LOS as a :class:`_LOSStack`."""
+    """``StationKeeping`` for N runs: the per-step law on arrays (filters, depth trim, the steady-state law, the
+    target blends, the loiter LOS as a :class:`_LOSStack`); the decisions (rare: at entry, then every
+    ``decision_period``) per run by the scalar keeper's own ``_enter`` / ``_reconsider`` on that run's
+    ``HoldState`` (one implementation of the choice), whose outcome is copied into the arrays."""
+
+    _FIELDS = ('u', 'w', 'yaw_rate', 'rho0', 'rho1', 'rho2', 'kz_min', 'nose', 'error_m')
 
     def __init__(self, stations, models, n, obs_on):
         self.n = n
         self.obs_on = obs_on
+        self.stations = stations          # the scalar keepers (shared: only their parameters, and a run's state per call)
         S = stations[0]
-        self.mode_cfg = S.mode
         self.roll_neutral = S.roll_neutral
-        for name in ('delta', 'm22', 'm33', 'dt', 'k_x', 'du_max', 'omega_z', 'zeta_z', 'f_z_max', 'k_i', 'i_max',
-                     'k_R', 'blend_time', 'decision_time', 'decision_margin', 'c_min', 'spin', 'ky_max', '_alpha',
-                     '_alpha_slow'):
+        for name in ('delta', 'm22', 'm33', 'dt', 'k_x', 'du_max', 'omega_z', 'zeta_z', 'f_z_max', 'k_i', 'f_i_max',
+                     'k_R', 'blend_time', 'decision_time', 'decision_period', 'ky_max', '_alpha', '_alpha_slow'):
             setattr(self, name.lstrip('_'), _col([getattr(s, name) for s in stations]))
         self.warm = np.array([int(round(_WARMUP / s.dt)) for s in stations])
         self.blend_on = S.blend_time > 0.0           # shared by the stack (structure_of)
+        self.can_choose = np.array([s.can_choose for s in stations])
         self.models = models
         self.loiter = _LOSStack([s._loiter for s in stations], models, n, obs_on)
         z = np.zeros(n)
+        self.hs = [HoldState() for _ in range(n)]     # the decisions' state per run (authoritative for them)
         self.active = np.zeros(n, dtype=bool)
-        self.t0, self.dz_f, self.dy_f, self.i_z, self.t_switch = z.copy(), z.copy(), z.copy(), z.copy(), z.copy()
-        self.mode = np.full(n, _HOVER)
-        self.prev_mode = np.full(n, _NONE)
-        self.decided = np.zeros(n, dtype=bool)
-        self.dz_slow = z.copy()
-        self.has_dz_slow = np.zeros(n, dtype=bool)
+        self.t0, self.dz_f, self.dy_f, self.f_i = z.copy(), z.copy(), z.copy(), z.copy()
+        self.d_slow = np.zeros((n, 6))
+        self.has_d_slow = np.zeros(n, dtype=bool)
         self.n_obs = np.zeros(n, dtype=np.int64)
+        self.d_hold = np.zeros((n, 6))
+        self.has_d_hold = np.zeros(n, dtype=bool)
+        self.n_hold = np.zeros(n, dtype=np.int64)
+        self.mode = np.full(n, _STEADY)
+        self.prev_mode = np.full(n, _NONE)
+        self.t_switch, self.t_dec = z.copy(), z.copy()
+        self.decided = np.zeros(n, dtype=bool)
+        self.T = {f: z.copy() for f in self._FIELDS}
+        self.P = {f: z.copy() for f in self._FIELDS}
+        self.has_prev = np.zeros(n, dtype=bool)
+        for j in range(n):
+            self._store(j)
+
+    # -- the per-run decisions through the scalar keeper ------------------------------------------------------
+    def _store(self, j: int) -> None:
+        h = self.hs[j]
+        self.mode[j] = _LOITER if h.mode == 'loiter' else _STEADY
+        self.prev_mode[j] = _NONE if h.prev_mode is None else (_LOITER if h.prev_mode == 'loiter' else _STEADY)
+        self.t_switch[j], self.t_dec[j], self.decided[j] = h.t_switch, h.t_dec, h.decided
+        for dst, tgt in ((self.T, h.target), (self.P, h.prev_target)):
+            if tgt is not None:
+                for f, v in zip(self._FIELDS, (tgt.u, tgt.w, tgt.yaw_rate, tgt.rho[0], tgt.rho[1], tgt.rho[2],
+                                               tgt.kz_min, tgt.nose, tgt.error_m)):
+                    dst[f][j] = v
+        self.has_prev[j] = h.prev_target is not None
+
+    def _call(self, j: int, method: str, t: float, d_hat) -> None:
+        h = self.hs[j]
+        h.t0 = float(self.t0[j])
+        h.n_obs = int(self.n_obs[j])
+        h.d_slow = tuple(self.d_slow[j].tolist()) if self.has_d_slow[j] else None
+        h.n_hold = int(self.n_hold[j])
+        h.d_hold = tuple(self.d_hold[j].tolist()) if self.has_d_hold[j] else None
+        st = self.stations[j]
+        saved, st.state = st.state, h
+        try:
+            getattr(st, method)(t, d_hat[j] if self.obs_on[j] else None)
+        finally:
+            st.state = saved
+        self._store(j)
+
+    def kind(self, j: int) -> str | None:
+        """The hold of run ``j`` (``'hover'``, ``'circle'``, ``'loiter'``; None: not holding)."""
+        return self.hs[j].kind if self.active[j] else None
 
     def leave(self, mask) -> None:
         if not mask.any():
             return
         self.active = self.active & ~mask
-        for name in ('t0', 'dz_f', 'dy_f', 'i_z', 't_switch'):
+        for name in ('t0', 'dz_f', 'dy_f', 'f_i'):
             setattr(self, name, np.where(mask, 0.0, getattr(self, name)))
-        self.mode = np.where(mask, _HOVER, self.mode)
-        self.prev_mode = np.where(mask, _NONE, self.prev_mode)
-        self.decided = self.decided & ~mask
+        self.has_d_hold = self.has_d_hold & ~mask
+        self.n_hold = np.where(mask, 0, self.n_hold)
+        for j in np.nonzero(mask)[0]:
+            self.hs[j] = HoldState()
+            self._store(j)
         self.loiter.reset(mask)
 
     def observe(self, d_hat) -> None:
@@ -465,12 +514,11 @@ class _StationStack:
         go = (k > 0) & on
         if not go.any():
             return
-        dz = d_hat[:, 2]
         with np.errstate(divide='ignore'):
-            a = np.maximum(1.0 / np.where(go, k, 1), self.alpha_slow)
-        new = np.where(self.has_dz_slow, self.dz_slow + a * (dz - self.dz_slow), dz)
-        self.dz_slow = np.where(go, new, self.dz_slow)
-        self.has_dz_slow = self.has_dz_slow | go
+            a = np.maximum(1.0 / np.where(go, k, 1), self.alpha_slow)[:, None]
+        new = np.where(self.has_d_slow[:, None], self.d_slow + a * (d_hat - self.d_slow), d_hat)
+        self.d_slow = np.where(go[:, None], new, self.d_slow)
+        self.has_d_slow = self.has_d_slow | go
 
     def blend(self, t):
         if self.blend_on:
@@ -480,105 +528,133 @@ class _StationStack:
             b = np.ones(self.n)
         return np.where(self.active, b, 0.0)
 
-    def _mature(self):
-        return self.n_obs * self.dt >= _WARMUP + self.decision_time
-
-    def _decide(self):
-        dz = self.dz_slow
-        delta = self.delta
-        with np.errstate(divide='ignore', invalid='ignore'):
-            need = -dz / delta * abs(delta)
-        feasible = (delta != 0.0) & (abs(delta) * self.c_min + self.decision_margin <= need) & (need <= abs(delta))
-        ready = self.has_dz_slow & self._mature()
-        return np.where(ready & ~feasible, _LOITER, _HOVER)
+    def _weight(self, t):
+        if self.blend_on:
+            with np.errstate(divide='ignore', invalid='ignore'):
+                return _smoothstep((t - self.t_switch) / self.blend_time)
+        return np.ones(self.n)
 
     def reference(self, m, t, G, nu, S, d_hat):
         """``StationKeeping.reference`` for the runs ``m`` (six arrays of V_ref; V_ref_dot is zero)."""
         dZ = d_hat[:, 2]                     # 0 without an observer
         enter = m & ~self.active
         stay = m & self.active
-        mode_auto = self.mode_cfg == 'auto'
-        fixed = {'hover': _HOVER, 'loiter': _LOITER}.get(self.mode_cfg, _HOVER)
         if enter.any():
             self.t0 = np.where(enter, t, self.t0)
             self.dz_f = np.where(enter, dZ, self.dz_f)
             self.dy_f = np.where(enter, d_hat[:, 1], self.dy_f)
-            self.i_z = np.where(enter, 0.0, self.i_z)
-            self.mode = np.where(enter, self._decide() if mode_auto else fixed, self.mode)
-            self.decided = np.where(enter, (not mode_auto) | self._mature(), self.decided)
+            self.f_i = np.where(enter, 0.0, self.f_i)
+            self.has_d_hold = self.has_d_hold & ~enter
+            self.n_hold = np.where(enter, 0, self.n_hold)
             self.active = self.active | enter
+            for j in np.nonzero(enter)[0]:
+                self._call(j, '_enter', t, d_hat)
         if stay.any():
             self.dz_f = np.where(stay, self.dz_f + self.alpha * (dZ - self.dz_f), self.dz_f)
-            self.dy_f = np.where(stay & self.obs_on, self.dy_f + self.alpha * (d_hat[:, 1] - self.dy_f), self.dy_f)
-            late = stay & ~self.decided & self._mature()
-            if late.any():
-                self.decided = self.decided | late
-                new = self._decide()
-                switch = late & (new != self.mode)
-                self.prev_mode = np.where(switch, self.mode, self.prev_mode)
-                self.mode = np.where(switch, new, self.mode)
-                self.t_switch = np.where(switch, t, self.t_switch)
-        # The previous mode's reference only while its blend runs (at b >= 1 it is not evaluated: no state).
+            so = stay & self.obs_on
+            self.dy_f = np.where(so, self.dy_f + self.alpha * (d_hat[:, 1] - self.dy_f), self.dy_f)
+            acc = so & (t - self.t0 >= self.blend_time)
+            if acc.any():
+                self.n_hold = self.n_hold + acc
+                with np.errstate(divide='ignore'):
+                    a = (1.0 / np.where(acc, self.n_hold, 1))[:, None]
+                new = np.where(self.has_d_hold[:, None], self.d_hold + a * (d_hat - self.d_hold), d_hat)
+                self.d_hold = np.where(acc[:, None], new, self.d_hold)
+                self.has_d_hold = self.has_d_hold | acc
+            mature = self.n_obs * self.dt >= _WARMUP + self.decision_time
+            cand = so & self.can_choose & self.has_d_slow & ((~self.decided & mature)
+                                                             | (t - self.t_dec >= self.decision_period - 1e-9))
+            for j in np.nonzero(cand)[0]:
+                self._call(j, '_reconsider', t, d_hat)
         blending = m & (self.prev_mode != _NONE)
         mixing = np.zeros(self.n, dtype=bool)
         if blending.any():
-            if self.blend_on:
-                with np.errstate(divide='ignore', invalid='ignore'):
-                    b = _smoothstep((t - self.t_switch) / self.blend_time)
-            else:
-                b = np.ones(self.n)
+            b = self._weight(t)
             done = blending & (b >= 1.0)
             mixing = blending & ~done
+            for j in np.nonzero(done)[0]:
+                self.hs[j].prev_mode = None
             self.prev_mode = np.where(done, _NONE, self.prev_mode)
-        hover = self.mode == _HOVER
-        need_hover = m & (hover | (mixing & (self.prev_mode == _HOVER)))
-        need_loiter = m & (~hover | (mixing & (self.prev_mode == _LOITER)))
+        steady = self.mode == _STEADY
+        need_steady = m & (steady | (mixing & (self.prev_mode == _STEADY)))
+        need_loiter = m & (~steady | (mixing & (self.prev_mode == _LOITER)))
         z = np.zeros(self.n)
-        V_h = self._hover(need_hover, G, nu, S) if need_hover.any() else [z] * 6
+        V_s = self._steady(need_steady, t, G, nu, S) if need_steady.any() else [z] * 6
         if need_loiter.any():
             zero6 = [z] * 6
             V_l, _ = self.loiter.reference(need_loiter, G, nu, S, zero6, zero6, d_hat, np.ones(self.n, dtype=bool))
         else:
             V_l = [z] * 6
-        V = [np.where(hover, a, b_) for a, b_ in zip(V_h, V_l)]
+        V = [np.where(steady, a, b_) for a, b_ in zip(V_s, V_l)]
         if mixing.any():
-            V_old = [np.where(hover, b_, a) for a, b_ in zip(V_h, V_l)]     # the previous mode's
+            V_old = [np.where(steady, b_, a) for a, b_ in zip(V_s, V_l)]     # the previous mode's
             V = [np.where(mixing, o + b * (v - o), v) for o, v in zip(V_old, V)]
         return V
 
-    def _hover(self, m, G, nu, S):
+    def _target(self, m, t):
+        """The target of each run ``m`` flies at ``t`` (``StationKeeping._current_target``: the previous one
+        blended into it; a finished blend forgets the previous one)."""
+        hp = m & self.has_prev
+        T = dict(self.T)
+        if not hp.any():
+            return T
+        b = self._weight(t)
+        clear = hp & (b >= 1.0)
+        mix = hp & ~clear
+        for j in np.nonzero(clear)[0]:
+            self.hs[j].prev_target = None
+        self.has_prev = self.has_prev & ~clear
+        if mix.any():
+            P = self.P
+            for f in self._FIELDS:
+                if f != 'nose':
+                    T[f] = np.where(mix, P[f] + b * (self.T[f] - P[f]), self.T[f])
+            T['nose'] = np.where(mix & (b < 0.5), P['nose'], self.T['nose'])
+        return T
+
+    def _steady(self, m, t, G, nu, S):
         (a00, a01, a02, rx), (a10, a11, a12, ry), (a20, a21, a22, rz) = G
+        T = self._target(m, t)
         ex, ey, ez = rx - S[0][3], ry - S[1][3], rz - S[2][3]
-        k_i = self.k_i
-        with np.errstate(divide='ignore', invalid='ignore'):
-            i_z = _clip(self.i_z + ez * self.dt, self.i_max / k_i)
-        use_i = k_i > 0.0
-        i_z = np.where(use_i, i_z, self.i_z)
-        ez = np.where(use_i, ez + k_i * i_z, ez)
-        self.i_z = np.where(m, i_z, self.i_z)
-        x_b = a00 * ex + a10 * ey + a20 * ez
-        y_b = a01 * ex + a11 * ey + a21 * ez
-        z_b = a02 * ex + a12 * ey + a22 * ez
         kx, ky, kz = a20, a21, a22
-        u_ref = -_clip(self.k_x * x_b, self.du_max)
+        oz = self.omega_z
+        stiff = self.m33 * oz * oz
+        use_i = self.k_i > 0.0
+        f_new = _clip(self.f_i - self.k_i * stiff * ez * self.dt, self.f_i_max)
+        fi = np.where(use_i, f_new, self.f_i)
+        self.f_i = np.where(m, fi, self.f_i)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            ez = np.where(use_i, ez - fi / stiff, ez)
+        x_b = a00 * ex + a10 * ey + a20 * ez - T['rho0']
+        y_b = a01 * ex + a11 * ey + a21 * ez - T['rho1']
+        z_b = a02 * ex + a12 * ey + a22 * ez - T['rho2']
+        u_ref = T['u'] - _clip(self.k_x * x_b, self.du_max)
         z = np.zeros(self.n)
         N_hyd = self.models.N0(*nu, z, z, z)
-        oz = self.omega_z
+        f_trim = kz * fi
+        f_z = _clip(-stiff * (z_b + f_trim / stiff) - 2.0 * self.zeta_z * oz * self.m33 * (nu[2] - T['w']),
+                    self.f_z_max) + f_trim
         delta = self.delta
-        f_z = _clip(-self.m33 * (oz * oz * z_b + 2.0 * self.zeta_z * oz * nu[2]), self.f_z_max)
+        kz_min = T['kz_min']
         with np.errstate(divide='ignore', invalid='ignore'):
-            kz_d = np.where(delta != 0.0, (f_z - N_hyd[2] - self.dz_f) / delta, kz)
-        kz_d = np.where(kz_d > 1.0, 1.0, np.where(kz_d < self.c_min, self.c_min, kz_d))
+            kz_raw = (f_z - N_hyd[2] - self.dz_f) / delta
+            kz_eq = (-N_hyd[2] - self.dz_f) / delta
+            kz_eq = np.where(kz_eq > 1.0, 1.0, np.where(kz_eq < kz_min, kz_min, kz_eq))
+            a_eq = np.arccos(kz_eq)
+            a_d = a_eq + (kz_eq - kz_raw) / np.maximum(np.sin(a_eq), _SIN_FLOOR)
+            a_max = np.arccos(kz_min)
+            a_d = np.where(a_d < 0.0, 0.0, np.where(a_d > a_max, a_max, a_d))
+            kz_d = np.where(delta != 0.0, np.cos(a_d), kz)
         if self.roll_neutral:
             f_y = _clip(-self.m22 * (oz * oz * y_b + 2.0 * self.zeta_z * oz * nu[1]), self.f_z_max)
             with np.errstate(divide='ignore', invalid='ignore'):
                 ky_d = np.where(delta != 0.0, _clip((f_y - N_hyd[1] - self.dy_f) / delta, self.ky_max), ky)
         else:
             ky_d = ky
+        kx_d = T['nose'] * np.sqrt(np.maximum(0.0, 1.0 - kz_d * kz_d - ky_d * ky_d))
+        q_ref = T['yaw_rate'] * ky + self.k_R * (np.arctan2(kx, kz) - np.arctan2(kx_d, kz_d))
         kxe = np.where(abs(kx) > 0.2, kx, np.where(kx >= 0.0, 0.2, -0.2))
-        spin = self.spin
-        q_ref = spin * ky + self.k_R * (kz_d - kz) / kxe
-        r_ref = spin * kz - self.k_R * (ky_d - ky) / kxe
+        r_ref = T['yaw_rate'] * kz - self.k_R * (ky_d - ky) / kxe
         return [u_ref, z, z, z, q_ref, r_ref]
 
 

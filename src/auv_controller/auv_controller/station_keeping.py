@@ -430,14 +430,8 @@ class StationKeeping:
             s.dz_f = dZ
             s.dy_f = 0.0 if d_hat is None else float(d_hat[1])
             s.f_i = 0.0
-            s.prev_mode, s.prev_target = None, None
             s.d_hold, s.n_hold = None, 0
-            mode, kind, target = self._choice(d_hat)
-            s.mode, s.kind = mode, kind
-            if target is not None:
-                s.target = target
-            s.decided = not self.can_choose or d_hat is None or self._mature()
-            s.t_dec = float(t)
+            self._enter(t, d_hat)
         else:
             s.dz_f += self._alpha * (dZ - s.dz_f)
             if d_hat is not None:
@@ -448,16 +442,7 @@ class StationKeeping:
                     a = 1.0 / s.n_hold
                     d = [float(x) for x in d_hat]
                     s.d_hold = tuple(d) if s.d_hold is None else tuple(x + a * (y - x) for x, y in zip(s.d_hold, d))
-            if self.can_choose and d_hat is not None and s.d_slow is not None:
-                late = not s.decided and self._mature()
-                due = t - s.t_dec >= self.decision_period - 1e-9
-                if late or due:
-                    s.t_dec = float(t)
-                    d = s.d_hold if s.d_hold is not None and s.n_hold * self.dt >= self.decision_time else s.d_slow
-                    if late or s.d_dec is None or max(abs(a - b) for a, b in zip(d, s.d_dec)) > self.decision_tolerance:
-                        # a hold that began before the estimate was ready decides once it is; then on a change
-                        s.decided = s.decided or self._mature()
-                        self._switch(t, *self._choice(d_hat, d))
+            self._reconsider(t, d_hat)
         V = self._mode_reference(s.mode, t, G, g, nu, goal, d_hat, model)
         if s.prev_mode is not None:
             b = self._weight(t)
@@ -467,6 +452,31 @@ class StationKeeping:
                 V_old = self._mode_reference(s.prev_mode, t, G, g, nu, goal, d_hat, model)
                 V = V_old + b * (V - V_old)
         return V, np.zeros(6)
+
+    def _enter(self, t: float, d_hat) -> None:
+        """The first decision of a hold (``HoldState`` only: the vectorised loop calls it per run too)."""
+        s = self.state
+        s.prev_mode, s.prev_target = None, None
+        mode, kind, target = self._choice(d_hat)
+        s.mode, s.kind = mode, kind
+        if target is not None:
+            s.target = target
+        s.decided = not self.can_choose or d_hat is None or self._mature()
+        s.t_dec = float(t)
+
+    def _reconsider(self, t: float, d_hat) -> None:
+        """A hold that began before the estimate was ready decides once it is; then every ``decision_period``
+        when the estimate moved by more than ``decision_tolerance`` (``HoldState`` only)."""
+        s = self.state
+        if not (self.can_choose and d_hat is not None and s.d_slow is not None):
+            return
+        late = not s.decided and self._mature()
+        if late or t - s.t_dec >= self.decision_period - 1e-9:
+            s.t_dec = float(t)
+            d = s.d_hold if s.d_hold is not None and s.n_hold * self.dt >= self.decision_time else s.d_slow
+            if late or s.d_dec is None or max(abs(a - b) for a, b in zip(d, s.d_dec)) > self.decision_tolerance:
+                s.decided = s.decided or self._mature()
+                self._switch(t, *self._choice(d_hat, d))
 
     def _mode_reference(self, mode, t, G, g, nu, goal, d_hat, model) -> np.ndarray:
         if mode == 'loiter':
