@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import yaml
 
-from auv_bringup.batch import make_plan, run_scenario
+from auv_bringup.batch import controller_config, make_models, make_plan, run_scenario
 from auv_bringup.scenarios import load_scenario
 from auv_controller.core import ConfigError, ControllerConfig, ControllerCore
-from auv_controller.station_keeping import StationKeeping, smoothstep
+from auv_controller.station_keeping import StationKeeping, choose_target, smoothstep
 from auv_controller.tracking import OuterLoop
 from auv_msgs_py import se3
 from auv_sim.actuators import ActuatorLimits
@@ -106,26 +106,133 @@ def test_roll_neutral_vehicle_balances_sway_with_the_heel():
     assert sk.last['kz_d'] == pytest.approx(5.0 / 7.0, rel=1e-12)
 
 
-def test_auto_decision_hover_or_loiter(remus):
+def test_auto_decision_hover_circle_or_loiter(remus):
+    # The estimate decides: the paper's heave -> the hover; 0.65 of it -> the slow circle; calm -> the circle
+    # needs 0.11 m/s of surge (lift), beyond u_steady_max: the LOS loiter.
     model, limits = remus
-    for d_z, expected in ((5.0, 'hover'), (0.0, 'loiter')):
+    for d_z, expected in ((5.0, 'hover'), (3.25, 'circle'), (0.0, 'loiter')):
         sk = StationKeeping(model, limits, mode='auto', dt=0.05)
         d = np.array([0.0, 0.0, d_z, 0.0, 0.0, 0.0])
-        for _ in range(int(round(12.0 / 0.05))):                       # past warm-up + decision_time
+        for _ in range(int(round(22.0 / 0.05))):                       # past warm-up + decision_time
             sk.observe(d)
         g = _pose()
-        sk.reference(12.0, g, np.zeros(6), g, d)
-        assert sk.state.mode == expected and sk.state.decided
-    # A hold that starts before the estimate matured hovers provisionally and decides later, blending.
+        sk.reference(22.0, g, np.zeros(6), g, d)
+        assert sk.hold_kind == expected and sk.state.decided, d_z
+        assert sk.state.mode == ('loiter' if expected == 'loiter' else 'steady')
+    # A hold that starts before the estimate matured hovers provisionally (the fixed spin) and decides
+    # once it has, blending into the loiter.
     sk = StationKeeping(model, limits, mode='auto', dt=0.05, blend_time=4.0)
     d = np.zeros(6)
     g = _pose()
-    for k in range(int(round(20.0 / 0.05))):
+    for k in range(int(round(30.0 / 0.05))):
         sk.observe(d)
         V, _ = sk.reference(k * 0.05, g, np.zeros(6), g, d)
         if k == 0:
-            assert sk.state.mode == 'hover' and not sk.state.decided
+            assert sk.hold_kind == 'hover' and not sk.state.decided and sk.state.target == sk.fixed_target
     assert sk.state.mode == 'loiter' and sk.state.prev_mode is None
+
+
+def test_the_chosen_steady_state_is_held_still_at_its_balance(remus):
+    # On the steady state best_hold chose (the paper's d, the keeper's margins): the vehicle at its place on
+    # the circle with the state's attitude and twist gets V_ref = nu* on the actuated axes (no correction),
+    # and the outer loop then commands the state's X, M, N.
+    from auv_sim.steady_state import best_hold
+    model, limits = remus
+    sk = StationKeeping(model, limits, mode='auto', dt=0.05)
+    for _ in range(int(round(22.0 / 0.05))):
+        sk.observe(D_PAPER)
+    sol = best_hold(model, limits, D_PAPER, margins=sk.margins, nose='down')
+    R = se3.rpy_to_rotmat(np.array([sol.roll, sol.pitch, 0.7]))
+    goal = _pose(xyz=(3.0, -2.0, 10.0))
+    g = se3.make_pose(R, goal[:3, 3] + R @ np.array(sol.offset_b))
+    nu = np.array(sol.nu)
+    V, _ = sk.reference(22.0, g, nu, goal, D_PAPER)
+    assert sk.hold_kind == sol.mode == 'hover'
+    assert abs(sk.last['x_b']) < 1e-9 and abs(sk.last['z_b']) < 1e-9
+    np.testing.assert_allclose(V[[0, 4, 5]], nu[[0, 4, 5]], atol=1e-9)
+    out = OuterLoop(model, 20.0, limits).command(nu, R, V, np.zeros(6), D_PAPER)
+    np.testing.assert_allclose(out.tau[[0, 4, 5]], np.array(sol.tau)[[0, 4, 5]], atol=1e-9)
+    # the hand-computed balance of the paper's vehicle: no spin, heel k_y = 1/7, k_z = 5/7, X = (B - W) k_x - d_X
+    from auv_msgs_py.paths import config_file
+    p = Remus100Params.from_yaml(config_file('auv_sim', 'remus100_paper.yaml'))
+    pm, pl = Remus100(p), ActuatorLimits.for_mode('underactuated', p)
+    sk = StationKeeping(pm, pl, mode='auto', dt=0.05)
+    for _ in range(int(round(22.0 / 0.05))):
+        sk.observe(D_PAPER)
+    k_y, k_z = 1.0 / 7.0, 5.0 / 7.0
+    k_x = math.sqrt(1.0 - k_y ** 2 - k_z ** 2)
+    R = se3.rpy_to_rotmat(np.array([math.atan2(k_y, k_z), -math.asin(k_x), 0.0]))
+    g = se3.make_pose(R, goal[:3, 3])
+    V, _ = sk.reference(22.0, g, np.zeros(6), goal, D_PAPER)
+    assert sk.state.target.yaw_rate == 0.0 and sk.last['ky_d'] == pytest.approx(k_y, abs=1e-12)
+    np.testing.assert_allclose(V, 0.0, atol=1e-9)
+    out = OuterLoop(pm, 20.0, pl).command(np.zeros(6), R, V, np.zeros(6), D_PAPER)
+    assert out.tau[0] == pytest.approx(7.0 * k_x - 1.0, abs=1e-9) and abs(out.tau[4]) < 1e-9
+
+
+def test_the_depth_trim_is_bounded_in_newtons(remus):
+    # The trim force integrates -k_i m33 omega_z^2 e_z and never leaves [-f_i_max, f_i_max] N: 60 s 1 m too
+    # deep (it would integrate to -236 N) end at -f_i_max exactly, and it enters the heave force as such.
+    model, limits = remus
+    for f_max in (7.0, 2.5):
+        sk = StationKeeping(model, limits, mode='hover', yaw_rate=0.0, f_i_max=f_max, dt=0.05)
+        goal = _pose(pitch=-0.7)
+        g = _pose(pitch=-0.7, xyz=(0.0, 0.0, 1.0))
+        trims = []
+        for k in range(int(round(60.0 / 0.05))):
+            sk.reference(k * 0.05, g, np.zeros(6), goal, D_PAPER)
+            trims.append(sk.state.f_i)
+        assert min(trims) == -f_max and max(trims) <= 0.0
+        assert all(abs(x) <= f_max for x in trims)
+        stiff = sk.m33 * sk.omega_z ** 2
+        assert trims[9] == pytest.approx(-10 * sk.k_i * stiff * 1.0 * 0.05, rel=1e-12)   # before it saturates
+    # with the integral off the trim stays 0
+    sk = StationKeeping(model, limits, mode='hover', k_i=0.0)
+    sk.reference(0.0, g, np.zeros(6), goal, D_PAPER)
+    sk.reference(0.05, g, np.zeros(6), goal, D_PAPER)
+    assert sk.state.f_i == 0.0
+
+
+def test_the_blend_into_the_hold_is_continuous_every_step(remus):
+    # A vehicle frozen at the goal through T_f, the paper's law as the tracking one (V_track = V* = 0 after
+    # T_f): V_ref = beta(t) V_hold, so tau changes by k3 (beta(t_k+1) - beta(t_k)) V_hold per step.  The
+    # quintic's slope is at most 15/8, hence the bound |d tau| <= k3 (15/8) (dt / T_blend) |V_hold| on every
+    # step of the window (a skipped step of the blend jumps by up to k3 |V_hold| / 2 at once), and summed
+    # over the window the change is k3 V_hold.
+    from auv_controller.station_keeping import SMOOTHSTEP_MAX_SLOPE
+    model, limits = remus
+    dt, blend, T_f = 0.05, 4.0, 1.0
+    cfg = ControllerConfig(dt=dt, guidance='paper', hold='station', k3=40.0, observer=False,
+                           station_params={'mode': 'hover', 'yaw_rate': 0.3, 'blend_time': blend})
+    core = ControllerCore(_Until(T_f), model, limits, cfg)
+    g = _pose(pitch=-0.6)                     # tilted off the balance: the hold asks for a pitch rate and a spin
+    taus, Vs = [], []
+    for k in range(int(round((T_f + blend + 1.0) / dt))):
+        step = core.step(k * dt, g, np.zeros(6))
+        taus.append(step.tau_demand)
+        Vs.append(step.V_ref)
+    taus, Vs = np.array(taus), np.array(Vs)
+    k0 = int(round(T_f / dt))
+    V_hold = Vs[-1]
+    assert np.abs(V_hold[[4, 5]]).min() > 0.1
+    d = np.abs(np.diff(taus, axis=0))[k0 - 1:k0 + int(blend / dt) + 1]
+    bound = 40.0 * SMOOTHSTEP_MAX_SLOPE * dt / blend * np.abs(V_hold) + 1e-9
+    assert np.all(d <= bound), (d.max(axis=0), bound)
+    np.testing.assert_allclose(taus[k0 + int(blend / dt)] - taus[k0 - 1], 40.0 * V_hold, atol=1e-9)
+    assert d[:, 5].max() > 0.5 * bound[5]       # the bound is tight: the blend moves at its top speed once
+
+
+class _Until:
+    """A reference at rest that moves until T_f (a creep of 1e-12 m/s) and holds after it."""
+
+    def __init__(self, T_f):
+        self.T_f = T_f
+
+    def sample(self, t):
+        V = np.zeros(6)
+        if t < self.T_f:
+            V[0] = 1e-12
+        return np.eye(4), V, np.zeros(6)
 
 
 def test_hold_settings_are_validated(remus):
@@ -191,6 +298,37 @@ def test_switch_to_the_hold_has_no_step_in_tau(paper_plan):
     # The test can fail: switching at once (no blend) steps the yaw moment by several N m.
     step0, typical0 = _tau_steps(sc, plan, {'station_params': {'blend_time': 0.0}})
     assert step0[5] > 5.0 * typical0[5] and step0[5] > 1.0
+
+
+def test_the_closed_loop_settles_on_the_chosen_circle_and_the_loiter_radius(paper_plan):
+    # Constant disturbances only (no sinusoid, no noise): after T_f the vehicle settles on the steady state
+    # the keeper chose, a circle about the goal of the radius it promised, at the goal's depth: the hover
+    # (0.09 m) on the paper's constant part, the slow circle (0.28 m) on 0.65 of it; and the LOS loiter
+    # (mode loiter) on its commanded 1 m circle in calm water.
+    sc, plan = paper_plan
+    T_f = plan.trajectory.T_f
+    cases = ((1.0, None, 'hover'), (0.65, None, 'circle'),
+             (0.0, {'station_params': {'mode': 'loiter', 'loiter_radius': 1.0, 'loiter_speed': 0.2}}, 'loiter'))
+    for scale, ctl, kind in cases:
+        s2 = sc.with_changes(disturbances={'constant': {'value': [scale, scale, 5.0 * scale, 0.0, 0.0, 0.0]}},
+                             duration=float(np.ceil(T_f)) + 80.0)
+        res = run_scenario(s2, plan_result=plan, controller=ctl)
+        assert res.hold_mode == kind
+        e = res.series['g'][:, :3, 3] - s2.gd[:3, 3]
+        late = res.series['t'] >= res.series['t'][-1] - 20.0
+        radius = np.linalg.norm(e[late][:, :2], axis=1)
+        if kind == 'loiter':
+            want = 1.0
+        else:
+            # the keeper's own choice for the constant (the observer's estimate of it is exact)
+            _, ctl_model, limits = make_models(s2)
+            st = ControllerCore(plan.trajectory, ctl_model, limits, controller_config(s2)).station
+            want = choose_target(ctl_model, limits, (scale, scale, 5.0 * scale, 0.0, 0.0, 0.0), st.margins,
+                                 st.hover_slack, st.tilt_margin, st.u_steady_max)[1].error_m
+            assert want == pytest.approx({'hover': 0.09, 'circle': 0.28}[kind], abs=0.01)
+        assert radius.mean() == pytest.approx(want, rel=0.03), (kind, radius.mean(), want)
+        assert radius.max() - radius.min() < 0.02 * want + 0.005
+        assert abs(e[late][:, 2].mean()) < 0.1
 
 
 def test_hold_regression_guard(paper_plan):

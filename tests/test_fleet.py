@@ -166,6 +166,26 @@ def test_vectorised_runs_equal_the_scalar_loop_variants_mismatch_goals_and_the_h
     assert {'hover', 'loiter'} <= modes and None in modes     # both holds, and the variants without station
 
 
+@pytest.mark.slow
+def test_vectorised_station_keeper_equals_the_scalar_one_through_its_decisions():
+    """Issue 19's keeper, 90 s: the slow circle (scale 0.65), the hover (1.0), the loiter (1.8) and the edge
+    between hover and loiter (1.38, 1.41), each re-deciding every 2 s on any change of the estimate (targets
+    switch and blend about 20 times a run, and at the edge the mode switches between the steady-state law and
+    the loiter and blends back), with model mismatch: every run the scalar loop's, bit for bit."""
+    scales = (0.65, 1.0, 1.8, 1.38, 1.41)
+    body = {'name': 'sk', 'scenario': 'paper', 'duration': 90.0, 'samples': len(scales), 'seed': 5,
+            'grid': {'controller.station.decision_period': [2.0], 'controller.station.decision_tolerance': [0.0],
+                     'controller.station.switch_margin': [0.0], 'controller.station.blend_time': [3.0]},
+            'sample': {'disturbance_scale': {'choice': list(scales)}, 'model_scale': {'uniform': [0.9, 1.1]}}}
+    c = campaign_from_dict(body)
+    rows = [dict(r, disturbance_scale=s) for r, s in zip(c.rows(), scales)]
+    plans = _plans(c, rows)
+    vec = run_fleet(c, rows, plans)
+    sca = [run_row(c, r, p) for r, p in zip(rows, plans)]
+    assert _compare(c, rows, vec, sca) == 0.0
+    assert [a['hold_mode'] for a in vec][:3] == ['circle', 'hover', 'loiter']
+
+
 def test_vectorised_fully_actuated_and_short_runs_equal_the_scalar_loop():
     body = {'name': 'full', 'scenario': 'paper-full', 'duration': 6.0, 'samples': 3,
             'grid': {'variant': ['full', 'no-observer']}, 'sample': {'disturbance_scale': {'uniform': [0.5, 2.0]}}}

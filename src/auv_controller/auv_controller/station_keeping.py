@@ -236,9 +236,9 @@ class StationKeeping:
         Tilt gain [1/s] of the loop on the down vector.
     pitch_max, moment_margin : float
         Tilt bound of ``mode='hover'``: ``|theta| <= pitch_max`` and ``W z_G |sin(theta)| <= M_max - moment_margin``;
-        ``moment_margin`` [N m] is also the share of ``M_max``, ``N_max`` a chosen steady state leaves free.
-    thrust_margin : float
-        Share of ``X_max`` a chosen steady state leaves free [N].
+        ``moment_margin`` [N m] is also the share of ``M_max`` a chosen steady state leaves free.
+    thrust_margin, yaw_margin : float
+        Shares of ``X_max`` [N] and ``N_max`` [N m] a chosen steady state leaves free.
     tilt_margin : float
         The depth loop may tilt beyond the chosen steady state until the pitch moment leaves this of ``M_max``
         [N m].
@@ -265,11 +265,10 @@ class StationKeeping:
     def __init__(self, model, limits=None, dt: float = 0.05, mode: str = 'auto', yaw_rate: float = 0.25,
                  k_x: float = 0.4, du_max: float = 0.3, omega_z: float = 0.3, zeta_z: float = 0.9,
                  f_z_max: float = 3.0, k_i: float = 0.05, f_i_max: float = 7.0, k_R: float = 1.0,
-                 pitch_max: float = math.radians(60.0), moment_margin: float = 0.2, thrust_margin: float = 0.5,
-                 tilt_margin: float = 0.1, hover_slack: float = 0.02, switch_margin: float = 0.05,
-                 u_steady_max: float = 0.1,
-                 blend_time: float = 8.0,
-                 filter_time: float = 2.0, decision_time: float = 20.0, decision_period: float = 5.0,
+                 pitch_max: float = math.radians(60.0), moment_margin: float = 0.1, thrust_margin: float = 0.5,
+                 yaw_margin: float = 0.2, tilt_margin: float = 0.05, hover_slack: float = 0.02,
+                 switch_margin: float = 0.05, u_steady_max: float = 0.1, blend_time: float = 8.0,
+                 filter_time: float = 2.0, decision_time: float = 20.0, decision_period: float = 10.0,
                  decision_tolerance: float = 0.5, loiter_radius: float = 0.2, loiter_speed: float = 0.07,
                  los_params: dict | None = None):
         if mode not in HOLD_MODES:
@@ -294,6 +293,7 @@ class StationKeeping:
         self.pitch_max = _number('pitch_max', pitch_max, strict=True, high=math.pi / 2)
         self.moment_margin = _number('moment_margin', moment_margin)
         self.thrust_margin = _number('thrust_margin', thrust_margin)
+        self.yaw_margin = _number('yaw_margin', yaw_margin)
         self.tilt_margin = _number('tilt_margin', tilt_margin)
         self.hover_slack = _number('hover_slack', hover_slack)
         self.switch_margin = _number('switch_margin', switch_margin)
@@ -319,7 +319,7 @@ class StationKeeping:
         self.ky_max = 0.5
         nose = 1.0 if self.delta <= 0.0 else -1.0           # k_x > 0 (nose down) when buoyant
         self.fixed_target = SteadyTarget(0.0, 0.0, self.spin, (0.0, 0.0, 0.0), self.c_min, nose, math.nan)
-        self.margins = (self.thrust_margin, self.moment_margin, self.moment_margin)
+        self.margins = (self.thrust_margin, self.moment_margin, self.yaw_margin)
         self.can_choose = (mode == 'auto' and limits is not None and self.delta != 0.0 and _steady_ok(model))
         lp = dict(los_params or {})
         lp.update(hold_mode='loiter', loiter_radius=self.loiter_radius, loiter_speed=self.loiter_speed, dt=self.dt)
@@ -379,8 +379,8 @@ class StationKeeping:
         s = self.state
         if self.mode == 'loiter':
             return 'loiter', 'loiter', None
-        if not self.can_choose or d_hat is None:
-            return 'steady', 'hover', self.fixed_target
+        if not self.can_choose or d_hat is None or (d is None and not self._mature()):
+            return 'steady', 'hover', self.fixed_target       # provisional until the estimate matures
         if d is None:
             d = s.d_slow if s.d_slow is not None else tuple(float(x) for x in d_hat)
         s.d_dec = tuple(round(x / _ROUND) * _ROUND for x in d)

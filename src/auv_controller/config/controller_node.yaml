@@ -60,16 +60,17 @@ controller_node:
       f_i_max: 7.0                # [N] bound of the trim force: the whole net buoyancy
       k_R: 1.0                    # [1/s] tilt gain
       pitch_max: 1.0471975511965976   # 60 deg; and W z_G sin(theta) leaves moment_margin of M_max (47.6 deg)
-      moment_margin: 0.2          # [N m] of M_max and N_max left to the feedback by a chosen steady state
+      moment_margin: 0.1          # [N m] of M_max left to the feedback by a chosen steady state
+      yaw_margin: 0.2             # [N m] of N_max left to the feedback by a chosen steady state
       thrust_margin: 0.5          # [N] of X_max left to the feedback by a chosen steady state
-      tilt_margin: 0.1            # [N m] the depth loop tilts on until the pitch moment leaves this of M_max
+      tilt_margin: 0.05           # [N m] the depth loop tilts on until the pitch moment leaves this of M_max
       hover_slack: 0.02           # [m] hover while within this of the best circle
       switch_margin: 0.05         # [m] a new choice reverses the spin only for this much less radius
       u_steady_max: 0.1           # [m/s] faster steady circles rest on lift: loiter instead
       blend_time: 8.0             # [s] smooth switch from tracking and between holds (no step in tau)
       filter_time: 2.0            # [s] low-pass of d_hat for the tilt
       decision_time: 20.0         # [s] averaging of d_hat for the choice of the steady state
-      decision_period: 5.0        # [s] the choice is reconsidered this often ...
+      decision_period: 10.0       # [s] the choice is reconsidered this often ...
       decision_tolerance: 0.5     # [N] ... and made again when the estimate moved by more than this
       loiter_radius: 0.2          # [m] loiter where no steady state exists
       loiter_speed: 0.07          # [m/s]
