@@ -25,12 +25,15 @@ Prints one JSON object:
 * ``aims``: the issue's aims for ``paper`` next to the values reached;
 * ``hold``: issue 12's seed sweep, per underactuated scenario, the distribution (median, 90th
   percentile, worst) over ``--seeds`` seeds (default 5; ``--full-sweep``: seeds 0-19) of the final
-  position error, the mean position error over ``[T_f + 20 s, end]`` and the max position error
-  over ``[5 s, T_f]``, next to the aims; ``--baseline`` adds the same for the controller before
-  issue 12 (LOS heave crab angle, 1 m loiter at 0.2 m/s), same plans and seeds;
+  position error, the mean position error over ``[T_f + 20 s, end]`` and over the last 60 s (issue 19),
+  the max position error over ``[5 s, T_f]`` and the achievable steady error, next to the aims;
+  ``--baseline`` adds the same for the controller before issue 12 (LOS heave crab angle, 1 m loiter
+  at 0.2 m/s), same plans and seeds;
 * ``hold_bounds``: the numbers behind what the hold cannot reach: the hover balance per
-  disturbance set, the least horizontal speed that holds depth in calm and the tightest circle
-  it allows, the rise of a level vehicle at rest before its pitch reaches the hover tilt;
+  disturbance set, the static hover's band of heave force and the best steady state by disturbance
+  scale (``auv_sim.steady_state``), the least horizontal speed that holds depth in calm (longitudinal
+  states only) and the tightest circle it allows, the rise of a level vehicle at rest before its
+  pitch reaches the hover tilt;
 * ``observer_ablation``: issue 12's section 4 on ``paper-full`` and ``paper``, same seeds as the hold
   sweep: the manoeuvre's RMS velocity error and the final and hold errors with and without the
   observer, their ratio, the share of the manoeuvre with X saturated, and for the underactuated
@@ -170,18 +173,22 @@ def _dist(values) -> dict:
 
 
 def _hold_runs(sc, plan, seeds, controller=None) -> dict:
-    fin, mean_hold, man, modes = [], [], [], {}
+    fin, mean_hold, last60, man, modes = [], [], [], [], {}
+    ach = None
     for seed in seeds:
         res = run_scenario(sc, plan_result=plan, seed=seed, controller=controller)
         fin.append(res.metrics['final_position_error_m'])
         mean_hold.append(res.metrics['hold_mean_position_error_m'])
+        last60.append(res.metrics['hold_mean_position_error_last_60s_m'])
         man.append(res.metrics['max_position_error_m'])
+        ach = res.metrics['achievable_hold_error_m']
         mode = res.hold_mode
         modes[mode] = modes.get(mode, 0) + 1
     return {'final_position_error_m': _dist(fin), 'hold_mean_position_error_m': _dist(mean_hold),
+            'hold_mean_position_error_last_60s_m': _dist(last60), 'achievable_hold_error_m': ach,
             'max_position_error_m': _dist(man), 'hold_modes': modes,
             'per_seed': {'final_position_error_m': fin, 'hold_mean_position_error_m': mean_hold,
-                         'max_position_error_m': man}}
+                         'hold_mean_position_error_last_60s_m': last60, 'max_position_error_m': man}}
 
 
 def _hold_sweep(names, seeds, baseline: bool) -> dict:
@@ -329,6 +336,19 @@ def _hold_bounds() -> dict:
         hover[label] = {'theta_deg': float(np.degrees(th)), 'X_N': float(X), 'M_Nm': float(M),
                         'feasible': bool(abs(X) <= X_max and abs(M) <= M_max)}
     out['hover_balance'] = hover
+    # issue 19: the steady states (auv_sim.steady_state): the static hover's band of heave force and the
+    # least steady error (the best hover or circle) by the scale of the paper's constant disturbance
+    from auv_sim.steady_state import best_hold, static_hover
+    edge = net * np.cos(np.arcsin(min(1.0, M_max / (p.W * p.z_G))))
+    out['static_hover_heave_band_N'] = [float(edge), float(net)]
+    assert static_hover(model, lim, [0, 0, edge + 1e-9, 0, 0, 0])['exists']
+    best = {}
+    for scale in (0.0, 0.5, 0.55, 0.62, 0.65, 0.8, 1.0, 1.3, 1.4, 1.42, 1.6, 2.0):
+        sol = best_hold(model, lim, [scale, scale, 5.0 * scale, 0.0, 0.0, 0.0])
+        best[f'{scale:g}'] = {'mode': sol.mode, 'error_m': sol.error_m, 'yaw_rate_rad_s': sol.yaw_rate,
+                              'speed_m_s': sol.speed, 'pitch_deg': float(np.degrees(sol.pitch)),
+                              'X_N': sol.tau[0], 'M_Nm': sol.tau[4], 'N_Nm': sol.tau[5]}
+    out['best_steady_state_by_scale'] = best
     # Calm: the largest downward force at rest is X_max sin(theta) with W z_G sin(theta) <= M_max.
     s_max = min(1.0, M_max / (p.W * p.z_G))
     out['calm_rest_net_upward_force_N'] = float(net - X_max * s_max)

@@ -559,3 +559,51 @@ def test_dry_run_and_scenario_of(tmp_path, capsys):
     assert cap.err.startswith('auv-mission --batch --scenario') and '--variant no-observer' in cap.err
     assert main([str(path), '--scenario-of', '20']) == 2
     assert np.isfinite(c.row(19)['disturbance_scale'])
+
+
+# -- the summary: success judged on the mean hold error, against what is achievable (issue 19) -------------
+
+def test_summary_scores_the_hold_against_what_physics_allows():
+    """A synthetic table of eight runs: success counts the mean hold error over the last 60 s (the
+    one-sample final error has its own rate), an unfinished run (T_f > duration) is not scored, a failed
+    run is not a success, and the rates split by whether a steady state within the threshold exists."""
+    import pyarrow as pa
+
+    from auv_bringup.campaign_report import summarise
+    from auv_bringup.campaign_store import arrow_schema
+    c = campaign_from_dict({'name': 's', 'scenario': 'paper', 'duration': 160.0, 'samples': 8,
+                            'sample': {'disturbance_scale': {'uniform': [0.5, 2.0]}}})
+    # (status, mean last 60 s, final, achievable, unfinished, scale)
+    runs = [('ok', 0.20, 0.40, 0.08, False, 1.0),     # success; not by the final sample
+            ('ok', 0.25, 0.10, 0.09, False, 1.1),     # success both ways
+            ('ok', 0.35, 0.20, 0.25, False, 0.6),     # a miss where physics allows: counts against
+            ('ok', 0.50, 0.50, 0.45, False, 1.6),     # physics does not allow 0.3 m
+            ('ok', 0.28, 0.28, 0.40, False, 1.7),     # a success where the steady analysis says no
+            ('ok', None, 19.0, 0.08, True, 1.0),      # unfinished: not scored
+            ('diverged', None, None, 0.09, False, 1.2),
+            ('ok', 0.10, 0.10, None, False, 1.3)]     # no achievable (e.g. a current): "not achievable"
+    schema = arrow_schema(c)
+    recs = []
+    for i, (status, held, final, ach, unf, scale) in enumerate(runs):
+        rec = {n: None for n in schema.names}
+        rec.update(c.row(i), run=i, variant='full', status=status, reason='', engine='scalar', disturbance_scale=scale,
+                   hold_mean_position_error_last_60s_m=held, final_position_error_m=final,
+                   achievable_hold_error_m=ach, unfinished=unf if status == 'ok' else None,
+                   hold_error_ratio=None if held is None or ach is None else held / ach)
+        rec['goal_x'], rec['goal_y'], rec['goal_z'] = rec.pop('goal_xyz')
+        rec['goal_roll_deg'], rec['goal_pitch_deg'], rec['goal_yaw_deg'] = rec.pop('goal_rpy_deg')
+        rec.pop('controller')
+        recs.append(rec)
+    table = pa.Table.from_pylist(recs, schema=schema)
+    s = summarise(c, table)
+    v = s['variants']['full']
+    assert s['unfinished'] == v['unfinished'] == 1
+    assert v['success_rate'] == pytest.approx(4 / 7) and s['success_rate'] == pytest.approx(4 / 7)
+    assert v['success_rate_final'] == pytest.approx(4 / 7)        # runs 1, 2 (0.20), 4 (0.28), 7
+    assert v['achievable']['runs'] == 4 and v['achievable']['success_rate'] == pytest.approx(2 / 4)
+    assert v['not_achievable']['runs'] == 3 and v['not_achievable']['success_rate'] == pytest.approx(2 / 3)
+    assert v['hold_error_ratio']['median'] == pytest.approx(np.median([0.20 / 0.08, 0.25 / 0.09, 0.35 / 0.25,
+                                                                       0.50 / 0.45, 0.28 / 0.40]))
+    assert 'hold_mean_position_error_last_60s_m' in s['success_criterion']
+    curve = s['success_vs_disturbance_scale']['variants']['full']
+    assert sum(curve['runs']) == 7 and len(curve['achievable_rate']) == len(curve['runs'])
