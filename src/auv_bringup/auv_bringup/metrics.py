@@ -59,7 +59,7 @@ def achievable_hold(model, limits, d_mean):
     """``auv_sim.steady_state.best_hold`` of the plant ``model`` within ``limits`` under the mean
     disturbance ``d_mean`` (memoised: the campaigns ask for the same few again and again)."""
     from auv_sim.steady_state import best_hold
-    key = (tuple(model.params.to_dict().values()), tuple(np.asarray(limits.tau_max, dtype=float).tolist()),
+    key = (model.params, tuple(np.asarray(limits.tau_max, dtype=float).tolist()),
            tuple(float(x) for x in d_mean))
     sol = _ACHIEVABLE.get(key)
     if sol is None:

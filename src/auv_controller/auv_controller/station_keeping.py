@@ -191,7 +191,7 @@ def choose_target(model, limits, d, margins, hover_slack: float, tilt_margin: fl
     from auv_sim.steady_state import as_input_limits, best_hold, tilt_bound
     p = model.params
     lim = as_input_limits(limits, (0.0, 0.0, 0.0))
-    key = (tuple(p.to_dict().values()), lim, tuple(d), tuple(margins), hover_slack, tilt_margin, u_max, spin)
+    key = (p, lim, tuple(d), tuple(margins), hover_slack, tilt_margin, u_max, spin)     # p: frozen, hashable
     hit = _CHOICES.get(key)
     if hit is not None:
         return hit

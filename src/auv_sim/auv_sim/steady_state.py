@@ -65,7 +65,7 @@ _ROLL_MAX = 0.6            # rad: heel of an accepted steady state (an upright v
 _PITCH_MAX = 1.45          # rad: short of vertical
 _OMEGA_GRID = (0.08, 0.15, 0.22, 0.3, 0.38, 0.46, 0.56, 0.7)
 _U_GRID = (-0.25, -0.15, -0.08, -0.03, 0.0, 0.03, 0.08, 0.15, 0.25)
-_NEWTON_ITERS = 30         # from a grid point's first guess
+_NEWTON_ITERS = 15         # from a grid point's first guess
 _WARM_ITERS = 12           # from a neighbour's solution (the pattern search)
 _MAX_EVALS = 400           # pattern-search points per start
 _STEP_MIN = 1e-6           # rad/s (and m/s): the pattern search's last step
@@ -581,29 +581,33 @@ def hold_options(model, limits, d_body, *, margins=(0.0, 0.0, 0.0), nose: str | 
     return out
 
 
+@_jit
+def _tilt_bound(P, d, u, v, w, side, lo, hi, phi, om, M_limit):
+    """:func:`tilt_bound`'s bisection (64 halvings of ``[lo, hi]``)."""
+    if abs(_rows(P, d, u, v, w, side * hi, phi, om)[5]) <= M_limit:
+        return hi
+    if abs(_rows(P, d, u, v, w, side * lo, phi, om)[5]) > M_limit:
+        return lo
+    for _ in range(64):
+        mid = 0.5 * (lo + hi)
+        if mid <= lo or mid >= hi:
+            break
+        if abs(_rows(P, d, u, v, w, side * mid, phi, om)[5]) <= M_limit:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
 def tilt_bound(model, sol: HoldSolution, d_body, M_limit: float) -> float:
     """The largest tilt ``|theta|`` [rad] on the side of ``sol``'s (its heel, speeds and spin kept) at which
     the pitch moment that holds it, ``|M|`` of :func:`steady_rows`, stays within ``M_limit`` [N m]: how far
     a depth loop may tilt the vehicle beyond the steady state before the fins saturate (at least
     ``|sol.pitch|``, at most 85 deg)."""
-    u, v, w = sol.nu[:3]
+    u, v, w = (float(x) for x in sol.nu[:3])
     side = 1.0 if sol.pitch >= 0.0 else -1.0
-    lo, hi = abs(sol.pitch), math.radians(85.0)
-
-    def moment(a):
-        return abs(steady_rows(model, d_body, u, v, w, side * a, sol.roll, sol.yaw_rate)[5])
-
-    if moment(hi) <= M_limit:
-        return hi
-    if moment(lo) > M_limit:
-        return lo
-    for _ in range(40):
-        mid = 0.5 * (lo + hi)
-        if moment(mid) <= M_limit:
-            lo = mid
-        else:
-            hi = mid
-    return lo
+    return float(_tilt_bound(_coefficients(model), np.asarray(d_body, dtype=float), u, v, w, side, abs(sol.pitch),
+                             math.radians(85.0), float(sol.roll), float(sol.yaw_rate), float(M_limit)))
 
 
 def best_hold(model, limits, d_body, *, margins=(0.0, 0.0, 0.0), hover_slack: float = 0.02,
