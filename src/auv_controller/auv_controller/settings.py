@@ -114,8 +114,10 @@ SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('station.k_R', 'double', 'tilt gain of the hold [1/s]', low=0.0, high=100.0, low_open=True),
     ParamSpec('station.pitch_max', 'double', 'bound of the fixed hover\'s tilt [rad]', low=0.0, high=_HALF_TURN,
               low_open=True),
-    ParamSpec('station.moment_margin', 'double', 'share of M_max a chosen steady state (and the fixed hover\'s '
-              'hydrostatic pitch moment) leaves free [N m]', low=0.0, high=100.0),
+    ParamSpec('station.moment_margin', 'double', 'share of M_max the fixed hover\'s hydrostatic pitch moment leaves '
+              'free [N m]', low=0.0, high=100.0),
+    ParamSpec('station.pitch_margin', 'double', 'share of M_max a chosen steady state leaves free [N m]', low=0.0,
+              high=100.0),
     ParamSpec('station.yaw_margin', 'double', 'share of N_max a chosen steady state leaves free [N m]', low=0.0,
               high=100.0),
     ParamSpec('station.thrust_margin', 'double', 'share of X_max a chosen steady state leaves free [N]', low=0.0,

@@ -22,8 +22,8 @@ k``); it then runs round a circle of radius ``|v*| / |Omega|`` about the goal.  
 
 The law (``mode='auto'``) chooses from those for the observer's disturbance estimate ``d_hat``
 averaged since the start (:meth:`StationKeeping.observe`; the first second, the observer's start-up,
-left out; a running mean, then a low-pass over ``decision_time``), with ``thrust_margin`` and
-``moment_margin`` of the limits left to the feedback, and flies the chosen state (:class:`SteadyTarget`:
+left out; a running mean, then a low-pass over ``decision_time``), with ``thrust_margin``,
+``pitch_margin`` and ``yaw_margin`` of the limits left to the feedback, and flies the chosen state (:class:`SteadyTarget`:
 ``u*``, ``Omega``, the tilt bound, the vehicle's place on the circle ``rho_b``).  The decision is made
 when the hold starts and again every ``decision_period`` once the estimate has moved by more than
 ``decision_tolerance`` from the one it was made for (hysteresis); a new target is blended in over
@@ -235,10 +235,10 @@ class StationKeeping:
     k_R : float
         Tilt gain [1/s] of the loop on the down vector.
     pitch_max, moment_margin : float
-        Tilt bound of ``mode='hover'``: ``|theta| <= pitch_max`` and ``W z_G |sin(theta)| <= M_max - moment_margin``;
-        ``moment_margin`` [N m] is also the share of ``M_max`` a chosen steady state leaves free.
-    thrust_margin, yaw_margin : float
-        Shares of ``X_max`` [N] and ``N_max`` [N m] a chosen steady state leaves free.
+        Tilt bound of the fixed hover (``mode='hover'``; ``auto`` without an observer): ``|theta| <= pitch_max``
+        and ``W z_G |sin(theta)| <= M_max - moment_margin`` [N m].
+    thrust_margin, pitch_margin, yaw_margin : float
+        Shares of ``X_max`` [N], ``M_max`` and ``N_max`` [N m] a chosen steady state leaves free.
     tilt_margin : float
         The depth loop may tilt beyond the chosen steady state until the pitch moment leaves this of ``M_max``
         [N m].
@@ -265,8 +265,8 @@ class StationKeeping:
     def __init__(self, model, limits=None, dt: float = 0.05, mode: str = 'auto', yaw_rate: float = 0.25,
                  k_x: float = 0.4, du_max: float = 0.3, omega_z: float = 0.3, zeta_z: float = 0.9,
                  f_z_max: float = 3.0, k_i: float = 0.05, f_i_max: float = 7.0, k_R: float = 1.0,
-                 pitch_max: float = math.radians(60.0), moment_margin: float = 0.1, thrust_margin: float = 0.5,
-                 yaw_margin: float = 0.2, tilt_margin: float = 0.05, hover_slack: float = 0.02,
+                 pitch_max: float = math.radians(60.0), moment_margin: float = 0.5, pitch_margin: float = 0.1,
+                 thrust_margin: float = 0.5, yaw_margin: float = 0.2, tilt_margin: float = 0.05, hover_slack: float = 0.02,
                  switch_margin: float = 0.05, u_steady_max: float = 0.1, blend_time: float = 8.0,
                  filter_time: float = 2.0, decision_time: float = 20.0, decision_period: float = 10.0,
                  decision_tolerance: float = 0.5, loiter_radius: float = 0.2, loiter_speed: float = 0.07,
@@ -292,6 +292,7 @@ class StationKeeping:
         self.k_R = _number('k_R', k_R, strict=True)
         self.pitch_max = _number('pitch_max', pitch_max, strict=True, high=math.pi / 2)
         self.moment_margin = _number('moment_margin', moment_margin)
+        self.pitch_margin = _number('pitch_margin', pitch_margin)
         self.thrust_margin = _number('thrust_margin', thrust_margin)
         self.yaw_margin = _number('yaw_margin', yaw_margin)
         self.tilt_margin = _number('tilt_margin', tilt_margin)
@@ -319,7 +320,7 @@ class StationKeeping:
         self.ky_max = 0.5
         nose = 1.0 if self.delta <= 0.0 else -1.0           # k_x > 0 (nose down) when buoyant
         self.fixed_target = SteadyTarget(0.0, 0.0, self.spin, (0.0, 0.0, 0.0), self.c_min, nose, math.nan)
-        self.margins = (self.thrust_margin, self.moment_margin, self.yaw_margin)
+        self.margins = (self.thrust_margin, self.pitch_margin, self.yaw_margin)
         self.can_choose = (mode == 'auto' and limits is not None and self.delta != 0.0 and _steady_ok(model))
         lp = dict(los_params or {})
         lp.update(hold_mode='loiter', loiter_radius=self.loiter_radius, loiter_speed=self.loiter_speed, dt=self.dt)

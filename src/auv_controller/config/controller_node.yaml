@@ -60,7 +60,8 @@ controller_node:
       f_i_max: 7.0                # [N] bound of the trim force: the whole net buoyancy
       k_R: 1.0                    # [1/s] tilt gain
       pitch_max: 1.0471975511965976   # 60 deg; and W z_G sin(theta) leaves moment_margin of M_max (47.6 deg)
-      moment_margin: 0.1          # [N m] of M_max left to the feedback by a chosen steady state
+      moment_margin: 0.5          # [N m] of M_max the fixed hover's hydrostatic pitch moment leaves free
+      pitch_margin: 0.1           # [N m] of M_max left to the feedback by a chosen steady state
       yaw_margin: 0.2             # [N m] of N_max left to the feedback by a chosen steady state
       thrust_margin: 0.5          # [N] of X_max left to the feedback by a chosen steady state
       tilt_margin: 0.05           # [N m] the depth loop tilts on until the pitch moment leaves this of M_max
