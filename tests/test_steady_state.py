@@ -12,8 +12,15 @@ from auv_sim.actuators import ActuatorLimits
 from auv_sim.disturbances import DisturbanceConfig, Disturbances
 from auv_sim.plant import Plant
 from auv_sim.remus100 import Remus100, Remus100Params
-from auv_sim.steady_state import (as_input_limits, best_hold, hold_options, static_hover, steady_rows, tilt_bound,
-                                  unsupported_model)
+from auv_sim.steady_state import (
+    as_input_limits,
+    best_hold,
+    hold_options,
+    static_hover,
+    steady_rows,
+    tilt_bound,
+    unsupported_model,
+)
 
 D_PAPER = np.array([1.0, 1.0, 5.0, 0.0, 0.0, 0.0])     # the paper's constant disturbance [N]
 

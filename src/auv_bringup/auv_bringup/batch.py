@@ -241,7 +241,8 @@ def run_scenario(scenario: Scenario | str, *, variant: str = 'full', seed: int |
         raise FloatingPointError(f'scenario {scenario.name}: the closed loop diverged (non-finite state)')
     S['t'] = times
     metrics = compute_metrics(S, scenario.gd, T_f, scenario.control_dt, duration=scenario.duration,
-                              actuated=limits.actuated, achievable=achievable(scenario, plant_model, limits, dist.config))
+                              actuated=limits.actuated,
+                              achievable=achievable(scenario, plant_model, limits, dist.config))
     metrics['wall_time_s'] = wall
     metrics['realtime_factor'] = scenario.duration / wall if wall > 0 else None
     metrics['variant'] = variant

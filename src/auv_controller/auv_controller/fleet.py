@@ -431,7 +431,7 @@ class _StationStack:
     def __init__(self, stations, models, n, obs_on):
         self.n = n
         self.obs_on = obs_on
-        self.stations = stations          # the scalar keepers (shared: only their parameters, and a run's state per call)
+        self.stations = stations          # the scalar keepers (shared: their parameters; a run's state per call)
         S = stations[0]
         self.roll_neutral = S.roll_neutral
         for name in ('delta', 'm22', 'm33', 'dt', 'k_x', 'du_max', 'omega_z', 'zeta_z', 'f_z_max', 'k_i', 'f_i_max',

@@ -23,9 +23,9 @@ k``); it then runs round a circle of radius ``|v*| / |Omega|`` about the goal.  
 The law (``mode='auto'``) chooses from those for the observer's disturbance estimate ``d_hat``
 averaged since the start (:meth:`StationKeeping.observe`; the first second, the observer's start-up,
 left out; a running mean, then a low-pass over ``decision_time``), with ``thrust_margin``,
-``pitch_margin`` and ``yaw_margin`` of the limits left to the feedback, and flies the chosen state (:class:`SteadyTarget`:
-``u*``, ``Omega``, the tilt bound, the vehicle's place on the circle ``rho_b``).  The decision is made
-when the hold starts and again every ``decision_period`` once the estimate has moved by more than
+``pitch_margin`` and ``yaw_margin`` of the limits left to the feedback, and flies the chosen state
+(:class:`SteadyTarget`: ``u*``, ``Omega``, the tilt bound, the vehicle's place on the circle ``rho_b``).
+The decision is made when the hold starts and again every ``decision_period`` once the estimate has moved by more than
 ``decision_tolerance`` from the one it was made for (hysteresis); a new target is blended in over
 ``blend_time`` (the targets' numbers interpolated, so the reference stays continuous).  Where no steady
 state exists at all it loiters (the LOS law's loiter, ``loiter_radius`` at ``loiter_speed``).
@@ -266,11 +266,11 @@ class StationKeeping:
                  k_x: float = 0.4, du_max: float = 0.3, omega_z: float = 0.3, zeta_z: float = 0.9,
                  f_z_max: float = 3.0, k_i: float = 0.05, f_i_max: float = 7.0, k_R: float = 1.0,
                  pitch_max: float = math.radians(60.0), moment_margin: float = 0.5, pitch_margin: float = 0.1,
-                 thrust_margin: float = 0.5, yaw_margin: float = 0.2, tilt_margin: float = 0.05, hover_slack: float = 0.02,
-                 switch_margin: float = 0.05, u_steady_max: float = 0.1, blend_time: float = 8.0,
-                 filter_time: float = 2.0, decision_time: float = 20.0, decision_period: float = 10.0,
-                 decision_tolerance: float = 0.5, loiter_radius: float = 0.2, loiter_speed: float = 0.07,
-                 los_params: dict | None = None):
+                 thrust_margin: float = 0.5, yaw_margin: float = 0.2, tilt_margin: float = 0.05,
+                 hover_slack: float = 0.02, switch_margin: float = 0.05, u_steady_max: float = 0.1,
+                 blend_time: float = 8.0, filter_time: float = 2.0, decision_time: float = 20.0,
+                 decision_period: float = 10.0, decision_tolerance: float = 0.5, loiter_radius: float = 0.2,
+                 loiter_speed: float = 0.07, los_params: dict | None = None):
         if mode not in HOLD_MODES:
             raise ValueError(f"hold parameter mode must be one of {', '.join(HOLD_MODES)}, got {mode!r}")
         self.mode = mode

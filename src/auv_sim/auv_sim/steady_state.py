@@ -498,7 +498,8 @@ def static_hover(model, limits, d_body, nose: str = 'down') -> dict:
     X, M = -(n[0] + d[0]), -(n[4] + d[4])
     ok = abs(X) <= X_max and abs(M) <= M_max
     return {'exists': ok, 'pitch': theta, 'X': X, 'M': M,
-            'reason': '' if ok else ('the pitch moment exceeds M_max' if abs(M) > M_max else 'the thrust exceeds X_max')}
+            'reason': '' if ok else ('the pitch moment exceeds M_max' if abs(M) > M_max
+                                     else 'the thrust exceeds X_max')}
 
 
 def _static(model, d, lim):
