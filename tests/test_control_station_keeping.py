@@ -170,6 +170,26 @@ def test_the_chosen_steady_state_is_held_still_at_its_balance(remus):
     assert out.tau[0] == pytest.approx(7.0 * k_x - 1.0, abs=1e-9) and abs(out.tau[4]) < 1e-9
 
 
+def test_a_new_decision_keeps_the_turning_direction_unless_the_other_is_clearly_better(remus):
+    # On the paper's d the best hover turns at +0.31 rad/s (0.090 m), the other way at -0.29 rad/s (0.095 m):
+    # a hold turning the other way keeps turning so while the gain is below switch_margin (a reversal
+    # passes through no spin, where the drift runs away), and turns round when it is not.
+    model, limits = remus
+    d = tuple(D_PAPER)
+    for margin, keep in ((0.05, True), (0.001, False)):
+        sk = StationKeeping(model, limits, switch_margin=margin)
+        for _ in range(int(round(22.0 / 0.05))):
+            sk.observe(D_PAPER)
+        best = choose_target(model, limits, d, sk.margins, sk.hover_slack, sk.tilt_margin, sk.u_steady_max)[1]
+        other = choose_target(model, limits, d, sk.margins, sk.hover_slack, sk.tilt_margin, sk.u_steady_max,
+                              spin=-1.0)[1]
+        assert best.yaw_rate > 0.0 > other.yaw_rate and 0.001 < other.error_m - best.error_m < 0.05
+        s = sk.state
+        s.t0, s.mode, s.target = 0.0, 'steady', other            # holding, turning the other way
+        mode, kind, target = sk._choice(D_PAPER, d)
+        assert mode == 'steady' and target == (other if keep else best), margin
+
+
 def test_the_depth_trim_is_bounded_in_newtons(remus):
     # The trim force integrates -k_i m33 omega_z^2 e_z and never leaves [-f_i_max, f_i_max] N: 60 s 1 m too
     # deep (it would integrate to -236 N) end at -f_i_max exactly, and it enters the heave force as such.
