@@ -34,6 +34,9 @@ Prints one JSON object:
   scale (``auv_sim.steady_state``), the least horizontal speed that holds depth in calm (longitudinal
   states only) and the tightest circle it allows, the rise of a level vehicle at rest before its
   pitch reaches the hover tilt;
+* ``hold_decomposition`` (with ``--only hold``): on ``paper`` (160 s, seeds 0-3) the mean hold error over
+  the last 60 s with the constant part of the paper's disturbance alone and with each fluctuating part
+  added, beside the achievable steady error: what keeps the hold above its steady bound;
 * ``observer_ablation``: issue 12's section 4 on ``paper-full`` and ``paper``, same seeds as the hold
   sweep: the manoeuvre's RMS velocity error and the final and hold errors with and without the
   observer, their ratio, the share of the manoeuvre with X saturated, and for the underactuated
@@ -208,6 +211,31 @@ def _hold_sweep(names, seeds, baseline: bool) -> dict:
         if baseline:
             block['before'] = _hold_runs(sc, plan, seeds, BASELINE)
         out[name] = block
+    return out
+
+
+def _hold_decomposition(seeds) -> dict:
+    """What keeps the hold above its steady bound on ``paper`` (issue 19): the mean error over the last 60 s
+    of 160 s runs with the constant part of the paper's disturbance alone, then with each fluctuating
+    part added (medians over ``seeds``), beside the achievable steady error (the same for all)."""
+    sc = load_scenario('paper').with_changes(duration=160.0)
+    plan = make_plan(sc)
+    const = {'constant': {'value': [1.0, 1.0, 5.0, 0.0, 0.0, 0.0]}}
+    sin = {'frequency_hz': 0.13}
+    sets = {'constant': const,
+            'constant + surge sinusoid': dict(const, sinusoid=dict(sin, amplitude=[6.0, 0, 0, 0, 0, 0])),
+            'constant + sway sinusoid': dict(const, sinusoid=dict(sin, amplitude=[0, 6.0, 0, 0, 0, 0])),
+            'constant + both sinusoids': dict(const, sinusoid=dict(sin, amplitude=[6.0, 6.0, 0, 0, 0, 0])),
+            'constant + random': dict(const, random={'amplitude': [8.0, 8.0, 8.0, 0, 0, 0]}),
+            'paper (all)': 'paper'}
+    out = {'seeds': list(seeds)}
+    for name, dist in sets.items():
+        vals = []
+        for seed in seeds:
+            res = run_scenario(sc.with_changes(disturbances=dist), plan_result=plan, seed=seed)
+            vals.append(res.metrics['hold_mean_position_error_last_60s_m'])
+            out['achievable_hold_error_m'] = res.metrics['achievable_hold_error_m']
+        out[name] = {'median': float(np.median(vals)), 'per_seed': vals}
     return out
 
 
@@ -436,7 +464,8 @@ def main(argv=None) -> int:
     sens_seeds = range(args.sensitivity_seeds)
     if args.only:
         if args.only == 'hold':
-            out = {'hold': _hold_sweep(hold_names, seeds, args.baseline), 'hold_bounds': _hold_bounds()}
+            out = {'hold': _hold_sweep(hold_names, seeds, args.baseline), 'hold_bounds': _hold_bounds(),
+                   'hold_decomposition': _hold_decomposition(range(4))}
         elif args.only == 'sensitivity':
             out = {'sensitivity': _sensitivity(sens_seeds)}
         elif args.only == 'fraction':
