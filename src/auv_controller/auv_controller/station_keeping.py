@@ -13,7 +13,7 @@ k``); it then runs round a circle of radius ``|v*| / |Omega|`` about the goal.  
   with the pitch moment ``W z_G sin(theta)`` within the fins' authority (the paper's ``d_Z = 5 N``:
   -44 deg and up; a heave force in [3.96, 7] N): the unbalanced sway drifts the vehicle sideways and
   the spin circles the drift; the spin's direction and rate come from the moment budget (the spin's
-  own heave and pitch terms change the balance: 0.34 rad/s on the paper's disturbance);
+  own heave and pitch terms change the balance: 0.31 rad/s on the paper's disturbance, with the margins);
 * the tightest steady *circle* where no hover exists: a little forward speed along the pitched nose
   whose hull lift makes up the heave the tilt cannot give (0.25 m at 0.05 m/s for 0.65 of the paper's
   disturbance).  Circles that need more speed (``u_steady_max``; calm water: 0.48 m at 0.11 m/s surge,
@@ -22,11 +22,13 @@ k``); it then runs round a circle of radius ``|v*| / |Omega|`` about the goal.  
 
 The law (``mode='auto'``) chooses from those for the observer's disturbance estimate ``d_hat``
 averaged since the start (:meth:`StationKeeping.observe`; the first second, the observer's start-up,
-left out; a running mean, then a low-pass over ``decision_time``), with ``thrust_margin``,
+left out; a running mean, then a low-pass over ``decision_time``; for the later decisions the mean since
+the hold settled), with ``thrust_margin``,
 ``pitch_margin`` and ``yaw_margin`` of the limits left to the feedback, and flies the chosen state
 (:class:`SteadyTarget`: ``u*``, ``Omega``, the tilt bound, the vehicle's place on the circle ``rho_b``).
-The decision is made when the hold starts and again every ``decision_period`` once the estimate has moved by more than
-``decision_tolerance`` from the one it was made for (hysteresis); a new target is blended in over
+The decision is made when the hold starts and again every ``decision_period`` once the estimate has moved
+by more than ``decision_tolerance`` from the one it was made for (hysteresis; the turning direction is
+kept unless the other promises ``switch_margin`` less radius); a new target is blended in over
 ``blend_time`` (the targets' numbers interpolated, so the reference stays continuous).  Where no steady
 state exists at all it loiters (the LOS law's loiter, ``loiter_radius`` at ``loiter_speed``).
 
@@ -36,21 +38,25 @@ r_ref)`` (``v, w, p`` are not actuated):
 * position error relative to the vehicle's place on the circle, in body axes:
   ``e_b = R^T (r - r_goal) - rho_b`` (``rho_b = -(k* x v*) / Omega``, fixed in the body frame);
 * surge: ``u_ref = u* - sat(k_x x_b, du_max)`` (the outer loop's ``-N - d_hat`` adds the trim thrust);
-* heave through the tilt: the body-z force the position loop wants, ``f_z = sat(-m_33 (omega_z^2 z_b +
-  2 zeta_z omega_z (w - w*)), f_z_max) + k_z f_i``, comes from the buoyancy: ``k_z,d = (f_z - Z_hyd(nu) -
-  d_Z) / (W - B)``, ``Z_hyd`` the hydrodynamic heave force at the measured ``nu`` (the hull lift at
-  speed included), ``d_Z`` the estimate low-passed over ``filter_time``, ``k_z,d`` within
-  ``[cos(theta_b), 1]`` (``theta_b`` the tilt at which the moment that holds it, at the target's heel,
-  speeds and spin, leaves ``tilt_margin`` of ``M_max``: ``auv_sim.steady_state.tilt_bound``);
-* the depth trim ``f_i`` [N]: the world-vertical force the depth error integrates to,
-  ``f_i' = -k_i m_33 omega_z^2 e_z``, bounded by ``f_i_max`` (default the whole net buoyancy, 7 N) and
-  frozen while the tilt is at its bound in the direction it pushes (anti-windup);
-* tilt loop on the reduced attitude: ``k_d = (s sqrt(1 - k_y^2 - k_z,d^2), k_y, k_z,d)`` (``s`` the target's
-  nose side; a roll-stable vehicle, ``z_G > 0``, keeps its own heel), ``omega = Omega k - k_R k x k_d``
-  (``k' = k x omega`` turns ``k`` towards ``k_d`` from either side), of which ``q`` and ``r`` are used (the
-  roll rate ``Omega k_x`` the righting moment supplies).  A vehicle without righting moment (the paper's,
-  ``z_G = 0``) holds any heel: ``k_y,d = (f_y - Y_hyd - d_Y) / (W - B)`` balances the sway row too, and
-  its best steady state is the static hover (no spin).
+* heave through the tilt of the buoyancy: the body-z force the position loop wants, ``f_z = sat(-m_33
+  (omega_z^2 z_b + 2 zeta_z omega_z (w - w*)), f_z_max)`` plus the depth trim's share, comes from the tilt
+  ``alpha`` with ``(W - B) cos(alpha) + Z_hyd(nu) + d_Z = f_z`` (``Z_hyd`` the hydrodynamic heave force at
+  the measured ``nu``, the hull lift at speed included; ``d_Z`` the estimate low-passed over
+  ``filter_time``), solved about the balance without feedback, ``alpha = alpha_eq + (cos(alpha_eq) -
+  k_z,d) / max(sin(alpha_eq), sin 25 deg)`` (near level the exact slope vanishes, and the heave noise
+  would swing the tilt by tens of degrees), within ``[0, theta_b]`` (``theta_b`` the tilt at which the
+  moment that holds it, at the target's heel, speeds and spin, leaves ``tilt_margin`` of ``M_max``:
+  ``auv_sim.steady_state.tilt_bound``);
+* the depth trim ``f_i`` [N]: the world-vertical force the depth error integrates to, ``f_i' = -k_i m_33
+  omega_z^2 e_z``, bounded by ``f_i_max`` (default the whole net buoyancy, 7 N: a saturated trim stays at
+  the bound); it enters as the depth offset ``f_i / (m_33 omega_z^2)``, so that the surge along the pitched
+  nose carries it as well as the tilt (its body-z share is added to ``f_z`` outside the clip);
+* tilt loop, ``k' = k x omega`` with ``p`` left to the righting moment: the tilt ``alpha = atan2(k_x, k_z)``
+  has ``alpha' = -q``, so ``q_ref = Omega k_y + k_R (alpha - alpha_d)`` turns ``k`` towards the target from
+  either side (``alpha_d`` on the target's nose side); ``r_ref = Omega k_z - k_R (k_y,d - k_y) / k_x``
+  (``|k_x| >= 0.2`` in the division).  A roll-stable vehicle (``z_G > 0``) keeps its own heel, ``k_y,d =
+  k_y``; one without righting moment (the paper's, ``z_G = 0``) holds any heel, so ``k_y,d = (f_y - Y_hyd -
+  d_Y) / (W - B)`` balances the sway row too, and its best steady state is the static hover (no spin).
 
 ``mode='hover'`` flies the hover with a fixed spin ``yaw_rate`` and the tilt bound ``pitch_max`` /
 ``moment_margin`` (the law before issue 19; also what ``auto`` does without an observer, which gives it
