@@ -176,19 +176,23 @@ def _dist(values) -> dict:
 
 
 def _hold_runs(sc, plan, seeds, controller=None) -> dict:
-    fin, mean_hold, last60, man, modes = [], [], [], [], {}
+    fin, mean_hold, last60, last10, man, modes = [], [], [], [], [], {}
     ach = None
     for seed in seeds:
         res = run_scenario(sc, plan_result=plan, seed=seed, controller=controller)
         fin.append(res.metrics['final_position_error_m'])
         mean_hold.append(res.metrics['hold_mean_position_error_m'])
         last60.append(res.metrics['hold_mean_position_error_last_60s_m'])
+        S = res.series          # the mean over the last 10 s: the final sample's neighbourhood
+        e = np.linalg.norm(S['g'][:, :3, 3] - sc.gd[:3, 3], axis=1)
+        last10.append(float(e[S['t'] >= S['t'][-1] - 10.0 + 1e-9].mean()))
         man.append(res.metrics['max_position_error_m'])
         ach = res.metrics['achievable_hold_error_m']
         mode = res.hold_mode
         modes[mode] = modes.get(mode, 0) + 1
     return {'final_position_error_m': _dist(fin), 'hold_mean_position_error_m': _dist(mean_hold),
-            'hold_mean_position_error_last_60s_m': _dist(last60), 'achievable_hold_error_m': ach,
+            'hold_mean_position_error_last_60s_m': _dist(last60), 'mean_position_error_last_10s_m': _dist(last10),
+            'achievable_hold_error_m': ach,
             'max_position_error_m': _dist(man), 'hold_modes': modes,
             'per_seed': {'final_position_error_m': fin, 'hold_mean_position_error_m': mean_hold,
                          'hold_mean_position_error_last_60s_m': last60, 'max_position_error_m': man}}
