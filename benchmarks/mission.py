@@ -25,8 +25,9 @@ Prints one JSON object:
 * ``aims``: the issue's aims for ``paper`` next to the values reached;
 * ``hold``: issue 12's seed sweep, per underactuated scenario, the distribution (median, 90th
   percentile, worst) over ``--seeds`` seeds (default 5; ``--full-sweep``: seeds 0-19) of the final
-  position error, the mean position error over ``[T_f + 20 s, end]`` and over the last 60 s (issue 19),
-  the max position error over ``[5 s, T_f]`` and the achievable steady error, next to the aims;
+  position error, the mean position error over ``[T_f + 20 s, end]``, over the last 60 s (issue 19) and
+  over the last 10 s, the max position error over ``[5 s, T_f]`` and the achievable steady error, next to
+  the aims;
   ``--baseline`` adds the same for the controller before issue 12 (LOS heave crab angle, 1 m loiter
   at 0.2 m/s), same plans and seeds;
 * ``hold_bounds``: the numbers behind what the hold cannot reach: the hover balance per
