@@ -148,8 +148,8 @@ def _compare(c, rows, vec, sca):
 @pytest.mark.slow
 def test_vectorised_runs_equal_the_scalar_loop_variants_mismatch_goals_and_the_hold():
     """Four variants in one stack, two draws of disturbance scale, model mismatch, K0 and goal, 46 s:
-    the manoeuvre (T_f 30-40 s), the blend and the station keeper's hold (hover at scale 1.3, loiter at
-    0.4, where the heave cannot be balanced)."""
+    the manoeuvre (T_f 30-40 s), the blend and the station keeper's hold (the hover at scale 1.3, the slow
+    circle at 0.4, where no tilt balances the heave at rest)."""
     body = {'name': 'eq', 'scenario': 'paper', 'duration': 46.0, 'samples': 2, 'seed': 3,
             'grid': {'variant': ['full', 'no-observer', 'no-pose-feedback', 'paper-literal']},
             'sample': {'disturbance_scale': {'choice': [0.4, 1.3]}, 'model_scale': {'uniform': [0.8, 1.2]},
@@ -163,7 +163,7 @@ def test_vectorised_runs_equal_the_scalar_loop_variants_mismatch_goals_and_the_h
     worst = _compare(c, rows, vec, sca)
     assert worst == 0.0                       # bit for bit, in fact
     modes = {a['hold_mode'] for a in vec}
-    assert {'hover', 'loiter'} <= modes and None in modes     # both holds, and the variants without station
+    assert {'hover', 'circle'} <= modes and None in modes     # both holds, and the variants without station
 
 
 @pytest.mark.slow
