@@ -2,7 +2,8 @@
 # by up to +-20 % per coefficient, random goals in a 40 m cube around the start.
 #   auv-campaign campaigns/robustness.yaml --out out/campaigns/robustness
 # 200 draws x 2 variants x 180 s = 72,000 simulated vehicle-seconds (180 s: the plans to these goals take
-# 30-120 s, T_f median 65 s, so most runs hold their goal for a minute or more before the final error counts).
+# 30-120 s, T_f median 65 s, so most runs hold their goal for a minute or more: success is judged on the mean
+# hold error over the last 60 s, issue 19; a run whose plan outlasts the 180 s is unfinished, not scored).
 campaign:
   name: robustness
   description: "Scenario paper with disturbance force amplitudes x 0.5-2, a per-coefficient model mismatch of up to +-20 % (model scale 1.2 with a seed per run), goals uniform in [-20, 20]^3 m; variants full and no-observer."
