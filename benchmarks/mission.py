@@ -25,12 +25,19 @@ Prints one JSON object:
 * ``aims``: the issue's aims for ``paper`` next to the values reached;
 * ``hold``: issue 12's seed sweep, per underactuated scenario, the distribution (median, 90th
   percentile, worst) over ``--seeds`` seeds (default 5; ``--full-sweep``: seeds 0-19) of the final
-  position error, the mean position error over ``[T_f + 20 s, end]`` and the max position error
-  over ``[5 s, T_f]``, next to the aims; ``--baseline`` adds the same for the controller before
-  issue 12 (LOS heave crab angle, 1 m loiter at 0.2 m/s), same plans and seeds;
+  position error, the mean position error over ``[T_f + 20 s, end]``, over the last 60 s (issue 19) and
+  over the last 10 s, the max position error over ``[5 s, T_f]`` and the achievable steady error, next to
+  the aims;
+  ``--baseline`` adds the same for the controller before issue 12 (LOS heave crab angle, 1 m loiter
+  at 0.2 m/s), same plans and seeds;
 * ``hold_bounds``: the numbers behind what the hold cannot reach: the hover balance per
-  disturbance set, the least horizontal speed that holds depth in calm and the tightest circle
-  it allows, the rise of a level vehicle at rest before its pitch reaches the hover tilt;
+  disturbance set, the static hover's band of heave force and the best steady state by disturbance
+  scale (``auv_sim.steady_state``), the least horizontal speed that holds depth in calm (longitudinal
+  states only) and the tightest circle it allows, the rise of a level vehicle at rest before its
+  pitch reaches the hover tilt;
+* ``hold_decomposition`` (with ``--only hold``): on ``paper`` (160 s, seeds 0-3) the mean hold error over
+  the last 60 s with the constant part of the paper's disturbance alone and with each fluctuating part
+  added, beside the achievable steady error: what keeps the hold above its steady bound;
 * ``observer_ablation``: issue 12's section 4 on ``paper-full`` and ``paper``, same seeds as the hold
   sweep: the manoeuvre's RMS velocity error and the final and hold errors with and without the
   observer, their ratio, the share of the manoeuvre with X saturated, and for the underactuated
@@ -170,18 +177,26 @@ def _dist(values) -> dict:
 
 
 def _hold_runs(sc, plan, seeds, controller=None) -> dict:
-    fin, mean_hold, man, modes = [], [], [], {}
+    fin, mean_hold, last60, last10, man, modes = [], [], [], [], [], {}
+    ach = None
     for seed in seeds:
         res = run_scenario(sc, plan_result=plan, seed=seed, controller=controller)
         fin.append(res.metrics['final_position_error_m'])
         mean_hold.append(res.metrics['hold_mean_position_error_m'])
+        last60.append(res.metrics['hold_mean_position_error_last_60s_m'])
+        S = res.series          # the mean over the last 10 s: the final sample's neighbourhood
+        e = np.linalg.norm(S['g'][:, :3, 3] - sc.gd[:3, 3], axis=1)
+        last10.append(float(e[S['t'] >= S['t'][-1] - 10.0 + 1e-9].mean()))
         man.append(res.metrics['max_position_error_m'])
+        ach = res.metrics['achievable_hold_error_m']
         mode = res.hold_mode
         modes[mode] = modes.get(mode, 0) + 1
     return {'final_position_error_m': _dist(fin), 'hold_mean_position_error_m': _dist(mean_hold),
+            'hold_mean_position_error_last_60s_m': _dist(last60), 'mean_position_error_last_10s_m': _dist(last10),
+            'achievable_hold_error_m': ach,
             'max_position_error_m': _dist(man), 'hold_modes': modes,
             'per_seed': {'final_position_error_m': fin, 'hold_mean_position_error_m': mean_hold,
-                         'max_position_error_m': man}}
+                         'hold_mean_position_error_last_60s_m': last60, 'max_position_error_m': man}}
 
 
 def _hold_sweep(names, seeds, baseline: bool) -> dict:
@@ -201,6 +216,31 @@ def _hold_sweep(names, seeds, baseline: bool) -> dict:
         if baseline:
             block['before'] = _hold_runs(sc, plan, seeds, BASELINE)
         out[name] = block
+    return out
+
+
+def _hold_decomposition(seeds) -> dict:
+    """What keeps the hold above its steady bound on ``paper`` (issue 19): the mean error over the last 60 s
+    of 160 s runs with the constant part of the paper's disturbance alone, then with each fluctuating
+    part added (medians over ``seeds``), beside the achievable steady error (the same for all)."""
+    sc = load_scenario('paper').with_changes(duration=160.0)
+    plan = make_plan(sc)
+    const = {'constant': {'value': [1.0, 1.0, 5.0, 0.0, 0.0, 0.0]}}
+    sin = {'frequency_hz': 0.13}
+    sets = {'constant': const,
+            'constant + surge sinusoid': dict(const, sinusoid=dict(sin, amplitude=[6.0, 0, 0, 0, 0, 0])),
+            'constant + sway sinusoid': dict(const, sinusoid=dict(sin, amplitude=[0, 6.0, 0, 0, 0, 0])),
+            'constant + both sinusoids': dict(const, sinusoid=dict(sin, amplitude=[6.0, 6.0, 0, 0, 0, 0])),
+            'constant + random': dict(const, random={'amplitude': [8.0, 8.0, 8.0, 0, 0, 0]}),
+            'paper (all)': 'paper'}
+    out = {'seeds': list(seeds)}
+    for name, dist in sets.items():
+        vals = []
+        for seed in seeds:
+            res = run_scenario(sc.with_changes(disturbances=dist), plan_result=plan, seed=seed)
+            vals.append(res.metrics['hold_mean_position_error_last_60s_m'])
+            out['achievable_hold_error_m'] = res.metrics['achievable_hold_error_m']
+        out[name] = {'median': float(np.median(vals)), 'per_seed': vals}
     return out
 
 
@@ -329,6 +369,19 @@ def _hold_bounds() -> dict:
         hover[label] = {'theta_deg': float(np.degrees(th)), 'X_N': float(X), 'M_Nm': float(M),
                         'feasible': bool(abs(X) <= X_max and abs(M) <= M_max)}
     out['hover_balance'] = hover
+    # issue 19: the steady states (auv_sim.steady_state): the static hover's band of heave force and the
+    # least steady error (the best hover or circle) by the scale of the paper's constant disturbance
+    from auv_sim.steady_state import best_hold, static_hover
+    edge = net * np.cos(np.arcsin(min(1.0, M_max / (p.W * p.z_G))))
+    out['static_hover_heave_band_N'] = [float(edge), float(net)]
+    assert static_hover(model, lim, [0, 0, edge + 1e-9, 0, 0, 0])['exists']
+    best = {}
+    for scale in (0.0, 0.5, 0.55, 0.62, 0.65, 0.8, 1.0, 1.3, 1.4, 1.42, 1.6, 2.0):
+        sol = best_hold(model, lim, [scale, scale, 5.0 * scale, 0.0, 0.0, 0.0])
+        best[f'{scale:g}'] = {'mode': sol.mode, 'error_m': sol.error_m, 'yaw_rate_rad_s': sol.yaw_rate,
+                              'speed_m_s': sol.speed, 'pitch_deg': float(np.degrees(sol.pitch)),
+                              'X_N': sol.tau[0], 'M_Nm': sol.tau[4], 'N_Nm': sol.tau[5]}
+    out['best_steady_state_by_scale'] = best
     # Calm: the largest downward force at rest is X_max sin(theta) with W z_G sin(theta) <= M_max.
     s_max = min(1.0, M_max / (p.W * p.z_G))
     out['calm_rest_net_upward_force_N'] = float(net - X_max * s_max)
@@ -416,7 +469,8 @@ def main(argv=None) -> int:
     sens_seeds = range(args.sensitivity_seeds)
     if args.only:
         if args.only == 'hold':
-            out = {'hold': _hold_sweep(hold_names, seeds, args.baseline), 'hold_bounds': _hold_bounds()}
+            out = {'hold': _hold_sweep(hold_names, seeds, args.baseline), 'hold_bounds': _hold_bounds(),
+                   'hold_decomposition': _hold_decomposition(range(4))}
         elif args.only == 'sensitivity':
             out = {'sensitivity': _sensitivity(sens_seeds)}
         elif args.only == 'fraction':

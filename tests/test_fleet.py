@@ -148,8 +148,8 @@ def _compare(c, rows, vec, sca):
 @pytest.mark.slow
 def test_vectorised_runs_equal_the_scalar_loop_variants_mismatch_goals_and_the_hold():
     """Four variants in one stack, two draws of disturbance scale, model mismatch, K0 and goal, 46 s:
-    the manoeuvre (T_f 30-40 s), the blend and the station keeper's hold (hover at scale 1.3, loiter at
-    0.4, where the heave cannot be balanced)."""
+    the manoeuvre (T_f 30-40 s), the blend and the station keeper's hold (the hover at scale 1.3, the slow
+    circle at 0.4, where no tilt balances the heave at rest)."""
     body = {'name': 'eq', 'scenario': 'paper', 'duration': 46.0, 'samples': 2, 'seed': 3,
             'grid': {'variant': ['full', 'no-observer', 'no-pose-feedback', 'paper-literal']},
             'sample': {'disturbance_scale': {'choice': [0.4, 1.3]}, 'model_scale': {'uniform': [0.8, 1.2]},
@@ -163,7 +163,27 @@ def test_vectorised_runs_equal_the_scalar_loop_variants_mismatch_goals_and_the_h
     worst = _compare(c, rows, vec, sca)
     assert worst == 0.0                       # bit for bit, in fact
     modes = {a['hold_mode'] for a in vec}
-    assert {'hover', 'loiter'} <= modes and None in modes     # both holds, and the variants without station
+    assert {'hover', 'circle'} <= modes and None in modes     # both holds, and the variants without station
+
+
+@pytest.mark.slow
+def test_vectorised_station_keeper_equals_the_scalar_one_through_its_decisions():
+    """Issue 19's keeper, 90 s: the slow circle (scale 0.65), the hover (1.0), the loiter (1.8) and the edge
+    between hover and loiter (1.38, 1.41), each re-deciding every 2 s on any change of the estimate (targets
+    switch and blend about 20 times a run, and at the edge the mode switches between the steady-state law and
+    the loiter and blends back), with model mismatch: every run the scalar loop's, bit for bit."""
+    scales = (0.65, 1.0, 1.8, 1.38, 1.41)
+    body = {'name': 'sk', 'scenario': 'paper', 'duration': 90.0, 'samples': len(scales), 'seed': 5,
+            'grid': {'controller.station.decision_period': [2.0], 'controller.station.decision_tolerance': [0.0],
+                     'controller.station.switch_margin': [0.0], 'controller.station.blend_time': [3.0]},
+            'sample': {'disturbance_scale': {'choice': list(scales)}, 'model_scale': {'uniform': [0.9, 1.1]}}}
+    c = campaign_from_dict(body)
+    rows = [dict(r, disturbance_scale=s) for r, s in zip(c.rows(), scales)]
+    plans = _plans(c, rows)
+    vec = run_fleet(c, rows, plans)
+    sca = [run_row(c, r, p) for r, p in zip(rows, plans)]
+    assert _compare(c, rows, vec, sca) == 0.0
+    assert [a['hold_mode'] for a in vec][:3] == ['circle', 'hover', 'loiter']
 
 
 def test_vectorised_fully_actuated_and_short_runs_equal_the_scalar_loop():
