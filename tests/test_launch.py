@@ -18,6 +18,7 @@ import types
 from pathlib import Path
 
 import pytest
+import yaml
 
 from auv_bringup import graph
 from auv_bringup.scenarios import load_scenario
@@ -60,6 +61,22 @@ class _Node(_Recorded):
     pass
 
 
+class _RegisterEventHandler(_Recorded):
+    pass
+
+
+class _OnProcessExit(_Recorded):
+    pass
+
+
+class _EmitEvent(_Recorded):
+    pass
+
+
+class _Shutdown(_Recorded):
+    pass
+
+
 def _stub_modules(share: dict[str, Path]) -> dict[str, types.ModuleType]:
     def module(name, **attrs):
         m = types.ModuleType(name)
@@ -72,7 +89,10 @@ def _stub_modules(share: dict[str, Path]) -> dict[str, types.ModuleType]:
     return {
         'launch': module('launch', LaunchDescription=_LaunchDescription),
         'launch.actions': module('launch.actions', DeclareLaunchArgument=_DeclareLaunchArgument,
-                                 OpaqueFunction=_OpaqueFunction),
+                                 OpaqueFunction=_OpaqueFunction, RegisterEventHandler=_RegisterEventHandler,
+                                 EmitEvent=_EmitEvent),
+        'launch.event_handlers': module('launch.event_handlers', OnProcessExit=_OnProcessExit),
+        'launch.events': module('launch.events', Shutdown=_Shutdown),
         'launch.substitutions': module('launch.substitutions', LaunchConfiguration=_LaunchConfiguration),
         'launch_ros': module('launch_ros'),
         'launch_ros.actions': module('launch_ros.actions', Node=_Node),
@@ -82,8 +102,10 @@ def _stub_modules(share: dict[str, Path]) -> dict[str, types.ModuleType]:
     }
 
 
-def evaluate_launch(path: Path, arguments: dict[str, str], monkeypatch) -> tuple[dict, list[_Node]]:
-    """Import ``path`` with the stand-ins; return (declared arguments by name, the nodes it launches)."""
+def evaluate_launch(path: Path, arguments: dict[str, str], monkeypatch, entities: list | None = None
+                    ) -> tuple[dict, list[_Node]]:
+    """Import ``path`` with the stand-ins; return (declared arguments by name, the nodes it launches); every
+    entity it launches is appended to ``entities`` if given."""
     share = {'auv_bringup': REPO / 'src' / 'auv_bringup'}      # share/auv_bringup/config = the source config
     for name, mod in _stub_modules(share).items():
         monkeypatch.setitem(sys.modules, name, mod)
@@ -95,12 +117,15 @@ def evaluate_launch(path: Path, arguments: dict[str, str], monkeypatch) -> tuple
     values = {name: arg.kwargs.get('default_value') for name, arg in declared.items()}
     values.update(arguments)
     context = types.SimpleNamespace(launch_configurations=values)
-    nodes = []
+    nodes, launched = [], []
     for entity in ld.entities:
-        if isinstance(entity, _Node):
-            nodes.append(entity)
-        elif isinstance(entity, _OpaqueFunction):
-            nodes.extend(e for e in entity.kwargs['function'](context) if isinstance(e, _Node))
+        if isinstance(entity, _OpaqueFunction):
+            launched.extend(entity.kwargs['function'](context))
+        else:
+            launched.append(entity)
+    nodes = [e for e in launched if isinstance(e, _Node)]
+    if entities is not None:
+        entities.extend(launched)
     return declared, nodes
 
 
@@ -150,9 +175,68 @@ def test_the_launch_file_launches_the_runners_table(scenario, tmp_path, monkeypa
 
 
 def test_the_launch_file_declares_its_arguments(monkeypatch):
+    from auv_bringup.scenarios import list_scenarios
     declared, _ = evaluate_launch(LAUNCH, {}, monkeypatch)
     assert declared['scenario'].kwargs['default_value'] == 'paper'
     assert declared['scenario'].kwargs.get('description') and 'bag' in declared
+    described = declared['scenario'].kwargs['description']
+    names = list_scenarios()
+    assert len(names) >= 8 and all(name in described for name in names), described     # every scenario
+
+
+def _launch_exits(entities) -> list:
+    """The OnProcessExit handlers the launch registers: (target node, the events emitted on exit)."""
+    out = []
+    for e in entities:
+        if isinstance(e, _RegisterEventHandler):
+            handler = e.args[0] if e.args else e.kwargs['event_handler']
+            if isinstance(handler, _OnProcessExit):
+                out.append((handler.kwargs['target_action'], handler.kwargs['on_exit']))
+    return out
+
+
+def test_the_launch_ends_when_the_sim_exits(monkeypatch):
+    # the sim exits at the end of a run with a duration (exit_at_end): the launch shuts down with it
+    entities = []
+    _, nodes = evaluate_launch(LAUNCH, {'scenario': 'paper'}, monkeypatch, entities)
+    exits = _launch_exits(entities)
+    assert len(exits) == 1, exits
+    target, on_exit = exits[0]
+    assert isinstance(target, _Node) and target.kwargs['name'] == 'sim_node' and target in nodes
+    assert [type(a) for a in on_exit] == [_EmitEvent] and isinstance(on_exit[0].kwargs['event'], _Shutdown)
+    from auv_msgs_py.params import load_defaults
+    from auv_msgs_py.paths import config_file
+    sim_defaults = load_defaults(config_file('auv_sim', 'sim_node.yaml'), 'sim_node')
+    assert sim_defaults['exit_at_end'] is True and 'exit_at_end' not in graph.fixed_parameters('sim_node')
+    # ... and the check sees a launch without the handler
+    altered = LAUNCH.read_text().replace('RegisterEventHandler(OnProcessExit(target_action=sim', 'RegisterEventHandler('
+                                         'OnProcessExit(target_action=None')
+    entities = []
+    evaluate_launch_text(altered, monkeypatch, entities)
+    assert _launch_exits(entities)[0][0] is None
+
+
+def evaluate_launch_text(text: str, monkeypatch, entities: list, tmp=None):
+    import tempfile
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / 'altered.launch.py'
+        path.write_text(text)
+        return evaluate_launch(path, {'scenario': 'paper'}, monkeypatch, entities)
+
+
+def test_the_launch_leaves_no_folder_behind_for_a_preset_scenario(monkeypatch, tmp_path):
+    import tempfile
+    made = []
+    real = tempfile.mkdtemp
+    monkeypatch.setattr(tempfile, 'mkdtemp', lambda *a, **k: made.append(real(dir=tmp_path, **k)) or made[-1])
+    evaluate_launch(LAUNCH, {'scenario': 'paper'}, monkeypatch)
+    assert made == []                                        # `ros2 launch` left an empty /tmp/auv_mission_*
+    scenario = tmp_path / 'mapping.yaml'
+    sc = yaml.safe_load((REPO / 'src' / 'auv_bringup' / 'config' / 'scenarios' / 'paper.yaml').read_text())
+    sc['scenario']['disturbances'] = {'constant': {'value': [0.0, 1.0, 2.0, 0.0, 0.0, 0.0]}}
+    scenario.write_text(yaml.safe_dump(sc))
+    _, nodes = evaluate_launch(LAUNCH, {'scenario': str(scenario)}, monkeypatch)
+    assert len(made) == 1 and (Path(made[0]) / 'params' / 'disturbances.yaml').is_file()     # needed: the sim's file
 
 
 @pytest.mark.parametrize('change,needle', [

@@ -36,6 +36,7 @@ TABLE = {
     'planner/markers': ('visualization_msgs/MarkerArray', 'planner', 'reliable, keep last 10'),
     'controller/disturbance_estimate': ('geometry_msgs/WrenchStamped', 'controller', 'reliable'),
     'sim/disturbance': ('geometry_msgs/WrenchStamped', 'sim', 'reliable'),
+    'sim/end': ('diagnostic_msgs/DiagnosticStatus', 'sim', 'reliable, transient local'),
     '/diagnostics': ('diagnostic_msgs/DiagnosticArray', 'every node', 'default'),
     '/clock': ('rosgraph_msgs/Clock', 'sim, when it owns time', 'clock QoS'),
 }
@@ -45,7 +46,7 @@ FRAMES = {
     'odom': 'world', 'controller/wrench': 'body', 'planner/path': 'world', 'planner/reference': 'world',
     'planner/twist_ref': 'body', 'planner/accel_ref': 'body', 'planner/pose_ref': 'world',
     'goal_pose': 'world', 'planner/markers': 'world', 'controller/disturbance_estimate': 'body',
-    'sim/disturbance': 'body',
+    'sim/disturbance': 'body', 'sim/end': None,
     '/diagnostics': None, '/clock': None,
 }
 

@@ -59,7 +59,7 @@ RECORDER = MissionNode('recorder_node', 'auv_msgs_py', 'recorder_node', 'auv_msg
 # Who publishes each contract topic (auv_msgs_py.topics keys) in the mission: what the recorder must have
 # matched before the sim takes its first step (auv_bringup.mission), so the bag holds the run from its start.
 PUBLISHERS: dict[str, tuple[str, ...]] = {
-    'odom': ('sim_node',), 'sim_disturbance': ('sim_node',), 'clock': ('sim_node',),
+    'odom': ('sim_node',), 'sim_disturbance': ('sim_node',), 'clock': ('sim_node',), 'sim_end': ('sim_node',),
     'wrench': ('controller_node',), 'disturbance_estimate': ('controller_node',),
     'path': ('planner_node',), 'reference': ('planner_node',), 'twist_ref': ('planner_node',),
     'accel_ref': ('planner_node',), 'pose_ref': ('planner_node',),

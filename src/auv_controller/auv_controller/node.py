@@ -42,6 +42,11 @@ without running the core twice.  No non-finite number is ever published.
 
 from __future__ import annotations
 
+# First: a Ctrl-C or SIGTERM while the imports below load (a second or more) stops the node cleanly.
+from auv_msgs_py.stop_signals import catch_early  # isort: skip
+
+catch_early(__name__, 'controller_node')
+
 import time
 
 import numpy as np
@@ -159,6 +164,9 @@ class ControllerNode(HistoryNode):
         self.create_subscription(topics.ODOM.type, topics.ODOM.name, self._on_odom, topics.ODOM.qos)
         self.create_subscription(topics.REFERENCE.type, topics.REFERENCE.name, self._on_reference,
                                  topics.REFERENCE.qos)
+        # The sim's end of the run: the silence of odometry after it is no outage (quiet, no zero commands).
+        self.run_end: tuple[str, int] | None = None     # (reason, stamp of the last step) from sim/end
+        self.create_subscription(topics.SIM_END.type, topics.SIM_END.name, self._on_sim_end, topics.SIM_END.qos)
         self._stream_subs: list = []
         self._update_stream_subscriptions()
         self._watchdog_timer = self.create_timer(p['watchdog_timeout'] / 4.0, self._watchdog)
@@ -294,9 +302,22 @@ class ControllerNode(HistoryNode):
                 return None, 'no streamed reference yet', None
         return None, 'no reference yet', None
 
+    def _on_sim_end(self, msg) -> None:
+        values = {kv.key: kv.value for kv in msg.values}
+        try:
+            end_ns = int(round(float(values['end_time_s']) * 1e9))
+        except (KeyError, ValueError):
+            self.drops.drop(topics.SIM_END.name, f'no end_time_s in {sorted(values)}')
+            return
+        self.run_end = (values.get('reason', 'unknown'), end_ns)
+        self.get_logger().info(f'the run ended ({msg.message}): idle until odometry stamped after '
+                               f't = {end_ns * 1e-9:.3f} s arrives')
+
     # ---------------------------------------------------------------- odometry: the control step
     def _log_waiting(self) -> None:
         """Wall-clock check (a steady timer): what the node waits for, if it has waited ``wait_log_period``."""
+        if self.run_end is not None:
+            return                                   # the sim said the run ended: nothing to wait for
         now = time.monotonic()
         period = self.p['wait_log_period']
         if now - self._last_wait_log < period:
@@ -342,6 +363,8 @@ class ControllerNode(HistoryNode):
                 self.drops.drop(topics.ODOM.name,
                                 f'stamp going backwards: {stamp_ns} ns after {self._odom_stamp_ns} ns')
                 return
+        if self.run_end is not None and stamp_ns > self.run_end[1]:
+            self.run_end = None                      # the run goes on (a longer duration was set)
         if self._answer is not None and self._answer[0] == stamp_ns:
             self.stats['resends'] += 1                # a lockstep resend: same answer, core not run twice
             self.pub_wrench.publish(self._answer[1])
@@ -426,7 +449,7 @@ class ControllerNode(HistoryNode):
 
     def _watchdog(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
-        if now_ns == 0 or self._last_odom_stamp_ns is None:
+        if now_ns == 0 or self._last_odom_stamp_ns is None or self.run_end is not None:
             return
         if conversions.stamp_lead_refusal(self._odom_stamp_ns, now_ns, int(round(self.p['max_stamp_lead'] * 1e9))):
             self._forget_future_odometry(now_ns)
@@ -439,7 +462,9 @@ class ControllerNode(HistoryNode):
     # ---------------------------------------------------------------- diagnostics and history
     def _publish_diagnostics(self) -> None:
         names = ('X', 'Y', 'Z', 'K', 'M', 'N')
-        if self.state in ('no_odometry', 'no_reference'):
+        if self.run_end is not None:
+            level, message = OK, f'the run ended at t = {self.run_end[1] * 1e-9:.3f} s ({self.run_end[0]}): idle'
+        elif self.state in ('no_odometry', 'no_reference'):
             level, message = ERROR, f'watchdog: {self._state_reason}; commanding zero wrench'
         elif self.state == 'waiting':
             level, message = WARN, 'waiting for odometry and a reference'

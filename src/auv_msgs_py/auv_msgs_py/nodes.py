@@ -17,6 +17,7 @@ import math
 import os
 import signal
 import sys
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -28,7 +29,7 @@ from auv_msgs_py.params import ParameterError, ParamSpec, declare_parameters, lo
 from auv_msgs_py.paths import config_file
 
 __all__ = ['ConfiguredNode', 'HistoryNode', 'HISTORY_CHUNK_ROWS', 'apply_sim_time_default', 'make_executor',
-           'run_node', 'PARENT_PID_ENV']
+           'run_node', 'PARENT_PID_ENV', 'STOP_LINE', 'STOP_REASONS', 'stop_reason_of', 'drain']
 
 #: Rows per in-memory chunk of a node's history (a chunk of sim steps is about 340 kB).
 HISTORY_CHUNK_ROWS = 1024
@@ -174,54 +175,100 @@ def _die_with_parent(stop: list) -> int | None:
     return parent
 
 
-def run_node(factory, name: str, args=None) -> int:
-    """Console-script body shared by the nodes: build ``factory()`` and spin it until Ctrl-C or SIGTERM.
+def drain(executor, seconds: float) -> None:
+    """Spin ``executor`` for ``seconds`` more wall seconds: what is already queued gets its callbacks."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.02)
 
-    rclpy's own signal handlers are off: a first signal sets a flag that the ``spin_once`` loop polls
-    (an ``EventsExecutor`` spin would ignore it, TOOLCHAIN.md), so the node stops between callbacks,
-    writes its log and exits 0 with no traceback.  A parameter rejected at start, or ROS arguments
-    that rclpy refuses (a malformed or missing ``--params-file``): one line on stderr, exit 2.  Started by
-    a runner that sets :data:`PARENT_PID_ENV`, the node also stops (cleanly, log written) when that
-    process dies, even by SIGKILL.
+
+#: The last line a node run by :func:`run_node` prints on stderr when a signal (or its parent's death) stopped
+#: it: ``<node>: stopped by <SIGINT|SIGTERM|parent>``; :func:`stop_reason_of` reads it back (a runner's log).
+STOP_LINE = '{name}: stopped by {reason}'
+STOP_REASONS = ('SIGINT', 'SIGTERM', 'parent')
+
+
+def stop_reason_of(text: str, name: str) -> str | None:
+    """The reason of the :data:`STOP_LINE` of node ``name`` in ``text`` (its output), or None."""
+    prefix = f'{name}: stopped by '
+    for line in reversed(text.splitlines()):
+        if line.startswith(prefix) and line[len(prefix):].strip() in STOP_REASONS:
+            return line[len(prefix):].strip()
+    return None
+
+
+def run_node(factory, name: str, args=None, *, errors: tuple = (ParameterError,)) -> int:
+    """Console-script body shared by the nodes: build ``factory()`` and spin it until Ctrl-C, SIGTERM or the
+    node's own end.
+
+    Signals never raise inside rclpy: rclpy's own handlers are off, and SIGINT and SIGTERM (any number of
+    them, e.g. a terminal's Ctrl-C to the process group plus the one ``ros2 launch`` forwards) only set a
+    flag that the ``spin_once`` loop polls (an ``EventsExecutor`` spin would ignore it, TOOLCHAIN.md).  The
+    handlers stay until the process exits, so a late signal during the shutdown is ignored too (a default
+    handler there raised ``KeyboardInterrupt`` inside rclpy's C++ teardown: ``Fatal Python error: Aborted``).
+    The node then stops between callbacks: its ``stopping(reason)`` (if any) is called, then it is destroyed
+    (writes its log), the executor is shut down and rclpy too, all outside the signal handler; the last line
+    on stderr is :data:`STOP_LINE`, and the exit status is 0.
+
+    A node may end by itself: its ``exit_status()`` (if any) returns None to go on, else the exit status.
+    An error of ``errors`` at start (a rejected parameter) or while destroying the node (the recorder's bag
+    that cannot be closed): one line on stderr, exit 2 (at start) or 1.  ROS arguments that rclpy refuses (a
+    malformed or missing ``--params-file``): one line, exit 2.  Started by a runner that sets
+    :data:`PARENT_PID_ENV`, the node also stops (cleanly, log written) when that process dies, even by SIGKILL.
     """
     from rclpy.signals import SignalHandlerOptions
 
-    stop = []
-    previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
+    from auv_msgs_py import stop_signals
+
+    stop_signals.install()              # already done by the node module's catch_early when run as a program
+    stop = stop_signals.received
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # noqa: BLE001 - rclpy raises RCLError on bad --ros-args (e.g. a malformed --params-file)
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
         print(f'{name}: bad ROS arguments ({str(exc).splitlines()[0]})', file=sys.stderr)
         return 2
-    node = None
+    node = executor = None
+    code = 0
     parent = _die_with_parent(stop)
     try:
-        node = factory()
-        gc.collect()
-        gc.freeze()                      # the start-up heap out of the cyclic GC's reach (latency)
-        executor = make_executor()
-        executor.add_node(node)
+        if not stop:                     # (a Ctrl-C while the node's modules were loading: do not start it)
+            node = factory()
+            gc.collect()
+            gc.freeze()                  # the start-up heap out of the cyclic GC's reach (latency)
+            executor = make_executor()
+            executor.add_node(node)
+        exit_status = getattr(node, 'exit_status', None)
         while rclpy.ok() and not stop:
             executor.spin_once(timeout_sec=0.1)
             if parent is not None and os.getppid() != parent:
                 stop.append('parent')
-        if 'parent' in stop:
-            node.get_logger().warning(f'the process that started this node ({parent}) is gone: stopping')
-    except ParameterError as exc:
+            status = exit_status() if exit_status is not None else None
+            if status is not None:
+                code = status
+                break
+        if stop and node is not None:
+            if stop[0] == 'parent':
+                node.get_logger().warning(f'the process that started this node ({parent}) is gone: stopping')
+            stopping = getattr(node, 'stopping', None)
+            if stopping is not None:
+                stopping(stop[0], executor)
+    except errors as exc:
         print(f'{name}: {exc}', file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        pass
+    except KeyboardInterrupt:            # not from our handlers; a caller's own
+        stop.append('SIGINT')
     finally:
         if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+            try:
+                node.destroy_node()
+            except errors as exc:
+                print(f'{name}: {exc}', file=sys.stderr)
+                code = code or 1
+        if executor is not None:
+            executor.shutdown()
+        rclpy.try_shutdown()
         if parent is not None:
             signal.signal(signal.SIGUSR1, signal.SIG_IGN)      # stopping anyway: a late one must not kill us
-    return 0
+    if stop:
+        print(STOP_LINE.format(name=name, reason=stop[0]), file=sys.stderr, flush=True)
+    return code

@@ -24,6 +24,11 @@ and ``recorder_node`` exits with status 1.
 
 from __future__ import annotations
 
+# First: a Ctrl-C or SIGTERM while the imports below load (a second or more) stops the node cleanly.
+from auv_msgs_py.stop_signals import catch_early  # isort: skip
+
+catch_early(__name__, 'recorder_node')
+
 import sys
 import threading
 from collections.abc import Sequence
@@ -344,10 +349,23 @@ class RecorderNode(Node):
                                f'into {self.bag_path} ({self.params["storage"]})')
 
     def close(self) -> None:
-        """Finish the bag (idempotent)."""
+        """Finish the bag (idempotent: the bag is closed exactly once)."""
         session = getattr(self, 'session', None)
         if session is not None:
             session.close()
+
+    def exit_status(self) -> int | None:
+        """For :func:`auv_msgs_py.nodes.run_node`: 1 once the storage failed (recording stopped), else None."""
+        if self.session.error is None:
+            return None
+        print(f'{NODE_NAME}: {self.session.error}', file=sys.stderr)
+        return 1
+
+    def stopping(self, reason: str, executor) -> None:
+        """Stopped by a signal: take what already arrived (e.g. the last messages of a run that just ended,
+        before ``ros2 launch`` stops every node) before the bag is closed."""
+        from auv_msgs_py.nodes import drain
+        drain(executor, DRAIN_S)
 
     def destroy_node(self):
         try:
@@ -356,42 +374,18 @@ class RecorderNode(Node):
             super().destroy_node()
 
 
-def main(args=None) -> int:
-    """Console script ``recorder_node [--ros-args -p topics:="[odom, controller/wrench]" -p output:=DIR]``."""
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+DRAIN_S = 0.3   # wall s the recorder spins on after a stop signal, to write what is already queued
 
-    try:
-        rclpy.init(args=args)
-    except Exception as exc:  # noqa: BLE001 - rclpy raises RCLError on bad --ros-args
-        print(f'{NODE_NAME}: bad ROS arguments ({str(exc).splitlines()[0]})', file=sys.stderr)
-        return 2
-    node = None
-    code = 0
-    try:
-        node = RecorderNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while rclpy.ok() and node.session.error is None:
-            executor.spin_once(timeout_sec=0.1)
-        if node.session.error is not None:
-            print(f'{NODE_NAME}: {node.session.error}', file=sys.stderr)
-            code = 1
-    except (ParameterError, BagError) as exc:
-        print(f'{NODE_NAME}: {exc}', file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            try:
-                node.destroy_node()  # closes the bag: summary, footer, final metadata.yaml
-            except BagError as exc:
-                if code == 0:
-                    print(f'{NODE_NAME}: {exc}', file=sys.stderr)
-                code = 1
-        rclpy.try_shutdown()
-    return code
+
+def main(args=None) -> int:
+    """Console script ``recorder_node [--ros-args -p topics:="[odom, controller/wrench]" -p output:=DIR]``.
+
+    Signals as for every node (``auv_msgs_py.nodes.run_node``): any number of SIGINT / SIGTERM stop it
+    between callbacks, and the bag is closed once, outside the signal handler (summary, footer, final
+    ``metadata.yaml``).  Exit 0; 2 for a bad parameter; 1 when the storage failed (the bag stays unfinished).
+    """
+    from auv_msgs_py.nodes import run_node
+    return run_node(RecorderNode, NODE_NAME, args, errors=(ParameterError, BagError))
 
 
 if __name__ == '__main__':

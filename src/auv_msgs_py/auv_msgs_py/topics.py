@@ -24,7 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from types import MappingProxyType
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -39,7 +39,7 @@ __all__ = [
     'UnknownTopicError', 'get', 'by_name', 'create_publisher', 'create_subscription',
     'FrameParameter', 'FRAME_PARAMETERS', 'declare_frame_parameters',
     'ODOM', 'WRENCH', 'PATH', 'REFERENCE', 'TWIST_REF', 'ACCEL_REF', 'POSE_REF', 'GOAL_POSE', 'MARKERS',
-    'DISTURBANCE_ESTIMATE', 'SIM_DISTURBANCE', 'DIAGNOSTICS', 'CLOCK',
+    'DISTURBANCE_ESTIMATE', 'SIM_DISTURBANCE', 'SIM_END', 'DIAGNOSTICS', 'CLOCK',
 ]
 
 
@@ -122,6 +122,11 @@ DISTURBANCE_ESTIMATE = Topic('disturbance_estimate', 'controller/disturbance_est
                              'controller', 'body', 'the observer estimate d_hat, body frame')
 SIM_DISTURBANCE = Topic('sim_disturbance', 'sim/disturbance', WrenchStamped, RELIABLE, 'sim', 'body',
                         'the true disturbance d applied over the step, body frame')
+# How the run ended, once, latched (a late subscriber, a controller started after the end, gets it too):
+# level OK (the run's duration reached), ERROR (the plant diverged) or WARN (stopped before its end: the
+# reason names the signal); values reason, end_time_s (the last step's stamp), sim_time_s, duration_s.
+SIM_END = Topic('sim_end', 'sim/end', DiagnosticStatus, LATCHED, 'sim', None,
+                'how the run ended: the end of its duration, divergence, or stopped early (and why)')
 DIAGNOSTICS = Topic('diagnostics', '/diagnostics', DiagnosticArray, DEFAULT, 'every node', None,
                     'node health')
 CLOCK = Topic('clock', '/clock', Clock, CLOCK_QOS, 'sim, when it owns time', None,
@@ -130,7 +135,7 @@ CLOCK = Topic('clock', '/clock', Clock, CLOCK_QOS, 'sim, when it owns time', Non
 #: The registry: key -> Topic (read-only).
 TOPICS = MappingProxyType({t.key: t for t in (
     ODOM, WRENCH, PATH, REFERENCE, TWIST_REF, ACCEL_REF, POSE_REF, GOAL_POSE, MARKERS, DISTURBANCE_ESTIMATE,
-    SIM_DISTURBANCE, DIAGNOSTICS, CLOCK)})
+    SIM_DISTURBANCE, SIM_END, DIAGNOSTICS, CLOCK)})
 
 
 class UnknownTopicError(KeyError):

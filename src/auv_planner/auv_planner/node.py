@@ -39,6 +39,11 @@ of the node clock) are dropped with a throttled warning and counted.
 
 from __future__ import annotations
 
+# First: a Ctrl-C or SIGTERM while the imports below load (a second or more) stops the node cleanly.
+from auv_msgs_py.stop_signals import catch_early  # isort: skip
+
+catch_early(__name__, 'planner_node')
+
 import math
 import threading
 import time

@@ -35,6 +35,11 @@ destroyed; without, the last ``history_length`` simulated seconds stay in memory
 
 from __future__ import annotations
 
+# First: a Ctrl-C or SIGTERM while the imports below load (a second or more) stops the node cleanly.
+from auv_msgs_py.stop_signals import catch_early  # isort: skip
+
+catch_early(__name__, 'sim_node')
+
 import math
 import time
 from collections import deque
@@ -111,6 +116,9 @@ PARAMS = [
               read_only=True),
     ParamSpec('log_file', 'string', "write the run history (.npz) here at the end ('' = off); the history "
               'streams to <log_file>.parts/ meanwhile', read_only=True),
+    ParamSpec('exit_at_end', 'bool', 'the sim_node process exits (status 0; 1 if the plant diverged) once a run '
+              'with a duration has ended and sim/end says so: ros2 launch then stops the mission; false: it stays '
+              'up (idle) after the end', read_only=True),
 ]
 
 
@@ -188,6 +196,8 @@ class SimNode(HistoryNode):
         self.pub_clock = self.create_publisher(topics.CLOCK.type, topics.CLOCK.name, topics.CLOCK.qos)
         self.pub_diag = self.create_publisher(topics.DIAGNOSTICS.type, topics.DIAGNOSTICS.name,
                                               topics.DIAGNOSTICS.qos)
+        self.pub_end = self.create_publisher(topics.SIM_END.type, topics.SIM_END.name, topics.SIM_END.qos)
+        self.end_reason: str | None = None          # how the run ended (sim/end): duration, diverged, a signal
         self.sub_wrench = self.create_subscription(topics.WRENCH.type, topics.WRENCH.name, self._on_wrench,
                                                    topics.WRENCH.qos)
         self._step_timer = None
@@ -212,8 +222,9 @@ class SimNode(HistoryNode):
             self._make_step_timer()
         if 'clock_period' in changed:
             self._clock_period_ns = int(round(changed['clock_period'] * 1e9))
-        if 'duration' in changed and not self._at_end():
+        if 'duration' in changed and not self._at_end() and not self.diverged:
             self.finished = False
+            self.end_reason = None
         if changed.get('paused') is False:
             self._waiting_since = time.monotonic()
             self.get_logger().info(f'released at t = {self.stamp_ns() * 1e-9:.3f} s')
@@ -369,11 +380,51 @@ class SimNode(HistoryNode):
                                   f'{subs} subscriber(s) on odom, odometry resent {self.stats["resends"]} times')
         self._publish_diagnostics()          # its timer runs on sim time, which stands still while waiting
 
-    def _stop_stepping(self) -> None:
+    def _stop_stepping(self, reason: str) -> None:
         if self._wall_first_step is not None:
             self.stepping_wall_s = time.perf_counter() - self._wall_first_step
         if self.p['log_file']:
             self.write_log()
+        self._announce_end(reason)
+
+    def _announce_end(self, reason: str) -> None:
+        """Say on ``sim/end`` (latched) how the run ended: ``duration`` (reached), ``diverged``, or the signal
+        that stopped the node (``SIGINT``, ``SIGTERM``, ``parent``: its runner died)."""
+        self.end_reason = reason
+        t, duration = self.stamp_ns() * 1e-9, self.p['duration']
+        if reason == 'duration':
+            level, message = OK, f'the run reached its duration ({duration:g} s) at t = {t:.3f} s'
+        elif reason == 'diverged':
+            level, message = ERROR, f'stopped: the plant diverged at t = {t:.3f} s'
+        elif duration > 0.0:
+            level, message = WARN, (f'interrupted by {reason} at t = {t:.3f} s, {self.sim_time:.3f} s into a run of '
+                                    f'{duration:g} s')
+        else:
+            level, message = OK, f'stopped by {reason} at t = {t:.3f} s (a run without a duration)'
+        values = {'reason': reason, 'end_time_s': f'{t:.9f}', 'sim_time_s': f'{self.sim_time:.9f}',
+                  'duration_s': f'{duration:g}', 'steps': self.stats['steps']}
+        self.pub_end.publish(make_status(f'{self.get_name()}: run', level, message, values))
+
+    def _linger(self, timeout_s: float = 1.0) -> None:
+        """Before the process goes: let the matched subscribers acknowledge the last odometry and sim/end."""
+        from rclpy.duration import Duration
+        for pub in (self.pub_odom, self.pub_end):
+            pub.wait_for_all_acked(Duration(seconds=timeout_s))
+
+    def exit_status(self) -> int | None:
+        """For ``run_node``: with ``exit_at_end``, once a run with a duration (or a diverged one) has ended and
+        said so on sim/end: 0 (1 if diverged); else None (keep spinning)."""
+        if not (self.finished and self.p['exit_at_end'] and (self.p['duration'] > 0.0 or self.diverged)):
+            return None
+        self._linger()
+        return 1 if self.diverged else 0
+
+    def stopping(self, reason: str, executor) -> None:
+        """Stopped by a signal (``run_node``): a run not ended yet is announced as cut short, with the reason."""
+        if not self.finished:
+            self.finished = True
+            self._stop_stepping(reason)
+        self._linger()
 
     def _have_cmd_for_step(self) -> bool:
         return self._cmd_stamp_ns == self.stamp_ns()
@@ -438,7 +489,7 @@ class SimNode(HistoryNode):
                 self.finished = self.diverged = True
                 self.get_logger().error(f'the plant step failed at t = {self.sim_time:.3f} s: {exc}: stopping')
                 self._publish_diagnostics()
-                self._stop_stepping()
+                self._stop_stepping('diverged')
                 return
             if hist is not None:
                 hist.append(t=t_k, g=g_k, nu=nu_k, tau_command=self._cmd, tau_applied=result.tau_applied,
@@ -453,7 +504,7 @@ class SimNode(HistoryNode):
                 self.get_logger().error(f'the plant diverged ({why}) at step {self.k}, t = {self.sim_time:.3f} s '
                                         f'(command {self._cmd.tolist()}): stopping the simulation')
                 self._publish_diagnostics()
-                self._stop_stepping()
+                self._stop_stepping('diverged')
                 return
             if self._at_end():
                 break
@@ -462,7 +513,7 @@ class SimNode(HistoryNode):
         if self._at_end():
             self.finished = True
             self.get_logger().info(f'reached the end of the run at t = {self.stamp_ns() * 1e-9:.3f} s')
-            self._stop_stepping()
+            self._stop_stepping('duration')
         self.stats['cpu_s'] += time.perf_counter() - cpu0
 
     # ---------------------------------------------------------------- diagnostics
@@ -482,7 +533,7 @@ class SimNode(HistoryNode):
                   'lockstep_timeout_s': self.p['lockstep_timeout'], 'startup_timeout_s': self.p['startup_timeout'],
                   'lockstep': self.p['lockstep'], 'lockstep_timeouts': self.stats['lockstep_timeouts'],
                   'resends': self.stats['resends'], 'real_time_factor': self.p['real_time_factor'],
-                  'finished': self.finished, 'command': np.array2string(self._cmd, precision=4)}
+                  'finished': self.finished, 'end_reason': self.end_reason or 'none', 'command': np.array2string(self._cmd, precision=4)}
         if self.recent_latencies:
             recent = np.array(self.recent_latencies) * 1e3
             values['odom_to_wrench_ms_median'] = f'{np.median(recent):.3f}'

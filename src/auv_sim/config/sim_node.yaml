@@ -29,3 +29,4 @@ sim_node:
     keep_history: true          # the run history: bounded (history_length in memory, or streamed to log_file)
     history_length: 60.0        # [s] of simulated history kept in memory without log_file (~340 B per plant step)
     log_file: ''                # .npz of the run history, written at the end ('' = off)
+    exit_at_end: true           # the process exits once a run with a duration has ended (said on sim/end)
