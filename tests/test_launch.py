@@ -25,7 +25,8 @@ from auv_bringup.scenarios import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 LAUNCH = REPO / 'src' / 'auv_bringup' / 'launch' / 'mission.launch.py'
-RUNNER_ONLY = {'keep_history', 'history_length', 'log_file', 'real_time_factor'}      # graph.node_parameters adds these
+# graph.node_parameters adds these
+RUNNER_ONLY = {'keep_history', 'history_length', 'log_file', 'real_time_factor', 'exit_at_end'}
 
 
 class _Recorded:

@@ -179,5 +179,35 @@ def test_kill_9_of_a_node_ends_the_run_with_one_line_and_stops_the_others(tmp_pa
     assert rep['steps'] > 10 and rep['bit_identical_tau'] and rep['bit_identical_d_hat'], rep
 
 
+@pytest.mark.parametrize('victim,sig', [('sim_node', signal.SIGTERM), ('controller_node', signal.SIGINT),
+                                        ('planner_node', signal.SIGTERM)])
+def test_a_node_stopped_by_a_signal_is_an_interrupted_run_naming_it(victim, sig, tmp_path):
+    # issue 21, item 7: it was labelled complete (interrupted: false, a "final" error of 18.6 m, exit 0)
+    out, log = tmp_path / 'run', tmp_path / 'mission.log'
+    proc = start([PY, '-m', 'auv_bringup.mission', '--processes', '--scenario', 'calm', '--no-figures',
+                  '--duration', '60', '--out', str(out)], log, 200)
+    try:
+        runner = python_of(proc)
+        nodes = _wait_nodes(runner)
+        assert wait_for(_progress(log, 10), 120), text(log)
+        os.kill(nodes[victim], sig)
+        assert proc.wait(timeout=90) == 130, text(log)
+    finally:
+        kill_tree(proc)
+    name = signal.Signals(sig).name
+    err = text(log)
+    assert 'Traceback' not in err and f'interrupted by {victim} ({name})' in err, err
+    summary = json.loads((out / 'summary.json').read_text())
+    by = summary['interrupted_by']
+    assert summary['interrupted'] is True and summary['diverged'] is False
+    assert (by['node'], by['signal'], by['duration_s']) == (victim, name, 60.0), by
+    assert 5.0 < by['sim_time_s'] < 60.0 and summary['ros']['sim_time_s'] == by['sim_time_s'], by
+    assert summary['duration'] < 60.0                             # the metrics of the part that ran
+    info = bag_info(out / 'bag')
+    assert info.custom_data['run_status'] == 'interrupted'
+    assert info.custom_data['interrupted_by'] == f'{victim} ({name})'
+    assert not (out / 'INCOMPLETE').exists()                      # a whole folder, of a run labelled cut short
+
+
 if __name__ == '__main__':
     raise SystemExit(subprocess.call([PY, '-m', 'pytest', __file__]))

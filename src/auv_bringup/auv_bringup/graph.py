@@ -200,7 +200,8 @@ def node_parameters(scenario, out_dir: str | Path, *, real_time_factor: float = 
                     clock_period: float | None = None) -> dict[str, dict]:
     """Every parameter the mission runners give each node of :data:`NODES` for ``scenario``:
     :func:`fixed_parameters`, then :func:`scenario_parameters`, then the runner's own (history in
-    memory, ``real_time_factor``, ``clock_period`` if given, and with ``log_files`` each node's log
+    memory, ``real_time_factor``, ``clock_period`` if given, the sim's ``exit_at_end`` off, and with
+    ``log_files`` each node's log
     in ``out_dir``: sim and controller ``.npz``, the planner's ``plan.json``, for multi-process runs)."""
     out = Path(out_dir)
     scen = scenario_parameters(scenario, out)
@@ -218,6 +219,7 @@ def node_parameters(scenario, out_dir: str | Path, *, real_time_factor: float = 
         params[node.name] = p
     sim = params['sim_node']
     sim['real_time_factor'] = float(real_time_factor)
+    sim['exit_at_end'] = False          # the runner reads the end on sim/end and stops the processes itself
     if clock_period is not None:
         sim['clock_period'] = float(clock_period)
     return params

@@ -182,10 +182,16 @@ def _proc_cpu_s(pid: int) -> float | None:
 class _Interrupt:
     """Ctrl-C (SIGINT) or SIGTERM while the mission runs: set :attr:`requested`; the spin loop then stops
     between two callbacks and the mission writes what ran (no exception inside a node's callback, so no
-    traceback).  A second Ctrl-C raises ``KeyboardInterrupt`` (e.g. to abort a long planning)."""
+    traceback).  A second Ctrl-C raises ``KeyboardInterrupt`` (e.g. to abort a long planning).
+
+    :attr:`by` says who cut the run short: ``{'node': 'auv-mission', 'signal': 'SIGINT'}`` for this process,
+    or, set by the runner, a node that stopped before the end (``{'node': 'sim_node', 'signal': 'SIGTERM'}``)."""
+
+    RUNNER = 'auv-mission'
 
     def __init__(self):
         self.requested = False
+        self.by: dict | None = None
         self._old = {}
 
     def __enter__(self):
@@ -199,6 +205,12 @@ class _Interrupt:
         if self.requested and signum == signal.SIGINT:
             raise KeyboardInterrupt
         self.requested = True
+        if self.by is None:
+            self.by = {'node': self.RUNNER, 'signal': signal.Signals(signum).name}
+
+    @property
+    def interrupted(self) -> bool:
+        return self.by is not None
 
     def __exit__(self, *exc):
         for sig, handler in self._old.items():
@@ -492,7 +504,7 @@ def _run_in_process(sc, out: Path, params: dict, record_bag: bool, progress: _Pr
             if timeout_s is not None and time.perf_counter() - loop0 > timeout_s:
                 raise MissionError(f'the mission did not finish within {timeout_s} s of wall time '
                                    f'(sim time {sim.sim_time:.2f} s)')
-        info['interrupted'] = intr.requested
+        info['interrupted'], info['interrupted_by'] = intr.interrupted, intr.by
         info['recorder_wait_s'] = gate.waited_s if gate is not None else None
         info['loop_wall_s'] = sim.stepping_wall_s or (time.perf_counter() - loop0)
         progress.update(sim.sim_time, force=True)
@@ -545,7 +557,7 @@ def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Pro
     from rclpy.parameter import Parameter
 
     from auv_msgs_py import conversions, topics
-    from auv_msgs_py.nodes import make_executor
+    from auv_msgs_py.nodes import STOP_REASONS, drain, make_executor, stop_reason_of
 
     files = _write_params_files(params, out)
     logs = out / 'logs'
@@ -574,8 +586,14 @@ def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Pro
                 if 'planner' in st.name and values.get('plans') == '0' and values.get('failures', '0') != '0':
                     planner_error.append(values.get('last_error') or st.message)
 
+        ends = []               # the sim's sim/end (how the run ended; latched)
+
+        def on_end(msg):
+            ends.append({kv.key: kv.value for kv in msg.values})
+
         topics.create_subscription(monitor, topics.CLOCK, on_clock)
         topics.create_subscription(monitor, topics.DIAGNOSTICS, on_diagnostics)
+        topics.create_subscription(monitor, topics.SIM_END, on_end)
         executor.add_node(monitor)
         if record_bag:
             bag = _record(monitor, out, _bag_custom_data(sc, params))
@@ -599,7 +617,8 @@ def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Pro
                     f'controller that does not answer? see {logs / "sim_node.log"})')
         sim_log = out / 'sim_log.npz'
         loop0 = None
-        while not sim_log.exists() and not intr.requested:
+        # until the sim says the run ended (it writes its log first), a node stops before the end, or Ctrl-C
+        while not (ends and sim_log.exists()) and not intr.requested:
             executor.spin_once(timeout_sec=0.05)
             _check_bag(bag)
             if gate is not None:
@@ -612,19 +631,28 @@ def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Pro
             if planner_error:
                 from auv_planner.planner import PlanningError
                 raise PlanningError(planner_error[-1])
-            for name, p in procs.items():
-                if p.poll() is not None and not intr.requested:
-                    time.sleep(0.2)                  # a Ctrl-C reaches the children too: let ours land
-                    if intr.requested:
-                        break
-                    raise MissionError(f'{name} exited with status {p.returncode} '
+            if ends and ends[-1].get('reason') in STOP_REASONS:
+                intr.by = intr.by or {'node': 'sim_node', 'signal': ends[-1]['reason']}
+            gone = [name for name, p in procs.items() if p.poll() is not None]
+            if gone and not intr.requested:
+                drain(executor, 0.3)                 # a Ctrl-C reaches the children too: let ours land; a sim/end
+                if intr.requested or (ends and sim_log.exists()):
+                    break
+                name = gone[0]
+                reason = stop_reason_of(_text(logs / f'{name}.log'), name)
+                if reason is None:                   # not stopped by a signal: it failed (or was killed)
+                    raise MissionError(f'{name} exited with status {procs[name].returncode} '
                                        f'(see {logs / (name + ".log")}): {_tail(logs / (name + ".log"))}')
+                intr.by = intr.by or {'node': name, 'signal': reason}
+                break
             if timeout_s is not None and time.perf_counter() - wall0 > timeout_s:
                 raise MissionError(f'the mission did not finish within {timeout_s} s of wall time '
                                    f'(sim time {sim_t[0]:.2f} s)')
-        info['interrupted'] = intr.requested
+        if ends and ends[-1].get('reason') in STOP_REASONS and intr.by is None:
+            intr.by = {'node': 'sim_node', 'signal': ends[-1]['reason']}
+        info['interrupted'], info['interrupted_by'] = intr.interrupted, intr.by
         info['recorder_wait_s'] = gate.waited_s if gate is not None else None
-        if not intr.requested:
+        if not intr.interrupted:
             sim_t[0] = (end_ns * 1e-9) - t0
         info['loop_wall_s'] = time.perf_counter() - (loop0 or wall0)
         info['wall_s_with_start'] = time.perf_counter() - wall0
@@ -703,13 +731,15 @@ def _close_bag(bag, intr=None, sim_diverged: bool = False) -> None:
     failing = _sys.exc_info()[1]
     if failing is not None:
         status = f'failed: {str(failing).splitlines()[0] if str(failing) else type(failing).__name__}'
-    elif intr is not None and intr.requested:
+    elif intr is not None and intr.interrupted:
         status = 'interrupted'
     else:
         status = 'diverged' if sim_diverged else 'complete'
     try:
         if bag.error is None:
             bag.recorder.set_custom_data('run_status', status)
+            if status == 'interrupted':
+                bag.recorder.set_custom_data('interrupted_by', f'{intr.by["node"]} ({intr.by["signal"]})')
     except BagError:
         pass
     try:
@@ -717,6 +747,13 @@ def _close_bag(bag, intr=None, sim_diverged: bool = False) -> None:
     except BagError as exc:
         if _sys.exc_info()[1] is None:
             raise MissionError(f'recording failed: {exc}') from None
+
+
+def _text(path: Path) -> str:
+    try:
+        return path.read_text(errors='replace')
+    except OSError:
+        return ''
 
 
 def _tail(path: Path, n: int = 3) -> str:
@@ -781,7 +818,9 @@ def run_mission(scenario='paper', out_dir='out/mission', processes: bool = False
         ``auv_bringup.metrics.SUMMARY_KEYS`` (``scenario``, ``T_f``, ``final_position_error_m``, ...,
         ``realtime_factor``), ``variant``, ``seed``, ``details`` (the batch runner's full metrics dict:
         ``compute_metrics`` plus ``wall_time_s``, ``realtime_factor``, ``tau_unactuated_peak``, ...), and
-        ``interrupted``, ``diverged``, ``ros`` (mode, odometry->wrench latency, CPU per node, drops,
+        ``interrupted``, ``interrupted_by`` (who cut the run short: ``{'node': 'sim_node', 'signal': 'SIGTERM'}``,
+        ``auv-mission`` itself for a Ctrl-C of the runner; None for a run that reached its end), ``diverged``,
+        ``ros`` (mode, odometry->wrench latency, CPU per node, drops,
         lockstep timeouts, the plan, the bag, the figures).  The same object is written to
         ``out_dir/summary.json``.
 
@@ -884,8 +923,11 @@ def _mission_into(sc, out: Path, processes: bool, record_bag: bool, progress: bo
     # summary.json as the batch command writes it (metrics.summary keys, variant, seed, details) + ROS facts
     doc = {k: metrics.get(k) for k in SUMMARY_KEYS}
     doc['scenario'] = sc.name
+    by = info.get('interrupted_by')
+    if by is not None:                       # who, which signal, and how far the run got of its duration
+        by = dict(by, sim_time_s=sim_s, duration_s=float(sc.duration))
     doc.update(variant='full', seed=sc.seed, details=metrics, interrupted=bool(info.get('interrupted')),
-               diverged=diverged)
+               diverged=diverged, interrupted_by=by)
     doc['ros'] = {
         'mode': 'processes' if processes else 'in-process', 'lockstep': True,
         'real_time_factor_setting': real_time_factor, 'sim_time_s': sim_s,
@@ -1026,7 +1068,13 @@ def main_ros(argv=None) -> int:
     if summary.get('diverged'):
         print('auv-mission: the closed loop diverged (non-finite state)', file=sys.stderr)
         return 1
-    return 130 if summary.get('interrupted') else 0
+    if summary.get('interrupted'):
+        by = summary.get('interrupted_by') or {}
+        print(f'auv-mission: interrupted by {by.get("node", "?")} ({by.get("signal", "?")}) at '
+              f'{by.get("sim_time_s") or 0:.1f} s of the run\'s {by.get("duration_s") or 0:g} s: the summary covers '
+              'the part that ran ("interrupted": true)', file=sys.stderr)
+        return 130
+    return 0
 
 
 if __name__ == '__main__':

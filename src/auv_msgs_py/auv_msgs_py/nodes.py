@@ -204,8 +204,9 @@ def run_node(factory, name: str, args=None, *, errors: tuple = (ParameterError,)
     Signals never raise inside rclpy: rclpy's own handlers are off, and SIGINT and SIGTERM (any number of
     them, e.g. a terminal's Ctrl-C to the process group plus the one ``ros2 launch`` forwards) only set a
     flag that the ``spin_once`` loop polls (an ``EventsExecutor`` spin would ignore it, TOOLCHAIN.md).  The
-    handlers stay until the process exits, so a late signal during the shutdown is ignored too (a default
-    handler there raised ``KeyboardInterrupt`` inside rclpy's C++ teardown: ``Fatal Python error: Aborted``).
+    handlers stay through the teardown and the signals are ignored after it, so a late signal is harmless too
+    (a default handler there raised ``KeyboardInterrupt`` inside rclpy's C++ teardown, ``Fatal Python error:
+    Aborted``, or killed the process while the interpreter finalised).
     The node then stops between callbacks: its ``stopping(reason)`` (if any) is called, then it is destroyed
     (writes its log), the executor is shut down and rclpy too, all outside the signal handler; the last line
     on stderr is :data:`STOP_LINE`, and the exit status is 0.
@@ -267,8 +268,10 @@ def run_node(factory, name: str, args=None, *, errors: tuple = (ParameterError,)
         if executor is not None:
             executor.shutdown()
         rclpy.try_shutdown()
-        if parent is not None:
-            signal.signal(signal.SIGUSR1, signal.SIG_IGN)      # stopping anyway: a late one must not kill us
+        # Stopping anyway: from here a late signal must not kill the process.  Ignored, not our handler: the
+        # interpreter's finalisation resets a Python handler to the default (a SIGINT then kills it, exit -2).
+        for sig in (signal.SIGINT, signal.SIGTERM) + ((signal.SIGUSR1,) if parent is not None else ()):
+            signal.signal(sig, signal.SIG_IGN)
     if stop:
         print(STOP_LINE.format(name=name, reason=stop[0]), file=sys.stderr, flush=True)
     return code

@@ -533,7 +533,8 @@ class SimNode(HistoryNode):
                   'lockstep_timeout_s': self.p['lockstep_timeout'], 'startup_timeout_s': self.p['startup_timeout'],
                   'lockstep': self.p['lockstep'], 'lockstep_timeouts': self.stats['lockstep_timeouts'],
                   'resends': self.stats['resends'], 'real_time_factor': self.p['real_time_factor'],
-                  'finished': self.finished, 'end_reason': self.end_reason or 'none', 'command': np.array2string(self._cmd, precision=4)}
+                  'finished': self.finished, 'end_reason': self.end_reason or 'none',
+                  'command': np.array2string(self._cmd, precision=4)}
         if self.recent_latencies:
             recent = np.array(self.recent_latencies) * 1e3
             values['odom_to_wrench_ms_median'] = f'{np.median(recent):.3f}'
