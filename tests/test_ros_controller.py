@@ -276,10 +276,16 @@ def test_every_controller_setting_is_described_and_a_live_change_rebuilds_the_co
     assert spin_until(ex, lambda: ctl._reference is not None)
     world.tick(T0)
     assert spin_until(ex, lambda: world.answers(T0), 5.0)
+    world.tick(T0 + DT)
+    assert spin_until(ex, lambda: world.answers(T0 + DT), 5.0)
     core = ctl.core
-    assert core is not None
+    assert core is not None and core.observer._nu_prev is not None
     assert ctl.set_parameters([Parameter('k3', value=[30.0, 40.0, 40.0, 2.0, 20.0, 20.0])])[0].successful
     assert ctl.core is not core and np.allclose(np.diag(ctl.core.outer.k3), [30.0, 40.0, 40.0, 2.0, 20.0, 20.0])
+    # bumpless (issue 21, item 5): the new core goes on from the old one's estimate and held command
+    assert np.array_equal(ctl.core.observer.d_hat, core.observer.d_hat)
+    assert np.array_equal(ctl.core.observer._nu_prev, core.observer._nu_prev)
+    assert np.array_equal(ctl.core._tau_prev, core._tau_prev) and ctl.core._t_prev == core._t_prev
     core = ctl.core
     assert not ctl.set_parameters([Parameter('los.theta_max', value=1.6)])[0].successful
     assert ctl.core is core and ctl.config.guidance_params['los']['theta_max'] < 1.6

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .guidance import GUIDANCE_NAMES, make_guidance, model_N
+from .guidance import GUIDANCE_NAMES, carry_state, make_guidance, model_N
 from .observer import DisturbanceObserver, as_gain_matrix
 from .tracking import OuterLoop
 
@@ -226,6 +226,40 @@ class ControllerCore:
             self.station.reset()
         self._tau_prev = np.zeros(6)
         self._t_prev: float | None = None
+
+    def continue_from(self, old: ControllerCore) -> list[str]:
+        """Take over the running state of ``old``, the core this one replaces after a change of settings (the
+        same model, limits, actuation and ``dt``; a live ``ros2 param set``), so the change is bumpless.
+
+        Kept: the observer's estimate (``DisturbanceObserver.continue_from``: ``q`` re-derived for a new
+        ``K0``), the command held over the current step, the guidance law's warm starts and filters (same
+        law: ``guidance.carry_state``), the station keeper's hold (entry time and heading, filters, depth
+        integral, the hover/loiter decision; its loiter law's state).  Started afresh, because the change makes
+        them invalid: an observer switched on (no estimate yet), a guidance law replaced by another, a hold
+        whose law or ``mode`` changed (it blends in again from the tracking reference).  Returns the names of
+        what started afresh (empty: nothing).
+        """
+        restarted = []
+        self._tau_prev = np.array(old._tau_prev, dtype=float)
+        self._t_prev = old._t_prev
+        if self.observer is not None:
+            if old.observer is not None:
+                self.observer.continue_from(old.observer)
+            else:
+                restarted.append('observer (switched on)')
+        if not carry_state(old.guidance, self.guidance):
+            restarted.append(f'guidance ({self.guidance.name})')
+        st, was = self.station, old.station
+        if st is not None:
+            if was is not None:
+                st.state = replace(was.state)
+                st.last = dict(was.last)
+                carry_state(was._loiter, st._loiter)
+            if was is None or was.mode != st.mode:
+                if st.active:
+                    st.leave()              # keeps the slow heave estimate; the hold blends in again
+                restarted.append('hold')
+        return restarted
 
     def set_trajectory(self, trajectory) -> None:
         """Switch to a new plan (a new goal) without resetting the observer."""

@@ -82,6 +82,7 @@ All laws return ``(V_ref (6,), V_ref_dot (6,))``.  The feed-forward ``V_ref_dot`
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -486,6 +487,20 @@ class UnderactuatedLOS:
         self.last = {'dpsi': dpsi, 'dtheta': dth, 'v_crab': v_s, 'w_crab': w_s, 'x_b': x_b, 'holding': holding,
                      'attitude_error': (ex, ey, ez)}
         return V_ref, np.array(V_star_dot, dtype=float)
+
+
+def carry_state(old, new) -> bool:
+    """Give ``new``, a guidance law just built with other parameters, the running state of ``old`` if it is the
+    same law: what its ``reset()`` sets (the LOS law's crab warm start and low-pass, pitch trim, hold
+    direction), so a live parameter change goes on from where the law was.  False (nothing carried) for
+    another law, which starts afresh."""
+    if type(old) is not type(new):
+        return False
+    probe = object.__new__(type(new))
+    probe.reset()                     # the names reset() sets are the law's whole running state
+    for name in vars(probe):
+        setattr(new, name, copy.deepcopy(getattr(old, name)))
+    return True
 
 
 def make_guidance(name: str, **params):

@@ -17,8 +17,10 @@ Where the reference comes from (parameter ``reference_source``):
 
 Controller settings (``auv_controller.settings.SETTINGS``): every gain and switch is its own typed
 parameter (``k3`` and ``K0`` per axis, ``observer``, ``guidance``, ``los.lookahead``, ``los.hold_mode``,
-..., ``pose_full.k_p``), described and validated; a change on a running node rebuilds the core
-(the observer restarts), and a change the core refuses is refused with its reason.  ``dt`` is
+..., ``pose_full.k_p``), described and validated; a change on a running node rebuilds the core, which
+goes on from the old one's state (``ControllerCore.continue_from``: the observer's estimate, the hold,
+the guidance's warm starts; only what the change makes invalid starts afresh), so a live gain change
+does not kick the vehicle; a change the core refuses is refused with its reason.  ``dt`` is
 read-only (the sim's command period fixes it).
 
 Waiting is never silent: with no odometry or no reference for ``wait_log_period`` wall seconds, the
@@ -200,12 +202,17 @@ class ControllerNode(HistoryNode):
         settings = sorted(set(changed) & set(SETTING_NAMES))
         if settings:
             config = self._make_config({**self.p, **changed})
-            core = None if self.core is None else self._new_core(self.core.trajectory, config)
+            core, restarted = None, []
+            if self.core is not None:
+                # bumpless: the new core goes on from the old one's estimate, hold and warm starts
+                core = self._new_core(self.core.trajectory, config)
+                restarted = core.continue_from(self.core)
             self.p.update(changed)
             self.config, self.core = config, core
+            kept = '' if core is None else ('; started afresh: ' + ', '.join(restarted) if restarted else
+                                            '; observer estimate, hold and guidance state kept')
             self.get_logger().info('controller settings changed: '
-                                   + ', '.join(f'{n} = {changed[n]!r}' for n in settings)
-                                   + ('; observer restarted' if core is not None else ''))
+                                   + ', '.join(f'{n} = {changed[n]!r}' for n in settings) + kept)
         self.p.update(changed)
         if 'reference_source' in changed:
             self._update_stream_subscriptions()

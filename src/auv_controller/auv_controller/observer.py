@@ -125,6 +125,16 @@ class DisturbanceObserver:
         self._nu_prev: np.ndarray | None = None
         self._N_prev: np.ndarray | None = None
 
+    def continue_from(self, other: DisturbanceObserver) -> None:
+        """Go on from ``other``'s estimate (the same model and step; another gain ``K0`` or hold): ``d_hat`` and
+        the last sample are kept and the paper's state ``q`` is re-derived for this ``K0`` so that
+        ``d_hat = q + K0 M nu`` (16) still holds.  A gain change then moves the estimate only through the
+        updates that follow (at the new bandwidth), never by a jump: a live ``K0`` change is bumpless."""
+        self.d_hat = np.array(other.d_hat, dtype=float)
+        self._nu_prev = None if other._nu_prev is None else np.array(other._nu_prev, dtype=float)
+        self._N_prev = None if other._N_prev is None else np.array(other._N_prev, dtype=float)
+        self.q = None if self._nu_prev is None else self.d_hat - self._K0M @ self._nu_prev
+
     def _transition(self, dt: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``Phi``, ``I - Phi`` and ``M / h`` for the nominal step or an irregular one (cached)."""
         if dt is None or abs(dt - self.dt) <= 1e-9 * self.dt:
