@@ -90,7 +90,8 @@ def test_what_a_change_makes_invalid_starts_afresh(held):
     settings = settings_from_config(cfg)
 
     def rebuilt(**change):
-        new = ControllerCore(traj, model, limits, config_from_settings(dict(settings, **change)), actuation=sc.actuation)
+        new = ControllerCore(traj, model, limits, config_from_settings(dict(settings, **change)),
+                             actuation=sc.actuation)
         return new, new.continue_from(core)
 
     new, restarted = rebuilt(K0=[2.0] * 6)
@@ -105,7 +106,8 @@ def test_what_a_change_makes_invalid_starts_afresh(held):
     assert new.station.state.dz_slow == core.station.state.dz_slow            # the slow heave estimate kept
     new, restarted = rebuilt(guidance='paper')
     assert restarted == ['guidance (paper)']
-    off = ControllerCore(traj, model, limits, config_from_settings(dict(settings, observer=False)), actuation=sc.actuation)
+    off = ControllerCore(traj, model, limits, config_from_settings(dict(settings, observer=False)),
+                         actuation=sc.actuation)
     off.continue_from(core)
     new = ControllerCore(traj, model, limits, cfg, actuation=sc.actuation)
     assert new.continue_from(off) == ['observer (switched on)'] and new.observer.q is None

@@ -38,7 +38,8 @@ __all__ = [
     'QosSpec', 'RELIABLE', 'LATCHED', 'CLOCK_QOS', 'DEFAULT', 'Topic', 'TOPICS',
     'UnknownTopicError', 'get', 'by_name', 'create_publisher', 'create_subscription',
     'FrameParameter', 'FRAME_PARAMETERS', 'declare_frame_parameters',
-    'ODOM', 'WRENCH', 'PATH', 'REFERENCE', 'TWIST_REF', 'ACCEL_REF', 'POSE_REF', 'GOAL_POSE', 'MARKERS',
+    'ODOM', 'WRENCH', 'PATH', 'REFERENCE', 'TWIST_REF', 'ACCEL_REF', 'POSE_REF', 'GOAL_POSE', 'GOAL_POSE_LATCHED',
+    'MARKERS',
     'DISTURBANCE_ESTIMATE', 'SIM_DISTURBANCE', 'SIM_END', 'DIAGNOSTICS', 'CLOCK',
 ]
 
@@ -116,6 +117,12 @@ POSE_REF = Topic('pose_ref', 'planner/pose_ref', PoseStamped, RELIABLE, 'planner
                  'the current reference pose g*')
 GOAL_POSE = Topic('goal_pose', 'goal_pose', PoseStamped, RELIABLE, 'a user, RViz', 'world',
                   'the goal pose g_d of the next plan')
+#: The planner subscribes ``goal_pose`` twice: with the contract's QoS (what RViz's goal tool and a plain
+#: ``ros2 topic pub`` offer) and with this one, which a latched publisher (``ros2 topic pub --once
+#: --qos-durability transient_local``) also serves when the planner matches it only after the message went
+#: out: a one-shot publisher publishes as soon as any one subscriber (the recorder, a ``ros2 topic echo``)
+#: has matched, and then exits.  The planner drops the second copy of a goal the two subscriptions share.
+GOAL_POSE_LATCHED = LATCHED
 MARKERS = Topic('markers', 'planner/markers', MarkerArray, RELIABLE, 'planner', 'world',
                 'what RViz shows of a mission: vehicle, goal, planned path, disturbance arrows (world frame)')
 DISTURBANCE_ESTIMATE = Topic('disturbance_estimate', 'controller/disturbance_estimate', WrenchStamped, RELIABLE,

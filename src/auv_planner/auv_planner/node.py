@@ -66,6 +66,7 @@ __all__ = ['PlannerNode', 'PARAMS', 'main', 'reference_times', 'REPLAN_SERVICE']
 NODE_NAME = 'planner_node'
 REPLAN_SERVICE = '~/replan'
 HANDOFF_PERIOD_S = 0.01     # wall seconds between checks for a finished plan
+DUPLICATE_GOAL_S = 2.0      # wall s: the same goal message again within this is the second subscription's copy
 PATH_MARKER_PERIOD_NS = 5_000_000_000    # node time between repeats of the path and goal markers
 OUTPUT_SLICE = 2000         # points per slice of the plan's messages (deadline and cancel checked between)
 _ANGLE = 2 * math.pi
@@ -226,7 +227,11 @@ class PlannerNode(ConfiguredNode):
                                               topics.DIAGNOSTICS.qos)
         # Raw (serialised) odometry: only the latest is decoded, when a goal arrives (it runs every step).
         self.create_subscription(topics.ODOM.type, topics.ODOM.name, self._on_odom, topics.ODOM.qos, raw=True)
-        self.create_subscription(topics.GOAL_POSE.type, topics.GOAL_POSE.name, self._on_goal, topics.GOAL_POSE.qos)
+        # goal_pose with the contract's QoS (RViz, a plain `ros2 topic pub`) and latched (a transient-local one-shot
+        # publisher that published before this subscription matched it): topics.GOAL_POSE_LATCHED
+        self._last_goal: tuple | None = None       # (what identifies the latest goal message, wall time)
+        for qos in (topics.GOAL_POSE.qos, topics.GOAL_POSE_LATCHED.profile):
+            self.create_subscription(topics.GOAL_POSE.type, topics.GOAL_POSE.name, self._on_goal, qos)
         self.create_service(Trigger, REPLAN_SERVICE, self._on_replan)
         if self.p['reference_rate'] > 0.0:
             self.create_timer(1.0 / self.p['reference_rate'], self._stream_reference)
@@ -486,6 +491,14 @@ class PlannerNode(ConfiguredNode):
         return None if self._odom_pose is None else (self._odom_pose, self._odom_stamp_ns)
 
     def _on_goal(self, msg) -> None:
+        # A transient-local publisher reaches both goal subscriptions: its message comes twice, at once.
+        key = (msg.header.frame_id, msg.header.stamp.sec, msg.header.stamp.nanosec,
+               tuple(getattr(msg.pose.position, a) for a in 'xyz'),
+               tuple(getattr(msg.pose.orientation, a) for a in 'xyzw'))
+        now = time.monotonic()
+        if self._last_goal is not None and self._last_goal[0] == key and now - self._last_goal[1] < DUPLICATE_GOAL_S:
+            return
+        self._last_goal = (key, now)
         tol = conversions.GOAL_QUATERNION_TOLERANCE
         try:
             if msg.header.frame_id == self._enu_world_frame:
