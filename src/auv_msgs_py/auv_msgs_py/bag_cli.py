@@ -1,7 +1,7 @@
 """The generic part of ``auv-bag``: look into, replay and repair rosbag2 bags without the ROS command line.
 
     auv-bag info BAG [--json] [--check] [--recover]
-    auv-bag play BAG [--rate R] [--topics T ...] [--clock] [--delay S] [--wait-for-subscribers S]
+    auv-bag play BAG [--rate R] [--topics T ...] [--clock] [--delay S] [--wait-for-subscribers S] [--lockstep]
     auv-bag recover BAG [--out NEW] [--storage mcap|sqlite3]
 
 The subcommands that need the controller or the simulator (``replay-controller``, ``plot``) are
@@ -13,6 +13,8 @@ generic command alone.
 ``play`` publishes the recorded CDR bytes unchanged with the recorded QoS, spaced as recorded
 (divided by ``--rate``; ``--rate 0`` = as fast as possible); ``--clock`` publishes
 ``/clock`` from the bag's time before each message (and leaves out a recorded ``/clock``).
+``--lockstep`` replays into a live controller as the mission's sim drives it (:func:`play_bag`), so the
+controller reproduces the recorded wrenches exactly.
 
 A bag that is not a bag, or is truncated or corrupt, gives a one-line error and exit status 2;
 ``--recover`` reads what is intact (up to the last flush of a killed recorder; past a corrupt chunk,
@@ -74,7 +76,8 @@ def _info_dict(info: BagInfo) -> dict:
 
 def play_bag(path, *, rate: float = 1.0, topics=None, clock: bool = False, delay_s: float = 0.5,
              wait_for_subscribers: float = 0.0, recover: bool = False, node=None, linger_s: float = 0.5,
-             log=None, clock_topic: str = '/clock') -> dict[str, int]:
+             log=None, clock_topic: str = '/clock', lockstep: bool = False, lockstep_timeout_s: float = 10.0,
+             answers: dict | None = None) -> dict[str, int]:
     """Publish a bag's messages; return the number published per topic.
 
     ``rate``: time scale (1 = as recorded, 2 = twice as fast, 0 = as fast as possible).
@@ -82,6 +85,17 @@ def play_bag(path, *, rate: float = 1.0, topics=None, clock: bool = False, delay
     then not replayed).  ``wait_for_subscribers``: wait up to that many seconds until every
     publisher has a subscriber.  ``node``: publish from this node (else a node ``bag_player``
     is created in the default context, which must be initialised).
+
+    ``lockstep``: drive a live controller as the mission's sim does (its lockstep): first wait until every
+    played topic has a subscriber and ``controller/wrench`` a publisher (up to ``lockstep_timeout_s``), send
+    the first message of each latched topic (the plan) and wait until it is acknowledged, then send each
+    recorded ``odom`` once per stamp (a recorded resend is left out), with ``/clock`` at its stamp when
+    ``clock``, and wait for the controller's answer stamped the same (resent every 0.5 s, at most
+    ``lockstep_timeout_s``: else :class:`BagError`) before the next; the other topics go in bag order in
+    between, ``rate`` does not apply, and the recorded outputs of the controller (``controller/wrench``,
+    ``controller/disturbance_estimate``) are left out: the live one answers.  The answers go into ``answers``
+    (odometry stamp [ns] -> ``WrenchStamped``) if given.  ``node`` must then not be
+    spun by anyone else (the player spins it).
     """
     from rclpy.duration import Duration
     from rclpy.node import Node
@@ -92,6 +106,10 @@ def play_bag(path, *, rate: float = 1.0, topics=None, clock: bool = False, delay
     selected = _select(info, topics) if topics is not None else set(info.topics)
     if clock:
         selected.discard(clock_topic)  # the bag's time drives the clock instead
+    if lockstep:
+        return _play_lockstep(path, info, selected, clock=clock, recover=recover, node=node, log=log,
+                              clock_topic=clock_topic, timeout_s=lockstep_timeout_s, linger_s=linger_s,
+                              answers=answers)
     messages = read_bag_raw(path, sorted(selected), recover=recover) if selected else iter(())
     own = node is None
     node = node or Node('bag_player')
@@ -152,6 +170,118 @@ def play_bag(path, *, rate: float = 1.0, topics=None, clock: bool = False, delay
             node.destroy_node()
 
 
+_RESEND_S = 0.5          # lockstep play: wall s between resends of an odometry not answered yet
+
+
+def _play_lockstep(path, info: BagInfo, selected: set, *, clock: bool, recover: bool, node, log, clock_topic: str,
+                   timeout_s: float, linger_s: float, answers: dict | None) -> dict[str, int]:
+    """:func:`play_bag` with ``lockstep`` (its docstring)."""
+    from rclpy.duration import Duration
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.serialization import deserialize_message
+    from rosgraph_msgs.msg import Clock
+
+    from auv_msgs_py import conversions
+    from auv_msgs_py import topics as contract
+
+    own = node is None
+    node = node or Node('bag_player')
+    odom = node.resolve_topic_name(contract.ODOM.name)
+    answer = node.resolve_topic_name(contract.WRENCH.name)
+    controller_out = {node.resolve_topic_name(t.name) for t in contract.TOPICS.values() if t.publisher == 'controller'}
+    if odom not in selected:
+        raise BagError(f'--lockstep: the played topics hold no {odom} (the bag has: {", ".join(sorted(info.topics))})')
+    selected = selected - controller_out
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    got: dict[int, object] = {}
+
+    def on_answer(msg):
+        got[conversions.stamp_to_ns(msg.header.stamp)] = msg
+
+    def spin_until(cond, seconds: float) -> bool:
+        end = time.monotonic() + seconds
+        while not cond():
+            if time.monotonic() > end:
+                return False
+            executor.spin_once(timeout_sec=0.01)
+        return True
+
+    try:
+        sub = contract.create_subscription(node, contract.WRENCH, on_answer)
+        pubs, latched = {}, set()
+        for name in sorted(selected):
+            qos = qos_from_rosbags(info.topics[name].qos)
+            pubs[name] = node.create_publisher(message_class(info.topics[name].msgtype), name, qos)
+            if qos.durability.name == 'TRANSIENT_LOCAL':
+                latched.add(name)
+        clock_pub = node.create_publisher(Clock, clock_topic, 10) if clock else None
+        # the gate: the controller's subscriptions and its answer publisher matched
+        if not spin_until(lambda: sub.get_publisher_count() > 0 and all(p.get_subscription_count() > 0
+                                                                        for p in pubs.values()), timeout_s):
+            missing = [n for n, p in sorted(pubs.items()) if not p.get_subscription_count()]
+            missing += [f'a publisher of {answer}'] if not sub.get_publisher_count() else []
+            raise BagError(f'--lockstep: nothing matched {", ".join(missing)} within {timeout_s:g} s (is the '
+                           'controller running, on this ROS domain?)')
+        counts = dict.fromkeys(pubs, 0)
+        wall0 = time.monotonic()
+        last_stamp = None
+
+        def send(topic, data):
+            pubs[topic].publish(data)
+            counts[topic] += 1
+
+        # The plan first: the first message of each latched topic (the recorder may have taken the first
+        # odometry before it), acknowledged by the controller before any odometry goes.
+        first_latched = {}
+        if latched:
+            for topic, _, data in read_bag_raw(path, sorted(latched), recover=recover):
+                first_latched.setdefault(topic, data)
+                if len(first_latched) == len(latched):
+                    break
+        for topic, data in first_latched.items():
+            send(topic, data)
+        for topic in first_latched:
+            pubs[topic].wait_for_all_acked(Duration(seconds=timeout_s))
+        skip = set(first_latched)
+        for topic, t_ns, data in read_bag_raw(path, sorted(selected), recover=recover):
+            if topic in skip:
+                skip.discard(topic)                       # sent first
+                continue
+            if topic != odom:
+                send(topic, data)
+                continue
+            stamp = conversions.stamp_to_ns(deserialize_message(data, contract.ODOM.type).header.stamp)
+            if stamp == last_stamp:
+                continue                                  # a resend in the recording: answered already
+            last_stamp = stamp
+            if clock_pub is not None:
+                c = Clock()
+                c.clock.sec, c.clock.nanosec = divmod(max(t_ns, stamp), 1_000_000_000)
+                clock_pub.publish(c)
+            send(topic, data)
+            deadline = time.monotonic() + timeout_s
+            while not spin_until(lambda stamp=stamp: stamp in got, _RESEND_S):
+                if time.monotonic() > deadline:
+                    raise BagError(f'--lockstep: no answer on {answer} to {odom} stamped {stamp * 1e-9:.3f} s within '
+                                   f'{timeout_s:g} s')
+                pubs[topic].publish(data)                 # the controller answers a resend from its cache
+        if linger_s > 0:
+            spin_until(lambda: False, linger_s)
+        if answers is not None:
+            answers.update(got)
+        if log:
+            log(f'published {sum(counts.values())} messages on {len(counts)} topics in lockstep, '
+                f'{len(got)} answers on {answer}, in {time.monotonic() - wall0:.3f} s')
+        return counts
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+        if own:
+            node.destroy_node()
+
+
 def _cmd_info(args) -> int:
     info = bag_info(args.bag, recover=args.recover)
     if args.check:  # read and decode every message: chunk CRCs, CDR payloads
@@ -170,7 +300,8 @@ def _cmd_play(args) -> int:
     try:
         counts = play_bag(args.bag, rate=args.rate, topics=args.topics, clock=args.clock, delay_s=args.delay,
                           wait_for_subscribers=args.wait_for_subscribers, recover=args.recover,
-                          log=lambda s: print(s, file=sys.stderr), clock_topic=args.clock_topic)
+                          log=lambda s: print(s, file=sys.stderr), clock_topic=args.clock_topic,
+                          lockstep=args.lockstep, lockstep_timeout_s=args.lockstep_timeout)
     except KeyboardInterrupt:
         return 130
     finally:
@@ -212,6 +343,12 @@ def build_parser(extensions: Sequence[Callable] = ()) -> argparse.ArgumentParser
     s.add_argument('--delay', type=float, default=0.5, help='wall seconds to wait before the first message')
     s.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='S',
                    help='wait up to S seconds until every topic has a subscriber')
+    s.add_argument('--lockstep', action='store_true',
+                   help="into a live controller as the mission's sim drives it: the plan first, then each /odom "
+                        "once its predecessor is answered on controller/wrench (with --clock: /clock at its stamp); "
+                        "--rate does not apply, the recorded controller outputs are left out")
+    s.add_argument('--lockstep-timeout', type=float, default=10.0, metavar='S',
+                   help='--lockstep: wall seconds to wait for the controller (matching, each answer; default 10)')
     s.add_argument('--recover', action='store_true')
     s.add_argument('--json', action='store_true', help='print the counts published per topic as JSON')
     s.set_defaults(func=_cmd_play)
@@ -236,7 +373,7 @@ def run(argv=None, extensions: Sequence[Callable] = ()) -> int:
     from auv_msgs_py.params import ParameterError
 
     args = build_parser(extensions).parse_args(argv)
-    for flag in ('rate', 'delay', 'wait_for_subscribers'):     # play's numbers: finite and >= 0
+    for flag in ('rate', 'delay', 'wait_for_subscribers', 'lockstep_timeout'):     # play's numbers: finite, >= 0
         value = getattr(args, flag, 0.0)
         if not (math.isfinite(value) and value >= 0):
             print(f"auv-bag: --{flag.replace('_', '-')} must be a finite number >= 0, got {value}", file=sys.stderr)
