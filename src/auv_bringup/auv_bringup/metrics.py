@@ -32,7 +32,8 @@ import numpy as np
 
 from auv_msgs_py import se3
 
-__all__ = ['compute_metrics', 'SUMMARY_KEYS', 'HOLD_SETTLE_S', 'summary', 'jsonable']
+__all__ = ['compute_metrics', 'sample_errors', 'join_errors', 'metrics_from_errors', 'SUMMARY_KEYS',
+           'HOLD_SETTLE_S', 'summary', 'jsonable']
 
 HOLD_SETTLE_S = 20.0    # the hold's mean error counts from T_f + this (issue 12: [T_f + 20 s, end])
 
@@ -53,27 +54,64 @@ def _max(x: np.ndarray) -> float | None:
 def compute_metrics(series: dict, gd: np.ndarray, T_f: float, control_dt: float, t_skip: float = 5.0,
                     duration: float | None = None, actuated=None) -> dict:
     """The metrics dict of a run (module docstring); plain floats, lists and None only (JSON-ready)."""
+    return metrics_from_errors(sample_errors(series, actuated), gd, T_f, control_dt, t_skip=t_skip,
+                               duration=duration)
+
+
+def sample_errors(series: dict, actuated=None) -> dict:
+    """What the metrics are reduced from, per control sample (row by row, so it can be computed a piece of the
+    series at a time and the pieces joined with :func:`join_errors`): ``t``, the position, attitude,
+    velocity (and per axis), reference-tracking and observer errors, the smooth part's magnitude; the
+    saturated samples per axis and the largest ``|tau|`` per axis; the last pose ``g_end``."""
     t = series['t']
     g, g_star = series['g'], series['g_star']
-    pos_err = np.linalg.norm(g[:, :3, 3] - g_star[:, :3, 3], axis=1)
-    att_err = se3.rotation_angle(se3.so3_log(np.swapaxes(g_star[:, :3, :3], -1, -2) @ g[:, :3, :3]))
-    vel_err_axes = series['nu'] - series['V_star']
-    vel_err = np.linalg.norm(vel_err_axes, axis=1)
     act = np.ones(6, dtype=bool) if actuated is None else np.asarray(actuated, dtype=bool)
-    ref_err = np.linalg.norm((series['nu'] - series['V_ref'])[:, act], axis=1) if 'V_ref' in series else None
+    vel_err_axes = series['nu'] - series['V_star']
+    return {
+        't': np.asarray(t, dtype=float),
+        'pos_err': np.linalg.norm(g[:, :3, 3] - g_star[:, :3, 3], axis=1),
+        'att_err': se3.rotation_angle(se3.so3_log(np.swapaxes(g_star[:, :3, :3], -1, -2) @ g[:, :3, :3])),
+        'vel_err_axes': vel_err_axes,
+        'vel_err': np.linalg.norm(vel_err_axes, axis=1),
+        'ref_err': np.linalg.norm((series['nu'] - series['V_ref'])[:, act], axis=1) if 'V_ref' in series else None,
+        'obs_err': np.linalg.norm(series['d_hat'] - series['d'], axis=1),
+        'smooth_err': np.linalg.norm(series['d_hat'] - series['d_smooth'], axis=1),
+        'smooth_mag': np.linalg.norm(series['d_smooth'], axis=1),
+        'saturated': np.sum(series['saturated'], axis=0),
+        'max_abs_tau': np.max(np.abs(series['tau']), axis=0),
+        'g_end': np.array(g[-1], dtype=float),
+    }
+
+
+def join_errors(parts: list[dict]) -> dict:
+    """:func:`sample_errors` of consecutive pieces of a series, as one (the same numbers as of the whole)."""
+    out = {k: np.concatenate([p[k] for p in parts]) for k in ('t', 'pos_err', 'att_err', 'vel_err_axes', 'vel_err',
+                                                            'obs_err', 'smooth_err', 'smooth_mag')}
+    out['ref_err'] = None if parts[0]['ref_err'] is None else np.concatenate([p['ref_err'] for p in parts])
+    out['saturated'] = np.sum([p['saturated'] for p in parts], axis=0)
+    out['max_abs_tau'] = np.max([p['max_abs_tau'] for p in parts], axis=0)
+    out['g_end'] = parts[-1]['g_end']
+    return out
+
+
+def metrics_from_errors(e: dict, gd: np.ndarray, T_f: float, control_dt: float, t_skip: float = 5.0,
+                        duration: float | None = None) -> dict:
+    """The metrics dict (:func:`compute_metrics`) from the per-sample errors of :func:`sample_errors`."""
+    t, pos_err, att_err, vel_err, vel_err_axes = e['t'], e['pos_err'], e['att_err'], e['vel_err'], e['vel_err_axes']
+    ref_err = e['ref_err']
     man = (t >= t_skip) & (t <= T_f)
     hold = t >= T_f
     settled = t >= T_f + HOLD_SETTLE_S
     after = t >= t_skip
-    g_end = g[-1]
+    g_end = e['g_end']
     final_pos = float(np.linalg.norm(g_end[:3, 3] - gd[:3, 3]))
     final_att = float(se3.rotation_angle(se3.so3_log(gd[:3, :3].T @ g_end[:3, :3])))
-    obs_err = np.linalg.norm(series['d_hat'] - series['d'], axis=1)[after]
-    smooth_err = np.linalg.norm(series['d_hat'] - series['d_smooth'], axis=1)[after]
-    smooth_mag = np.linalg.norm(series['d_smooth'], axis=1)[after]
+    obs_err = e['obs_err'][after]
+    smooth_err = e['smooth_err'][after]
+    smooth_mag = e['smooth_mag'][after]
     smooth_rms = _rms(smooth_mag)
     ratio = None if not smooth_rms else _rms(smooth_err) / smooth_rms
-    sat_time = [round(float(c) * control_dt, 9) for c in np.sum(series['saturated'], axis=0)]
+    sat_time = [round(float(c) * control_dt, 9) for c in e['saturated']]
     out = {
         'T_f': float(T_f),
         'duration': float(len(t) * control_dt if duration is None else duration),
@@ -98,7 +136,7 @@ def compute_metrics(series: dict, gd: np.ndarray, T_f: float, control_dt: float,
         'observer_rms_error_smooth': _rms(smooth_err),
         'observer_rms_error_smooth_ratio': ratio,
         'saturation_time_s': sat_time,
-        'max_abs_tau': np.max(np.abs(series['tau']), axis=0).tolist(),
+        'max_abs_tau': np.asarray(e['max_abs_tau']).tolist(),
     }
     for k, v in out.items():
         if isinstance(v, float) and not math.isfinite(v):

@@ -111,13 +111,48 @@ class _Progress:
 # ------------------------------------------------------------------------------------------------
 # Histories -> the batch runner's series
 
-def build_series(scenario, sim_hist: dict, ctl_hist: dict) -> tuple[dict, dict]:
-    """The series of ``auv_bringup.batch.run_scenario`` from the sim's and the controller's histories.
+SERIES_CHUNK = 1024     # control samples per piece of the series built from the logs (memory: a piece at a time)
+SERIES_COLUMNS = {'t': ((), float), 'g': ((4, 4), float), 'nu': ((6,), float), 'g_star': ((4, 4), float),
+                  'V_star': ((6,), float), 'V_star_dot': ((6,), float), 'V_ref': ((6,), float), 'd_hat': ((6,), float),
+                  'tau': ((6,), float), 'tau_demand': ((6,), float), 'saturated': ((6,), bool), 'd': ((6,), float),
+                  'd_smooth': ((6,), float)}
+_CONTROLLER_COLUMNS = ('g_star', 'V_star', 'V_star_dot', 'V_ref', 'd_hat', 'tau', 'tau_demand', 'saturated')
 
-    Control samples ``k`` at ``t_k = k control_dt`` are matched to the controller's answers by stamp;
-    a step the controller did not answer (a lockstep timeout) holds the previous answer and is
-    counted.  Returns ``(series, info)``.
+
+def _controller_rows(t_ns: np.ndarray, wanted: np.ndarray) -> tuple[np.ndarray, int]:
+    """Index of the controller's answer to each wanted stamp; a stamp not answered (a lockstep timeout) holds the
+    previous answer; the series ends before a first stamp not answered.  Returns (rows, unanswered)."""
+    if not len(wanted):
+        return np.zeros(0, dtype=np.int64), 0
+    if len(t_ns) and np.all(np.diff(t_ns) > 0):
+        idx = np.minimum(np.searchsorted(t_ns, wanted), max(len(t_ns) - 1, 0))
+        found = t_ns[idx] == wanted if len(t_ns) else np.zeros(len(wanted), dtype=bool)
+    else:                                     # not in stamp order (never in a run): the first answer per stamp
+        by_stamp = {}
+        for i, s_ in enumerate(t_ns.tolist()):
+            by_stamp.setdefault(int(s_), i)
+        idx = np.array([by_stamp.get(int(w), -1) for w in wanted.tolist()], dtype=np.int64)
+        found = idx >= 0
+    if not found[0]:
+        return np.zeros(0, dtype=np.int64), 1
+    filled = np.where(found, np.arange(len(found)), 0)
+    np.maximum.accumulate(filled, out=filled)               # the latest answered sample at or before each
+    return idx[filled].astype(np.int64), int(np.count_nonzero(~found))
+
+
+def stream_series(scenario, sim_log: Path, ctl_log: Path, out_path: Path, *, actuated=None,
+                  errors: bool = True) -> tuple[dict, dict | None]:
+    """The series of ``auv_bringup.batch.run_scenario`` from the sim's and the controller's logs (``.npz``),
+    built and written to ``out_path`` (``series.npz``) :data:`SERIES_CHUNK` control samples at a time, so the
+    memory it takes does not grow with the run's duration.
+
+    Control samples ``k`` at ``t_k = k control_dt`` are matched to the controller's answers by stamp; a step
+    the controller did not answer (a lockstep timeout) holds the previous answer and is counted.  With
+    ``errors``, also the per-sample errors the metrics are reduced from (``metrics.sample_errors``, joined).
+    Returns ``({'control_samples': K, 'unanswered_steps': n}, errors or None)``.
     """
+    from auv_bringup.metrics import join_errors, sample_errors
+    from auv_msgs_py.history import History, NpzColumns, write_npz_streamed
     from auv_sim.disturbances import Disturbances
 
     sc = scenario
@@ -125,38 +160,47 @@ def build_series(scenario, sim_hist: dict, ctl_hist: dict) -> tuple[dict, dict]:
     h = sc.plant_dt
     dt_ns = int(round(h * 1e9))
     t0_ns = int(round(clock_start() * 1e9))
-    n_states = len(sim_hist['g'])
+    sim, ctl = NpzColumns(sim_log), NpzColumns(ctl_log)
+    n_states = sim.shape('g')[0]
     n_ctl = min(int(round(sc.duration / sc.control_dt)), (n_states - 1) // ratio + 1 if n_states else 0)
-    by_stamp = {int(s): i for i, s in enumerate(np.asarray(ctl_hist['t_ns']).tolist())}
-    rows, missing, last = [], 0, None
-    for k in range(n_ctl):
-        i = by_stamp.get(t0_ns + k * ratio * dt_ns)
-        if i is None:
-            missing += 1
-            i = last
-        if i is None:
-            break
-        rows.append(i)
-        last = i
+    wanted = t0_ns + np.arange(n_ctl, dtype=np.int64) * (ratio * dt_ns)
+    rows, missing = _controller_rows(ctl.load('t_ns').astype(np.int64), wanted)
     K = len(rows)
-    idx = np.arange(K) * ratio
-    S = {'t': np.arange(K) * sc.control_dt, 'g': np.asarray(sim_hist['g'])[idx],
-         'nu': np.asarray(sim_hist['nu'])[idx]}
-    for key in ('g_star', 'V_star', 'V_star_dot', 'V_ref', 'd_hat', 'tau', 'tau_demand', 'saturated'):
-        S[key] = np.asarray(ctl_hist[key])[rows] if K else np.zeros((0, 6))
-    S['saturated'] = S['saturated'].astype(bool)
-    d_plant = np.asarray(sim_hist['d'])
     dist = Disturbances(sc.disturbance_config(), seed=sc.seed, dt=h)
-    S['d'] = np.zeros((K, 6))
-    S['d_smooth'] = np.zeros((K, 6))
-    for k in range(1, K):
-        steps = range((k - 1) * ratio, k * ratio)
-        S['d'][k] = np.sum(d_plant[steps.start:steps.stop], axis=0) / ratio
-        acc = np.zeros(6)
-        for j in steps:
-            acc += dist.smooth_tuple(j * h)
-        S['d_smooth'][k] = acc / ratio
-    return S, {'control_samples': K, 'unanswered_steps': missing}
+    parts_dir = out_path.with_name(out_path.name + '.parts')
+    series = History(SERIES_COLUMNS, chunk_rows=SERIES_CHUNK, spill_dir=parts_dir)
+    pieces = []
+    try:
+        for k0 in range(0, K, SERIES_CHUNK):
+            k1 = min(K, k0 + SERIES_CHUNK)
+            S = {'t': np.arange(k0, k1) * sc.control_dt}
+            for key in ('g', 'nu'):
+                S[key] = sim.rows(key, k0 * ratio, (k1 - 1) * ratio + 1)[::ratio]
+            r = rows[k0:k1]
+            lo = int(r.min())
+            for key in _CONTROLLER_COLUMNS:
+                S[key] = ctl.rows(key, lo, int(r.max()) + 1)[r - lo]
+            S['saturated'] = S['saturated'].astype(bool)
+            # the disturbance over the control interval that ends at each sample (0 at k = 0), as the batch runner
+            first = max(k0, 1)
+            d_plant = sim.rows('d', (first - 1) * ratio, (k1 - 1) * ratio)
+            S['d'] = np.zeros((k1 - k0, 6))
+            S['d_smooth'] = np.zeros((k1 - k0, 6))
+            for k in range(first, k1):
+                a = (k - 1) * ratio - (first - 1) * ratio
+                S['d'][k - k0] = np.sum(d_plant[a:a + ratio], axis=0) / ratio
+                acc = np.zeros(6)
+                for j in range((k - 1) * ratio, k * ratio):
+                    acc += dist.smooth_tuple(j * h)
+                S['d_smooth'][k - k0] = acc / ratio
+            series.extend(**S)
+            if errors:
+                pieces.append(sample_errors(S, actuated))
+        write_npz_streamed(out_path, {key: (series, key) for key in SERIES_COLUMNS}, {})
+    finally:
+        series.discard()
+    joined = join_errors(pieces) if errors and pieces else None
+    return {'control_samples': K, 'unanswered_steps': missing}, joined
 
 
 def _latency_stats(latencies) -> dict:
@@ -516,14 +560,15 @@ def _run_in_process(sc, out: Path, params: dict, record_bag: bool, progress: _Pr
         info['lockstep_timeouts'] = sim.stats['lockstep_timeouts']
         info['diverged'] = sim.diverged
         info['dropped_messages'] = {'sim_node': sim.drops.total, 'controller_node': controller.drops.total}
-        sim_hist, ctl_hist = sim.history(), controller.history()
-        sim.write_log(out / 'sim_log.npz')
-        controller.write_log(out / 'controller_log.npz')
+        # the histories streamed to disk while the run went (log_file): written whole now, never held in memory
+        for node in (sim, controller):
+            if not node.log_written:
+                node.write_log()
         plan = planner.plan
         plan_doc = plan.to_dict()
         from auv_msgs_py.atomic import atomic_write
         atomic_write(out / 'plan.json', json.dumps(dict(plan_doc, plan_start_ns=planner.plan_stamp_ns), indent=1))
-        return sim_hist, ctl_hist, plan_doc, info
+        return plan_doc, info
     finally:
         import gc
         gc.unfreeze()
@@ -668,22 +713,27 @@ def _run_processes(sc, out: Path, params: dict, record_bag: bool, progress: _Pro
         if executor is not None:
             executor.shutdown()
         context.try_shutdown()
+    from auv_msgs_py.history import NpzColumns
     try:
-        sim_npz = dict(np.load(out / 'sim_log.npz'))
-        ctl_npz = dict(np.load(out / 'controller_log.npz'))
+        sim_npz, ctl_npz = NpzColumns(out / 'sim_log.npz'), NpzColumns(out / 'controller_log.npz')
         plan_doc = json.loads((out / 'plan.json').read_text())
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, KeyError) as exc:
         raise MissionError(f'a node did not leave its log in {out}: {exc}') from None
-    info['sim_time_s'] = float(sim_npz['t'][-1]) if len(sim_npz['t']) else 0.0
-    stepping = float(sim_npz.get('stepping_wall_s', np.nan))
+
+    def scalar(npz, key, default):
+        return npz.load(key).item() if key in npz else default
+    n = sim_npz.shape('t')[0]
+    info['sim_time_s'] = float(sim_npz.rows('t', n - 1, n)[0]) if n else 0.0
+    stepping = float(scalar(sim_npz, 'stepping_wall_s', np.nan))
     if np.isfinite(stepping):
         info['loop_wall_s'] = stepping                 # the sim's own first step -> last step
-    info['latency'] = _latency_stats(sim_npz.get('latencies', []))
-    info['diverged'] = bool(sim_npz.get('diverged', False))
-    info['lockstep_timeouts'] = int(sim_npz['lockstep_timeouts']) if 'lockstep_timeouts' in sim_npz else None
-    info['cpu_s']['sim_node_callbacks'] = float(sim_npz.get('cpu_s', np.nan))
-    info['cpu_s']['controller_node_callbacks'] = float(ctl_npz.get('cpu_s', np.nan))
-    return sim_npz, ctl_npz, plan_doc, info
+    info['latency'] = _latency_stats(sim_npz.load('latencies') if 'latencies' in sim_npz else [])
+    info['diverged'] = bool(scalar(sim_npz, 'diverged', False))
+    info['lockstep_timeouts'] = int(scalar(sim_npz, 'lockstep_timeouts', 0)) if 'lockstep_timeouts' in sim_npz \
+        else None
+    info['cpu_s']['sim_node_callbacks'] = float(scalar(sim_npz, 'cpu_s', np.nan))
+    info['cpu_s']['controller_node_callbacks'] = float(scalar(ctl_npz, 'cpu_s', np.nan))
+    return plan_doc, info
 
 
 def _sim_log_diverged(out: Path) -> bool:
@@ -888,11 +938,11 @@ def _open_run_folder(out: Path, overwrite: bool):
 def _mission_into(sc, out: Path, processes: bool, record_bag: bool, progress: bool, real_time_factor: float,
                   timeout_s: float | None, figures: bool, domain) -> dict:
     """The mission into the prepared folder ``out`` (:func:`run_mission`); returns the summary."""
-    from auv_bringup.batch import make_models
-    from auv_bringup.metrics import SUMMARY_KEYS, compute_metrics
+    from auv_bringup.figures import FIGURE_NAMES
     from auv_msgs_py.atomic import FileSet
 
-    params = node_parameters(sc, out, real_time_factor=real_time_factor, log_files=processes)
+    # every mode streams the sim's and the controller's histories to their logs (memory flat in the duration)
+    params = node_parameters(sc, out, real_time_factor=real_time_factor, log_files=True)
     _write_params_files(params, out)
     if progress:
         sys.stderr.write(f'auv-mission: {domain.describe()}\n')
@@ -900,21 +950,34 @@ def _mission_into(sc, out: Path, processes: bool, record_bag: bool, progress: bo
     try:
         with _Interrupt() as intr:
             run = _run_processes if processes else _run_in_process
-            sim_hist, ctl_hist, plan_doc, info = run(sc, out, params, record_bag, bar, timeout_s, intr, domain)
+            plan_doc, info = run(sc, out, params, record_bag, bar, timeout_s, intr, domain)
     finally:
         bar.close()
-    series, match = build_series(sc, sim_hist, ctl_hist)
+    with FileSet(out, [*FIGURE_NAMES, 'series.npz', 'summary.json']) as files:      # renamed together at the end
+        return _outputs_into(sc, out, processes, record_bag, real_time_factor, figures, domain, plan_doc, info, files)
+
+
+def _outputs_into(sc, out: Path, processes: bool, record_bag: bool, real_time_factor: float, figures: bool, domain,
+                  plan_doc: dict, info: dict, files) -> dict:
+    """The series, the metrics, the figures and the summary of a run whose logs are in ``out``, staged in ``files``
+    (renamed into place together by the caller: the summary, the marker of a whole run, last)."""
+    from auv_bringup.batch import make_models
+    from auv_bringup.metrics import SUMMARY_KEYS, metrics_from_errors
+
     T_f = float(plan_doc['T_f'])
     _, _, limits = make_models(sc)
     wall = info.get('loop_wall_s') or float('nan')
     sim_s = info.get('sim_time_s', 0.0)
     metrics: dict = {'T_f': T_f}
     diverged = bool(info.get('diverged'))
+    series_path = files.path('series.npz')
+    match, errors = stream_series(sc, out / 'sim_log.npz', out / 'controller_log.npz', series_path,
+                                  actuated=limits.actuated, errors=not diverged)
     if match['control_samples'] >= 2 and not diverged:
-        # exactly the batch runner's call (auv_bringup.batch.run_scenario), on the ROS run's series
+        # exactly the batch runner's metrics (auv_bringup.batch.run_scenario), on the ROS run's series
         ran = None if info.get('interrupted') else sc.duration        # interrupted: the samples that ran
         try:
-            metrics = compute_metrics(series, sc.gd, T_f, sc.control_dt, duration=ran, actuated=limits.actuated)
+            metrics = metrics_from_errors(errors, sc.gd, T_f, sc.control_dt, duration=ran)
         except FloatingPointError:
             diverged = True
             metrics = {'T_f': T_f}
@@ -942,12 +1005,10 @@ def _mission_into(sc, out: Path, processes: bool, record_bag: bool, progress: bo
         'domain_id': domain.domain_id, 'domain': 'private' if domain.private else 'given',
     }
     # the figures, the series and the summary (the marker of a whole run, last) renamed into place together
-    from auv_bringup.figures import FIGURE_NAMES
-    with FileSet(out, [*FIGURE_NAMES, 'series.npz', 'summary.json']) as files:
-        if figures and match['control_samples'] >= 2 and not diverged:
+    if figures and match['control_samples'] >= 2 and not diverged:
+        with np.load(series_path) as series:              # each array read when a figure needs it
             doc['ros']['figures'] = _figures(sc, series, metrics, limits, out, files)
-        np.savez(files.path('series.npz'), **series)
-        files.write('summary.json', json.dumps(jsonable(doc), indent=1) + '\n')
+    files.write('summary.json', json.dumps(jsonable(doc), indent=1) + '\n')
     return doc
 
 

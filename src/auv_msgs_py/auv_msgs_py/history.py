@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ['History', 'write_npz_streamed']
+__all__ = ['History', 'write_npz_streamed', 'NpzColumns']
 
 
 class History:
@@ -88,6 +88,29 @@ class History:
         self._n = i + 1
         if self._n == self.chunk_rows:
             self._chunk_full()
+
+    def extend(self, **columns) -> None:
+        """Add many rows: each column an array of the same number of rows (what :meth:`append` adds one by one)."""
+        n = len(next(iter(columns.values()))) if columns else 0
+        done = 0
+        while done < n:
+            take = min(n - done, self.chunk_rows - self._n)
+            i = self._n
+            for name in self.columns:
+                self._chunk[name][i:i + take] = columns[name][done:done + take]
+            self._n = i + take
+            done += take
+            if self._n == self.chunk_rows:
+                self._chunk_full()
+
+    def iter_chunks(self):
+        """The rows in pieces of at most one chunk, every column at once: ``{name: rows}`` dicts."""
+        iters = {name: self.iter_column(name) for name in self.columns}
+        while True:
+            try:
+                yield {name: next(it) for name, it in iters.items()}
+            except StopIteration:
+                return
 
     def _chunk_full(self) -> None:
         if self.spill_dir is not None:
@@ -165,3 +188,63 @@ def write_npz_streamed(path: str | os.PathLike, histories: Mapping[str, tuple], 
         for key, value in extra.items():
             with zf.open(f'{key}.npy', 'w', force_zip64=True) as f:
                 np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
+
+
+class NpzColumns:
+    """Row ranges of the arrays of an uncompressed ``.npz`` (:func:`write_npz_streamed`'s, ``np.savez``'s), read
+    from the file without loading a whole array: memory is what is asked for, however long the run.
+
+    ``keys`` lists the arrays, :meth:`shape` / :meth:`dtype` describe one, :meth:`rows` reads rows
+    ``[start, stop)`` of one (plain reads, not a memory map, so the file's pages do not count in this
+    process's resident memory), :meth:`load` a whole (small) array.
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self._members: dict[str, tuple[int, tuple, np.dtype, bool]] = {}
+        with open(self.path, 'rb') as raw, zipfile.ZipFile(raw) as zf:
+            for info in zf.infolist():
+                if not info.filename.endswith('.npy'):
+                    continue
+                if info.compress_type != zipfile.ZIP_STORED:
+                    raise ValueError(f'{self.path}: {info.filename} is compressed (NpzColumns reads stored arrays)')
+                raw.seek(info.header_offset)
+                local = raw.read(30)
+                name_len, extra_len = int.from_bytes(local[26:28], 'little'), int.from_bytes(local[28:30], 'little')
+                raw.seek(info.header_offset + 30 + name_len + extra_len)
+                version = np.lib.format.read_magic(raw)
+                read = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}
+                shape, fortran, dtype = read[version](raw)
+                self._members[info.filename[:-4]] = (raw.tell(), tuple(shape), np.dtype(dtype), fortran)
+
+    @property
+    def keys(self) -> list[str]:
+        return list(self._members)
+
+    def __contains__(self, key: str) -> bool:
+        return key in self._members
+
+    def shape(self, key: str) -> tuple:
+        return self._members[key][1]
+
+    def dtype(self, key: str) -> np.dtype:
+        return self._members[key][2]
+
+    def rows(self, key: str, start: int, stop: int) -> np.ndarray:
+        """Rows ``[start, stop)`` (clipped to the array) of array ``key``."""
+        offset, shape, dtype, fortran = self._members[key]
+        if fortran and len(shape) > 1:
+            raise ValueError(f'{self.path}: {key} is Fortran-ordered')
+        n = shape[0] if shape else 1
+        start, stop = max(0, min(start, n)), max(0, min(stop, n))
+        row = int(np.prod(shape[1:], dtype=np.int64)) * dtype.itemsize
+        with open(self.path, 'rb') as f:
+            f.seek(offset + start * row)
+            data = f.read((stop - start) * row)
+        return np.frombuffer(data, dtype=dtype).reshape(stop - start, *shape[1:]).copy()
+
+    def load(self, key: str) -> np.ndarray:
+        shape = self.shape(key)
+        if not shape:
+            return self.rows(key, 0, 1).reshape(())
+        return self.rows(key, 0, shape[0])

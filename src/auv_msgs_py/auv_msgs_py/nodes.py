@@ -101,6 +101,11 @@ class HistoryNode(ConfiguredNode):
         """``(histories, extra)`` for :func:`auv_msgs_py.history.write_npz_streamed`."""
         raise NotImplementedError
 
+    @property
+    def log_written(self) -> bool:
+        """Whether :meth:`write_log` wrote the log (at the end of the run, or when asked)."""
+        return self._log_written
+
     def write_log(self, path=None):
         """Write :meth:`_log_content` as ``.npz`` to ``path`` (default: the ``log_file`` parameter)."""
         from auv_msgs_py.history import write_npz_streamed
