@@ -97,9 +97,15 @@ def test_info_and_recover_of_killed_bag(tmp_path):
     assert r.returncode == 0 and 'INCOMPLETE' in r.stdout and '120 msgs' in r.stdout, r.stdout + r.stderr
     r = run_cli('recover', dead, '--out', tmp_path / 'fixed', '--storage', 'mcap')
     assert r.returncode == 0, r.stderr
+    assert 'not recovered: recovered' not in r.stdout, r.stdout
     info = bag_info(tmp_path / 'fixed')
     assert info.complete and info.storage == 'mcap' and info.message_count == 120
     assert [m for _, _, m in read_bag(tmp_path / 'fixed')] == msgs[:120]
+    # an MCAP one said "what was not recovered: recovered" (issue 21, item 8)
+    dead, _ = _abandon(tmp_path / 'm', 'mcap', 120, 7)
+    r = run_cli('recover', dead, '--out', tmp_path / 'fixed_mcap')
+    assert r.returncode == 0, r.stderr
+    assert 'not recovered: recovered' not in r.stdout and 'what was not recovered: ' in r.stdout, r.stdout
 
 
 class _Listener:

@@ -141,7 +141,10 @@ def test_qos_of_every_endpoint_matches_the_contract(tmp_path):
                     if topic is topics.CLOCK and kind == 'sub':
                         continue                            # rclpy's own TimeSource subscription
                     assert e.qos_profile.reliability == topic.qos.reliability, (topic.name, kind, e.node_name)
-                    assert e.qos_profile.durability == topic.qos.durability, (topic.name, kind, e.node_name)
+                    # the planner also takes latched goals (topics.GOAL_POSE_LATCHED: a one-shot `ros2 topic pub`)
+                    allowed = {topic.qos.durability} | ({topics.GOAL_POSE_LATCHED.durability}
+                                                        if topic is topics.GOAL_POSE and kind == 'sub' else set())
+                    assert e.qos_profile.durability in allowed, (topic.name, kind, e.node_name)
                     assert e.topic_type == topic.type_name, (topic.name, e.topic_type)
                     checked += 1
         for name, who in expected_subs.items():

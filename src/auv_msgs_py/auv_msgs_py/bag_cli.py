@@ -317,6 +317,8 @@ def _cmd_recover(args) -> int:
     info = recover_bag(src, out, args.storage)
     print(f'wrote {out}: {info.message_count} messages, {info.duration_s:.3f} s, {len(info.topics)} topics')
     src_note = bag_info(src, recover=True).note
+    if src_note == 'recovered':          # no finer note: an unfinished bag read up to its last flush
+        src_note = 'whatever came after its last flush (the bag was never closed)'
     if info.lost_messages or src_note:
         print(f'what was not recovered: {src_note or "nothing"}')
     return 0
