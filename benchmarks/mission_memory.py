@@ -3,14 +3,14 @@
     flock /tmp/auv-bench.lock .venv/bin/python benchmarks/mission_memory.py [--durations 300 1800]
         [--scenario calm] [--processes] [--bag]
 
-Runs ``auv-mission --scenario SCENARIO --duration D --no-bag --out <tmp>`` (the figures drawn, as by
-default) as a child process for each duration, alternating ``--repeats`` rounds, and samples its resident
-memory (``VmRSS``) every 0.2 s; ``peak_mb`` is the kernel's high-water mark of the whole process
-(``ru_maxrss`` from ``wait4``: the run, the series, the metrics and the figures), ``loop_growth_mb`` the
-RSS at the end of the closed loop minus at its first quarter ("mission: 100%" vs "mission: 30%" on
-stderr), the issue's measure (128 MB over the last three quarters of 1800 s before).  Prints one JSON
-object: per duration the medians over the rounds, and ``peak_growth_mb`` = peak(longest) - peak(shortest),
-the aim being < 20 MB.
+Runs ``auv-mission --scenario SCENARIO --duration D --no-bag --out <tmp>`` as a child process for each
+duration (the figures drawn, as by default; ``--no-figures`` leaves them out: matplotlib holds copies of
+every point it draws, so the figures' memory grows with the run), ``--repeats`` rounds, and samples its
+resident memory (``VmRSS``) every 0.2 s.  ``peak_children_mb`` is the kernel's high-water mark of the
+whole process (``ru_maxrss``: the run, the series, the metrics and the figures), ``loop_growth_mb`` the RSS
+at the end of the closed loop minus at 30 % of it ("mission: 100%" vs "mission: 30%" on stderr), the issue's
+measure (128 MB over the last three quarters of 1800 s before).  Prints one JSON object: per duration the
+medians over the rounds, and ``peak_growth_mb`` = peak(longest) - peak(shortest), the aim being < 20 MB.
 """
 
 from __future__ import annotations
@@ -40,16 +40,22 @@ def _rss_mb(pid: int) -> float | None:
     return None
 
 
-def run_once(scenario: str, duration: float, processes: bool, bag: bool) -> dict:
+def run_once(scenario: str, duration: float, processes: bool, bag: bool, figures: bool = True) -> dict:
     with tempfile.TemporaryDirectory(prefix='auv_mem_') as tmp:
         cmd = [sys.executable, '-m', 'auv_bringup.mission', '--scenario', scenario, '--duration', str(duration),
-               '--out', str(Path(tmp) / 'run')] + ([] if bag else ['--no-bag']) + (['--processes'] if processes else [])
+               '--out', str(Path(tmp) / 'run')]
+        cmd += ([] if bag else ['--no-bag']) + (['--processes'] if processes else []) + ([] if figures else
+                                                                                         ['--no-figures'])
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         marks: dict[str, float] = {}
         samples: list[tuple[float, float]] = []
 
+        tail = ''
+
         def read_progress():
+            nonlocal tail
             for line in proc.stderr:
+                tail = (tail + line)[-4000:]
                 if line.startswith('mission: ') and line.strip().endswith('%'):
                     marks[line.split()[1]] = _rss_mb(proc.pid) or float('nan')
 
@@ -64,7 +70,7 @@ def run_once(scenario: str, duration: float, processes: bool, bag: bool) -> dict
         proc.wait()
         reader.join(timeout=5)
         if proc.returncode != 0:
-            raise RuntimeError(f'{" ".join(cmd)} exited with {proc.returncode}')
+            raise RuntimeError(f'{" ".join(cmd)} exited with {proc.returncode}: {tail[-2000:]}')
         series = Path(tmp) / 'run' / 'series.npz'
         series_mb = series.stat().st_size / 2**20 if series.exists() else None
     import resource
@@ -81,6 +87,8 @@ def main(argv=None) -> int:
     ap.add_argument('--repeats', type=int, default=1)
     ap.add_argument('--processes', action='store_true')
     ap.add_argument('--bag', action='store_true')
+    ap.add_argument('--no-figures', action='store_true', help='the runs without figures (matplotlib holds a copy of '
+                    'every point it draws: its memory grows with the run)')
     args = ap.parse_args(argv)
     # ru_maxrss of RUSAGE_CHILDREN is the largest child so far: run the shortest first, each in a fresh
     # benchmark child of its own, so each figure is that run's own peak
@@ -88,7 +96,8 @@ def main(argv=None) -> int:
     for _ in range(args.repeats):
         for d in sorted(args.durations):
             out = subprocess.run([sys.executable, __file__, '--_one', str(d), args.scenario, str(int(args.processes)),
-                                  str(int(args.bag))], capture_output=True, text=True, check=True)
+                                  str(int(args.bag)), str(int(not args.no_figures))], capture_output=True, text=True,
+                                 check=True)
             rounds[d].append(json.loads(out.stdout))
     med = {str(d): {k: statistics.median(r[k] for r in rs) for k in ('peak_children_mb', 'sampled_peak_mb',
                                                                          'loop_growth_mb', 'wall_s')}
@@ -97,6 +106,7 @@ def main(argv=None) -> int:
     lo, hi = str(min(args.durations)), str(max(args.durations))
     print(json.dumps({
         'benchmark': 'mission_memory', 'scenario': args.scenario, 'processes': args.processes, 'bag': args.bag,
+        'figures': not args.no_figures,
         'repeats': args.repeats, 'by_duration': med,
         'peak_growth_mb': med[hi]['peak_children_mb'] - med[lo]['peak_children_mb'],
         'aims': {'peak_growth_mb_below': 20.0},
@@ -107,7 +117,7 @@ def main(argv=None) -> int:
 
 if __name__ == '__main__':
     if len(sys.argv) > 1 and sys.argv[1] == '--_one':
-        d, scenario, processes, bag = float(sys.argv[2]), sys.argv[3], sys.argv[4] == '1', sys.argv[5] == '1'
-        print(json.dumps(run_once(scenario, d, processes, bag)))
+        d, scenario, processes, bag, figures = float(sys.argv[2]), sys.argv[3], *(a == '1' for a in sys.argv[4:7])
+        print(json.dumps(run_once(scenario, d, processes, bag, figures)))
         raise SystemExit(0)
     raise SystemExit(main())

@@ -1,18 +1,13 @@
-# rosdep keys of auv-se3 that rosdistro does not define (its rosdep/python.yaml has no rosbags, mcap, dask,
-# distributed or pyarrow; numba: the planner's compiled kernels need the pinned PyPI release, not the
-# distribution's):
-# pure-Python packages from PyPI, named after rosdistro's convention for pip sources (python3-<name>-pip).
+# The rosdep keys of auv-se3 that rosdistro does not define: mcap, numba, distributed and pyarrow from PyPI,
+# named after rosdistro's convention for pip sources (python3-<name>-pip).  rosdistro's rosdep/python.yaml has
+# no mcap, dask, distributed or pyarrow key; it has python3-numba (the distribution's package), but the
+# planner's compiled kernels are tested with the PyPI release of requirements.lock; python3-rosbags-pip is
+# rosdistro's own (since June 2023, ros/rosdistro#37795), so it is not redefined here.
+# rosdep installs every -pip key unpinned (the newest release on PyPI, whatever requirements.lock says):
+# for the tested versions, `pip install -r requirements.lock` instead (or after).
 # Register once, then `rosdep install --from-paths src --ignore-src`:
 #   echo "yaml file://$PWD/rosdep/auv_se3.yaml" | sudo tee /etc/ros/rosdep/sources.list.d/50-auv-se3.list
 #   rosdep update
-# The versions are pinned in requirements.lock.
-python3-rosbags-pip:
-  debian:
-    pip:
-      packages: [rosbags]
-  ubuntu:
-    pip:
-      packages: [rosbags]
 python3-mcap-pip:
   debian:
     pip:

@@ -28,6 +28,8 @@ LAYERS = {'auv_msgs_py': 1, 'auv_sim': 2, 'auv_planner': 3, 'auv_controller': 4,
 
 # Python import name -> rosdep key, for what is neither a ROS package (import name = package name,
 # found in the ament index) nor one of ours.  The -pip keys are defined in rosdep/auv_se3.yaml.
+# -pip keys that rosdistro's rosdep/python.yaml defines itself (python3-rosbags-pip: ros/rosdistro#37795, 2023)
+ROSDISTRO_PIP_KEYS = {'python3-rosbags-pip'}
 ROSDEP_KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
                'matplotlib': 'python3-matplotlib', 'rosbags': 'python3-rosbags-pip', 'mcap': 'python3-mcap-pip',
                'numba': 'python3-numba-pip', 'distributed': 'python3-distributed-pip', 'pyarrow': 'python3-pyarrow-pip'}
@@ -178,11 +180,23 @@ def test_pip_keys_are_defined_in_the_projects_rosdep_file():
     lock = {line.split('==')[0].strip().lower() for line in (REPO / 'requirements.lock').read_text().splitlines()
             if '==' in line and not line.startswith('#')}
     for key in ROSDEP_KEYS.values():
-        if key.endswith('-pip'):
+        if key.endswith('-pip') and key not in ROSDISTRO_PIP_KEYS:
             packages = defined[key]['ubuntu']['pip']['packages']
             assert packages == defined[key]['debian']['pip']['packages'], key
             assert all(p.lower() in lock for p in packages), (key, packages)
-    assert set(defined) == {k for k in ROSDEP_KEYS.values() if k.endswith('-pip')}
+    assert set(defined) == {k for k in ROSDEP_KEYS.values() if k.endswith('-pip')} - ROSDISTRO_PIP_KEYS
+    text = (REPO / 'rosdep' / 'auv_se3.yaml').read_text()
+    for key in ROSDISTRO_PIP_KEYS:                      # said where they come from, not redefined
+        assert key in text and key not in defined, key
+    assert 'unpinned' in text and 'requirements.lock' in text
+
+
+def test_the_readme_names_the_project_rosdep_keys():
+    readme = (REPO / 'README.md').read_text()
+    line = next(ln for ln in readme.splitlines() if ln.startswith('rosdep install'))
+    for key in yaml.safe_load((REPO / 'rosdep' / 'auv_se3.yaml').read_text()):
+        assert key.split('-')[1] in line, (key, line)            # mcap, numba, distributed, pyarrow
+    assert 'unpinned' in line
 
 
 # ------------------------------------------------------------------------------------------------
