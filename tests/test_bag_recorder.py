@@ -176,6 +176,35 @@ def test_recorder_node_records_with_contract_qos_and_closes_cleanly(tmp_path, si
     assert qos[WRENCH_T]['reliability'] == 'reliable'
 
 
+def test_recorder_node_survives_a_volley_of_signals_and_closes_the_bag_once(tmp_path):
+    # issue 21, item 1: a second signal used to land in the bag writer's close (KeyboardInterrupt, exit -2, no
+    # MCAP footer, an empty metadata.yaml.tmp); now every one only sets the stop flag
+    out = tmp_path / 'bag'
+    proc = _start_recorder(out, 'mcap')
+    ros = _Ros()
+    try:
+        sent_w, sent_o = _publish_mission(ros, out, n=30)
+        time.sleep(0.5)
+        pid = int(subprocess.run(['pgrep', '-P', str(proc.pid)], capture_output=True, text=True).stdout.split()[0])
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGINT, signal.SIGTERM, signal.SIGINT, signal.SIGINT):
+            try:
+                os.kill(pid, sig)
+            except ProcessLookupError:
+                break                                 # already gone: the rest would hit nothing
+            time.sleep(0.02)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        ros.close()
+    assert proc.returncode == 0, err
+    assert 'Traceback' not in err and 'KeyboardInterrupt' not in err and 'recorder_node: stopped by SIGINT' in err
+    from mcap.reader import make_reader
+    (mcap_file,) = out.glob('*.mcap')
+    with open(mcap_file, 'rb') as f:
+        assert make_reader(f).get_summary() is not None          # the independent reader: summary and footer
+    assert not list(out.glob('*.tmp')) and bag_info(out).complete
+    _check_topics(out, sent_w, sent_o)
+
+
 def test_sigkill_keeps_data_written_before_the_last_flush(tmp_path):
     out = tmp_path / 'bag'
     proc = _start_recorder(out, 'mcap', flush=0.1)
