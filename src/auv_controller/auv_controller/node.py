@@ -38,6 +38,8 @@ dropped with a throttled warning and counted on ``/diagnostics``.  Odometry take
 ``/clock`` (when no lead can be judged) that turns out to lie in the future once the clock runs is
 forgotten, so it cannot make later odometry look old; the watchdog's silence is measured from the
 reception time when the stamp is ahead of it, so it never goes negative.
+After the sim's ``sim/end`` (the run ended) the node is idle and quiet (no watchdog, no waiting lines) until
+odometry stamped after the end arrives.
 An odometry message with the stamp just answered (a lockstep resend) gets the same answer again
 without running the core twice.  No non-finite number is ever published.
 """

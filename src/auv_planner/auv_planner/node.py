@@ -3,7 +3,9 @@
 A thin shell around :func:`auv_planner.planner.plan`:
 
 * plans from its parameters (start, goal, weights, actuation, steps, integrator, time law) at
-  start, and again on every goal: a ``goal_pose`` message (what RViz's "2D Goal Pose" tool sends), a
+  start, and again on every goal: a ``goal_pose`` message (what RViz's "2D Goal Pose" tool sends; subscribed
+  volatile and latched, ``topics.GOAL_POSE_LATCHED``, so a one-shot ``ros2 topic pub --once --qos-durability
+  transient_local`` that published before the planner matched it still arrives, once), a
   change of the ``goal_position`` / ``goal_rpy`` parameters, or a call of the ``~/replan`` service
   (``std_srvs/Trigger``: the current goal again).  A replan starts from the latest ``odom`` pose (a
   goal before any odometry plans from the ``start_*`` parameters); a goal in ``world_frame`` (NED) is

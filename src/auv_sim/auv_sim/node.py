@@ -21,6 +21,10 @@ A thin shell around :class:`auv_sim.plant.Plant` (CONVENTIONS.md, "Time"):
   seconds and publishes ``/diagnostics`` then too (``waiting_for``, ``waiting_s``, ``lockstep_timeout_s``,
   ``lockstep_timeouts``; WARN), since its diagnostics timer runs on the sim time that stands still.
 
+How the run ended goes out once on ``sim/end`` (latched: ``reason`` ``duration``, ``diverged`` or the signal
+that stopped the node early, with the end time); with ``exit_at_end`` the process then exits by itself
+(``run_node``: :meth:`SimNode.exit_status`), which ends a ``ros2 launch`` of the mission.
+
 Stamps are exact integers: ``t_k = clock_start + k dt`` in nanoseconds, so the controller can
 answer with the same stamp and the sim can match it without rounding.
 
