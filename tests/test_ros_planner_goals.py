@@ -91,3 +91,4 @@ def test_ten_one_shot_goals_from_fresh_processes_are_each_planned_once(ctx, tmp_
     text = log.read_text()
     assert [_planned(log, 10.0 + i) for i in range(10)] == [1] * 10, text[-4000:]     # each once
     assert _planned(log, 30.0) == 1 and 'Traceback' not in text
+    assert 'incompatible QoS' not in text, text[-3000:]          # the volatile publisher: no false alarm

@@ -232,8 +232,12 @@ class PlannerNode(ConfiguredNode):
         # goal_pose with the contract's QoS (RViz, a plain `ros2 topic pub`) and latched (a transient-local one-shot
         # publisher that published before this subscription matched it): topics.GOAL_POSE_LATCHED
         self._last_goal: tuple | None = None       # (what identifies the latest goal message, wall time)
-        for qos in (topics.GOAL_POSE.qos, topics.GOAL_POSE_LATCHED.profile):
-            self.create_subscription(topics.GOAL_POSE.type, topics.GOAL_POSE.name, self._on_goal, qos)
+        from rclpy.event_handler import SubscriptionEventCallbacks
+        self.create_subscription(topics.GOAL_POSE.type, topics.GOAL_POSE.name, self._on_goal, topics.GOAL_POSE.qos)
+        # a volatile publisher (RViz) cannot serve the latched subscription; the one above takes it: no warning
+        self.create_subscription(topics.GOAL_POSE.type, topics.GOAL_POSE.name, self._on_goal,
+                                 topics.GOAL_POSE_LATCHED.profile,
+                                 event_callbacks=SubscriptionEventCallbacks(incompatible_qos=lambda event: None))
         self.create_service(Trigger, REPLAN_SERVICE, self._on_replan)
         if self.p['reference_rate'] > 0.0:
             self.create_timer(1.0 / self.p['reference_rate'], self._stream_reference)
