@@ -59,7 +59,7 @@ RECORDER = MissionNode('recorder_node', 'auv_msgs_py', 'recorder_node', 'auv_msg
 # Who publishes each contract topic (auv_msgs_py.topics keys) in the mission: what the recorder must have
 # matched before the sim takes its first step (auv_bringup.mission), so the bag holds the run from its start.
 PUBLISHERS: dict[str, tuple[str, ...]] = {
-    'odom': ('sim_node',), 'sim_disturbance': ('sim_node',), 'clock': ('sim_node',),
+    'odom': ('sim_node',), 'sim_disturbance': ('sim_node',), 'clock': ('sim_node',), 'sim_end': ('sim_node',),
     'wrench': ('controller_node',), 'disturbance_estimate': ('controller_node',),
     'path': ('planner_node',), 'reference': ('planner_node',), 'twist_ref': ('planner_node',),
     'accel_ref': ('planner_node',), 'pose_ref': ('planner_node',),
@@ -199,7 +199,8 @@ def node_parameters(scenario, out_dir: str | Path, *, real_time_factor: float = 
                     clock_period: float | None = None) -> dict[str, dict]:
     """Every parameter the mission runners give each node of :data:`NODES` for ``scenario``:
     :func:`fixed_parameters`, then :func:`scenario_parameters`, then the runner's own (history in
-    memory, ``real_time_factor``, ``clock_period`` if given, and with ``log_files`` each node's log
+    memory, ``real_time_factor``, ``clock_period`` if given, the sim's ``exit_at_end`` off, and with
+    ``log_files`` each node's log
     in ``out_dir``: sim and controller ``.npz``, the planner's ``plan.json``, for multi-process runs)."""
     out = Path(out_dir)
     scen = scenario_parameters(scenario, out)
@@ -217,6 +218,7 @@ def node_parameters(scenario, out_dir: str | Path, *, real_time_factor: float = 
         params[node.name] = p
     sim = params['sim_node']
     sim['real_time_factor'] = float(real_time_factor)
+    sim['exit_at_end'] = False          # the runner reads the end on sim/end and stops the processes itself
     if clock_period is not None:
         sim['clock_period'] = float(clock_period)
     return params

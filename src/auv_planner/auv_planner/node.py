@@ -3,7 +3,9 @@
 A thin shell around :func:`auv_planner.planner.plan`:
 
 * plans from its parameters (start, goal, weights, actuation, steps, integrator, time law) at
-  start, and again on every goal: a ``goal_pose`` message (what RViz's "2D Goal Pose" tool sends), a
+  start, and again on every goal: a ``goal_pose`` message (what RViz's "2D Goal Pose" tool sends; subscribed
+  volatile and latched, ``topics.GOAL_POSE_LATCHED``, so a one-shot ``ros2 topic pub --once --qos-durability
+  transient_local`` that published before the planner matched it still arrives, once), a
   change of the ``goal_position`` / ``goal_rpy`` parameters, or a call of the ``~/replan`` service
   (``std_srvs/Trigger``: the current goal again).  A replan starts from the latest ``odom`` pose (a
   goal before any odometry plans from the ``start_*`` parameters); a goal in ``world_frame`` (NED) is
@@ -39,6 +41,11 @@ of the node clock) are dropped with a throttled warning and counted.
 
 from __future__ import annotations
 
+# First: a Ctrl-C or SIGTERM while the imports below load (a second or more) stops the node cleanly.
+from auv_msgs_py.stop_signals import catch_early  # isort: skip
+
+catch_early(__name__, 'planner_node')
+
 import math
 import threading
 import time
@@ -65,6 +72,7 @@ REPLAN_SERVICE = '~/replan'
 HANDOFF_PERIOD_S = 0.01     # wall seconds between checks for a finished plan
 MAX_REFERENCE_POINTS = 2e7    # points of one planner/reference (2 GB of poses): beyond, the plan is refused
 LOG_THROTTLE_S = 1.0        # wall seconds between two "planning goal" (or "dropped the plan") lines
+DUPLICATE_GOAL_S = 2.0      # wall s: the same goal message again within this is the second subscription's copy
 PATH_MARKER_PERIOD_NS = 5_000_000_000    # node time between repeats of the path and goal markers
 OUTPUT_SLICE = 2000         # points per slice of the plan's messages (deadline and cancel checked between)
 _ANGLE = 2 * math.pi
@@ -230,7 +238,15 @@ class PlannerNode(ConfiguredNode):
                                               topics.DIAGNOSTICS.qos)
         # Raw (serialised) odometry: only the latest is decoded, when a goal arrives (it runs every step).
         self.create_subscription(topics.ODOM.type, topics.ODOM.name, self._on_odom, topics.ODOM.qos, raw=True)
+        # goal_pose with the contract's QoS (RViz, a plain `ros2 topic pub`) and latched (a transient-local one-shot
+        # publisher that published before this subscription matched it): topics.GOAL_POSE_LATCHED
+        self._last_goal: tuple | None = None       # (what identifies the latest goal message, wall time)
+        from rclpy.event_handler import SubscriptionEventCallbacks
         self.create_subscription(topics.GOAL_POSE.type, topics.GOAL_POSE.name, self._on_goal, topics.GOAL_POSE.qos)
+        # a volatile publisher (RViz) cannot serve the latched subscription; the one above takes it: no warning
+        self.create_subscription(topics.GOAL_POSE.type, topics.GOAL_POSE.name, self._on_goal,
+                                 topics.GOAL_POSE_LATCHED.profile,
+                                 event_callbacks=SubscriptionEventCallbacks(incompatible_qos=lambda event: None))
         self.create_service(Trigger, REPLAN_SERVICE, self._on_replan)
         if self.p['reference_rate'] > 0.0:
             self.create_timer(1.0 / self.p['reference_rate'], self._stream_reference)
@@ -507,6 +523,14 @@ class PlannerNode(ConfiguredNode):
         return None if self._odom_pose is None else (self._odom_pose, self._odom_stamp_ns)
 
     def _on_goal(self, msg) -> None:
+        # A transient-local publisher reaches both goal subscriptions: its message comes twice, at once.
+        key = (msg.header.frame_id, msg.header.stamp.sec, msg.header.stamp.nanosec,
+               tuple(getattr(msg.pose.position, a) for a in 'xyz'),
+               tuple(getattr(msg.pose.orientation, a) for a in 'xyzw'))
+        now = time.monotonic()
+        if self._last_goal is not None and self._last_goal[0] == key and now - self._last_goal[1] < DUPLICATE_GOAL_S:
+            return
+        self._last_goal = (key, now)
         tol = conversions.GOAL_QUATERNION_TOLERANCE
         try:
             if msg.header.frame_id == self._enu_world_frame:
