@@ -559,3 +559,153 @@ def test_dry_run_and_scenario_of(tmp_path, capsys):
     assert cap.err.startswith('auv-mission --batch --scenario') and '--variant no-observer' in cap.err
     assert main([str(path), '--scenario-of', '20']) == 2
     assert np.isfinite(c.row(19)['disturbance_scale'])
+
+
+# -- the sampling streams (issue 23) ---------------------------------------------------------------------------
+
+STREAMS = {'name': 'streams', 'scenario': 'paper', 'duration': 3.0, 'samples': 400, 'seed': 11,
+           'sample': {'disturbance_scale': {'uniform': [0.5, 2.0]}, 'model_scale': {'loguniform': [0.8, 1.25]},
+                      'model_seed': {'integers': [0, 1000]}, 'variant': {'choice': ['full', 'no-observer']},
+                      'goal.xyz': {'uniform': [[-20, 20], [-10, 10], [0, 5]]}}}
+
+
+def _documented_stream(seed: int, axis: str, j: int) -> np.random.Generator:
+    """The module docstring's generator of draw ``j`` of ``axis``: ``SeedSequence([seed, crc32(axis), j])``
+    (numpy's default bit generator, PCG64)."""
+    import zlib
+    return np.random.default_rng(np.random.SeedSequence([seed, zlib.crc32(axis.encode()), j]))
+
+
+def test_each_sampled_axis_is_drawn_from_its_documented_stream():
+    c = campaign_from_dict(STREAMS)
+    for j in (0, 1, 7, 399):
+        row = c.row(j)
+        assert row['disturbance_scale'] == _documented_stream(11, 'disturbance_scale', j).uniform(0.5, 2.0)
+        u = _documented_stream(11, 'model_scale', j).uniform(math.log(0.8), math.log(1.25))
+        assert row['model_scale'] == math.exp(u)
+        assert row['model_seed'] == _documented_stream(11, 'model_seed', j).integers(0, 1000)
+        assert row['variant'] == ['full', 'no-observer'][_documented_stream(11, 'variant', j).integers(2)]
+        rng = _documented_stream(11, 'goal.xyz', j)           # the box: x, y, z from one stream, in order
+        assert row['goal_xyz'] == [rng.uniform(-20, 20), rng.uniform(-10, 10), rng.uniform(0, 5)]
+        assert row['seed'] == j                             # no seed axis: draw j has seed j
+
+
+def test_sampled_axes_are_independent_and_uniform():
+    """One stream per axis (and per draw): two sampled axes are uncorrelated, each is uniform on its
+    range, and consecutive draws of one axis are uncorrelated too.  (All axes from one stream gave
+    correlation 1 and passed every other test.)  The numbers are fixed by the seed; the bounds are
+    about 4 standard deviations of a correlation over 400 independent draws (1/sqrt(400) = 0.05)."""
+    from scipy import stats
+    c = campaign_from_dict(STREAMS)
+    rows = [c.row(j) for j in range(c.n_rows)]
+    d = np.array([r['disturbance_scale'] for r in rows])
+    m = np.log([r['model_scale'] for r in rows])
+    xyz = np.array([r['goal_xyz'] for r in rows])
+    s = np.array([r['model_seed'] for r in rows], dtype=float)
+    cols = {'disturbance_scale': d, 'log model_scale': m, 'goal x': xyz[:, 0], 'goal y': xyz[:, 1],
+            'goal z': xyz[:, 2], 'model_seed': s}
+    names = list(cols)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            r = np.corrcoef(cols[a], cols[b])[0, 1]
+            assert abs(r) < 0.2, (a, b, r)
+        assert abs(np.corrcoef(cols[a][:-1], cols[a][1:])[0, 1]) < 0.2, a
+    for x, lo, hi in ((d, 0.5, 2.0), (m, math.log(0.8), math.log(1.25)), (xyz[:, 0], -20, 20), (xyz[:, 2], 0, 5)):
+        assert lo <= x.min() and x.max() <= hi
+        assert stats.kstest((x - lo) / (hi - lo), 'uniform').pvalue > 1e-3
+    # choice: both values drawn, in about equal numbers (binomial 400 x 1/2: sd 10)
+    assert abs(sum(r['variant'] == 'full' for r in rows) - 200) < 40
+
+
+# -- resume, summary and bins (issue 21's survivors) -----------------------------------------------------------
+
+def _journal_records(out: Path) -> list[dict]:
+    return [json.loads(x) for x in (out / 'runs.jsonl').read_text().splitlines() if x.strip()]
+
+
+def test_a_repeated_run_in_the_journal_is_counted_and_tabled_once(tmp_path):
+    """A journal that holds a run twice (e.g. two sessions resumed into one folder at once) keeps the
+    run's first row: counted once, one row in the table."""
+    c = campaign_from_dict(SMALL)
+    out = tmp_path / 'out'
+    _local(out, c)
+    recs = _journal_records(out)
+    twice = dict(recs[1], final_position_error_m=123.0, status='error')
+    with open(out / 'runs.jsonl', 'a') as f:
+        f.write(json.dumps(twice) + '\n')
+    (out / 'runs.parquet').unlink()
+    with ResultStore(out, c) as st:
+        assert st.n_done == 4 and st.n_failed == 0
+        assert not st.add(twice)
+    rows = read_table(out).to_pylist()
+    assert sorted(r['run'] for r in rows) == [0, 1, 2, 3]
+    (row1,) = [r for r in rows if r['run'] == recs[1]['run']]
+    assert row1['final_position_error_m'] == recs[1]['final_position_error_m'] and row1['status'] == 'ok'
+
+
+def test_resume_runs_the_missing_rows_not_the_rows_after_the_first_n_done(tmp_path):
+    """Runs finish out of order (parallel workers): a killed campaign can hold runs 1 and 3 but not 0
+    and 2.  The resume runs exactly 0 and 2."""
+    c = campaign_from_dict(SMALL)
+    full = tmp_path / 'full'
+    _local(full, c)
+    whole = {r['run']: r for r in read_table(full).to_pylist()}
+    out = tmp_path / 'out'
+    _local(out, c, max_runs=1)                       # claims the folder (campaign.json) with run 0
+    kept = [r for r in _journal_records(full) if r['run'] in (1, 3)]
+    (out / 'runs.jsonl').write_text(''.join(json.dumps(r) + '\n' for r in kept))
+    (out / 'runs.parquet').unlink()
+    s = _local(out, c)
+    assert s['session']['runs'] == 2 and s['done'] == 4
+    rows = read_table(out).to_pylist()
+    assert sorted(r['run'] for r in rows) == [0, 1, 2, 3]
+    for r in rows:
+        for k in ('final_position_error_m', 'max_position_error_m', 'disturbance_scale', 'variant', 'status'):
+            assert r[k] == whole[r['run']][k], (r['run'], k)
+
+
+def _table(c, recs):
+    """A results table of ``c`` holding ``recs`` (the given columns; the others null)."""
+    import pyarrow as pa
+
+    from auv_bringup.campaign_store import arrow_schema
+    schema = arrow_schema(c)
+    return pa.Table.from_pylist([{k: r.get(k) for k in schema.names} for r in recs], schema=schema)
+
+
+def test_success_is_judged_on_the_final_error_and_a_failed_run_is_no_success():
+    from auv_bringup.campaign_report import summarise
+    c = campaign_from_dict(dict(SMALL, success_threshold_m=0.3))
+    recs = [  # final error decides; the manoeuvre's max error does not
+        {'run': 0, 'variant': 'full', 'status': 'ok', 'final_position_error_m': 0.1, 'max_position_error_m': 2.0},
+        {'run': 1, 'variant': 'full', 'status': 'ok', 'final_position_error_m': 0.3, 'max_position_error_m': 0.9},
+        {'run': 2, 'variant': 'full', 'status': 'ok', 'final_position_error_m': 0.5, 'max_position_error_m': 0.1},
+        {'run': 3, 'variant': 'no-observer', 'status': 'diverged', 'final_position_error_m': None,
+         'max_position_error_m': None},
+    ]
+    for r in recs:
+        r['disturbance_scale'] = 1.0
+    s = summarise(c, _table(c, recs))
+    assert s['variants']['full']['success_rate'] == 2 / 3 and s['success_rate'] == 2 / 4
+    assert s['variants']['no-observer']['success_rate'] == 0.0 and s['status']['diverged'] == 1
+    assert s['variants']['full']['final_position_error_m']['max'] == 0.5
+
+
+def test_success_against_disturbance_bins_count_every_run_the_largest_scale_included():
+    """More than 12 distinct scales: 6 equal-width bins, the last one closed (the largest scale is in
+    it), every run in exactly one bin."""
+    from auv_bringup.campaign_report import disturbance_bins, summarise
+    c = campaign_from_dict(SMALL)
+    scales = np.linspace(0.5, 2.0, 25)
+    recs = [{'run': i, 'variant': 'full', 'status': 'ok', 'disturbance_scale': float(x),
+             'final_position_error_m': 0.1 if x >= 1.9 else 1.0} for i, x in enumerate(scales)]
+    bins = disturbance_bins(scales)
+    assert len(bins) == 6 and bins[0][0] == 0.5 and bins[-1][1] == 2.0
+    curve = summarise(c, _table(c, recs))['success_vs_disturbance_scale']
+    runs = curve['variants']['full']['runs']
+    assert sum(runs) == 25 and runs[-1] == 5        # 1.75, 1.8125, 1.875, 1.9375, 2.0
+    assert curve['variants']['full']['success_rate'][-1] == 2 / 5     # 1.9375 and 2.0
+    # a few distinct values: one bin each
+    few = [dict(r, disturbance_scale=[0.5, 1.0, 2.0][i % 3]) for i, r in enumerate(recs)]
+    curve = summarise(c, _table(c, few))['success_vs_disturbance_scale']
+    assert curve['bins'] == [[0.5, 0.5], [1.0, 1.0], [2.0, 2.0]] and sum(curve['variants']['full']['runs']) == 25
