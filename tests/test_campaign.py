@@ -451,8 +451,36 @@ def _stop(p: subprocess.Popen) -> None:
             p.wait(timeout=10)
 
 
+def test_a_batch_plan_does_not_depend_on_when_the_planner_kernels_were_loaded(monkeypatch):
+    """A fresh process (a Dask worker, ``auv-mission --batch``) whose compiled kernels take longer to load
+    than the planner waits for them (1 s, under load) planned on the numpy path, which agrees only to
+    round-off: a remote campaign row differed from the local one by 4e-29 in ``tau_unactuated_peak``.
+    ``batch.make_plan`` waits for the kernels, so the plan is the same bits wherever it is made."""
+    import threading
+
+    from auv_bringup.batch import make_plan
+    from auv_bringup.scenarios import load_scenario
+    from auv_planner import kernels
+    if not kernels.AVAILABLE:
+        pytest.skip('numba not installed: every plan takes the numpy path')
+    assert kernels.ready(wait=600)
+    sc = load_scenario('paper')
+    ref = make_plan(sc)
+    real_warm_up = kernels.warm_up
+    monkeypatch.setattr(kernels, '_READY', threading.Event())      # as in a process that has just started
+    monkeypatch.setattr(kernels, '_THREAD', None)
+    monkeypatch.setattr(kernels, 'warm_up', lambda: (time.sleep(2.0), real_warm_up()))
+    p = make_plan(sc)
+    assert np.array_equal(p.costate0, ref.costate0)
+    assert p.trajectory.tau_unactuated_peak.tolist() == ref.trajectory.tau_unactuated_peak.tolist()
+    assert kernels.ready()
+
+
 @pytest.mark.slow
 def test_a_campaign_on_an_existing_dask_cluster_gives_the_local_results(tmp_path):
+    """The remote rows are the local ones bit for bit (wall times aside): every run is a pure function of
+    its row, on the same machine, and its plan is made by the compiled kernels in every process (the
+    test above)."""
     port = _free_port()
     addr = f'tcp://127.0.0.1:{port}'
     sched = subprocess.Popen([str(BIN / 'dask'), 'scheduler', '--host', '127.0.0.1', '--port', str(port),

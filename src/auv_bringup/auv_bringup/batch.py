@@ -110,8 +110,14 @@ def make_plan(scenario: Scenario, planner_overrides: dict | None = None):
     """Plan the scenario's manoeuvre with its own model instance; returns the planner's ``Plan``.
 
     The time law is computed against ``limit_fraction`` x the actuator limits (module docstring).
+    The plan waits for the planner's compiled kernels (a warm cache loads in ~0.3 s): the numpy path
+    the planner takes until they are loaded agrees with them only to round-off (1e-25 in the costate),
+    and a run must give the same bits wherever it runs (a campaign's workers, ``auv-mission --batch``).
     """
+    from auv_planner import kernels
     from auv_planner.planner import PlanningError, plan
+    if kernels.AVAILABLE and not kernels.ready():
+        kernels.wait_compiled()          # the first call started loading them; a kernel that fails leaves numpy
     pl = dict(scenario.planner, **(planner_overrides or {}))
     vehicle = load_vehicle(scenario.vehicle or None, scenario.actuation)
     weights = pl['weights'] if isinstance(pl['weights'], str) else tuple(pl['weights'])
