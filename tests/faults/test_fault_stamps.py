@@ -69,6 +69,34 @@ def test_future_odometry_is_dropped_and_the_loop_goes_on(ctx):
         world.destroy_node()
 
 
+def test_the_controllers_stamp_lead_is_in_seconds_at_the_boundary(ctx):
+    """With ``max_stamp_lead`` 1 s, odometry 1.1 s ahead of the node clock is dropped, 0.9 s and exactly
+    1 s ahead are answered (the limit in milliseconds for seconds dropped them too, and a mission still
+    reached its goal)."""
+    ctl, world, ex = _controller(ctx, watchdog_timeout=5.0, max_stamp_lead=1.0)
+    try:
+        for k in range(5):
+            world.tick(T0 + k * DT)
+            assert spin_until(ex, lambda k=k: world.answers(T0 + k * DT), 5.0)
+        now = T0 + 4 * DT                               # the node clock: /clock stays here
+        assert ctl.get_clock().now().nanoseconds == now and ctl.drops.total == 0
+        for lead_s, taken in ((1.1, False), (0.9, True), (1.0, True)):
+            stamp = now + int(round(lead_s * 1e9))
+            world.odom.publish(conversions.odometry_from_state(np.eye(4), np.zeros(6),
+                                                               conversions.time_from_ns(stamp), WORLD, BODY))
+            if taken:
+                assert spin_until(ex, lambda s=stamp: world.answers(s), 5.0), f'{lead_s} s ahead was not answered'
+            else:
+                assert spin_until(ex, lambda: ctl.drops.total == 1, 5.0), f'{lead_s} s ahead was not dropped'
+                spin_until(ex, lambda: False, 0.1)
+                assert not world.answers(stamp)
+        assert ctl.drops.total == 1
+    finally:
+        ex.shutdown()
+        ctl.destroy_node()
+        world.destroy_node()
+
+
 def test_future_odometry_before_the_first_clock_does_not_stall_the_loop(ctx):
     """Before any /clock the lead cannot be judged; once the clock runs, a stamp that was taken from the
     future is forgotten and the next good odometry is answered."""
@@ -139,6 +167,10 @@ def test_planner_replans_from_the_latest_good_odometry_not_a_future_one(ctx):
         g2[0, 3] = 2.0
         latest = feed(g2, T0 + DT)
         assert latest[1] == T0 + DT and latest[0][0, 3] == 2.0
+        # the boundary of the default max_stamp_lead, 1 s: 1.1 s ahead dropped, 0.9 s ahead taken
+        assert planner.p['max_stamp_lead'] == 1.0
+        assert feed(far, T0 + 1_100_000_000)[1] == T0 + DT and planner.drops.total == 2
+        assert feed(g1, T0 + 900_000_000)[1] == T0 + 900_000_000 and planner.drops.total == 2
     finally:
         ex.shutdown()
         planner.destroy_node()
