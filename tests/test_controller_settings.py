@@ -148,3 +148,37 @@ def test_scenario_settings_reach_the_node_as_typed_parameters_once(tmp_path):
         assert np.array_equal(pose(pl['goal_position'], pl['goal_rpy']), sc.gd), sc.name
         assert np.array_equal(pose(sim['initial_position'], sim['initial_rpy']), sc.g0), sc.name
     assert ctl['K0'] == [3.0] * 6 and ctl['los.hold_mode'] == 'shuttle'
+
+
+@pytest.mark.parametrize('rate', [-1.0, -0.25, 0.0, 0.25, 1.0])
+def test_station_yaw_rate_takes_both_turn_directions_up_to_one_rad_per_s(rate):
+    """The heading may turn either way (the sign is the direction, StationKeeping's docstring); beyond
+    1 rad/s is refused by name."""
+    from auv_controller.core import ControllerCore
+    from auv_sim.vehicle import load_vehicle
+    cfg = ControllerConfig(station_params={'yaw_rate': rate})
+    assert settings_from_config(cfg)['station.yaw_rate'] == rate
+    back = config_from_settings(settings_from_config(cfg))
+    veh = load_vehicle(None, 'underactuated')
+    traj = type('Hold', (), {'T_f': 0.0, 'sample': lambda self, t: (np.eye(4), np.zeros(6), np.zeros(6))})()
+    core = ControllerCore(traj, veh.model, veh.limits, back, actuation='underactuated')
+    assert core.station.yaw_rate == rate and core.station.spin == rate
+
+
+@pytest.mark.parametrize('rate', [-1.01, 1.01])
+def test_station_yaw_rate_beyond_one_rad_per_s_is_refused(rate):
+    with pytest.raises(ConfigError, match=r'station\.yaw_rate'):
+        settings_from_config(ControllerConfig(station_params={'yaw_rate': rate}))
+
+
+@pytest.mark.parametrize('name', ['los.psi_max', 'los.theta_max', 'los.trim_max', 'los.trim_reverse_max'])
+def test_angle_settings_stop_short_of_a_right_angle(name):
+    """pi/2 itself is refused (the crab bound tan(psi_max) and the LOS angles degenerate there); the float
+    just below it is taken."""
+    import math
+    law, key = name.split('.')
+    below = math.nextafter(math.pi / 2, 0.0)
+    cfg = ControllerConfig(guidance_params={law: {key: below}})
+    assert settings_from_config(cfg)[name] == below
+    with pytest.raises(ConfigError, match=rf'{name}: must be below pi/2 \(got {math.pi / 2!r}\)'):
+        settings_from_config(ControllerConfig(guidance_params={law: {key: math.pi / 2}}))

@@ -40,6 +40,20 @@ def test_bounded_buffer_keeps_the_latest_rows_and_constant_memory():
     assert g.shape == (len(k), 4, 4) and np.array_equal(g[:, 0, 0], k.astype(float))
 
 
+@pytest.mark.parametrize('chunk_rows,max_rows', [(16, 48), (16, 40), (16, 16), (16, 1), (1, 5), (7, 50)])
+def test_bounded_buffer_holds_the_fewest_whole_chunks_that_cover_max_rows(chunk_rows, max_rows):
+    """Exactly ceil(max_rows / chunk_rows) full chunks and the one being filled: never fewer than the latest
+    max_rows rows, never a chunk more (a multiple of chunk_rows is the boundary)."""
+    h = History(COLUMNS, chunk_rows=chunk_rows, max_rows=max_rows)
+    full = -(-max_rows // chunk_rows)
+    for n in range(1, 12 * chunk_rows + max_rows):
+        h.append(**next(_rows(1, start=n - 1)))
+        kept = min(n, full * chunk_rows + n % chunk_rows)
+        assert len(h) == kept, (n, len(h), kept)
+        assert len(h) >= min(n, max_rows) and h.total_rows == n and h.dropped_rows == n - kept
+    assert np.array_equal(h.column('k'), np.arange(n - len(h), n))
+
+
 def test_spilled_history_holds_one_chunk_and_reads_back_everything(tmp_path):
     h = History(COLUMNS, chunk_rows=32, spill_dir=tmp_path / 'parts')
     _fill(h, 1000)

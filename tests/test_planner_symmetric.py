@@ -204,3 +204,36 @@ def test_exactly_symmetric_goal_with_rkmk4_given_says_why():
     from auv_planner.planner import PlanningError
     with pytest.raises(PlanningError, match='symmetric about body x'):
         plan(None, _pose([0, 0, 0], [90, 0, 0]), integrator='rkmk4', steps=128, time_law=None)
+
+
+def test_orbit_seeds_are_the_closed_form_stationary_points_of_the_first_order_change():
+    """dJ(a) = 2 <mu_a(1), delta> = c0 + A cos a + B sin a over the rotations a about x: the two seeds sit
+    at its minimum and maximum, checked against a dense grid of a, for a delta whose x parts (surge and
+    roll, unchanged by the rotation) make the mean c0 large."""
+    from auv_planner.symmetric import Solution
+    rng = np.random.default_rng(3)
+    D0 = _pose([10, 0, 0], [30, 0, 0])
+    K = 4
+    joints = np.array([_pose(rng.normal(size=3), rng.normal(size=3) * 20) for _ in range(K + 1)])
+    grid = np.linspace(0.0, 2 * np.pi, 20001)
+    for _ in range(5):
+        m = rng.normal(size=6) * np.array([5.0, 1.0, 1.0, 5.0, 1.0, 1.0])
+        delta = rng.normal(size=6) * 0.01
+        delta[[0, 3]] *= 50.0
+        D = D0 @ se3.exp(delta)
+        sol = Solution('s', m, joints, 100.0, 0.0, True, np.linspace(0, 1, K + 1), 8, 'split4', 1)
+        names, ms, Gs = orbit_seeds(sol, D0, D)
+        assert names == ['s-orbit-min', 's-orbit-max'] and ms.shape == (2, 6) and Gs.shape == (2, K + 1, 4, 4)
+        assert np.array_equal(Gs[:, 0], np.tile(np.eye(4), (2, 1, 1))) and np.array_equal(Gs[:, -1], [D, D])
+        mu1 = se3.Ad(D0).T @ m                    # the terminal costate; rotated about x over the grid
+        c, s = np.cos(grid), np.sin(grid)
+        v = np.stack([np.full_like(grid, mu1[0]), c * mu1[1] - s * mu1[2], s * mu1[1] + c * mu1[2]])
+        w = np.stack([np.full_like(grid, mu1[3]), c * mu1[4] - s * mu1[5], s * mu1[4] + c * mu1[5]])
+        f = 2.0 * (delta[:3] @ v + delta[3:] @ w)
+        assert abs(f.mean()) > 0.5 * (f.max() - f.min())           # c0 is not negligible here
+        seeds = [2.0 * float((se3.Ad(D0).T @ x) @ delta) for x in ms]
+        tol = 1e-6 * (f.max() - f.min())
+        assert abs(seeds[0] - f.min()) <= tol and abs(seeds[1] - f.max()) <= tol
+        # the seeds are the extremal rotated about x: the orbit invariants are kept
+        for x in ms:
+            assert abs(np.hypot(x[1], x[2]) - np.hypot(m[1], m[2])) < 1e-12 and x[0] == m[0] and x[3] == m[3]

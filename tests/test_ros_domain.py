@@ -38,6 +38,17 @@ def test_claims_are_exclusive_and_name_the_holder():
     assert isolation_environment(7, localhost=False) == {'ROS_DOMAIN_ID': '7'}
 
 
+@pytest.mark.parametrize('domain', [0, 232])
+def test_the_ends_of_the_ros_domain_range_can_be_claimed(domain):
+    """0 and 232 are valid ROS domain ids (MAX_DOMAIN_ID): a claim of either is not refused as out of
+    range (another process of this machine may hold it: then it is in use, which is no range error)."""
+    try:
+        with claim_domain_id(domain, holder='test ends') as c:
+            assert c.domain_id == domain and c.held
+    except DomainInUse:
+        pass
+
+
 def _start(out, *extra, duration=6.0, rtf=2.0):
     return subprocess.Popen([*MISSION, '--out', str(out), '--duration', str(duration), '--real-time-factor', str(rtf),
                              '--json', *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

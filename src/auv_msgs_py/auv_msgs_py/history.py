@@ -36,8 +36,10 @@ class History:
     ----------
     columns : name -> ``(shape, dtype)`` of one row (``((4, 4), float)``; ``((), np.int64)`` for a scalar).
     chunk_rows : rows per in-memory chunk.
-    max_rows : without ``spill_dir``, keep at most about this many rows (whole chunks; ``None``: no
-        limit, for a run whose length is bounded by other means, e.g. a mission's ``duration``).
+    max_rows : without ``spill_dir``, keep at most about this many rows (whole chunks: the fewest full
+        chunks that hold ``max_rows`` rows, ``ceil(max_rows / chunk_rows)``, plus the one being filled,
+        so the latest ``max_rows`` rows are always there; ``None``: no limit, for a run whose length is
+        bounded by other means, e.g. a mission's ``duration``).
     spill_dir : a folder for the full chunks (created; removed by :meth:`discard`).
     """
 
