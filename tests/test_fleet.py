@@ -199,6 +199,10 @@ def test_a_diverging_run_and_a_plan_failure_in_a_stack_leave_the_others_alone():
     sca = [run_row(c, r, p) for r, p in zip(rows, plans)]
     assert [r['status'] for r in vec] == [r['status'] for r in sca] == ['ok', 'diverged', 'ok']
     assert 'finite' in vec[1]['reason'] and vec[1].get('final_position_error_m') is None
+    # labelled by the check that caught it first, the state at the first control step after the blow-up (as
+    # the scalar loop's core refuses it); the later checks of the diverged lane do not relabel it
+    first = 'ValueError: controller step needs a finite pose (4, 4) and twist (6,)'
+    assert sca[1]['reason'].startswith(first) and vec[1]['reason'] == first + ' (non-finite state at t = 0.05 s)'
     for j in (0, 2):
         assert vec[j]['final_position_error_m'] == sca[j]['final_position_error_m']
     failed = run_fleet(c, rows[:1], [PlanFailure('PlanningError: no start converged')])
@@ -211,3 +215,61 @@ def test_unsupported_campaigns_say_why():
     c = campaign_from_dict(dict(body, grid={'controller.hold': ['guidance'], 'controller.los.hold_mode': ['shuttle']}))
     assert 'shuttle' in unsupported(c)
     assert unsupported(campaign_from_dict({'name': 'ok', 'scenario': 'paper', 'duration': 2.0})) is None
+
+
+def _hold_stack(vehicle, d0s, pitch=-0.8, **station):
+    """A stack of cores holding the goal (hover, no blend), each observer starting at its ``d0`` (so the
+    first step's estimate is ``d0``), the vehicle at the goal at rest, pitched nose down by ``pitch``."""
+    from auv_controller.core import ControllerConfig, ControllerCore
+    from auv_controller.fleet import ControllerStack
+    from auv_sim.fleet import ModelStack
+    from auv_sim.vehicle import load_vehicle
+    veh = load_vehicle(vehicle, 'underactuated')
+    cfg = ControllerConfig.from_yaml().merged({'station_params': dict({'mode': 'hover', 'blend_time': 0.0},
+                                                                      **station)})
+    hold = type('Hold', (), {'T_f': 0.0, 'sample': lambda self, t: (np.eye(4), np.zeros(6), np.zeros(6))})()
+    cores = [ControllerCore(hold, veh.model, veh.limits, cfg) for _ in d0s]
+    for core, d0 in zip(cores, d0s):
+        core.observer.reset(d0=np.asarray(d0, dtype=float))
+    stack = ControllerStack(cores, ModelStack([veh.model] * len(cores)))
+    n = len(cores)
+    g = np.tile(np.eye(4), (n, 1, 1))
+    c, s = np.cos(pitch), np.sin(pitch)
+    g[:, :3, :3] = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
+    g[:, :3, 3] = (20.0, 0.0, 0.0)
+    z = np.zeros((n, 6))
+    tau, _, _, d_hat, V_ref = stack.step(0.0, g, z, g.copy(), z, z, z)
+    assert np.array_equal(d_hat, np.asarray(d0s, dtype=float))
+    return cores[0].station, g, V_ref
+
+
+def test_vectorised_hover_of_a_roll_neutral_vehicle_balances_sway_with_the_heel():
+    """The paper's vehicle (z_G = 0) has no righting moment: the hover asks for the heel whose buoyancy
+    balances the sway estimate, k_y,d = -d_Y / (W - B) (1/7 for the paper's 1 N; the other way for -1 N),
+    and k_z,d = -d_Z / (W - B) = 5/7 for the heave; the tilt loop turns the down vector k = (k_x, k_y, k_z)
+    towards them: q_ref = k_R (k_z,d - k_z) / k_x, r_ref = -k_R (k_y,d - k_y) / k_x (no spin).  Hand
+    computed at rest at the goal, where the position loop and the hydrodynamic forces ask for nothing."""
+    d0s = [[1.0, 1.0, 5.0, 0.0, 0.0, 0.0], [1.0, -1.0, 5.0, 0.0, 0.0, 0.0], [0.0, 0.0, 5.0, 0.0, 0.0, 0.0]]
+    from auv_msgs_py.paths import config_file
+    st, g, V_ref = _hold_stack(config_file('auv_sim', 'remus100_paper.yaml'), d0s)
+    assert st.roll_neutral and st.delta == -7.0
+    kx, ky, kz = g[0, 2, :3]
+    for d0, V in zip(d0s, V_ref):
+        ky_d, kz_d = -d0[1] / st.delta, -d0[2] / st.delta
+        assert V[0] == 0.0 and V[1:4].tolist() == [0.0, 0.0, 0.0]
+        assert V[4] == pytest.approx(st.k_R * (kz_d - kz) / kx, rel=1e-12, abs=1e-15)
+        assert V[5] == pytest.approx(-st.k_R * (ky_d - ky) / kx, rel=1e-12, abs=1e-15)
+    assert V_ref[0, 5] < 0.0 < V_ref[1, 5] and V_ref[2, 5] == 0.0
+
+
+def test_vectorised_hover_of_a_roll_stable_vehicle_spins_instead():
+    """Prestero's REMUS (z_G > 0): the righting moment keeps the heel, so the sway estimate asks for no
+    heel; the heading turns at yaw_rate about the vertical, omega = yaw_rate k (q_ref = yaw_rate k_y + ...,
+    r_ref = yaw_rate k_z)."""
+    d0s = [[1.0, 1.0, 5.0, 0.0, 0.0, 0.0], [1.0, -1.0, 5.0, 0.0, 0.0, 0.0]]
+    st, g, V_ref = _hold_stack(None, d0s, yaw_rate=0.25)
+    assert not st.roll_neutral
+    kx, ky, kz = g[0, 2, :3]
+    for V in V_ref:
+        assert V[4] == pytest.approx(0.25 * ky + st.k_R * (5.0 / 7.0 - kz) / kx, rel=1e-12)
+        assert V[5] == pytest.approx(0.25 * kz, rel=1e-12)
