@@ -273,3 +273,69 @@ def test_vectorised_hover_of_a_roll_stable_vehicle_spins_instead():
     for V in V_ref:
         assert V[4] == pytest.approx(0.25 * ky + st.k_R * (5.0 / 7.0 - kz) / kx, rel=1e-12)
         assert V[5] == pytest.approx(0.25 * kz, rel=1e-12)
+
+
+class _Paused:
+    """A plan's reference that stops at ``t1`` (the goal of the moment held at rest) and goes on at ``t2``."""
+
+    def __init__(self, traj, t1, t2):
+        self.traj, self.t1, self.t2 = traj, t1, t2
+        self.T_f = traj.T_f + (t2 - t1)
+
+    def sample(self, t):
+        if t < self.t1:
+            return self.traj.sample(t)
+        if t < self.t2:
+            return self.traj.sample(self.t1)[0], np.zeros(6), np.zeros(6)
+        return self.traj.sample(t - (self.t2 - self.t1))
+
+
+def test_a_run_that_rests_then_moves_on_resumes_as_the_scalar_core_does():
+    """Run 0's reference pauses long enough for the station keeper to rest (the tracking law not stepped),
+    then moves on; run 1 never stops.  While a run rests, no state of its tracking law moves (the crab
+    warm start, advanced for every run instead of the stepped ones, survived every campaign test: a
+    campaign's plan never moves again after T_f); on resuming, each run is the scalar core's."""
+    from auv_bringup.batch import controller_config
+    from auv_bringup.scenarios import load_scenario
+    from auv_controller.core import ControllerCore
+    from auv_controller.fleet import ControllerStack
+    from auv_sim.disturbances import DisturbanceConfig, Disturbances
+    from auv_sim.fleet import ModelStack
+    from auv_sim.plant import Plant
+    from auv_sim.vehicle import load_vehicle
+    sc = load_scenario('paper')
+    c = campaign_from_dict({'name': 'p', 'scenario': 'paper', 'duration': 1.0})
+    from auv_planner.reference import PrecomputedTrajectory
+    traj = PrecomputedTrajectory(plan_for(c, c.row(0)).trajectory, sc.control_dt, int(round(15.0 / sc.control_dt)))
+    cfg = controller_config(sc, 'full').merged({'station_params': {'blend_time': 2.0}})     # rests 2 s after
+    veh = load_vehicle(None, 'underactuated')
+    dt, ratio = sc.control_dt, sc.control_ratio
+    refs = [_Paused(traj, 5.0, 10.0), _Paused(traj, 1e9, 1e9)]
+    cores = [ControllerCore(r, veh.model, veh.limits, cfg) for r in refs]
+    stack = ControllerStack([ControllerCore(r, veh.model, veh.limits, cfg) for r in refs],
+                            ModelStack([veh.model] * 2))
+    plants = [Plant(veh.model, veh.limits, Disturbances(DisturbanceConfig.preset('paper'), seed=s, dt=sc.plant_dt),
+                    dt=sc.plant_dt) for s in (0, 1)]
+    resting, worst = [], 0.0
+    for k in range(int(round(14.0 / dt))):
+        t = k * dt
+        g = np.array([p.g for p in plants])
+        nu = np.array([p.nu for p in plants])
+        samples = [r.sample(t) for r in refs]
+        G_s, V_s, Vd_s = (np.array([s[i] for s in samples]) for i in range(3))
+        V_next = np.array([r.sample(t + dt)[1] for r in refs])
+        crab_before = (stack.los.v.copy(), stack.los.w.copy())
+        tau, _, _, _, V_ref = stack.step(t, g, nu, G_s, V_s, Vd_s, V_next)
+        rest0 = bool(stack.station.active[0] and stack.station.blend(t)[0] >= 1.0) and not V_s[0].any()
+        if rest0:
+            resting.append(t)
+            assert stack.los.v[0] == crab_before[0][0] and stack.los.w[0] == crab_before[1][0], t
+        for j, (core, plant) in enumerate(zip(cores, plants)):
+            out = core.step(t, g[j], nu[j])
+            worst = max(worst, float(np.abs(out.V_ref - V_ref[j]).max()), float(np.abs(out.tau - tau[j]).max()))
+            assert np.allclose(out.V_ref, V_ref[j], rtol=1e-12, atol=1e-12), (j, t)
+            assert np.allclose(out.tau, tau[j], rtol=1e-12, atol=1e-12), (j, t)
+            for _ in range(ratio):
+                plant.step(out.tau)
+    assert resting and resting[0] < 8.0 and resting[-1] > 9.0          # run 0 rested, then moved on
+    assert worst <= 1e-12
