@@ -737,3 +737,15 @@ def test_success_against_disturbance_bins_count_every_run_the_largest_scale_incl
     few = [dict(r, disturbance_scale=[0.5, 1.0, 2.0][i % 3]) for i, r in enumerate(recs)]
     curve = summarise(c, _table(c, few))['success_vs_disturbance_scale']
     assert curve['bins'] == [[0.5, 0.5], [1.0, 1.0], [2.0, 2.0]] and sum(curve['variants']['full']['runs']) == 25
+
+
+def test_samples_without_sampled_axes_are_seeds_0_to_n_minus_1():
+    """``samples: N`` alone repeats the base scenario over disturbance seeds 0..N-1 (module docstring), crossed
+    with the grid; a single sample keeps the scenario's own seed."""
+    grid = {'variant': ['full', 'no-observer']}
+    c = campaign_from_dict({'name': 's', 'scenario': 'paper', 'samples': 3, 'grid': grid})
+    assert [(r['seed'], r['variant']) for r in c.rows()] == [(0, 'full'), (0, 'no-observer'), (1, 'full'),
+                                                             (1, 'no-observer'), (2, 'full'), (2, 'no-observer')]
+    base = campaign_from_dict({'name': 's', 'scenario': 'paper'}).base.seed
+    one = campaign_from_dict({'name': 's', 'scenario': 'paper', 'grid': grid})
+    assert [r['seed'] for r in one.rows()] == [base, base]
