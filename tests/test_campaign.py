@@ -265,9 +265,12 @@ def test_a_diverging_run_and_a_failed_plan_are_rows(tmp_path):
     body = {'name': 'fail', 'scenario': 'base.yaml', 'duration': 2.0,
             'grid': {'goal.rpy_deg': [[0.0, 0.0, 0.0], [30.0, 0.0, 0.0]], 'disturbance_scale': [1.0, 1e6]}}
     c = load_campaign(write_campaign(tmp_path, body))
-    summary = _local(tmp_path / 'out', c, figures=True)
+    import io
+    progress = io.StringIO()
+    summary = _local(tmp_path / 'out', c, figures=True, progress=True, stream=progress)
     recs = sorted(read_table(tmp_path / 'out').to_pylist(), key=lambda r: r['run'])
     assert [r['status'] for r in recs] == ['ok', 'diverged', 'plan_failed', 'plan_failed']
+    assert progress.getvalue().splitlines()[-1].startswith('auv-campaign: 4/4 runs, 3 failed,')   # the failures counted
     assert 'symmetric about body x' in recs[2]['reason'] and recs[2]['reason'] == recs[3]['reason']
     assert 'finite' in recs[1]['reason']
     for r in recs[1:]:
