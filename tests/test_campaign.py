@@ -752,3 +752,40 @@ def test_samples_without_sampled_axes_are_seeds_0_to_n_minus_1():
     base = campaign_from_dict({'name': 's', 'scenario': 'paper'}).base.seed
     one = campaign_from_dict({'name': 's', 'scenario': 'paper', 'grid': grid})
     assert [r['seed'] for r in one.rows()] == [base, base]
+
+
+@pytest.mark.parametrize('k,n', [(8, 10), (0, 10), (10, 10), (1, 3), (57, 400)])
+def test_wilson_interval_against_scipy(k, n):
+    """The 95 % Wilson score interval (Wilson 1927) against scipy's ``binomtest(k, n).proportion_ci(method=
+    'wilson')`` (its z = 1.959964 against our 1.96: agreement to 1e-4)."""
+    from scipy.stats import binomtest
+
+    from auv_bringup.campaign_report import wilson_interval
+    ref = binomtest(k, n).proportion_ci(confidence_level=0.95, method='wilson')
+    lo, hi = wilson_interval(k, n)
+    assert lo == pytest.approx(ref.low, abs=1e-4) and hi == pytest.approx(ref.high, abs=1e-4)
+    assert wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def test_disturbance_bins_one_per_value_up_to_twelve_values():
+    from auv_bringup.campaign_report import disturbance_bins
+    twelve = np.linspace(0.5, 2.0, 12)
+    assert disturbance_bins(np.concatenate([twelve, twelve, [np.nan]])) == [(float(v), float(v)) for v in twelve]
+    bins = disturbance_bins(np.linspace(0.5, 2.0, 13))
+    assert len(bins) == 6 and bins[0] == (0.5, 0.75) and bins[-1] == (1.75, 2.0)
+
+
+def test_the_worst_runs_are_the_failures_then_the_largest_final_errors(tmp_path):
+    import pyarrow.parquet as pq
+
+    from auv_bringup.campaign_report import write_report
+    c = campaign_from_dict(dict(SMALL, worst=3))
+    errors = {0: 0.2, 1: 0.9, 2: None, 3: 0.5}
+    recs = [{'run': i, 'variant': c.row(i)['variant'], 'status': 'ok' if e is not None else 'diverged',
+             'reason': '' if e is not None else 'FloatingPointError: x', 'final_position_error_m': e,
+             'disturbance_scale': c.row(i)['disturbance_scale']} for i, e in errors.items()]
+    pq.write_table(_table(c, recs), tmp_path / 'runs.parquet')
+    worst = write_report(c, tmp_path, figures=False)['worst']
+    assert [(w['run'], w['status'], w['final_position_error_m']) for w in worst] == [
+        (2, 'diverged', None), (1, 'ok', 0.9), (3, 'ok', 0.5)]
+    assert all((tmp_path / 'worst' / f'run-{w["run"]:06d}.yaml').is_file() for w in worst)

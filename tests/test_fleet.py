@@ -12,6 +12,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -172,7 +174,14 @@ def test_vectorised_fully_actuated_and_short_runs_equal_the_scalar_loop():
     c = campaign_from_dict(body)
     rows = list(c.rows())
     plans = _plans(c, rows)
-    assert _compare(c, rows, run_fleet(c, rows, plans), [run_row(c, r, p) for r, p in zip(rows, plans)]) <= 1e-9
+    t0 = time.perf_counter()
+    vec = run_fleet(c, rows, plans)
+    elapsed = time.perf_counter() - t0
+    assert _compare(c, rows, vec, [run_row(c, r, p) for r, p in zip(rows, plans)]) <= 1e-9
+    # one stack: each run is charged its share of the stack's loop, so the shares add up to less than the call
+    wall = [r['wall_time_s'] for r in vec]
+    assert len(set(wall)) == 1 and 0.0 < sum(wall) <= elapsed
+    assert all(r['realtime_factor'] == 6.0 / r['wall_time_s'] for r in vec)
 
 
 def test_vectorised_numpy_path_without_numba_equals_the_scalar_loop(monkeypatch):
