@@ -348,3 +348,19 @@ def test_a_run_that_rests_then_moves_on_resumes_as_the_scalar_core_does():
                 plant.step(out.tau)
     assert resting and resting[0] < 8.0 and resting[-1] > 9.0          # run 0 rested, then moved on
     assert worst <= 1e-12
+
+
+def test_a_duration_off_the_float_grid_gets_its_rounded_number_of_control_steps(monkeypatch):
+    """2.3 s / 0.05 s is 45.99999999999999 in floating point: the run has 46 control steps (the scalar loop's
+    round(duration / dt)), not 45."""
+    import auv_bringup.metrics as metrics
+    from auv_bringup.campaign import metric_columns_cached
+    metric_columns_cached()                  # its own synthetic compute_metrics call, before the spy
+    seen = []
+    real = metrics.compute_metrics
+    monkeypatch.setattr(metrics, 'compute_metrics', lambda S, *a, **k: seen.append(S['t'].copy()) or real(S, *a, **k))
+    c = campaign_from_dict({'name': 'grid', 'scenario': 'paper', 'duration': 2.3})
+    assert 2.3 / 0.05 < 46
+    (rec,) = run_fleet(c, [c.row(0)], _plans(c, [c.row(0)]))
+    assert rec['status'] == 'ok' and len(seen) == 1
+    assert len(seen[0]) == 46 and seen[0][-1] == 45 * 0.05
