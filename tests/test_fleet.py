@@ -364,3 +364,17 @@ def test_a_duration_off_the_float_grid_gets_its_rounded_number_of_control_steps(
     (rec,) = run_fleet(c, [c.row(0)], _plans(c, [c.row(0)]))
     assert rec['status'] == 'ok' and len(seen) == 1
     assert len(seen[0]) == 46 and seen[0][-1] == 45 * 0.05
+
+
+def test_vectorised_hold_hovers_only_where_a_tilt_balances_the_heave():
+    """The auto decision against its physics: the tilted buoyancy (B - W) cos(theta) = 7 cos(theta) N balances
+    the heave only for cos(theta) in [cos(theta_max), 1], i.e. (with the -1 N margin) a heave of 3.7-7 N, a
+    disturbance scale of 0.74-1.4 of the paper's 5 N.  Scale 0.4 (2 N) and 1.6 (8 N, more than the whole
+    buoyancy) loiter, 1.0 hovers."""
+    body = {'name': 'dec', 'scenario': 'paper', 'duration': 18.0,
+            'grid': {'disturbance_scale': [0.4, 1.0, 1.6], 'goal.xyz': [[3.0, 0.0, 0.0]]}}
+    c = campaign_from_dict(body)
+    rows = list(c.rows())
+    plans = _plans(c, rows)
+    assert plans[0].trajectory.T_f > 11.0           # the decision's estimate (1 s + decision_time) is ready
+    assert [r['hold_mode'] for r in run_fleet(c, rows, plans)] == ['loiter', 'hover', 'loiter']
