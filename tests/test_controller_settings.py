@@ -182,3 +182,12 @@ def test_angle_settings_stop_short_of_a_right_angle(name):
     assert settings_from_config(cfg)[name] == below
     with pytest.raises(ConfigError, match=rf'{name}: must be below pi/2 \(got {math.pi / 2!r}\)'):
         settings_from_config(ControllerConfig(guidance_params={law: {key: math.pi / 2}}))
+
+
+def test_an_observer_gain_of_zero_on_any_axis_is_refused():
+    """K0 > 0 per axis (open at 0: a zero bandwidth never estimates that axis); the smallest positive gain is taken."""
+    import math
+    tiny = [math.ulp(0.0)] * 6
+    assert settings_from_config(ControllerConfig(K0=tiny))['K0'] == tiny
+    with pytest.raises(ConfigError, match=r'K0\[5\]: 0.0 must be above 0.0'):
+        settings_from_config(ControllerConfig(K0=[5.0, 5.0, 5.0, 5.0, 5.0, 0.0]))

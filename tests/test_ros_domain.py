@@ -49,6 +49,29 @@ def test_the_ends_of_the_ros_domain_range_can_be_claimed(domain):
         pass
 
 
+@pytest.mark.parametrize('pid', [0, 1, 2])
+def test_a_free_id_is_searched_within_the_range_only(monkeypatch, pid):
+    """Claims from a small range (ids no test process uses) until none is left: each id distinct and inside
+    it, whatever the starting point (pid % span, here each of the three) and however far the search wraps;
+    then a one-line refusal."""
+    import auv_msgs_py.domain as domain
+    monkeypatch.setattr(domain.os, 'getpid', lambda: pid)
+    claims = []
+    try:
+        for _ in range(4):
+            try:
+                claims.append(claim_domain_id(first=150, last=152, holder='test range'))
+            except RuntimeError as exc:
+                assert str(exc) == 'every ROS domain id in [150, 152] is claimed by another process'
+                break
+        ids = [c.domain_id for c in claims]
+        assert ids and len(set(ids)) == len(ids) and all(150 <= i <= 152 for i in ids), ids
+        assert len(ids) <= 3
+    finally:
+        for c in claims:
+            c.release()
+
+
 def _start(out, *extra, duration=6.0, rtf=2.0):
     return subprocess.Popen([*MISSION, '--out', str(out), '--duration', str(duration), '--real-time-factor', str(rtf),
                              '--json', *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
