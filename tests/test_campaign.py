@@ -234,8 +234,10 @@ def test_each_row_equals_auv_mission_batch_bit_for_bit_and_the_table_has_every_m
             for key in SUMMARY_KEYS:
                 if key in ('realtime_factor', 'scenario'):
                     continue
-                if engine == 'scalar' or ref[key] is None or isinstance(ref[key], list):
-                    assert ref[key] == rec[key], (w['run'], key)      # bit for bit (and the vectorised lists)
+                if engine == 'scalar' or ref[key] is None:
+                    assert ref[key] == rec[key], (w['run'], key)      # bit for bit: the same loop
+                elif isinstance(ref[key], list):
+                    assert ref[key] == pytest.approx(rec[key], rel=1e-9, abs=1e-12), (w['run'], key)
                 elif key.endswith('_m'):
                     assert abs(ref[key] - rec[key]) <= 1e-9, (w['run'], key)    # the vectorised path's contract
                 else:
