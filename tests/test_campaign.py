@@ -791,3 +791,20 @@ def test_the_worst_runs_are_the_failures_then_the_largest_final_errors(tmp_path)
     assert [(w['run'], w['status'], w['final_position_error_m']) for w in worst] == [
         (2, 'diverged', None), (1, 'ok', 0.9), (3, 'ok', 0.5)]
     assert all((tmp_path / 'worst' / f'run-{w["run"]:06d}.yaml').is_file() for w in worst)
+
+
+def test_grid_and_sample_values_at_their_edges():
+    """A scale of 0 is no disturbance force at all (valid); linspace gives exactly n values, ends included;
+    integers [lo, hi) needs hi > lo, and [lo, lo + 1) always draws lo."""
+    c = campaign_from_dict(dict(SMALL, grid={'disturbance_scale': {'linspace': [0.0, 1.5, 4]}}, sample={}, samples=1))
+    assert [r['disturbance_scale'] for r in c.rows()] == [0.0, 0.5, 1.0, 1.5]
+    d = c.scenario_of(c.row(0)).disturbances
+    assert d['constant']['value'] == [0.0] * 6 and d['random']['amplitude'] == [0.0] * 6
+    assert not any(d['sinusoid']['amplitude'])
+    one = campaign_from_dict(dict(SMALL, sample={'model_seed': {'integers': [3, 4]}}, samples=5))
+    assert {r['model_seed'] for r in one.rows()} == {3}
+    with pytest.raises(CampaignError, match=r'integers needs \[lo, hi\] integers with lo < hi \(hi excluded\), '
+                                            r'got \[3, 3\]'):
+        campaign_from_dict(dict(SMALL, sample={'model_seed': {'integers': [3, 3]}}))
+    with pytest.raises(CampaignError, match='disturbance_scale must be a number >= 0, got -0.5'):
+        campaign_from_dict(dict(SMALL, grid={'disturbance_scale': [1.0, -0.5]}, sample={}))
