@@ -808,3 +808,43 @@ def test_grid_and_sample_values_at_their_edges():
         campaign_from_dict(dict(SMALL, sample={'model_seed': {'integers': [3, 3]}}))
     with pytest.raises(CampaignError, match='disturbance_scale must be a number >= 0, got -0.5'):
         campaign_from_dict(dict(SMALL, grid={'disturbance_scale': [1.0, -0.5]}, sample={}))
+
+
+def test_a_degenerate_uniform_is_its_one_value():
+    c = campaign_from_dict(dict(SMALL, sample={'disturbance_scale': {'uniform': [1.2, 1.2]}}, samples=3))
+    assert {r['disturbance_scale'] for r in c.rows()} == {1.2}
+
+
+def test_plans_are_per_actuation_and_commands_reproduce_controller_settings(tmp_path):
+    """One plan per goal *and* actuation (a fully actuated run must not fly the underactuated plan); a row
+    with a controller setting is not the base scenario up to its seed, so its command needs its own
+    scenario file."""
+    c = campaign_from_dict({'name': 'a', 'scenario': 'paper', 'grid': {'actuation': ['underactuated', 'full']}})
+    rows = list(c.rows())
+    assert [r['actuation'] for r in rows] == ['underactuated', 'full'] and len({c.plan_key(r) for r in rows}) == 2
+    k = campaign_from_dict({'name': 'k', 'scenario': 'paper', 'grid': {'controller.K0': [3.0]}})
+    row = k.row(0)
+    assert not k.varies_only_by_seed(row)
+    with pytest.raises(ValueError, match='changes more than the seed'):
+        k.command_of(row)
+    assert k.varies_only_by_seed(dict(row, controller={}))
+
+
+def test_overwrite_claims_the_folder_for_the_new_campaign(tmp_path):
+    """After ``overwrite`` the folder is the new campaign's: resumed without ``overwrite`` it continues, and a
+    folder that holds no campaign but other files takes a campaign with ``overwrite`` only (the other files
+    are left)."""
+    c, other = campaign_from_dict(SMALL), campaign_from_dict(dict(SMALL, seed=99))
+    out = tmp_path / 'out'
+    _local(out, c, max_runs=1)
+    assert _local(out, other, overwrite=True, max_runs=1)['done'] == 1
+    assert json.loads((out / 'campaign.json').read_text())['fingerprint'] == other.fingerprint
+    assert _local(out, other, max_runs=1)['done'] == 2
+    mine = tmp_path / 'mine'
+    mine.mkdir()
+    (mine / 'notes.txt').write_text('a user file')
+    with pytest.raises(CampaignError, match='is not empty and holds no campaign'):
+        ResultStore(mine, c)
+    with ResultStore(mine, c, overwrite=True) as st:
+        assert st.n_done == 0
+    assert (mine / 'notes.txt').read_text() == 'a user file' and (mine / 'campaign.json').is_file()
