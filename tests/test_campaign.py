@@ -315,6 +315,20 @@ def test_the_runner_plans_once_per_distinct_goal(tmp_path, monkeypatch, engine):
     assert len(by_goal) == 5 and all(len(v) == 1 for v in by_goal.values())
 
 
+def _failing_unit(campaign, rows, plans, engine):
+    raise RuntimeError('the task itself failed')
+
+
+def test_a_task_that_raises_gives_error_rows_with_its_reason(tmp_path, monkeypatch):
+    """The task's own exception (not a lost scheduler): every row of it is an ``error`` row naming it."""
+    import auv_bringup.campaign_run as cr
+    monkeypatch.setattr(cr, 'run_unit', _failing_unit)
+    s = _local(tmp_path / 'out', campaign_from_dict(SMALL))
+    assert s['status'] == {'ok': 0, 'plan_failed': 0, 'diverged': 0, 'error': 4}
+    recs = read_table(tmp_path / 'out').to_pylist()
+    assert {r['reason'] for r in recs} == {'RuntimeError: the task itself failed'}
+
+
 def test_run_row_without_a_plan_plans_and_a_bad_row_is_an_error_row():
     c = campaign_from_dict(SMALL)
     rec = run_row(c, c.row(0))
@@ -722,6 +736,22 @@ def test_success_is_judged_on_the_final_error_and_a_failed_run_is_no_success():
     assert s['variants']['full']['success_rate'] == 2 / 3 and s['success_rate'] == 2 / 4
     assert s['variants']['no-observer']['success_rate'] == 0.0 and s['status']['diverged'] == 1
     assert s['variants']['full']['final_position_error_m']['max'] == 0.5
+
+
+def test_summary_distribution_of_the_final_error():
+    """Quantiles by linear interpolation between order statistics (numpy's default): for 1..5 m the p10 is
+    1.4, the quartiles 2 and 4, the p90 4.6; a failed run is not in the distribution."""
+    from auv_bringup.campaign_report import summarise
+    c = campaign_from_dict(SMALL)
+    recs = [{'run': i, 'variant': 'full', 'status': 'ok', 'final_position_error_m': float(i + 1),
+             'disturbance_scale': 1.0} for i in range(5)]
+    recs.append({'run': 5, 'variant': 'full', 'status': 'error', 'final_position_error_m': None,
+                 'disturbance_scale': 1.0})
+    summary = summarise(c, _table(c, recs))
+    assert summary['success_vs_disturbance_scale'] is None          # one scale: no curve against it
+    stats = summary['variants']['full']['final_position_error_m']
+    assert stats == {'p10': 1.4, 'p25': 2.0, 'median': 3.0, 'p75': 4.0, 'p90': 4.6, 'mean': 3.0, 'min': 1.0,
+                     'max': 5.0, 'n': 5}
 
 
 def test_success_against_disturbance_bins_count_every_run_the_largest_scale_included():
