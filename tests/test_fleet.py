@@ -378,3 +378,18 @@ def test_vectorised_hold_hovers_only_where_a_tilt_balances_the_heave():
     plans = _plans(c, rows)
     assert plans[0].trajectory.T_f > 11.0           # the decision's estimate (1 s + decision_time) is ready
     assert [r['hold_mode'] for r in run_fleet(c, rows, plans)] == ['loiter', 'hover', 'loiter']
+
+
+def test_vectorised_runs_with_different_model_seeds_get_different_models():
+    """model_seed draws each coefficient of the controller's model on its own (model_scale 1.2: within
+    +-20 %): two seeds are two models, in one stack as in the scalar loop (the set-up memo must not hand the
+    first seed's model to the second)."""
+    body = {'name': 'ms', 'scenario': 'paper', 'duration': 6.0, 'grid': {'model_seed': [1, 2, 1]},
+            'sample': {'model_scale': {'choice': [1.2]}}}
+    c = campaign_from_dict(body)
+    rows = list(c.rows())
+    plans = _plans(c, rows)
+    vec = run_fleet(c, rows, plans)
+    a, b, a2 = (r['final_position_error_m'] for r in vec)
+    assert a != b and a == a2
+    _compare(c, rows, vec, [run_row(c, r, p) for r, p in zip(rows, plans)])
