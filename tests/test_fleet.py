@@ -393,3 +393,60 @@ def test_vectorised_runs_with_different_model_seeds_get_different_models():
     a, b, a2 = (r['final_position_error_m'] for r in vec)
     assert a != b and a == a2
     _compare(c, rows, vec, [run_row(c, r, p) for r, p in zip(rows, plans)])
+
+
+def _stack(variants, scenario='paper', **station):
+    """A ControllerStack of the scenario's cores for ``variants`` (their structures share one stack) and the cores."""
+    from auv_bringup.batch import controller_config
+    from auv_bringup.scenarios import load_scenario
+    from auv_controller.core import ControllerCore
+    from auv_controller.fleet import ControllerStack
+    from auv_sim.fleet import ModelStack
+    from auv_sim.vehicle import load_vehicle
+    sc = load_scenario(scenario)
+    veh = load_vehicle(None, sc.actuation)
+    hold = type('Hold', (), {'T_f': 0.0, 'sample': lambda self, t: (np.eye(4), np.zeros(6), np.zeros(6))})()
+    cores = [ControllerCore(hold, veh.model, veh.limits,
+                            controller_config(sc, v).merged({'station_params': station} if station else None))
+             for v in variants]
+    return ControllerStack(cores, ModelStack([veh.model] * len(cores))), cores
+
+
+def test_stacked_observer_relaxes_to_a_constant_disturbance_in_closed_form():
+    """(16)-(17) discretised exactly: with nu, N and tau constant (steady motion, nu != 0) the implied
+    disturbance is d* = -(N + tau), and from d_hat = 0 both holds give d_hat_k = d* (I - Phi^k), Phi =
+    exp(-K0 h) per axis (K0 diagonal): the first sample sets q so that d_hat = d0 whatever nu."""
+    stack, cores = _stack(['full', 'paper-literal'])            # observer holds foh and zoh
+    assert [c.observer.hold for c in cores] == ['foh', 'zoh']
+    n, h = 2, cores[0].config.dt
+    K0 = np.array([np.diag(c.observer.K0) for c in cores])
+    rng = np.random.default_rng(4)
+    nu = np.tile(rng.normal(size=6), (n, 1))
+    N = np.tile(rng.normal(size=6) * 3.0, (n, 1))
+    tau = np.tile(rng.normal(size=6) * 2.0, (n, 1))
+    d_star = -(N + tau)
+    for k in range(40):
+        d_hat = stack.observer.update(nu, N, tau)
+        assert np.allclose(d_hat, d_star * (1.0 - np.exp(-K0 * h * k)), rtol=1e-12, atol=1e-12), k
+
+
+def test_stacked_hold_decision_estimate_and_its_timing():
+    """The auto decision's heave estimate: d_Z averaged from the end of the observer's first second (its
+    start-up, left out), a running mean while it is shorter than decision_time; a hold that starts at once
+    hovers provisionally and decides when the estimate has decision_time behind it, at 1 s + 10 s."""
+    stack, cores = _stack(['full'])
+    st, dt = stack.station, cores[0].config.dt
+    warm = int(round(1.0 / dt))
+    samples = np.r_[np.full(warm, 100.0), np.linspace(0.0, 3.0, 50)]
+    for x in samples:
+        st.observe(np.array([[0.0, 0.0, x, 0.0, 0.0, 0.0]]))
+    assert st.dz_slow[0] == pytest.approx(samples[warm:].mean(), rel=1e-12)
+    # the timing, through the stack: the reference holds the goal from t = 0
+    stack, _ = _stack(['full'])
+    g, z = np.eye(4)[None], np.zeros((1, 6))
+    decided = None
+    for k in range(int(round(12.0 / dt))):
+        stack.step(k * dt, g, z, g, z, z, z)
+        if decided is None and stack.station.decided[0]:
+            decided = k * dt
+    assert decided == pytest.approx(11.0 - dt, abs=1e-9)        # the 220th sample
