@@ -69,3 +69,39 @@ def test_a_listed_file_this_run_did_not_write_is_removed_and_the_rest_renamed_in
         fs.write('summary.json', 'third')
     assert _listing(tmp_path) == {'summary.json': 'third', 'notes.txt': 'a user file'}
     assert not (tmp_path / 'fig.png').is_symlink()
+
+
+def test_a_name_not_listed_is_committed_before_the_marker(tmp_path, monkeypatch):
+    renamed = []
+    real_replace = os.replace
+    monkeypatch.setattr(os, 'replace', lambda a, b: (renamed.append(os.path.basename(b)), real_replace(a, b)))
+    with FileSet(tmp_path, ['fig.png', 'summary.json']) as fs:
+        fs.write('summary.json', 'marker')
+        fs.write('extra.csv', 'a,b')
+        fs.write('fig.png', 'fig')
+    assert renamed == ['fig.png', 'extra.csv', 'summary.json']
+    assert _listing(tmp_path) == {'fig.png': 'fig', 'extra.csv': 'a,b', 'summary.json': 'marker'}
+
+
+def test_commit_is_done_once(tmp_path):
+    """An explicit commit inside the block: the block's end does not commit (or fail) again."""
+    with FileSet(tmp_path, NAMES) as fs:
+        fs.write('summary.json', 'one')
+        assert fs.commit() == [tmp_path / 'summary.json']
+        assert fs.commit() == []
+    assert _listing(tmp_path) == {'summary.json': 'one'}
+
+
+@pytest.mark.parametrize('content', [[], ['old.txt']])
+def test_atomic_directory_refuses_an_existing_folder_before_anything_is_written(tmp_path, content):
+    from auv_msgs_py.atomic import atomic_directory
+    target = tmp_path / 'bag'
+    target.mkdir()
+    for n in content:
+        (target / n).write_text('old')
+    ran = []
+    with pytest.raises(WriteError, match='already exists'):
+        with atomic_directory(target) as inner:
+            ran.append(inner)
+    assert not ran and sorted(p.name for p in target.iterdir()) == content
+    assert [p.name for p in tmp_path.iterdir()] == ['bag']          # no temporary folder left beside it

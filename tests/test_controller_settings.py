@@ -191,3 +191,11 @@ def test_an_observer_gain_of_zero_on_any_axis_is_refused():
     assert settings_from_config(ControllerConfig(K0=tiny))['K0'] == tiny
     with pytest.raises(ConfigError, match=r'K0\[5\]: 0.0 must be above 0.0'):
         settings_from_config(ControllerConfig(K0=[5.0, 5.0, 5.0, 5.0, 5.0, 0.0]))
+
+
+def test_station_blend_time_zero_switches_at_once():
+    """0 is valid (no blend: the hold's reference at once), as every 'seconds >= 0' setting."""
+    cfg = ControllerConfig(station_params={'blend_time': 0.0})
+    assert settings_from_config(cfg)['station.blend_time'] == 0.0
+    with pytest.raises(ConfigError, match=r'station\.blend_time'):
+        settings_from_config(ControllerConfig(station_params={'blend_time': -1.0}))

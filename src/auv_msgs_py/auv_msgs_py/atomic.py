@@ -211,9 +211,10 @@ class FileSet:
         self._done = False
 
     def path(self, name: str) -> Path:
-        """The temporary path to write ``name`` to (create the folder on first use)."""
+        """The temporary path to write ``name`` to (create the folder on first use); a name not listed is
+        committed before the last listed one (the marker of completeness stays last)."""
         if name not in self.names:
-            self.names.append(name)
+            self.names.insert(max(len(self.names) - 1, 0), name)
         self._last = name
         if name not in self._tmp:
             try:
