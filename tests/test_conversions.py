@@ -652,3 +652,13 @@ def test_bad_references_from_msg():
         cv.reference_to_arrays(msg)
     with raises('reference: expected a trajectory_msgs/MultiDOFJointTrajectory, got Path'):
         cv.reference_to_arrays(Path())
+
+
+def test_stamp_lead_refusal_judges_nothing_before_the_clock_and_refuses_beyond_the_limit():
+    lead = 1_000_000_000
+    for stamp in (1, 10**18):
+        assert cv.stamp_lead_refusal(stamp, 0, lead) is None             # no clock yet: cannot be judged
+    now = 5_000_000_000
+    assert cv.stamp_lead_refusal(now + lead, now, lead) is None        # exactly at the limit: taken
+    why = cv.stamp_lead_refusal(now + lead + 1, now, lead)
+    assert why.startswith('stamp ahead of the clock: ') and 'allowed 1 s' in why

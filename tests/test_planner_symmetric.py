@@ -237,3 +237,19 @@ def test_orbit_seeds_are_the_closed_form_stationary_points_of_the_first_order_ch
         # the seeds are the extremal rotated about x: the orbit invariants are kept
         for x in ms:
             assert abs(np.hypot(x[1], x[2]) - np.hypot(m[1], m[2])) < 1e-12 and x[0] == m[0] and x[3] == m[3]
+
+
+def test_orbit_invariants_are_unchanged_by_rotations_about_x():
+    """The family test of solve_symmetric compares extremals up to a rotation about x: the functions it
+    compares must not change under rotate_about_x (and must tell different extremals apart)."""
+    from auv_planner import symmetric
+    rng = np.random.default_rng(8)
+    joints = np.tile(np.eye(4), (3, 1, 1))
+    for _ in range(20):
+        m = rng.normal(size=6)
+        f = symmetric._orbit_invariants(m)
+        for a in rng.uniform(-np.pi, np.pi, 5):
+            assert np.allclose(symmetric._orbit_invariants(rotate_about_x(m, joints, a)[0]), f, rtol=0, atol=1e-12)
+        other = m.copy()
+        other[5] = -other[5]                              # a mirror image, no rotation about x
+        assert not np.allclose(symmetric._orbit_invariants(other), f)
