@@ -878,3 +878,19 @@ def test_overwrite_claims_the_folder_for_the_new_campaign(tmp_path):
     with ResultStore(mine, c, overwrite=True) as st:
         assert st.n_done == 0
     assert (mine / 'notes.txt').read_text() == 'a user file' and (mine / 'campaign.json').is_file()
+
+
+def test_a_seed_grid_with_sampled_axes_and_no_worst_list(tmp_path):
+    """samples x a seed grid is refused only without sampled axes (then it repeats runs): with one, every
+    draw meets each seed.  ``worst: 0`` lists no run (and writes no scenario file)."""
+    c = campaign_from_dict(dict(SMALL, grid={'seed': [4, 5]}, samples=2, worst=0))
+    rows = list(c.rows())
+    assert [r['seed'] for r in rows] == [4, 5, 4, 5] and rows[0]['disturbance_scale'] == rows[1]['disturbance_scale']
+    assert rows[0]['disturbance_scale'] != rows[2]['disturbance_scale']
+    import pyarrow.parquet as pq
+
+    from auv_bringup.campaign_report import write_report
+    recs = [{'run': r['run'], 'variant': 'full', 'status': 'ok', 'final_position_error_m': 1.0,
+             'disturbance_scale': r['disturbance_scale']} for r in rows]
+    pq.write_table(_table(c, recs), tmp_path / 'runs.parquet')
+    assert write_report(c, tmp_path, figures=False)['worst'] == [] and not (tmp_path / 'worst').exists()
