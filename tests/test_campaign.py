@@ -324,7 +324,7 @@ def test_a_task_that_raises_gives_error_rows_with_its_reason(tmp_path, monkeypat
     import auv_bringup.campaign_run as cr
     monkeypatch.setattr(cr, 'run_unit', _failing_unit)
     s = _local(tmp_path / 'out', campaign_from_dict(SMALL))
-    assert s['status'] == {'ok': 0, 'plan_failed': 0, 'diverged': 0, 'error': 4}
+    assert s['status'] == {'ok': 0, 'plan_failed': 0, 'diverged': 0, 'error': 4} and s['session']['runs'] == 4
     recs = read_table(tmp_path / 'out').to_pylist()
     assert {r['reason'] for r in recs} == {'RuntimeError: the task itself failed'}
 
@@ -894,3 +894,27 @@ def test_a_seed_grid_with_sampled_axes_and_no_worst_list(tmp_path):
              'disturbance_scale': r['disturbance_scale']} for r in rows]
     pq.write_table(_table(c, recs), tmp_path / 'runs.parquet')
     assert write_report(c, tmp_path, figures=False)['worst'] == [] and not (tmp_path / 'worst').exists()
+
+
+def test_threshold_zero_is_refused():
+    with pytest.raises(CampaignError, match='success_threshold_m must be a number > 0, got 0'):
+        campaign_from_dict(dict(SMALL, success_threshold_m=0), source='c.yaml')
+
+
+def test_rows_keep_the_base_scenarios_actuation_and_controller_settings(tmp_path):
+    """A fully actuated base stays fully actuated; a controller axis of a guidance law joins the base's
+    settings of that law (the base's look-ahead is kept beside the swept k_x); the table's goal columns are
+    the row's roll, pitch and yaw."""
+    from auv_bringup.campaign import failure_record
+    c = campaign_from_dict({'name': 'f', 'scenario': 'paper-full'})
+    assert c.row(0)['actuation'] == 'full' and c.scenario_of(c.row(0)).actuation == 'full'
+    base = yaml.safe_load((REPO / 'src/auv_bringup/config/scenarios/paper.yaml').read_text())
+    base['scenario']['controller'] = {'los.lookahead': 2.5}
+    (tmp_path / 'base.yaml').write_text(yaml.safe_dump(base))
+    body = {'name': 'm', 'scenario': 'base.yaml', 'grid': {'controller.los.k_x': [0.7]},
+            'sample': {'goal.rpy_deg': {'uniform': [[10, 10], [20, 20], [30, 30]]}}}
+    c = load_campaign(write_campaign(tmp_path, body))
+    los = c.scenario_of(c.row(0)).controller['guidance_params']['los']
+    assert los['lookahead'] == 2.5 and los['k_x'] == 0.7
+    rec = failure_record(c.row(0), 'error', 'x', 'scalar')
+    assert (rec['goal_roll_deg'], rec['goal_pitch_deg'], rec['goal_yaw_deg']) == (10.0, 20.0, 30.0)
