@@ -196,7 +196,7 @@ def test_the_readme_names_the_project_rosdep_keys():
     readme = (REPO / 'README.md').read_text()
     line = next(ln for ln in readme.splitlines() if ln.startswith('rosdep install'))
     for key in yaml.safe_load((REPO / 'rosdep' / 'auv_se3.yaml').read_text()):
-        assert key.split('-')[1] in line, (key, line)            # mcap, numba, distributed, pyarrow
+        assert key.split('-')[1] in line, (key, line)            # mcap, numba, distributed, pyarrow, casadi
     assert 'unpinned' in line
 
 
