@@ -796,22 +796,30 @@ def _table(c, recs):
     return pa.Table.from_pylist([{k: r.get(k) for k in schema.names} for r in recs], schema=schema)
 
 
-def test_success_is_judged_on_the_final_error_and_a_failed_run_is_no_success():
+def test_success_is_judged_on_the_mean_hold_error_and_a_failed_run_is_no_success():
+    """Success is the mean hold error over the last 60 s within the threshold (issue 19; the bound itself
+    counts); the one-sample final error has its own rate, the manoeuvre's max error decides nothing."""
     from auv_bringup.campaign_report import summarise
     c = campaign_from_dict(dict(SMALL, success_threshold_m=0.3))
-    recs = [  # final error decides; the manoeuvre's max error does not
-        {'run': 0, 'variant': 'full', 'status': 'ok', 'final_position_error_m': 0.1, 'max_position_error_m': 2.0},
-        {'run': 1, 'variant': 'full', 'status': 'ok', 'final_position_error_m': 0.3, 'max_position_error_m': 0.9},
-        {'run': 2, 'variant': 'full', 'status': 'ok', 'final_position_error_m': 0.5, 'max_position_error_m': 0.1},
-        {'run': 3, 'variant': 'no-observer', 'status': 'diverged', 'final_position_error_m': None,
+    held = 'hold_mean_position_error_last_60s_m'
+    recs = [  # the mean hold error decides; the final error has its own rate; the max error does not count
+        {'run': 0, 'variant': 'full', 'status': 'ok', held: 0.1, 'final_position_error_m': 0.5,
+         'max_position_error_m': 2.0},
+        {'run': 1, 'variant': 'full', 'status': 'ok', held: 0.3, 'final_position_error_m': 0.6,
+         'max_position_error_m': 0.9},
+        {'run': 2, 'variant': 'full', 'status': 'ok', held: 0.5, 'final_position_error_m': 0.1,
+         'max_position_error_m': 0.1},
+        {'run': 3, 'variant': 'no-observer', 'status': 'diverged', held: None, 'final_position_error_m': None,
          'max_position_error_m': None},
     ]
     for r in recs:
         r['disturbance_scale'] = 1.0
     s = summarise(c, _table(c, recs))
     assert s['variants']['full']['success_rate'] == 2 / 3 and s['success_rate'] == 2 / 4
+    assert s['variants']['full']['success_rate_final'] == 1 / 3 and s['success_rate_final'] == 1 / 4
     assert s['variants']['no-observer']['success_rate'] == 0.0 and s['status']['diverged'] == 1
-    assert s['variants']['full']['final_position_error_m']['max'] == 0.5
+    assert s['variants']['no-observer']['success_rate_final'] == 0.0
+    assert s['variants']['full']['final_position_error_m']['max'] == 0.6
 
 
 def test_summary_distribution_of_the_final_error():
@@ -837,13 +845,15 @@ def test_success_against_disturbance_bins_count_every_run_the_largest_scale_incl
     c = campaign_from_dict(SMALL)
     scales = np.linspace(0.5, 2.0, 25)
     recs = [{'run': i, 'variant': 'full', 'status': 'ok', 'disturbance_scale': float(x),
-             'final_position_error_m': 0.1 if x >= 1.9 else 1.0} for i, x in enumerate(scales)]
+             'hold_mean_position_error_last_60s_m': 0.1 if x >= 1.9 else 1.0,      # what success is judged on
+             'final_position_error_m': 0.1 if x >= 1.8 else 1.0} for i, x in enumerate(scales)]
     bins = disturbance_bins(scales)
     assert len(bins) == 6 and bins[0][0] == 0.5 and bins[-1][1] == 2.0
     curve = summarise(c, _table(c, recs))['success_vs_disturbance_scale']
     runs = curve['variants']['full']['runs']
     assert sum(runs) == 25 and runs[-1] == 5        # 1.75, 1.8125, 1.875, 1.9375, 2.0
     assert curve['variants']['full']['success_rate'][-1] == 2 / 5     # 1.9375 and 2.0
+    assert curve['variants']['full']['success_rate_final'][-1] == 4 / 5     # and 1.8125, 1.875 by the final error
     # a few distinct values: one bin each
     few = [dict(r, disturbance_scale=[0.5, 1.0, 2.0][i % 3]) for i, r in enumerate(recs)]
     curve = summarise(c, _table(c, few))['success_vs_disturbance_scale']
@@ -883,19 +893,22 @@ def test_disturbance_bins_one_per_value_up_to_twelve_values():
     assert len(bins) == 6 and bins[0] == (0.5, 0.75) and bins[-1] == (1.75, 2.0)
 
 
-def test_the_worst_runs_are_the_failures_then_the_largest_final_errors(tmp_path):
+def test_the_worst_runs_are_the_failures_then_the_largest_mean_hold_errors(tmp_path):
+    """Failures first, then the largest mean hold error over the last 60 s (what success is judged on, issue
+    19), not the one-sample final error (here in the other order)."""
     import pyarrow.parquet as pq
 
     from auv_bringup.campaign_report import write_report
     c = campaign_from_dict(dict(SMALL, worst=3))
-    errors = {0: 0.2, 1: 0.9, 2: None, 3: 0.5}
+    errors = {0: (0.2, 0.95), 1: (0.9, 0.1), 2: (None, None), 3: (0.5, 0.4)}     # run: (mean hold, final)
     recs = [{'run': i, 'variant': c.row(i)['variant'], 'status': 'ok' if e is not None else 'diverged',
-             'reason': '' if e is not None else 'FloatingPointError: x', 'final_position_error_m': e,
-             'disturbance_scale': c.row(i)['disturbance_scale']} for i, e in errors.items()]
+             'reason': '' if e is not None else 'FloatingPointError: x', 'hold_mean_position_error_last_60s_m': e,
+             'final_position_error_m': f, 'disturbance_scale': c.row(i)['disturbance_scale']}
+            for i, (e, f) in errors.items()]
     pq.write_table(_table(c, recs), tmp_path / 'runs.parquet')
     worst = write_report(c, tmp_path, figures=False)['worst']
-    assert [(w['run'], w['status'], w['final_position_error_m']) for w in worst] == [
-        (2, 'diverged', None), (1, 'ok', 0.9), (3, 'ok', 0.5)]
+    assert [(w['run'], w['status'], w['hold_mean_position_error_last_60s_m'], w['final_position_error_m'])
+            for w in worst] == [(2, 'diverged', None, None), (1, 'ok', 0.9, 0.1), (3, 'ok', 0.5, 0.4)]
     assert all((tmp_path / 'worst' / f'run-{w["run"]:06d}.yaml').is_file() for w in worst)
 
 
