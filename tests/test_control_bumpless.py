@@ -103,7 +103,9 @@ def test_what_a_change_makes_invalid_starts_afresh(held):
     assert new.guidance._delta == core.guidance._delta
     new, restarted = rebuilt(**{'station.mode': 'loiter'})
     assert restarted == ['hold'] and not new.station.active                   # re-entered: blends in again
-    assert new.station.state.dz_slow == core.station.state.dz_slow            # the slow heave estimate kept
+    # the slow estimate the hold's decisions are made from (issue 19's keeper: d_hat averaged since the start)
+    assert core.station.state.d_slow is not None and core.station.state.n_obs > 0
+    assert new.station.state.d_slow == core.station.state.d_slow and new.station.state.n_obs == core.station.state.n_obs
     new, restarted = rebuilt(guidance='paper')
     assert restarted == ['guidance (paper)']
     off = ControllerCore(traj, model, limits, config_from_settings(dict(settings, observer=False)),
