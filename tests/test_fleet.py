@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -276,8 +277,9 @@ def test_vectorised_hover_of_a_roll_neutral_vehicle_balances_sway_with_the_heel(
     """The paper's vehicle (z_G = 0) has no righting moment: the hover asks for the heel whose buoyancy
     balances the sway estimate, k_y,d = -d_Y / (W - B) (1/7 for the paper's 1 N; the other way for -1 N),
     and k_z,d = -d_Z / (W - B) = 5/7 for the heave; the tilt loop turns the down vector k = (k_x, k_y, k_z)
-    towards them: q_ref = k_R (k_z,d - k_z) / k_x, r_ref = -k_R (k_y,d - k_y) / k_x (no spin).  Hand
-    computed at rest at the goal, where the position loop and the hydrodynamic forces ask for nothing."""
+    towards k_d (k_x,d > 0, nose down): issue 19's law on the tilt angle, q_ref = k_R (atan2(k_x, k_z) -
+    atan2(k_x,d, k_z,d)), and r_ref = -k_R (k_y,d - k_y) / k_x (no spin).  Hand computed at rest at the goal,
+    where the position loop and the hydrodynamic forces ask for nothing."""
     d0s = [[1.0, 1.0, 5.0, 0.0, 0.0, 0.0], [1.0, -1.0, 5.0, 0.0, 0.0, 0.0], [0.0, 0.0, 5.0, 0.0, 0.0, 0.0]]
     from auv_msgs_py.paths import config_file
     st, g, V_ref = _hold_stack(config_file('auv_sim', 'remus100_paper.yaml'), d0s)
@@ -285,22 +287,26 @@ def test_vectorised_hover_of_a_roll_neutral_vehicle_balances_sway_with_the_heel(
     kx, ky, kz = g[0, 2, :3]
     for d0, V in zip(d0s, V_ref):
         ky_d, kz_d = -d0[1] / st.delta, -d0[2] / st.delta
+        kx_d = math.sqrt(1.0 - ky_d ** 2 - kz_d ** 2)
         assert V[0] == 0.0 and V[1:4].tolist() == [0.0, 0.0, 0.0]
-        assert V[4] == pytest.approx(st.k_R * (kz_d - kz) / kx, rel=1e-12, abs=1e-15)
+        assert V[4] == pytest.approx(st.k_R * (math.atan2(kx, kz) - math.atan2(kx_d, kz_d)), rel=1e-12, abs=1e-15)
         assert V[5] == pytest.approx(-st.k_R * (ky_d - ky) / kx, rel=1e-12, abs=1e-15)
     assert V_ref[0, 5] < 0.0 < V_ref[1, 5] and V_ref[2, 5] == 0.0
+    assert V_ref[0, 4] > V_ref[2, 4]          # the heel takes a share of k: the nose comes up further (k_x,d less)
 
 
 def test_vectorised_hover_of_a_roll_stable_vehicle_spins_instead():
     """Prestero's REMUS (z_G > 0): the righting moment keeps the heel, so the sway estimate asks for no
-    heel; the heading turns at yaw_rate about the vertical, omega = yaw_rate k (q_ref = yaw_rate k_y + ...,
-    r_ref = yaw_rate k_z)."""
+    heel; the heading turns at yaw_rate about the vertical, omega = yaw_rate k (q_ref = yaw_rate k_y + k_R
+    (atan2(k_x, k_z) - atan2(k_x,d, 5/7)), r_ref = yaw_rate k_z)."""
     d0s = [[1.0, 1.0, 5.0, 0.0, 0.0, 0.0], [1.0, -1.0, 5.0, 0.0, 0.0, 0.0]]
     st, g, V_ref = _hold_stack(None, d0s, yaw_rate=0.25)
     assert not st.roll_neutral
     kx, ky, kz = g[0, 2, :3]
+    kz_d = 5.0 / 7.0
+    kx_d = math.sqrt(1.0 - ky ** 2 - kz_d ** 2)            # k_y,d = k_y: the heel is the vehicle's own
     for V in V_ref:
-        assert V[4] == pytest.approx(0.25 * ky + st.k_R * (5.0 / 7.0 - kz) / kx, rel=1e-12)
+        assert V[4] == pytest.approx(0.25 * ky + st.k_R * (math.atan2(kx, kz) - math.atan2(kx_d, kz_d)), rel=1e-12)
         assert V[5] == pytest.approx(0.25 * kz, rel=1e-12)
 
 
@@ -388,16 +394,20 @@ def test_a_duration_off_the_float_grid_gets_its_rounded_number_of_control_steps(
 
 def test_vectorised_hold_hovers_only_where_a_tilt_balances_the_heave():
     """The auto decision against its physics: the tilted buoyancy (B - W) cos(theta) = 7 cos(theta) N balances
-    the heave only for cos(theta) in [cos(theta_max), 1], i.e. (with the -1 N margin) a heave of 3.7-7 N, a
-    disturbance scale of 0.74-1.4 of the paper's 5 N.  Scale 0.4 (2 N) and 1.6 (8 N, more than the whole
-    buoyancy) loiter, 1.0 hovers."""
-    body = {'name': 'dec', 'scenario': 'paper', 'duration': 18.0,
+    the heave at rest only within the tilt the pitch moment allows and up to the whole buoyancy
+    (station_keeping's docstring: a heave of [3.96, 7] N, a disturbance scale of 0.79-1.4 of the paper's 5 N,
+    less the margins).  Scale 1.0 hovers; 0.4 (2 N, too little heave for the tilt) flies issue 19's slow circle
+    (the hull's lift makes up the heave); 1.6 (8 N, more than the whole buoyancy) has no steady state within
+    u_steady_max and loiters.  The run lasts until the estimate is ready (1 s + decision_time = 21 s, after
+    T_f: the hold hovers provisionally, then decides)."""
+    body = {'name': 'dec', 'scenario': 'paper', 'duration': 26.0,
             'grid': {'disturbance_scale': [0.4, 1.0, 1.6], 'goal.xyz': [[3.0, 0.0, 0.0]]}}
     c = campaign_from_dict(body)
     rows = list(c.rows())
     plans = _plans(c, rows)
-    assert plans[0].trajectory.T_f > 11.0           # the decision's estimate (1 s + decision_time) is ready
-    assert [r['hold_mode'] for r in run_fleet(c, rows, plans)] == ['loiter', 'hover', 'loiter']
+    decision_t = 1.0 + c.base.controller.get('station.decision_time', 20.0) if hasattr(c.base, 'controller') else 21.0
+    assert plans[0].trajectory.T_f < decision_t < c.duration - 2.0     # a late decision, made within the run
+    assert [r['hold_mode'] for r in run_fleet(c, rows, plans)] == ['circle', 'hover', 'loiter']
 
 
 def test_vectorised_runs_with_different_model_seeds_get_different_models():
@@ -451,22 +461,25 @@ def test_stacked_observer_relaxes_to_a_constant_disturbance_in_closed_form():
 
 
 def test_stacked_hold_decision_estimate_and_its_timing():
-    """The auto decision's heave estimate: d_Z averaged from the end of the observer's first second (its
-    start-up, left out), a running mean while it is shorter than decision_time; a hold that starts at once
-    hovers provisionally and decides when the estimate has decision_time behind it, at 1 s + 10 s."""
+    """The auto decision's estimate (issue 19's keeper: all six components of d_hat, not d_Z alone) averaged
+    from the end of the observer's first second (its start-up, left out), a running mean while it is
+    shorter than decision_time; a hold that starts at once hovers provisionally and has decided on a mature
+    estimate when it has decision_time behind it, at 1 s + 20 s (the default decision_time)."""
     stack, cores = _stack(['full'])
     st, dt = stack.station, cores[0].config.dt
+    assert cores[0].station.decision_time == 20.0
     warm = int(round(1.0 / dt))
-    samples = np.r_[np.full(warm, 100.0), np.linspace(0.0, 3.0, 50)]
+    ramp = np.linspace(0.0, 3.0, 50)
+    samples = np.r_[np.full((warm, 6), 100.0), np.outer(ramp, [1.0, -2.0, 1.0, 0.5, 0.0, 3.0])]
     for x in samples:
-        st.observe(np.array([[0.0, 0.0, x, 0.0, 0.0, 0.0]]))
-    assert st.dz_slow[0] == pytest.approx(samples[warm:].mean(), rel=1e-12)
+        st.observe(x[None])
+    np.testing.assert_allclose(st.d_slow[0], samples[warm:].mean(axis=0), rtol=1e-12, atol=1e-15)
     # the timing, through the stack: the reference holds the goal from t = 0
     stack, _ = _stack(['full'])
     g, z = np.eye(4)[None], np.zeros((1, 6))
     decided = None
-    for k in range(int(round(12.0 / dt))):
+    for k in range(int(round(22.0 / dt))):
         stack.step(k * dt, g, z, g, z, z, z)
         if decided is None and stack.station.decided[0]:
             decided = k * dt
-    assert decided == pytest.approx(11.0 - dt, abs=1e-9)        # the 220th sample
+    assert decided == pytest.approx(21.0 - dt, abs=1e-9)        # the 420th sample
