@@ -236,11 +236,11 @@ class ControllerCore:
 
         Kept: the observer's estimate (``DisturbanceObserver.continue_from``: ``q`` re-derived for a new
         ``K0``), the command held over the current step, the guidance law's warm starts and filters (same
-        law: ``guidance.carry_state``), the station keeper's hold (its ``HoldState``: entry time, filters, depth
-        trim, the slow estimate ``d_slow`` and the chosen steady state with its blends; its loiter law's state).  Started afresh, because the change makes
-        them invalid: an observer switched on (no estimate yet), a guidance law replaced by another, a hold
-        whose law or ``mode`` changed (it blends in again from the tracking reference).  Returns the names of
-        what started afresh (empty: nothing).
+        law: ``guidance.carry_state``), the station keeper's hold (its ``HoldState``: entry time, filters,
+        depth trim, the slow estimate ``d_slow`` and the chosen steady state with its blends; its loiter law's
+        state).  Started afresh, because the change makes them invalid: an observer switched on (no estimate
+        yet), a guidance law replaced by another, a hold whose law or ``mode`` changed (it blends in again from
+        the tracking reference).  Returns the names of what started afresh (empty: nothing).
         """
         restarted = []
         self._tau_prev = np.array(old._tau_prev, dtype=float)
