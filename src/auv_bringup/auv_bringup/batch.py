@@ -49,7 +49,8 @@ from auv_sim.vehicle import load_vehicle
 from .metrics import compute_metrics
 from .scenarios import Scenario, ScenarioError, load_scenario
 
-__all__ = ['run_scenario', 'MissionResult', 'VARIANTS', 'make_plan', 'make_models', 'controller_config']
+__all__ = ['run_scenario', 'MissionResult', 'VARIANTS', 'make_plan', 'make_models', 'controller_config',
+           'achievable']
 
 VARIANTS = {
     'full': {'controller': {}, 'planner': {}},
@@ -110,10 +111,26 @@ def make_models(scenario: Scenario):
     return plant.model, ctl.model, plant.limits
 
 
+def achievable(scenario: Scenario, plant_model, limits, disturbance_config=None):
+    """What physics allows the run's hold: ``metrics.achievable_hold`` of the plant under the expected value
+    of the scenario's disturbance (``DisturbanceConfig.mean_force``), or None where the steady-state analysis
+    does not apply (full actuation, an ocean current, a vehicle outside Prestero's form)."""
+    from auv_sim.steady_state import unsupported_model
+
+    from .metrics import achievable_hold
+    cfg = scenario.disturbance_config() if disturbance_config is None else disturbance_config
+    if scenario.actuation != 'underactuated' or cfg.has_current or unsupported_model(plant_model):
+        return None
+    return achievable_hold(plant_model, limits, cfg.mean_force)
+
+
 def make_plan(scenario: Scenario, planner_overrides: dict | None = None):
     """Plan the scenario's manoeuvre with its own model instance; returns the planner's ``Plan``.
 
     The time law is computed against ``limit_fraction`` x the actuator limits (module docstring).
+    The plan waits for the planner's compiled kernels (``kernels.settled``; a warm cache loads in ~0.3 s): the
+    numpy path the planner takes until they are loaded agrees with them only to round-off (1e-25 in the
+    costate), and a run must give the same bits wherever it runs (a campaign's workers, ``auv-mission --batch``).
     """
     from auv_planner import kernels
     from auv_planner.planner import PlanningError, plan
@@ -233,12 +250,13 @@ def run_scenario(scenario: Scenario | str, *, variant: str = 'full', seed: int |
         raise FloatingPointError(f'scenario {scenario.name}: the closed loop diverged (non-finite state)')
     S['t'] = times
     metrics = compute_metrics(S, scenario.gd, T_f, scenario.control_dt, duration=scenario.duration,
-                              actuated=limits.actuated)
+                              actuated=limits.actuated,
+                              achievable=achievable(scenario, plant_model, limits, dist.config))
     metrics['wall_time_s'] = wall
     metrics['realtime_factor'] = scenario.duration / wall if wall > 0 else None
     metrics['variant'] = variant
     metrics['seed'] = scenario.seed
     if hasattr(trajectory, 'tau_unactuated_peak'):
         metrics['tau_unactuated_peak'] = np.asarray(trajectory.tau_unactuated_peak, dtype=float).tolist()
-    hold_mode = core.station.state.mode if core.station is not None and core.station.active else None
+    hold_mode = core.station.hold_kind if core.station is not None else None
     return MissionResult(scenario, variant, plan_result, trajectory, S, metrics, cfg, wall, hold_mode)

@@ -184,6 +184,7 @@ def _run_stack(group):
     from auv_controller.fleet import ControllerStack
     from auv_sim.fleet import DisturbanceStack, ModelStack, PlantStack
 
+    from .batch import achievable
     from .metrics import compute_metrics
 
     sc0 = group[0][2]
@@ -272,7 +273,7 @@ def _run_stack(group):
         traj = plan.trajectory
         try:
             metrics = compute_metrics(S, sc.gd, float(traj.T_f), control_dt, duration=sc.duration,
-                                      actuated=r[7].actuated)
+                                      actuated=r[7].actuated, achievable=achievable(sc, r[5], r[7], r[8].config))
         except FloatingPointError as exc:
             yield i, failure_record(row, 'diverged', f'FloatingPointError: {exc}', 'vectorised')
             continue
@@ -281,9 +282,7 @@ def _run_stack(group):
         if hasattr(traj, 'tau_unactuated_peak'):
             metrics['tau_unactuated_peak'] = np.asarray(traj.tau_unactuated_peak, dtype=float).tolist()
         out = _input_values(row)
-        hold_mode = None
-        if ctl.station is not None and ctl.station.active[j]:
-            hold_mode = 'loiter' if ctl.station.mode[j] == 1 else 'hover'
+        hold_mode = None if ctl.station is None or not ctl.has_station[j] else ctl.station.kind(j)
         out.update(status='ok', reason='', engine='vectorised', hold_mode=hold_mode)
         out.update(metric_values(metrics))
         yield i, out

@@ -24,7 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from types import MappingProxyType
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped, WrenchStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -39,8 +39,9 @@ __all__ = [
     'QosSpec', 'RELIABLE', 'LATCHED', 'CLOCK_QOS', 'DEFAULT', 'Topic', 'TOPICS',
     'UnknownTopicError', 'get', 'by_name', 'create_publisher', 'create_subscription', 'topic_name_problem',
     'FrameParameter', 'FRAME_PARAMETERS', 'declare_frame_parameters',
-    'ODOM', 'WRENCH', 'PATH', 'REFERENCE', 'TWIST_REF', 'ACCEL_REF', 'POSE_REF', 'GOAL_POSE', 'MARKERS',
-    'DISTURBANCE_ESTIMATE', 'SIM_DISTURBANCE', 'DIAGNOSTICS', 'CLOCK',
+    'ODOM', 'WRENCH', 'PATH', 'REFERENCE', 'TWIST_REF', 'ACCEL_REF', 'POSE_REF', 'GOAL_POSE', 'GOAL_POSE_LATCHED',
+    'MARKERS',
+    'DISTURBANCE_ESTIMATE', 'SIM_DISTURBANCE', 'SIM_END', 'DIAGNOSTICS', 'CLOCK',
 ]
 
 
@@ -117,12 +118,23 @@ POSE_REF = Topic('pose_ref', 'planner/pose_ref', PoseStamped, RELIABLE, 'planner
                  'the current reference pose g*')
 GOAL_POSE = Topic('goal_pose', 'goal_pose', PoseStamped, RELIABLE, 'a user, RViz', 'world',
                   'the goal pose g_d of the next plan')
+#: The planner subscribes ``goal_pose`` twice: with the contract's QoS (what RViz's goal tool and a plain
+#: ``ros2 topic pub`` offer) and with this one, which a latched publisher (``ros2 topic pub --once
+#: --qos-durability transient_local``) also serves when the planner matches it only after the message went
+#: out: a one-shot publisher publishes as soon as any one subscriber (the recorder, a ``ros2 topic echo``)
+#: has matched, and then exits.  The planner drops the second copy of a goal the two subscriptions share.
+GOAL_POSE_LATCHED = LATCHED
 MARKERS = Topic('markers', 'planner/markers', MarkerArray, RELIABLE, 'planner', 'world',
                 'what RViz shows of a mission: vehicle, goal, planned path, disturbance arrows (world frame)')
 DISTURBANCE_ESTIMATE = Topic('disturbance_estimate', 'controller/disturbance_estimate', WrenchStamped, RELIABLE,
                              'controller', 'body', 'the observer estimate d_hat, body frame')
 SIM_DISTURBANCE = Topic('sim_disturbance', 'sim/disturbance', WrenchStamped, RELIABLE, 'sim', 'body',
                         'the true disturbance d applied over the step, body frame')
+# How the run ended, once, latched (a late subscriber, a controller started after the end, gets it too):
+# level OK (the run's duration reached), ERROR (the plant diverged) or WARN (stopped before its end: the
+# reason names the signal); values reason, end_time_s (the last step's stamp), sim_time_s, duration_s.
+SIM_END = Topic('sim_end', 'sim/end', DiagnosticStatus, LATCHED, 'sim', None,
+                'how the run ended: the end of its duration, divergence, or stopped early (and why)')
 DIAGNOSTICS = Topic('diagnostics', '/diagnostics', DiagnosticArray, DEFAULT, 'every node', None,
                     'node health')
 CLOCK = Topic('clock', '/clock', Clock, CLOCK_QOS, 'sim, when it owns time', None,
@@ -131,7 +143,7 @@ CLOCK = Topic('clock', '/clock', Clock, CLOCK_QOS, 'sim, when it owns time', Non
 #: The registry: key -> Topic (read-only).
 TOPICS = MappingProxyType({t.key: t for t in (
     ODOM, WRENCH, PATH, REFERENCE, TWIST_REF, ACCEL_REF, POSE_REF, GOAL_POSE, MARKERS, DISTURBANCE_ESTIMATE,
-    SIM_DISTURBANCE, DIAGNOSTICS, CLOCK)})
+    SIM_DISTURBANCE, SIM_END, DIAGNOSTICS, CLOCK)})
 
 
 class UnknownTopicError(KeyError):
