@@ -285,6 +285,7 @@ def test_a_diverging_run_and_a_failed_plan_are_rows(tmp_path):
     assert [w['status'] for w in summary['worst'][:3]] == ['diverged', 'plan_failed', 'plan_failed']
     assert all(w['command'].startswith('auv-mission --batch --scenario ') for w in summary['worst'])
     assert (tmp_path / 'out' / 'final_error_cdf.png').stat().st_size > 1000
+    assert (tmp_path / 'out' / 'manoeuvre_error_cdf.png').stat().st_size > 1000
     assert (tmp_path / 'out' / 'success_vs_disturbance.png').exists()
 
 

@@ -13,7 +13,8 @@ first, then the largest mean hold error), each with the ``auv-mission --batch`` 
 reproduces it (its scenario file under ``worst/`` when the run changes more than the seed).
 
 Figures: ``final_error_cdf.png`` (the final-error CDF per variant: the fraction of *all* its runs
-within an error, so failures keep a curve below 1), ``success_vs_disturbance.png`` (success rate
+within an error, so failures keep a curve below 1), ``manoeuvre_error_cdf.png`` (the same for the
+max error over [5 s, T_f]: what the plan's feasibility decides), ``success_vs_disturbance.png`` (success rate
 against the disturbance scale per variant, with 95 % Wilson intervals, beside the share of runs that
 physics allows) and ``hold_error_vs_disturbance.png`` (each run's mean hold error against the
 disturbance scale, beside what is achievable).
@@ -209,12 +210,14 @@ def _plt():
     return plt
 
 
-def cdf_figure(summary: dict, table, path: Path) -> Path:
-    """Final-error CDF per variant (fraction of all the variant's runs; failures never reach)."""
+def cdf_figure(summary: dict, table, path: Path, column: str = 'final_position_error_m') -> Path:
+    """Error CDF per variant (fraction of all the variant's runs; failures never reach): the final error, or
+    ``column='max_position_error_m'``, the manoeuvre's max error over [5 s, T_f]."""
     plt = _plt()
     variant = np.array(table.column('variant').to_pylist(), dtype=object)
     status = np.array(table.column('status').to_pylist(), dtype=object)
-    final = _column(table, 'final_position_error_m')
+    final = _column(table, column)
+    what = 'final' if column == 'final_position_error_m' else 'manoeuvre max (5 s..T_f)'
     fig, ax = plt.subplots(figsize=(7.0, 4.4))
     for v, entry in summary['variants'].items():
         m = variant == v
@@ -223,9 +226,15 @@ def cdf_figure(summary: dict, table, path: Path) -> Path:
         if not n:
             continue
         y = np.arange(1, x.size + 1) / n
-        med = entry['final_position_error_m']['median'] if entry['final_position_error_m'] else float('nan')
+        dist = entry.get(column)
+        med = dist['median'] if dist else float('nan')
         fails = n - x.size
-        label = f'{v}: median {med:.2f} m, success {entry["success_rate"]:.0%}' + (f', {fails} failed' if fails else '')
+        if column == 'final_position_error_m':
+            label = f'{v}: median {med:.2f} m, success {entry["success_rate"]:.0%}'
+        else:
+            within = float(np.sum(x <= summary['success_threshold_m'])) / n
+            label = f'{v}: median {med:.3f} m, p90 {dist["p90"]:.2f} m, {within:.0%} within' if dist else v
+        label += f', {fails} failed' if fails else ''
         ax.step(np.concatenate([[x[0] if x.size else 1e-3], x]), np.concatenate([[0.0], y]), where='post',
                 label=label)
     ax.axvline(summary['success_threshold_m'], color='0.4', ls='--', lw=0.8)
@@ -233,9 +242,9 @@ def cdf_figure(summary: dict, table, path: Path) -> Path:
             va='bottom')
     ax.set_xscale('log')
     ax.set_ylim(0.0, 1.05)
-    ax.set_xlabel('final position error [m] (log)')
+    ax.set_xlabel(f'{what} position error [m] (log)')
     ax.set_ylabel('fraction of runs')
-    ax.set_title(f'{summary["campaign"]}: final-error CDF ({summary["done"]} runs, {summary["scenario"]}, '
+    ax.set_title(f'{summary["campaign"]}: {what.split()[0]}-error CDF ({summary["done"]} runs, {summary["scenario"]}, '
                  f'{summary["duration_s"]:g} s)', fontsize=10)
     ax.grid(True, which='both', alpha=0.3)
     ax.legend(fontsize=8, loc='lower right')
@@ -326,6 +335,8 @@ def write_report(campaign: Campaign, out_dir: str | Path, session: dict | None =
     summary['figures'] = []
     if figures and table.num_rows:
         summary['figures'].append(cdf_figure(summary, table, out_dir / 'final_error_cdf.png').name)
+        summary['figures'].append(cdf_figure(summary, table, out_dir / 'manoeuvre_error_cdf.png',
+                                             column='max_position_error_m').name)
         p = success_figure(summary, out_dir / 'success_vs_disturbance.png')
         if p is not None:
             summary['figures'].append(p.name)

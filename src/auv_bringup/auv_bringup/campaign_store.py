@@ -34,7 +34,7 @@ from .campaign import Campaign, CampaignError, input_columns, metric_columns_cac
 __all__ = ['ResultStore', 'arrow_schema', 'read_table', 'RESULT_FILES']
 
 RESULT_FILES = ('runs.jsonl', 'runs.parquet', 'runs.parquet.partial', 'summary.json', 'final_error_cdf.png',
-                'success_vs_disturbance.png', 'hold_error_vs_disturbance.png', 'worst')
+                'manoeuvre_error_cdf.png', 'success_vs_disturbance.png', 'hold_error_vs_disturbance.png', 'worst')
 
 
 def arrow_schema(campaign: Campaign):
