@@ -483,3 +483,22 @@ def test_stacked_hold_decision_estimate_and_its_timing():
         if decided is None and stack.station.decided[0]:
             decided = k * dt
     assert decided == pytest.approx(21.0 - dt, abs=1e-9)        # the 420th sample
+
+
+@pytest.mark.slow
+def test_vectorised_runs_equal_the_scalar_loop_on_dynamic_plans():
+    """The dynamic stage's plans (sideslip and heave in V*: the crab balance with the plan's acceleration, the
+    course offset relative to v*, the pitch trim about the plan's own heave balance) and kinematic ones in
+    one stack, calm and disturbed, through the arrival and into the hold: bit for bit."""
+    body = {'name': 'eqdyn', 'scenario': 'calm', 'duration': 90.0, 'samples': 2, 'seed': 5,
+            'grid': {'variant': ['dynamic-plan', 'kinematic-plan']},
+            'sample': {'disturbance_scale': {'choice': [0.0, 1.0]},
+                       'goal.xyz': {'uniform': [[-15, 15], [-15, 15], [-10, 10]]}}}
+    c = campaign_from_dict(body)
+    assert unsupported(c) is None
+    rows = list(c.rows())
+    plans = _plans(c, rows)
+    assert {type(p.trajectory).__name__ for p in plans} == {'DynamicTrajectory', 'Trajectory'}
+    vec = run_fleet(c, rows, plans)
+    sca = [run_row(c, r, p) for r, p in zip(rows, plans)]
+    assert _compare(c, rows, vec, sca) == 0.0

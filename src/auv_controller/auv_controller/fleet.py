@@ -26,7 +26,15 @@ import numpy as np
 
 from auv_msgs_py import se3, se3_kernels
 
-from .guidance import _CRAB_STEP, _JAC_EVERY, FullPoseFeedback, PaperLiteral, UnderactuatedLOS, trim_pitch_bound
+from .guidance import (
+    _CRAB_STEP,
+    _JAC_EVERY,
+    _PLAN_TRIM_DEADBAND,
+    FullPoseFeedback,
+    PaperLiteral,
+    UnderactuatedLOS,
+    trim_pitch_bound,
+)
 from .station_keeping import _SIN_FLOOR, _WARMUP, HoldState
 
 __all__ = ['ControllerStack', 'unsupported_core', 'structure_of', 'compatible']
@@ -245,7 +253,7 @@ class _LOSStack:
             v_out, w_out = np.where(self.obs_on, v_out, nu[1]), np.where(self.obs_on, w_out, nu[2])
         return v_out, w_out
 
-    def _pitch_trim(self, m, nu, k_star, dpsi, u_ref, v_s, a_ref, d_hat, w_star):
+    def _pitch_trim(self, m, nu, k_star, dpsi, u_ref, v_s, a_ref, d_hat, w_star, Vs):
         dZ = d_hat[:, 2]                     # 0 without an observer, as the scalar law's
         dz_f = np.where(self.trim_init, self.dz_f + self.crab_alpha * (dZ - self.dz_f), dZ)
         self.dz_f = np.where(m, dz_f, self.dz_f)
@@ -259,18 +267,24 @@ class _LOSStack:
         p, q, r = nu[3], nu[4], nu[5]
         N0 = self.models.N0
         m20, m22, m24 = self.m20, self.m22, self.m24
+        # the scalar law's balance of a dynamically feasible plan (guidance._PLAN_TRIM_DEADBAND)
+        dynamic = (Vs[1] != 0.0) | (Vs[2] != 0.0)
+        f_plan = np.where(dynamic, N0(Vs[0], Vs[1], Vs[2], Vs[3], Vs[4], Vs[5], k_star[0], k_star[1], k_star[2])[2]
+                          - (m20 * ax + m22 * az + m24 * aq), 0.0)
 
         def F(dl):
             c, s = np.cos(dl), np.sin(dl)
             Z = N0(c * u_ref - s * w_star, v_s, s * u_ref + c * w_star, p, q, r, c * kx - s * kz, ky,
                    s * kx + c * kz)[2]
             abx, abz = c * ax - s * az, s * ax + c * az
-            return Z + dz - (m20 * abx + m22 * abz + m24 * aq)
+            return Z + dz - (m20 * abx + m22 * abz + m24 * aq) - f_plan
 
         dl = self.delta
-        f0 = F(dl)
+        f_raw = F(dl)
+        db = _PLAN_TRIM_DEADBAND
+        f0 = np.where(dynamic, np.where(np.abs(f_raw) <= db, 0.0, f_raw - np.copysign(db, f_raw)), f_raw)
         h = 1e-4
-        d = (F(dl + h) - f0) / h
+        d = (F(dl + h) - f_raw) / h
         d = np.where(np.isfinite(d), np.minimum(d, -1.0), -1.0)
         dl = dl - _clip(f0 / d, self.trim_step)
         bound = self.trim_bound
@@ -326,7 +340,7 @@ class _LOSStack:
         u_se = np.where(aus < self.u_min, sigma * np.maximum(aus, self.u_min), u_star)
         dpsi = _clip(dpsi_los - np.arctan(v_s / u_eff) + np.arctan(Vs[1] / u_se), self.psi_max)
         if self.trim == 'pitch':
-            delta = self._pitch_trim(m, nu, (b20, b21, b22), dpsi, u_ref, v_s, Vsd, d_hat, Vs[2])
+            delta = self._pitch_trim(m, nu, (b20, b21, b22), dpsi, u_ref, v_s, Vsd, d_hat, Vs[2], Vs)
             dth = _clip(dth_los, self.theta_max) + delta
         else:
             dth = _clip(dth_los + np.arctan(w_s / u_eff), self.theta_max)

@@ -96,6 +96,10 @@ __all__ = ['model_N', 'trim_pitch_bound', 'PaperLiteral', 'FullPoseFeedback', 'U
 GUIDANCE_NAMES = ('paper', 'pose-full', 'los')
 _JAC_EVERY = 10       # control steps between refreshes of the crab solve's Jacobian
 _CRAB_STEP = 0.02     # m/s, largest change of the crab velocities per control step
+# N: heave-row differences from a dynamically feasible plan's own balance that the pitch trim leaves alone
+# (the plan's feasibility residual is 0.2-0.6 N; at low speed the row hardly depends on the pitch, and the
+# clamped Newton step would walk a residual of a few tenths of a newton to the trim bound)
+_PLAN_TRIM_DEADBAND = 0.25
 
 
 def model_N(model, nu, R) -> list[float]:
@@ -322,7 +326,8 @@ class UnderactuatedLOS:
         self._vw = (v, w)
         return v, w
 
-    def _pitch_trim(self, nu, k_star, dpsi, u_ref, v_s, a_ref, d_hat, model, w_star=0.0) -> float:
+    def _pitch_trim(self, nu, k_star, dpsi, u_ref, v_s, a_ref, d_hat, model, w_star=0.0,
+                    plan=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)) -> float:
         """Pitch offset delta from the reference attitude at which the heave row balances (one Newton step).
 
         The vehicle moves with the reference's velocity ``(u_ref, v_s, w*)`` (reference frame; ``w* = 0`` on
@@ -333,6 +338,7 @@ class UnderactuatedLOS:
         against the net heave force and the planned acceleration.  At rest it is the hover balance
         ``(W - B) cos(theta) + d_Z = 0``; at speed a small angle of attack.
         """
+        u_star, v_star, _, p_star, q_star, r_star = plan
         dZ = 0.0 if d_hat is None else float(d_hat[2])
         self._dz_f += self._crab_alpha * (dZ - self._dz_f) if self._trim_init else 0.0
         if not self._trim_init:
@@ -348,17 +354,28 @@ class UnderactuatedLOS:
         ax, az, aq = float(a_ref[0]), float(a_ref[2]), float(a_ref[4])
         p, q, r = float(nu[3]), float(nu[4]), float(nu[5])
 
+        # A dynamically feasible plan (sway or heave in V*: the kinematic plans have none) balances its own
+        # heave row: the trim answers only what differs from the plan's balance, beyond its residual.
+        f_plan = 0.0
+        dynamic = v_star != 0.0 or w_star != 0.0
+        if dynamic:
+            f_plan = model_N(model, (u_star, v_star, w_star, p_star, q_star, r_star),
+                             ((0, 0, 0), (0, 0, 0), k_star))[2] - (m20 * ax + m22 * az + m24 * aq)
+
         def F(dl):
             c, s = math.cos(dl), math.sin(dl)
             nb = (c * u_ref - s * w_star, v_s, s * u_ref + c * w_star, p, q, r)
             k = (c * kx - s * kz, ky, s * kx + c * kz)
             abx, abz = c * ax - s * az, s * ax + c * az
-            return model_N(model, nb, ((0, 0, 0), (0, 0, 0), k))[2] + dz - (m20 * abx + m22 * abz + m24 * aq)
+            return (model_N(model, nb, ((0, 0, 0), (0, 0, 0), k))[2] + dz - (m20 * abx + m22 * abz + m24 * aq)
+                    - f_plan)
 
         dl = self._delta
         f0 = F(dl)
+        if dynamic:
+            f0 = 0.0 if abs(f0) <= _PLAN_TRIM_DEADBAND else f0 - math.copysign(_PLAN_TRIM_DEADBAND, f0)
         h = 1e-4
-        d = (F(dl + h) - f0) / h
+        d = (F(dl + h) - F(dl)) / h
         # The branch with dF/ddelta < 0 (nose down when buoyant, up when heavy): never the mirror root.
         d = min(d, -1.0) if math.isfinite(d) else -1.0
         dl -= _clip(f0 / d, self.trim_step)
@@ -468,7 +485,7 @@ class UnderactuatedLOS:
         v_star, w_star = Vs[1], Vs[2]
         dpsi = _clip(dpsi_los - math.atan(v_s / u_eff) + math.atan(v_star / u_se), self.psi_max)
         if self.trim == 'pitch' and model is not None:
-            delta = self._pitch_trim(nu, (b20, b21, b22), dpsi, u_ref, v_s, V_star_dot, d_hat, model, w_star)
+            delta = self._pitch_trim(nu, (b20, b21, b22), dpsi, u_ref, v_s, V_star_dot, d_hat, model, w_star, Vs)
             dth = _clip(dth_los, self.theta_max) + delta
         else:
             dth = _clip(dth_los + math.atan(w_s / u_eff), self.theta_max)
