@@ -159,6 +159,15 @@ def _print_text(d) -> None:
               f"{np.array2string(np.array(d['tau_unactuated_peak']), precision=3)}")
     elif d.get('time_law_reason'):
         print(f"time law {d['time_law'] or 'none'}: infeasible")
+    if d.get('stage') == 'dynamic':
+        print(f"dynamic stage: {d['answer']}, T_f = {d['T_f']:.3f} s (kinematic {d['kinematic_T_f']:.3f} s), "
+              f"feasibility residual {d['feasibility_residual']:.3f} N, energy {d['energy']:.1f} J, "
+              f"{d['dynamic_iterations']} iterations, {d['dynamic_solve_time_s']:.2f} s, guess {d['dynamic_guess']}")
+        for change in d['changes']:
+            print(f'  changed: {change}')
+    elif d.get('answer') == 'unchecked':
+        print(f"stage kinematic: the paper's plan alone, not checked against the vehicle's dynamics "
+              f"(needs up to {d['feasibility_residual']:.3g} N of Y, Z, K; --stage dynamic plans one it can fly)")
 
 
 def _main(argv=None) -> int:

@@ -1084,8 +1084,8 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
         terminal_pitch = math.copysign(bound, terminal_pitch)
     if terminal_pitch is None and abs(rpy[1]) > 1e-9:
         changes.append(f'pitch: the goal\'s {math.degrees(rpy[1]):.4g} deg is not held at rest (the vehicle arrives '
-                       f'with the pitch that costs least; --terminal-pitch sets one within '
-                       f'+-{math.degrees(bound):.4g} deg)')
+                       f'with the pitch that costs least; terminal_pitch, auv-plan --terminal-pitch-deg, sets '
+                       f'one within +-{math.degrees(bound):.4g} deg)')
     deadline = None if budget.deadline is None else budget.deadline
     try:
         dyn = dynamic.solve_dynamic(g0, gd, model, limits, margin, kinematic=result.trajectory,
