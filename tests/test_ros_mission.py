@@ -308,3 +308,24 @@ def test_main_ros_json_has_the_batch_summary_keys(tmp_path, capsys):
     doc = json.loads(capsys.readouterr().out)
     assert list(doc)[:len(SUMMARY_KEYS)] == list(SUMMARY_KEYS) and doc['scenario'] == 'calm'
     assert doc['ros']['mode'] == 'in-process' and doc['duration'] == pytest.approx(5.0)
+
+
+def test_a_dynamic_stage_mission_reproduces_the_batch_runner(tmp_path):
+    """The planner node's dynamic plan (scenario ``planner.stage: dynamic``, issue 18) is the reference the
+    ROS mission flies, and it is the batch runner's to round-off: the same plan, published, tracked."""
+    d = load_scenario('turn-dive').to_dict()
+    d['planner'] = dict(d['planner'], stage='dynamic')
+    d['name'] = 'turn-dive-dynamic'
+    path = tmp_path / 'turn-dive-dynamic.yaml'
+    import yaml
+    path.write_text(yaml.safe_dump({'scenario': d}))
+    b = run_scenario(str(path), duration=SHORT)
+    assert type(b.trajectory).__name__ == 'DynamicTrajectory' and b.plan.answer == 'planned'
+    summary = run_mission(str(path), tmp_path / 'mission', duration=SHORT, progress=False)
+    series = dict(np.load(tmp_path / 'mission' / 'series.npz'))
+    assert series['g'].shape == b.series['g'].shape
+    assert np.abs(series['g'][:, :3, 3] - b.series['g'][:, :3, 3]).max() < 1e-6
+    assert np.abs(series['tau'] - b.series['tau']).max() < 1e-6
+    assert summary['T_f'] == pytest.approx(b.metrics['T_f'], rel=1e-12)
+    # the reference flown is the dynamic plan: it has the sideslip a kinematic plan never has
+    assert np.abs(series['V_star'][:, 1]).max() > 1e-3
