@@ -132,6 +132,32 @@ def test_auto_decision_hover_circle_or_loiter(remus):
     assert sk.state.mode == 'loiter' and sk.state.prev_mode is None
 
 
+def test_a_provisional_hold_is_not_re_decided_before_the_estimate_is_ready(remus):
+    # A hold entered at 5 s hovers provisionally; the periodic re-decision (decision_period 10 s) must not
+    # act on the immature estimate at 15 s: the first decision is the one taken once it is ready (it was at
+    # 15.00 s with decided False before the fix, against _reconsider's own docstring).
+    model, limits = remus
+    sk = StationKeeping(model, limits, mode='auto', dt=0.05)
+    d = np.array([0.65, 0.65, 3.25, 0.0, 0.0, 0.0])
+    g = _pose()
+    changes = []
+    prev = None
+    for k in range(int(round(40.0 / 0.05))):
+        t = k * 0.05
+        sk.observe(d)
+        if t >= 5.0:
+            sk.reference(t, g, np.zeros(6), g, d)
+            key = (sk.hold_kind, sk.state.decided)
+            if key != prev:
+                changes.append((round(t, 2), sk.hold_kind, sk.state.decided, sk._mature()))
+                prev = key
+    assert changes[0] == (5.0, 'hover', False, False)
+    first_decision = changes[1]
+    assert first_decision[2] and first_decision[3], changes      # decided, on a ready estimate
+    assert first_decision[0] > 15.0 + 1e-9, changes
+    assert all(decided or kind == 'hover' for _, kind, decided, _ in changes), changes
+
+
 def test_the_chosen_steady_state_is_held_still_at_its_balance(remus):
     # On the steady state best_hold chose (the paper's d, the keeper's margins): the vehicle at its place on
     # the circle with the state's attitude and twist gets V_ref = nu* on the actuated axes (no correction),

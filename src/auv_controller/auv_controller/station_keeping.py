@@ -479,12 +479,14 @@ class StationKeeping:
         s = self.state
         if not (self.can_choose and d_hat is not None and s.d_slow is not None):
             return
-        late = not s.decided and self._mature()
+        if not s.decided and not self._mature():
+            return               # a provisional hold is not re-decided on an estimate that is not ready yet
+        late = not s.decided
         if late or t - s.t_dec >= self.decision_period - 1e-9:
             s.t_dec = float(t)
             d = s.d_hold if s.d_hold is not None and s.n_hold * self.dt >= self.decision_time else s.d_slow
             if late or s.d_dec is None or max(abs(a - b) for a, b in zip(d, s.d_dec)) > self.decision_tolerance:
-                s.decided = s.decided or self._mature()
+                s.decided = True
                 self._switch(t, *self._choice(d_hat, d))
 
     def _mode_reference(self, mode, t, G, g, nu, goal, d_hat, model) -> np.ndarray:
