@@ -8,7 +8,8 @@ north``: 0).  Per goal: the kinematic plan (stage 1, the paper's) then the dynam
 (planned / adjusted / refused, or kinematic_failed when stage 1 finds no extremal), the dynamic solve time
 [wall s], IPOPT iterations, the feasibility residual (max |Y|, |Z|, |K| of the inverse dynamics between
 the collocation points), T_f of both stages, and the open-loop error: the plant (auv_sim.plant, 0.01 s)
-driven by tau*(t) with no feedback, max position distance to the plan over [0, T_f].  Medians and p90
+driven by tau*(t) with no feedback, max position distance to the plan over [0, T_f]; and ``full_T_f``, the
+fully actuated vehicle's (kinematic) plan duration to the same goal.  Medians and p90
 over the goals; one solve per goal (the NLP of each size is built once per process: the first solve of a
 size includes CasADi's set-up, reported apart as ``first_solve_s``).
 """
@@ -78,6 +79,12 @@ def main(argv=None) -> int:
         except PlanningError as e:
             row.update(answer='kinematic_failed', reason=str(e)[:300])
         row['wall_s'] = time.perf_counter() - t0
+        try:
+            # the fully actuated vehicle's kinematic plan to the same goal (issue 18: its T_f per goal)
+            row['full_T_f'] = plan(gd=gd, actuation='full').trajectory.T_f
+        except PlanningError as e:
+            row['full_T_f'] = None
+            row['full_reason'] = str(e)[:200]
         rows.append(row)
     solved = [r for r in rows if r['answer'] in ('planned', 'adjusted')]
     solve = [r['dynamic_solve_s'] for r in solved]
@@ -96,6 +103,10 @@ def main(argv=None) -> int:
             'p90': q([r['open_loop_error_m'] for r in solved], 0.9),
             'max': max((r['open_loop_error_m'] for r in solved), default=None)},
         'T_f_ratio_dynamic_over_kinematic_median': q([r['T_f'] / r['kinematic_T_f'] for r in solved], 0.5),
+        'full_T_f_s': {'median': q([r['full_T_f'] for r in rows if r.get('full_T_f')], 0.5),
+                       'min': min((r['full_T_f'] for r in rows if r.get('full_T_f')), default=None),
+                       'max': max((r['full_T_f'] for r in rows if r.get('full_T_f')), default=None),
+                       'over_180_s': sum(1 for r in rows if (r.get('full_T_f') or 0.0) > 180.0)},
         'rows': rows,
     }
     print(json.dumps(out))
