@@ -935,6 +935,15 @@ def test_a_degenerate_uniform_is_its_one_value():
     assert {r['disturbance_scale'] for r in c.rows()} == {1.2}
 
 
+def test_a_loguniform_from_zero_is_refused():
+    """``loguniform`` needs lo > 0 (log 0 is not a number): lo = 0 is a one-line CampaignError when the
+    campaign is read, not a math domain error at the first draw."""
+    for lo in (0, 0.0, -1.0):
+        with pytest.raises(CampaignError, match=r'loguniform needs lo > 0'):
+            campaign_from_dict(dict(SMALL, sample={'disturbance_scale': {'loguniform': [lo, 2.0]}}))
+    c = campaign_from_dict(dict(SMALL, sample={'disturbance_scale': {'loguniform': [1e-3, 2.0]}}, samples=3))
+    assert all(1e-3 <= r['disturbance_scale'] <= 2.0 for r in c.rows())
+
 def test_plans_are_per_actuation_and_commands_reproduce_controller_settings(tmp_path):
     """One plan per goal *and* actuation (a fully actuated run must not fly the underactuated plan); a row
     with a controller setting is not the base scenario up to its seed, so its command needs its own

@@ -268,6 +268,74 @@ def test_the_blend_into_the_hold_is_continuous_every_step(remus):
     assert d[:, 5].max() > 0.5 * bound[5]       # the bound is tight: the blend moves at its top speed once
 
 
+def test_the_tilt_bound_leaves_tilt_margin_of_the_pitch_moment(remus):
+    # The depth loop may tilt past the chosen state until the pitch moment that holds the tilt (the state's
+    # heel, speeds and spin kept: steady_rows' M) leaves tilt_margin of M_max: at kz_min's tilt |M| is
+    # M_max - tilt_margin; a margin larger than the state's own leaves no room beyond the state's tilt.
+    from auv_sim.steady_state import best_hold, steady_rows
+    model, limits = remus
+    sk = StationKeeping(model, limits)
+    M_max = float(limits.tau_max[4])
+    for d, kind in (((1.0, 1.0, 5.0, 0.0, 0.0, 0.0), 'hover'), ((0.65, 0.65, 3.25, 0.0, 0.0, 0.0), 'circle')):
+        sol = best_hold(model, limits, d, margins=sk.margins, hover_slack=sk.hover_slack, nose='down')
+        for margin in (0.02, 0.05):
+            got, T = choose_target(model, limits, d, sk.margins, sk.hover_slack, margin, sk.u_steady_max)
+            assert got == kind and T.kz_min < sol.down[2]                   # room to tilt beyond the state
+            theta = math.acos(T.kz_min / math.cos(sol.roll))
+            M = steady_rows(model, d, sol.nu[0], sol.nu[1], sol.nu[2], -theta, sol.roll, sol.yaw_rate)[5]
+            assert abs(M) == pytest.approx(M_max - margin, abs=1e-6), (kind, margin, M)
+        # the state's own moment is within M_max - pitch_margin: a margin beyond it leaves the state's tilt
+        _, T = choose_target(model, limits, d, sk.margins, sk.hover_slack, 1.0, sk.u_steady_max)
+        assert T.kz_min == pytest.approx(sol.down[2], abs=1e-12)
+
+
+def test_a_re_decision_uses_the_mean_since_the_hold_settled(remus):
+    # The estimate drops from the paper's d to 0.65 of it when the hold starts.  The first re-decisions use
+    # the slow low-pass (time constant decision_time = 20 s, so it still remembers the old d); once the hold
+    # has settled (blend_time) and averaged for decision_time, the decision is made for that mean: exactly
+    # the new d at t0 + 30 s (the low-pass is then still 0.22 of the step away), which is a circle.
+    model, limits = remus
+    dt = 0.05
+    sk = StationKeeping(model, limits, mode='auto', dt=dt)
+    d1 = D_PAPER
+    d2 = 0.65 * D_PAPER
+    g = _pose()
+    for _ in range(int(round(22.0 / dt))):
+        sk.observe(d1)
+    decisions = []
+    for k in range(int(round(35.0 / dt))):
+        sk.observe(d2)
+        sk.reference(22.0 + k * dt, g, np.zeros(6), g, d2)
+        if not decisions or decisions[-1][1] != sk.state.d_dec:
+            decisions.append((round(k * dt, 2), sk.state.d_dec, sk.hold_kind))
+    assert [t for t, _, _ in decisions] == [0.0, 10.0, 30.0], decisions
+    assert decisions[0][2] == 'hover' and decisions[1][1][2] == pytest.approx(3.25 + 1.75 * math.exp(-0.5),
+                                                                         abs=0.01)
+    t, d_dec, kind = decisions[2]
+    np.testing.assert_allclose(d_dec, d2, atol=1e-12)
+    assert kind == 'circle'
+
+
+def test_a_new_target_during_a_blend_is_blended_into_from_where_the_blend_was(remus):
+    # blend_time longer than decision_period: a second decision comes while the first blend is on.  The
+    # reference target must not jump at it: the new blend starts from the target flown at that instant
+    # (the partial blend A -> B), not from B.
+    from auv_controller.station_keeping import SteadyTarget
+    model, limits = remus
+    sk = StationKeeping(model, limits, mode='auto', dt=0.05, blend_time=8.0, decision_period=2.0)
+    A = SteadyTarget(0.0, 0.0, 0.3, (0.0, 0.05, 0.0), 0.70, 1.0, 0.09)
+    B = SteadyTarget(0.05, 0.01, -0.2, (0.1, 0.0, 0.0), 0.66, 1.0, 0.25)
+    C = SteadyTarget(0.02, 0.0, 0.1, (0.0, -0.1, 0.0), 0.68, 1.0, 0.15)
+    s = sk.state
+    s.t0, s.mode, s.target = 0.0, 'steady', A
+    sk._switch(0.0, 'steady', 'circle', B)
+    before = sk._current_target(2.0)
+    assert before == A.blend(B, smoothstep(2.0 / 8.0)) and before != B
+    sk._switch(2.0, 'steady', 'hover', C)
+    assert sk._current_target(2.0) == before                   # continuous at the second switch
+    assert sk._current_target(6.0) == before.blend(C, smoothstep(0.5)) and sk._current_target(10.0) == C
+
+
 class _Until:
     """A reference at rest that moves until T_f (a creep of 1e-12 m/s) and holds after it."""
 
