@@ -55,6 +55,8 @@ def main(argv=None) -> int:
     ap.add_argument('--solver', choices=('ipopt', 'fatrop'), default='ipopt')
     ap.add_argument('--interval-s', type=float, default=dynamic.DEFAULTS['interval_s'])
     ap.add_argument('--no-open-loop', action='store_true')
+    ap.add_argument('--warm', action='store_true',
+                    help='also plan every goal a second time, the NLP of each mesh size built: warm_dynamic_solve_s')
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     opts = {'solver': args.solver, 'interval_s': args.interval_s}
@@ -86,6 +88,13 @@ def main(argv=None) -> int:
             row['full_T_f'] = None
             row['full_reason'] = str(e)[:200]
         rows.append(row)
+    warm = []
+    if args.warm:
+        for r in rows:
+            if r['answer'] in ('planned', 'adjusted'):
+                psi = math.radians(r['heading_deg'])
+                gd = se3.make_pose(se3.rpy_to_rotmat(np.array([0.0, 0.0, psi])), np.array(r['goal']))
+                warm.append(plan(gd=gd, stage='dynamic', dynamic_options=opts).dynamic.solve_time_s)
     solved = [r for r in rows if r['answer'] in ('planned', 'adjusted')]
     solve = [r['dynamic_solve_s'] for r in solved]
     out = {
@@ -95,6 +104,7 @@ def main(argv=None) -> int:
                                                                      'kinematic_failed')},
         'dynamic_solve_s': {'median': q(solve, 0.5), 'p90': q(solve, 0.9), 'max': max(solve, default=None)},
         'first_solve_s': solved[0]['dynamic_solve_s'] if solved else None,
+        'warm_dynamic_solve_s': None if not warm else {'median': q(warm, 0.5), 'p90': q(warm, 0.9), 'max': max(warm)},
         'iterations_median': q([r['iterations'] for r in solved], 0.5),
         'residual_N': {'median': q([r['residual'] for r in solved], 0.5),
                        'max': max((r['residual'] for r in solved), default=None)},
