@@ -210,6 +210,15 @@ def _plt():
     return plt
 
 
+def _save_figure(plt, fig, path: Path) -> Path:
+    """Lay out, write atomically at 110 dpi and close."""
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def cdf_figure(summary: dict, table, path: Path, column: str = 'final_position_error_m') -> Path:
     """Error CDF per variant (fraction of all the variant's runs; failures never reach): the final error, or
     ``column='max_position_error_m'``, the manoeuvre's max error over [5 s, T_f]."""
@@ -248,11 +257,7 @@ def cdf_figure(summary: dict, table, path: Path, column: str = 'final_position_e
                  f'{summary["duration_s"]:g} s)', fontsize=10)
     ax.grid(True, which='both', alpha=0.3)
     ax.legend(fontsize=8, loc='lower right')
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_figure(plt, fig, path)
 
 
 def success_figure(summary: dict, path: Path) -> Path | None:
@@ -283,11 +288,7 @@ def success_figure(summary: dict, path: Path) -> Path | None:
     ax.set_title(f'{summary["campaign"]}: success against disturbance ({n} runs; bars: 95 % Wilson)', fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_figure(plt, fig, path)
 
 
 def hold_error_figure(summary: dict, table, path: Path) -> Path | None:
@@ -318,11 +319,7 @@ def hold_error_figure(summary: dict, table, path: Path) -> Path | None:
     ax.set_title(f'{summary["campaign"]}: hold error against disturbance ({summary["done"]} runs)', fontsize=10)
     ax.grid(True, which='both', alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_figure(plt, fig, path)
 
 
 def write_report(campaign: Campaign, out_dir: str | Path, session: dict | None = None, figures: bool = True) -> dict:

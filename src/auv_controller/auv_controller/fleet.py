@@ -269,8 +269,10 @@ class _LOSStack:
         m20, m22, m24 = self.m20, self.m22, self.m24
         # the scalar law's balance of a dynamically feasible plan (guidance._PLAN_TRIM_DEADBAND)
         dynamic = (Vs[1] != 0.0) | (Vs[2] != 0.0)
-        f_plan = np.where(dynamic, N0(Vs[0], Vs[1], Vs[2], Vs[3], Vs[4], Vs[5], k_star[0], k_star[1], k_star[2])[2]
-                          - (m20 * ax + m22 * az + m24 * aq), 0.0)
+        f_plan = 0.0           # kinematic plans (every lane of most stacks): no second model evaluation
+        if dynamic.any():
+            f_plan = np.where(dynamic, N0(Vs[0], Vs[1], Vs[2], Vs[3], Vs[4], Vs[5], k_star[0], k_star[1],
+                                          k_star[2])[2] - (m20 * ax + m22 * az + m24 * aq), 0.0)
 
         def F(dl):
             c, s = np.cos(dl), np.sin(dl)

@@ -371,11 +371,12 @@ class UnderactuatedLOS:
                     - f_plan)
 
         dl = self._delta
-        f0 = F(dl)
+        f_raw = F(dl)
+        f0 = f_raw
         if dynamic:
-            f0 = 0.0 if abs(f0) <= _PLAN_TRIM_DEADBAND else f0 - math.copysign(_PLAN_TRIM_DEADBAND, f0)
+            f0 = 0.0 if abs(f_raw) <= _PLAN_TRIM_DEADBAND else f_raw - math.copysign(_PLAN_TRIM_DEADBAND, f_raw)
         h = 1e-4
-        d = (F(dl + h) - F(dl)) / h
+        d = (F(dl + h) - f_raw) / h
         # The branch with dF/ddelta < 0 (nose down when buoyant, up when heavy): never the mirror root.
         d = min(d, -1.0) if math.isfinite(d) else -1.0
         dl -= _clip(f0 / d, self.trim_step)

@@ -47,6 +47,8 @@ import numpy as np
 
 from auv_msgs_py import se3
 
+from .time_law import SampledPath
+
 __all__ = ['DynamicStageError', 'DynamicTrajectory', 'DynamicResult', 'Terminal', 'solve_dynamic',
            'hold_pitch_bound', 'DEFAULTS', 'feasibility_residual']
 
@@ -568,7 +570,7 @@ def _dubins_sample(q0, word, seg, rho, s):
 
 
 # -- the result ----------------------------------------------------------------------------------------
-class DynamicTrajectory:
+class DynamicTrajectory(SampledPath):
     """The dynamic plan as the controller consumes it (``auv_planner.reference.Trajectory``).
 
     ``sample(t)``: the collocation polynomials of the solution (the Lagrange basis on the Radau points
@@ -642,10 +644,6 @@ class DynamicTrajectory:
         Vd[before | after] = 0.0
         return g, V, Vd
 
-    def sample(self, t: float):
-        g, V, Vd = self.sample_many(np.array([float(t)]))
-        return g[0], V[0], Vd[0]
-
     def tau_star(self, t):
         """The planned force ``(X, 0, 0, 0, M, N)`` at ``t`` (zero outside ``[0, T_f]`` but the hydrostatic
         balance is then the hold's business); (6,) or (K, 6)."""
@@ -656,16 +654,6 @@ class DynamicTrajectory:
         tau[:, ACTUATED] = x[:, 13:16]
         tau[(tt < 0.0) | (tt > self.T_f)] = 0.0
         return tau[0] if scalar else tau
-
-    def times(self, n: int = 201) -> np.ndarray:
-        return np.linspace(0.0, self.T_f, n)
-
-    def path(self, n: int = 201) -> np.ndarray:
-        return self.sample_many(self.times(n))[0]
-
-    def euler(self, n: int = 201) -> np.ndarray:
-        g = self.path(n)
-        return np.concatenate([g[:, :3, 3], se3.rotmat_to_rpy(g[:, :3, :3])], axis=1)
 
 
 def feasibility_residual(traj: DynamicTrajectory, per_interval: int = 16) -> dict:

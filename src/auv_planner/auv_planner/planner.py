@@ -1086,11 +1086,10 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
         changes.append(f'pitch: the goal\'s {math.degrees(rpy[1]):.4g} deg is not held at rest (the vehicle arrives '
                        f'with the pitch that costs least; terminal_pitch, auv-plan --terminal-pitch-deg, sets '
                        f'one within +-{math.degrees(bound):.4g} deg)')
-    deadline = None if budget.deadline is None else budget.deadline
     try:
         dyn = dynamic.solve_dynamic(g0, gd, model, limits, margin, kinematic=result.trajectory,
                                     terminal=dynamic.Terminal(pitch=terminal_pitch), options=options,
-                                    deadline=deadline)
+                                    deadline=budget.deadline)
     except dynamic.DynamicStageError as e:
         result.stage, result.answer = 'dynamic', 'refused'
         raise PlanRefused(str(e), result) from None

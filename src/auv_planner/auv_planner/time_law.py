@@ -90,7 +90,30 @@ def smooth_profile(x: np.ndarray, rho: float):
     return sigma, phi * k, dphi * k
 
 
-class Trajectory:
+class SampledPath:
+    """What every timed reference derives from its ``T_f`` and ``sample_many(t) -> (g, V, V')``: one sample,
+    the time grid, the poses and the displayed Euler angles (:class:`Trajectory`, ``dynamic.DynamicTrajectory``)."""
+
+    def sample(self, t: float):
+        """``(g* (4,4), V* (6,), V*' (6,))`` at real time ``t`` (s).  Before 0: start pose at rest;
+        after ``T_f``: the goal pose, zero twist, zero acceleration."""
+        g, V, Vd = self.sample_many(np.array([float(t)]))
+        return g[0], V[0], Vd[0]
+
+    def times(self, n: int = 201) -> np.ndarray:
+        return np.linspace(0.0, self.T_f, n)
+
+    def path(self, n: int = 201) -> np.ndarray:
+        """Poses along the manoeuvre at ``n`` equally spaced times, ``(n, 4, 4)``."""
+        return self.sample_many(self.times(n))[0]
+
+    def euler(self, n: int = 201) -> np.ndarray:
+        """Display only: ``[x y z phi theta psi]`` along the manoeuvre, ``(n, 6)``."""
+        g = self.path(n)
+        return np.concatenate([g[:, :3, 3], se3.rotmat_to_rpy(g[:, :3, :3])], axis=1)
+
+
+class Trajectory(SampledPath):
     """The timed reference ``g*(t), V*(t), V*'(t)`` and its force ``tau*(t)`` (paper (14), (15)).
 
     Attributes: ``T_f`` (s), ``time_law``, ``margin``, ``tau_limit`` (6,) = margin x limits (0 on
@@ -245,27 +268,9 @@ class Trajectory:
         g[after] = self.g_end
         return g, V, Vd
 
-    def sample(self, t: float):
-        """``(g* (4,4), V* (6,), V*' (6,))`` at real time ``t`` (s).  Before 0: start pose at rest;
-        after ``T_f``: the goal pose, zero twist, zero acceleration."""
-        g, V, Vd = self.sample_many(np.array([float(t)]))
-        return g[0], V[0], Vd[0]
-
     def tau_star(self, t):
         """Inverse-dynamics force ``tau*(t) = M V*' - N(V*, eta*)`` (paper (14)); (6,) or (K, 6)."""
         scalar = np.ndim(t) == 0
         g, V, Vd = self.sample_many(np.atleast_1d(t))
         tau = self.model.tau_required(V, Vd, g[:, :3, :3])
         return tau[0] if scalar else tau
-
-    def times(self, n: int = 201) -> np.ndarray:
-        return np.linspace(0.0, self.T_f, n)
-
-    def path(self, n: int = 201) -> np.ndarray:
-        """Poses along the manoeuvre at ``n`` equally spaced times, ``(n, 4, 4)``."""
-        return self.sample_many(self.times(n))[0]
-
-    def euler(self, n: int = 201) -> np.ndarray:
-        """Display only: ``[x y z phi theta psi]`` along the manoeuvre, ``(n, 6)``."""
-        g = self.path(n)
-        return np.concatenate([g[:, :3, 3], se3.rotmat_to_rpy(g[:, :3, :3])], axis=1)
