@@ -1,16 +1,16 @@
 # Plans the underactuated vehicle can fly (issue 18): random goals in calm water with a perfect model, the
-# paper's plan alone (variant full: scenario calm plans kinematically) against the dynamic stage (variant
+# paper's plan alone (variant kinematic-plan) against the dynamic stage (variant
 # dynamic-plan).  The manoeuvre error (max over 5 s..T_f) is what the plan's feasibility decides.
 #   auv-campaign campaigns/goals-calm.yaml --out out/campaigns/goals-calm
 campaign:
   name: goals-calm
-  description: "Scenario calm (no disturbance, controller model = plant), goals uniform in [-20, 20]^3 m heading north, 180 s; the kinematic plan (full) against the dynamic stage (dynamic-plan)."
+  description: "Scenario calm (no disturbance, controller model = plant), goals uniform in [-20, 20]^3 m heading north, 180 s; the kinematic plan (kinematic-plan) against the dynamic stage (dynamic-plan)."
   scenario: calm
   duration: 180.0
   samples: 60
   seed: 3
   success_threshold_m: 0.4
   grid:
-    variant: [full, dynamic-plan]
+    variant: [kinematic-plan, dynamic-plan]
   sample:
     goal.xyz: {uniform: [[-20, 20], [-20, 20], [-20, 20]]}

@@ -57,7 +57,7 @@ VARIANTS = {
     'no-observer': {'controller': {'observer': False}, 'planner': {}},
     'no-pose-feedback': {'controller': {'guidance': 'paper', 'hold': 'guidance'}, 'planner': {}},
     'paper-literal': {'controller': {'guidance': 'paper', 'observer_hold': 'zoh', 'hold': 'guidance'},
-                      'planner': {'time_law': 'uniform', 'limit_fraction': 1.0}},
+                      'planner': {'time_law': 'uniform', 'limit_fraction': 1.0, 'stage': 'kinematic'}},
     # the plan's second stage (auv_planner.dynamic) on or off, whatever the scenario says
     'dynamic-plan': {'controller': {}, 'planner': {'stage': 'dynamic'}},
     'kinematic-plan': {'controller': {}, 'planner': {'stage': 'kinematic'}},
@@ -140,7 +140,7 @@ def make_plan(scenario: Scenario, planner_overrides: dict | None = None):
     weights = pl['weights'] if isinstance(pl['weights'], str) else tuple(pl['weights'])
     result = plan(scenario.g0, scenario.gd, weights=weights, actuation=scenario.actuation,
                   steps=pl['steps'], integrator=pl['integrator'], time_law=pl['time_law'], model=vehicle.model,
-                  limits=vehicle.limits, margin=pl['limit_fraction'], stage=pl.get('stage', 'kinematic'))
+                  limits=vehicle.limits, margin=pl['limit_fraction'], stage=pl['stage'])
     if not result.converged:
         raise PlanningError(f'scenario {scenario.name}: the plan to {scenario.gd[:3, 3].tolist()} did not converge '
                             f'(residual {result.residual_norm:.3g})')

@@ -131,7 +131,7 @@ def _scenario_values(sc, disturbances: str) -> dict[str, dict]:
             'goal_position': sc.goal.position, 'goal_rpy': sc.goal.rpy,
             'weights': _plan_weights(sc, pl['weights']), 'actuation': sc.actuation, 'steps': int(pl['steps']),
             'integrator': pl['integrator'], 'time_law': pl['time_law'], 'limit_fraction': float(pl['limit_fraction']),
-            'stage': pl.get('stage', 'kinematic'), 'reference_dt': float(sc.control_dt), 'vehicle_file': sc.vehicle,
+            'stage': pl['stage'], 'reference_dt': float(sc.control_dt), 'vehicle_file': sc.vehicle,
         },
         'controller_node': {
             **settings_from_config(controller_config(sc), origin=f'{sc.source or sc.name}: controller'),

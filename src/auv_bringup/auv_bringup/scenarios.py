@@ -242,7 +242,7 @@ def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
     time_law = pl.get('time_law', 'rest-to-rest')
     if time_law not in ('uniform', 'rest-to-rest'):
         raise ScenarioError(f"{where}: planner.time_law must be 'uniform' or 'rest-to-rest', got {excerpt(time_law)}")
-    stage = pl.get('stage', 'kinematic')
+    stage = pl.get('stage', 'dynamic')
     if stage not in ('kinematic', 'dynamic'):
         raise ScenarioError(f"{where}: planner.stage must be 'kinematic' or 'dynamic', got {excerpt(stage)}")
     planner = {'weights': weights, 'steps': steps, 'integrator': integrator, 'time_law': time_law,

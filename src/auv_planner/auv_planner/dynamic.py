@@ -70,6 +70,7 @@ DEFAULTS = {
     'cruise_speed': 0.8,      # forward guess [m/s]
     'turn_radius': 4.0,       # forward guess [m]
     'glide_max_deg': 15.0,    # forward guess: steeper depth changes get helical turns
+    'loop_below_m': 5.0,      # a goal nearer than this along the forward path: the loop guess comes first
 }
 
 
@@ -337,27 +338,17 @@ def kinematic_sampler(model, tmax, trajectory, T: float):
     return sample
 
 
-def forward_sampler(model, tmax, g0, gd, opts):
+def forward_sampler(model, tmax, g0, gd, opts, extra_loops: int = 0):
     """A forward guess and its duration: the shortest Dubins path (turn radius ``turn_radius``) from the
     start's heading to the goal's in the horizontal plane, full helical turns added to the first arc
-    while the depth change is steeper than ``glide_max_deg``, flown at ``cruise_speed`` with quintic
-    speed ramps; attitude from the heading, the glide angle and the angle of attack that balances the
-    heave row (:func:`_trim`)."""
+    while the depth change is steeper than ``glide_max_deg`` (and ``extra_loops`` more), flown at
+    ``cruise_speed`` with quintic speed ramps; attitude from the heading, the glide angle and the angle
+    of attack that balances the heave row (:func:`_trim`).  Also returns the path's length [m]."""
     from .time_law import smooth_profile
     rho = float(opts['turn_radius'])
-    psi0 = math.atan2(g0[1, 0], g0[0, 0])
-    psi1 = math.atan2(gd[1, 0], gd[0, 0])
-    q0 = (float(g0[0, 3]), float(g0[1, 3]), psi0)
-    word, seg, L_h = _dubins((q0[0], q0[1], psi0), (float(gd[0, 3]), float(gd[1, 3]), psi1), rho)
-    dz = float(gd[2, 3] - g0[2, 3])
-    tan_max = math.tan(math.radians(float(opts['glide_max_deg'])))
-    if abs(dz) > tan_max * L_h:
-        loops = math.ceil((abs(dz) / tan_max - L_h) / (2.0 * math.pi * rho))
-        seg = (seg[0] + 2.0 * math.pi * loops, seg[1], seg[2])
-        L_h += 2.0 * math.pi * rho * loops
+    q0, word, seg, L_h, dz, T = _forward_path(g0, gd, opts, extra_loops)
     L = math.hypot(L_h, dz)
-    ramp = 0.15
-    T = max(L / float(opts['cruise_speed']) / (1.0 - ramp), 1.0)
+    ramp = _RAMP
     gamma = math.atan2(dz, L_h) if L_h > 0.0 else 0.0
 
     ts = np.linspace(0.0, T, 801)
@@ -375,6 +366,29 @@ def forward_sampler(model, tmax, g0, gd, opts):
         out[:, 3:7] /= np.linalg.norm(out[:, 3:7], axis=1, keepdims=True)
         return out
     return sample, T
+
+
+_RAMP = 0.15
+
+
+def _forward_path(g0, gd, opts, extra_loops: int = 0):
+    """The forward guess's path (:func:`forward_sampler`): start ``(x, y, psi)``, Dubins word and
+    segments, horizontal length, depth change and duration."""
+    rho = float(opts['turn_radius'])
+    psi0 = math.atan2(g0[1, 0], g0[0, 0])
+    psi1 = math.atan2(gd[1, 0], gd[0, 0])
+    q0 = (float(g0[0, 3]), float(g0[1, 3]), psi0)
+    word, seg, L_h = _dubins((q0[0], q0[1], psi0), (float(gd[0, 3]), float(gd[1, 3]), psi1), rho)
+    dz = float(gd[2, 3] - g0[2, 3])
+    tan_max = math.tan(math.radians(float(opts['glide_max_deg'])))
+    loops = extra_loops
+    if abs(dz) > tan_max * L_h:
+        loops += math.ceil((abs(dz) / tan_max - L_h) / (2.0 * math.pi * rho))
+    if loops:
+        seg = (seg[0] + 2.0 * math.pi * loops, seg[1], seg[2])
+        L_h += 2.0 * math.pi * rho * loops
+    T = max(math.hypot(L_h, dz) / float(opts['cruise_speed']) / (1.0 - _RAMP), 1.0)
+    return q0, word, seg, L_h, dz, T
 
 
 _ALPHA_MAX = math.radians(40.0)
@@ -685,7 +699,7 @@ def feasibility_residual(traj: DynamicTrajectory, per_interval: int = 16) -> dic
 class DynamicResult:
     """Outcome of :func:`solve_dynamic`: the trajectory, its cost (``effort``, the NLP objective),
     ``energy_J`` (actuator work ``int |X u| + |M q| + |N r| dt``), the solver's report, which guess won
-    (``'kinematic'``/``'forward'``), the horizons tried, the solve time and the feasibility residual."""
+    (``'kinematic'``/``'forward'``/``'loop'``), the horizons tried, the solve time and the feasibility residual."""
 
     trajectory: DynamicTrajectory
     effort: float
@@ -734,11 +748,21 @@ def solve_dynamic(g0, gd, model, limits, margin: float, kinematic=None, terminal
     def forward(T):
         return rollout(model, tmax, g0, fwd if T == T_fwd else _stretched(fwd, T_fwd, T), T)
 
+    def looped(T):            # built only when tried
+        loop, T_loop = forward_sampler(model, tmax, g0, gd, opts, extra_loops=1)
+        return rollout(model, tmax, g0, loop if T == T_loop else _stretched(loop, T_loop, T), T)
+
     guesses = [('forward', forward, T_fwd)]
     if kinematic is not None and kinematic.T_f > 0.0:
         kin = ('kinematic', lambda T: rollout(model, tmax, g0, kinematic_sampler(model, tmax, kinematic, T), T),
                kinematic.T_f)
         guesses = [kin] + guesses if _flyable(kinematic, model, limits, share) else guesses + [kin]
+    # A near goal at rest: from rest the 7 N of buoyancy lifts the vehicle at once, and only speed (hull
+    # lift, thrust along a pitched nose) brings it back down; a few metres give no room to build it, a
+    # full turn first does (0.5-3 m ahead: every direct attempt infeasible, the loop planned; 4.5 m: two of three).
+    _, _, _, L_h, dz, _ = _forward_path(g0, gd, opts)
+    loop_guess = ('loop', looped, _forward_path(g0, gd, opts, extra_loops=1)[-1])
+    guesses = [loop_guess] + guesses if math.hypot(L_h, dz) < float(opts['loop_below_m']) else guesses + [loop_guess]
     attempts = []
     for name, make, T0 in guesses:
         T = T0

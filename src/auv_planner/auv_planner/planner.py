@@ -84,7 +84,7 @@ class PlanRefused(PlanningError):
 DEFAULTS = {
     'steps': 128, 'integrator': 'rkmk4', 'time_law': 'uniform', 'margin': 1.0, 'segments': 32,
     'mesh': 'graded', 'tol': 1e-10, 'coarse_steps_per_segment': 2, 'max_iter': 120, 'max_time': 30.0,
-    'stage': 'kinematic',
+    'stage': 'dynamic',
 }
 STAGES = ('dynamic', 'kinematic')
 

@@ -12,6 +12,6 @@ planner:
   max_iter: 120                 # Levenberg-Marquardt iterations per stage
   # 'dynamic': the underactuated vehicle's plan is a trajectory of its own dynamics (auv_planner/dynamic.py,
   # X, M, N within limits, Y = Z = K = 0), the paper's plan its first guess; 'kinematic': the paper's plan
-  # alone (answer 'unchecked' for the underactuated vehicle).  Kinematic by default this release: the
-  # paper's method as published, and 1-13 s more per plan (README, "The dynamic stage").
-  stage: kinematic
+  # alone (answer 'unchecked' for the underactuated vehicle: the Y, Z, K it needs are not applied), for
+  # comparison and the paper-literal variant.
+  stage: dynamic

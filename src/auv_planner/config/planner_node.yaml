@@ -13,7 +13,7 @@ planner_node:
     steps: 200
     integrator: rkmk4                     # paper | rkmk4 | split4
     time_law: rest-to-rest                # uniform (paper (14)) | rest-to-rest
-    stage: kinematic                      # kinematic (the paper's plan) | dynamic (auv_planner/dynamic.py)
+    stage: dynamic                        # dynamic (auv_planner/dynamic.py) | kinematic (the paper's plan alone)
     limit_fraction: 0.5                   # of the actuator limits, for the time law
     vehicle_file: ''                      # '' = auv_sim/config/remus100.yaml
     max_planning_time: 10.0               # [wall s] deadline of one plan (PlanningTimeout; the previous plan stays)
