@@ -286,6 +286,7 @@ def test_every_controller_setting_is_described_and_a_live_change_rebuilds_the_co
     assert np.array_equal(ctl.core.observer.d_hat, core.observer.d_hat)
     assert np.array_equal(ctl.core.observer._nu_prev, core.observer._nu_prev)
     assert np.array_equal(ctl.core._tau_prev, core._tau_prev) and ctl.core._t_prev == core._t_prev
+    assert ctl.core._transfer_from is not None      # the old settings' demand fades out over transfer_time
     core = ctl.core
     assert not ctl.set_parameters([Parameter('los.theta_max', value=1.6)])[0].successful
     assert ctl.core is core and ctl.config.guidance_params['los']['theta_max'] < 1.6

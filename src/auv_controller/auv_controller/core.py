@@ -16,6 +16,7 @@ Order of work inside a step at time ``t`` with the measured pose ``g`` and twist
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field, fields, replace
 from math import isfinite as _isfinite
 from pathlib import Path
@@ -26,6 +27,7 @@ from auv_msgs_py.inputs import excerpt
 
 from .guidance import GUIDANCE_NAMES, carry_state, make_guidance, model_N
 from .observer import DisturbanceObserver, as_gain_matrix
+from .station_keeping import smoothstep
 from .tracking import OuterLoop
 
 __all__ = ['ControllerConfig', 'ControllerCore', 'ControlStep', 'ConfigError']
@@ -50,7 +52,9 @@ class ControllerConfig:
     reference holds the goal (after ``T_f``): ``'auto'`` (``'station'`` underactuated, ``'guidance'``
     fully actuated), ``'station'`` (``station_keeping.StationKeeping``, blended in smoothly) or
     ``'guidance'`` (the guidance law's own hold: the LOS law's ``hold_mode``); ``station_params``:
-    keyword arguments of ``StationKeeping``.
+    keyword arguments of ``StationKeeping``; ``transfer_time`` [s]: after a live change of settings
+    (:meth:`ControllerCore.continue_from`) the wrench demand goes over from the old settings' to the new
+    ones' within this time (``0``: at once, the change's whole effect in one step).
     """
 
     dt: float = 0.05
@@ -63,6 +67,7 @@ class ControllerConfig:
     feedforward: str = 'step-average'
     hold: str = 'auto'
     station_params: dict = field(default_factory=dict)
+    transfer_time: float = 3.0
 
     @classmethod
     def from_dict(cls, d: dict | None, origin: str = 'controller') -> ControllerConfig:
@@ -126,6 +131,10 @@ class ControllerConfig:
                               f'got {excerpt(self.feedforward)}')
         if self.hold not in ('auto', 'station', 'guidance'):
             raise ConfigError(f"{origin}: hold must be 'auto', 'station' or 'guidance', got {excerpt(self.hold)}")
+        if isinstance(self.transfer_time, bool) or not isinstance(self.transfer_time, (int, float)) or not (
+                np.isfinite(self.transfer_time) and self.transfer_time >= 0):
+            raise ConfigError(f'{origin}: transfer_time must be a number of seconds >= 0, '
+                              f'got {excerpt(self.transfer_time)}')
         if not isinstance(self.station_params, dict):
             raise ConfigError(f'{origin}: station_params must be a mapping, got {excerpt(self.station_params)}')
         if not isinstance(self.guidance_params, dict):
@@ -229,6 +238,9 @@ class ControllerCore:
             self.station.reset()
         self._tau_prev = np.zeros(6)
         self._t_prev: float | None = None
+        self._transfer_from: ControllerCore | None = None   # the replaced core, evaluated at the next step
+        self._bias: np.ndarray | None = None                # old minus new demand at the change, fading out
+        self._bias_t0 = 0.0
 
     def continue_from(self, old: ControllerCore) -> list[str]:
         """Take over the running state of ``old``, the core this one replaces after a change of settings (the
@@ -241,6 +253,20 @@ class ControllerCore:
         state).  Started afresh, because the change makes them invalid: an observer switched on (no estimate
         yet), a guidance law replaced by another, a hold whose law or ``mode`` changed (it blends in again from
         the tracking reference).  Returns the names of what started afresh (empty: nothing).
+
+        The wrench goes over within ``config.transfer_time`` (bumpless transfer): a gain multiplies a live
+        error (``k3`` the hold's velocity error, which the underactuated hold keeps large; ``station.k_x``
+        its position error), so new settings, even with every state kept, change the demand at once by
+        that error times the change (44 % of ``X_max`` for ``k3`` x 1.5, 85 % for ``station.k_x`` x 1.5
+        on ``paper``'s hold).  At the next step the old core (a copy, with the state it had) is evaluated
+        once more on the same sample, and the difference of the two demands is added to the new one's,
+        fading out with the quintic smoothstep over ``transfer_time``: the first command equals the old
+        settings' and each step moves by at most ``15/8 h / transfer_time`` of that difference (3 % at
+        20 Hz and 3 s) on top of the closed loop's own motion.  The new law is in the loop from the first
+        step (the fading term is an input that vanishes, not a second controller), so (22)'s stability
+        argument is the new gain's; a gain ramp instead would cover only ``k3``, not the guidance and hold
+        gains.  A change during a transfer goes over from what the old core commands then, its own fading
+        term included.
         """
         restarted = []
         self._tau_prev = np.array(old._tau_prev, dtype=float)
@@ -262,17 +288,28 @@ class ControllerCore:
                 if st.active:
                     st.leave()              # keeps the slow heave estimate; the hold blends in again
                 restarted.append('hold')
+        self._bias = None
+        self._transfer_from = None
+        if old._t_prev is not None and self.config.transfer_time > 0.0:
+            shared = {id(x): x for x in (old.trajectory, old.model, old.limits)}     # not state: shared
+            self._transfer_from = copy.deepcopy(old, shared)
         return restarted
 
     def set_trajectory(self, trajectory) -> None:
         """Switch to a new plan (a new goal) without resetting the observer."""
         self.trajectory = trajectory
+        if self._transfer_from is not None:
+            self._transfer_from.set_trajectory(trajectory)
         self.guidance.reset()
         if self.station is not None:
             self.station.leave()         # a hold under the new plan blends in afresh
 
     def step(self, t: float, g: np.ndarray, nu: np.ndarray) -> ControlStep:
         """One control step at time ``t`` [s] with pose ``g`` (4, 4) and body twist ``nu`` (6,)."""
+        old = self._transfer_from
+        if old is not None:
+            self._transfer_from = None
+            was = old.step(t, g, nu)        # what the replaced settings command on this sample
         g = np.asarray(g, dtype=float)
         nu = np.asarray(nu, dtype=float)
         # math.isfinite on the floats: the same test as np.isfinite(...).all(), without numpy's reductions.
@@ -310,7 +347,17 @@ class ControllerCore:
         if self._step_average:
             # N at mid-step of the predicted motion: the held command meets the step-average N.
             N_ff = np.array(model_N(self.model, nu + 0.5 * self.config.dt * V_ff, R))
-        out = self.outer.command(nu, R, V_ref, V_ref_dot, d_obs, N_ff)
+        bias = None
+        if self._bias is not None:                   # a settings change going over (continue_from)
+            x = (t - self._bias_t0) / self.config.transfer_time
+            if x >= 1.0:
+                self._bias = None
+            else:
+                bias = (1.0 - smoothstep(x)) * self._bias
+        out = self.outer.command(nu, R, V_ref, V_ref_dot, d_obs, N_ff, bias=bias)
+        if old is not None:                          # the change's first step: start from the old demand
+            self._bias, self._bias_t0 = was.tau_demand - out.tau_demand, float(t)
+            out = self.outer.command(nu, R, V_ref, V_ref_dot, d_obs, N_ff, bias=self._bias)
         self._tau_prev = out.tau
         self._t_prev = float(t)
         return ControlStep(float(t), out.tau, out.tau_demand, out.saturated, d_hat, np.asarray(g_star),

@@ -19,8 +19,9 @@ Controller settings (``auv_controller.settings.SETTINGS``): every gain and switc
 parameter (``k3`` and ``K0`` per axis, ``observer``, ``guidance``, ``los.lookahead``, ``los.hold_mode``,
 ..., ``pose_full.k_p``), described and validated; a change on a running node rebuilds the core, which
 goes on from the old one's state (``ControllerCore.continue_from``: the observer's estimate, the hold,
-the guidance's warm starts; only what the change makes invalid starts afresh), so a live gain change
-does not kick the vehicle; a change the core refuses is refused with its reason.  ``dt`` is
+the guidance's warm starts; only what the change makes invalid starts afresh) and fades the old
+settings' wrench demand into the new one's over ``transfer_time``, so a live gain change does not kick
+the vehicle; a change the core refuses is refused with its reason.  ``dt`` is
 read-only (the sim's command period fixes it).
 
 Waiting is never silent: with no odometry or no reference for ``wait_log_period`` wall seconds, the
@@ -214,6 +215,8 @@ class ControllerNode(HistoryNode):
             self.config, self.core = config, core
             kept = '' if core is None else ('; started afresh: ' + ', '.join(restarted) if restarted else
                                             '; observer estimate, hold and guidance state kept')
+            if core is not None and core._transfer_from is not None:
+                kept += f'; the wrench goes over within {config.transfer_time:g} s'
             self.get_logger().info('controller settings changed: '
                                    + ', '.join(f'{n} = {excerpt(changed[n])}' for n in settings) + kept)
         self.p.update(changed)

@@ -59,6 +59,8 @@ SETTINGS: tuple[ParamSpec, ...] = (
               'pose-full or paper (no pose feedback)', choices=('auto',) + GUIDANCE_NAMES),
     ParamSpec('feedforward', 'string', "instant (M V*'(t), the paper) or step-average (M (V*(t+h) - V*(t))/h)",
               choices=('instant', 'step-average')),
+    ParamSpec('transfer_time', 'double', 'a live settings change goes over from the old settings\' wrench demand to '
+              'the new ones\' within this time [s] (0: at once)', low=0.0, high=1e3),
     ParamSpec('los.lookahead', 'double', 'LOS look-ahead distance Delta [m]', low=0.0, high=1e3, low_open=True),
     ParamSpec('los.k_x', 'double', 'along-body position gain of the surge reference [1/s]', low=0.0, high=100.0),
     ParamSpec('los.du_max', 'double', 'saturation of the surge correction [m/s]', low=0.0, high=10.0),

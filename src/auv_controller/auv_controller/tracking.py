@@ -73,12 +73,15 @@ class OuterLoop:
         self._k3_diag = np.diag(self.k3).copy()
 
     def command(self, nu: np.ndarray, R: np.ndarray, V_ref: np.ndarray, V_ref_dot: np.ndarray,
-                d_hat: np.ndarray | None = None, N_value: np.ndarray | None = None) -> OuterLoopOutput:
+                d_hat: np.ndarray | None = None, N_value: np.ndarray | None = None,
+                bias: np.ndarray | None = None) -> OuterLoopOutput:
         """Evaluate (22) and saturate.
 
         ``nu`` (6,) measured body twist; ``R`` (3, 3) attitude; ``V_ref``, ``V_ref_dot`` (6,) the
         velocity reference and its derivative; ``d_hat`` (6,) the observer's estimate (``None``:
-        no observer, the ablation); ``N_value`` optionally the already evaluated ``N(nu, R)``.
+        no observer, the ablation); ``N_value`` optionally the already evaluated ``N(nu, R)``;
+        ``bias`` (6,) optionally added to the demand before saturation (the fading difference of a
+        bumpless settings change, ``ControllerCore.continue_from``).
         """
         nu = np.asarray(nu, dtype=float)
         N_now = self.model.N(nu, R) if N_value is None else N_value
@@ -87,6 +90,8 @@ class OuterLoop:
         tau = -fb + self.M @ V_ref_dot - N_now
         if d_hat is not None:
             tau = tau - d_hat
+        if bias is not None:
+            tau = tau + bias
         if not np.isfinite(tau).all():
             raise FloatingPointError(f'outer loop produced a non-finite force {excerpt(tau)} (nu={excerpt(nu)}, '
                                      f'V_ref={excerpt(V_ref)})')

@@ -2,7 +2,7 @@
 # Every entry is declared with a description and range (see `ros2 param describe /controller_node k3`).
 # The controller settings (dt .. pose_full) are auv_controller/settings.py's table; the batch runner
 # reads them from this file too, so the node and the batch loop start from the same numbers.
-# SI units, radians.  A change of a setting on a running node rebuilds the core (the observer restarts).
+# SI units, radians.  A change of a setting on a running node rebuilds the core, bumpless (transfer_time).
 controller_node:
   ros__parameters:
     use_sim_time: true
@@ -21,6 +21,11 @@ controller_node:
     observer_hold: foh            # foh | zoh (the paper read literally)
     guidance: auto                # los (underactuated) / pose-full (fully actuated); or paper (no pose feedback)
     feedforward: step-average     # instant (the paper's M V*'(t)) | step-average
+    # A live change of these settings (ros2 param set) keeps the running state (the observer's estimate, the
+    # hold, the guidance filters) and fades the old settings' wrench demand into the new one's over this time
+    # (ControllerCore.continue_from): a gain acts on a live error at once, so without it k3 x 1.5 while
+    # holding moves X by 44 % of its limit in one step.  0: at once.
+    transfer_time: 3.0            # [s]
     los:                          # underactuated LOS guidance (auv_controller.guidance.UnderactuatedLOS)
       lookahead: 1.5              # [m]
       k_x: 0.4                    # [1/s]
