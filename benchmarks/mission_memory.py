@@ -4,8 +4,8 @@
         [--scenario calm] [--processes] [--bag]
 
 Runs ``auv-mission --scenario SCENARIO --duration D --no-bag --out <tmp>`` as a child process for each
-duration (the figures drawn, as by default; ``--no-figures`` leaves them out: matplotlib holds copies of
-every point it draws, so the figures' memory grows with the run), ``--repeats`` rounds, and samples its
+duration (the figures drawn, as by default: read from ``series.npz`` a piece at a time, a long curve drawn as
+its min/max envelope, ``auv_bringup.figures``; ``--no-figures`` leaves them out), ``--repeats`` rounds, and samples its
 resident memory (``VmRSS``) every 0.2 s.  ``peak_children_mb`` is the kernel's high-water mark of the
 whole process (``ru_maxrss``: the run, the series, the metrics and the figures), ``loop_growth_mb`` the RSS
 at the end of the closed loop minus at 30 % of it ("mission: 100%" vs "mission: 30%" on stderr), the issue's
@@ -87,8 +87,7 @@ def main(argv=None) -> int:
     ap.add_argument('--repeats', type=int, default=1)
     ap.add_argument('--processes', action='store_true')
     ap.add_argument('--bag', action='store_true')
-    ap.add_argument('--no-figures', action='store_true', help='the runs without figures (matplotlib holds a copy of '
-                    'every point it draws: its memory grows with the run)')
+    ap.add_argument('--no-figures', action='store_true', help='the runs without figures')
     args = ap.parse_args(argv)
     # ru_maxrss of RUSAGE_CHILDREN is the largest child so far: run the shortest first, each in a fresh
     # benchmark child of its own, so each figure is that run's own peak

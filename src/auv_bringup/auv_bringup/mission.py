@@ -1080,8 +1080,9 @@ def _outputs_into(sc, out: Path, processes: bool, record_bag: bool, real_time_fa
     }
     # the figures, the series and the summary (the marker of a whole run, last) renamed into place together
     if figures and match['control_samples'] >= 2 and not diverged:
-        with np.load(series_path) as series:              # each array read when a figure needs it
-            doc['ros']['figures'] = _figures(sc, series, metrics, limits, out, files)
+        from auv_msgs_py.history import NpzColumns
+        # read from the file a piece at a time (figures.py: long curves drawn as their min/max envelope)
+        doc['ros']['figures'] = _figures(sc, NpzColumns(series_path), metrics, limits, out, files)
     files.write('summary.json', json.dumps(jsonable(doc), indent=1) + '\n')
     return doc
 
@@ -1098,14 +1099,18 @@ def _bag_coverage(path: Path) -> dict:
             'end_s': info.end_ns * 1e-9, 'messages': info.message_count}
 
 
-def _figures(sc, series: dict, metrics: dict, limits, out: Path, files=None) -> list[str]:
+def _figures(sc, series, metrics: dict, limits, out: Path, files=None) -> list[str]:
+    """The figures of ``series`` (``NpzColumns`` of ``series.npz``); the plan drawn is the reference of the series
+    up to the first sample past ``T_f`` (the figure samples it on ``[0, T_f]`` only: the same curve)."""
     from types import SimpleNamespace
 
     from auv_bringup.figures import save_figures
     from auv_planner.reference import SampledReference
-    result = SimpleNamespace(scenario=sc, variant='full (ROS)', series=series, metrics=metrics,
-                             trajectory=SampledReference(np.round(series['t'] * 1e9).astype(np.int64),
-                                                         series['g_star'], series['V_star'], series['V_star_dot']))
+    k_end = min(series.shape('t')[0], int(np.ceil(float(metrics['T_f']) / sc.control_dt)) + 2)
+    t = series.rows('t', 0, k_end)
+    plan = SampledReference(np.round(t * 1e9).astype(np.int64), series.rows('g_star', 0, k_end),
+                            series.rows('V_star', 0, k_end), series.rows('V_star_dot', 0, k_end))
+    result = SimpleNamespace(scenario=sc, variant='full (ROS)', series=series, metrics=metrics, trajectory=plan)
     return [str(p) for p in save_figures(result, out, limits=limits, files=files)]
 
 
