@@ -257,16 +257,16 @@ class ControllerCore:
         The wrench goes over within ``config.transfer_time`` (bumpless transfer): a gain multiplies a live
         error (``k3`` the hold's velocity error, which the underactuated hold keeps large; ``station.k_x``
         its position error), so new settings, even with every state kept, change the demand at once by
-        that error times the change (44 % of ``X_max`` for ``k3`` x 1.5, 85 % for ``station.k_x`` x 1.5
-        on ``paper``'s hold).  At the next step the old core (a copy, with the state it had) is evaluated
-        once more on the same sample, and the difference of the two demands is added to the new one's,
-        fading out with the quintic smoothstep over ``transfer_time``: the first command equals the old
-        settings' and each step moves by at most ``15/8 h / transfer_time`` of that difference (3 % at
-        20 Hz and 3 s) on top of the closed loop's own motion.  The new law is in the loop from the first
-        step (the fading term is an input that vanishes, not a second controller), so (22)'s stability
-        argument is the new gain's; a gain ramp instead would cover only ``k3``, not the guidance and hold
-        gains.  A change during a transfer goes over from what the old core commands then, its own fading
-        term included.
+        that error times the change (on ``paper``'s hold, at moments where no axis is saturated: up to 63 %
+        of ``X_max`` in the demand, 45 % applied, for ``k3`` x 1.5; 85 % for ``station.k_x`` x 1.5).  At the
+        next step the old core (a copy, with the state it had) is evaluated once more on the same sample,
+        and the difference of the two demands is added to the new one's, fading out with the quintic
+        smoothstep over ``transfer_time``: the first command equals the old settings' and each step moves by
+        at most ``15/8 h / transfer_time`` of that difference (3 % at 20 Hz and 3 s) on top of the closed
+        loop's own motion.  The new law is in the loop from the first step (the fading term is an input
+        that vanishes, not a second controller), so (22)'s stability argument is the new gain's; a gain
+        ramp instead would cover only ``k3``, not the guidance and hold gains.  A change during a transfer
+        goes over from what the old core commands then, its own fading term included.
         """
         restarted = []
         self._tau_prev = np.array(old._tau_prev, dtype=float)

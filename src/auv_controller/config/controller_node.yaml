@@ -24,7 +24,7 @@ controller_node:
     # A live change of these settings (ros2 param set) keeps the running state (the observer's estimate, the
     # hold, the guidance filters) and fades the old settings' wrench demand into the new one's over this time
     # (ControllerCore.continue_from): a gain acts on a live error at once, so without it k3 x 1.5 while
-    # holding moves X by 44 % of its limit in one step.  0: at once.
+    # holding moves X by up to 45 % of its limit in one step.  0: at once.
     transfer_time: 3.0            # [s]
     los:                          # underactuated LOS guidance (auv_controller.guidance.UnderactuatedLOS)
       lookahead: 1.5              # [m]
