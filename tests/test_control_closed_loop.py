@@ -20,7 +20,7 @@ def plans():
     out = {}
     for name in ('calm', 'paper', 'paper-full'):
         sc = load_scenario(name)
-        out[name] = (sc, make_plan(sc))
+        out[name] = (sc, make_plan(sc, {'stage': 'kinematic'}))     # the paper's plan (issue 5's list)
     return out
 
 

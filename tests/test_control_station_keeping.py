@@ -2,6 +2,7 @@
 a closed-loop regression guard, and the paper's vehicle file."""
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -386,8 +387,10 @@ DETERMINISTIC = {'sinusoid': {'amplitude': [6.0, 6.0, 0.0, 0.0, 0.0, 0.0], 'freq
 
 @pytest.fixture(scope='module')
 def paper_plan():
+    # The paper's plan, which ends at rest: the hand-over and the settled hold measured without the dynamic
+    # stage's arrival (rising at its terminal heave rate, which steps M by ~2.5 N m at T_f, docs/DYNAMIC_STAGE.md)
     sc = load_scenario('paper')
-    return sc, make_plan(sc)
+    return sc, make_plan(sc, {'stage': 'kinematic'})
 
 
 def _tau_steps(sc, plan, controller):
@@ -497,3 +500,27 @@ def test_observer_ablation_direction(paper_plan):
         on_f = run_scenario(full, plan_result=full_plan, seed=seed).metrics
         off_f = run_scenario(full, plan_result=full_plan, seed=seed, variant='no-observer').metrics
         assert off_f['manoeuvre_rms_velocity_error'] > 2.5 * on_f['manoeuvre_rms_velocity_error'], seed
+
+
+def test_the_step_average_feed_forward_at_a_dynamic_plans_last_step_is_the_plans_acceleration():
+    # A dynamic plan ends moving (rising at its terminal heave rate, decelerating); after T_f the reference
+    # is rest.  The step-average feed-forward (V*(t + h) - V*(t)) / h over the step that contains T_f would
+    # be that jump (4.4 m/s^2 of heave on the paper's goal, the pitch moment driven to its limit for one
+    # step): there the core uses the plan's own V*'(t), as the instant feed-forward does (the two differ
+    # only by where N is evaluated: ~0.01 N, N m; the jump differed by newtons).
+    sc = load_scenario('paper')
+    plan = make_plan(sc, {'stage': 'dynamic'})
+    tr = plan.trajectory
+    dt = sc.control_dt
+    k_last = int(np.ceil(tr.T_f / dt)) - 1            # the grid step whose interval contains T_f
+    _, ctl_model, limits = make_models(sc)
+
+    def tau_at(t, feedforward):
+        cfg = replace(controller_config(sc), feedforward=feedforward, observer=False)
+        core = ControllerCore(tr, ctl_model, limits, cfg)
+        g, V, _ = tr.sample(t)
+        return core.step(t, g, V).tau_demand
+
+    t_last = k_last * dt
+    assert t_last < tr.T_f <= t_last + dt and np.any(tr.sample(t_last)[1])
+    assert np.abs(tau_at(t_last, 'step-average') - tau_at(t_last, 'instant')).max() < 0.05

@@ -399,9 +399,11 @@ def test_vectorised_hold_hovers_only_where_a_tilt_balances_the_heave():
     less the margins).  Scale 1.0 hovers; 0.4 (2 N, too little heave for the tilt) flies issue 19's slow circle
     (the hull's lift makes up the heave); 1.6 (8 N, more than the whole buoyancy) has no steady state within
     u_steady_max and loiters.  The run lasts until the estimate is ready (1 s + decision_time = 21 s, after
-    T_f: the hold hovers provisionally, then decides)."""
+    T_f: the hold hovers provisionally, then decides).  The paper's plan (kinematic-plan): 3 m ahead it arrives in
+    14 s, the dynamic stage's loop in 41 s."""
     body = {'name': 'dec', 'scenario': 'paper', 'duration': 26.0,
-            'grid': {'disturbance_scale': [0.4, 1.0, 1.6], 'goal.xyz': [[3.0, 0.0, 0.0]]}}
+            'grid': {'disturbance_scale': [0.4, 1.0, 1.6], 'goal.xyz': [[3.0, 0.0, 0.0]],
+                     'variant': ['kinematic-plan']}}
     c = campaign_from_dict(body)
     rows = list(c.rows())
     plans = _plans(c, rows)

@@ -16,7 +16,8 @@ KEYS = ('converged', 'cost', 'residual_norm', 'euler_error', 'costate0', 'iterat
 
 
 def test_json_on_paper_goal(capsys):
-    assert cli.main(['--goal-xyz', '20', '0', '0', '--goal-rpy-deg', '0', '0', '0', '--json']) == 0
+    assert cli.main(['--goal-xyz', '20', '0', '0', '--goal-rpy-deg', '0', '0', '0', '--stage', 'kinematic',
+                     '--json']) == 0
     d = json.loads(capsys.readouterr().out)
     for k in KEYS:
         assert k in d, k
@@ -28,7 +29,7 @@ def test_json_on_paper_goal(capsys):
 def test_turning_goal_rest_to_rest_and_out(tmp_path, capsys):
     out = tmp_path / 'plan.npz'
     rc = cli.main(['--goal-xyz', '5', '10', '2', '--goal-rpy-deg', '0', '10', '90', '--time-law', 'rest-to-rest',
-                   '--integrator', 'paper', '--steps', '96', '--json', '--out', str(out)])
+                   '--integrator', 'paper', '--steps', '96', '--stage', 'kinematic', '--json', '--out', str(out)])
     assert rc == 0
     d = json.loads(capsys.readouterr().out)
     assert d['time_law'] == 'rest-to-rest' and d['integrator'] == 'paper' and d['steps'] == 96

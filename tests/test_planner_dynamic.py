@@ -131,6 +131,51 @@ def test_no_feasible_plan_is_a_refusal_naming_the_goal_and_what_was_tried():
     assert info.value.plan.answer == 'refused' and info.value.plan.converged
 
 
+@pytest.mark.parametrize('ahead_m', [1.0, 3.0])
+def test_a_goal_a_few_metres_ahead_is_planned_with_a_loop_first(ahead_m):
+    # From rest the 7 N of buoyancy lifts the vehicle at once and only speed brings it back down: 0.5-3 m
+    # straight ahead every direct horizon is infeasible (IPOPT: Infeasible_Problem_Detected, six attempts,
+    # measured before the loop guess), a full turn first gives the room to build it.
+    p = plan(gd=_goal([ahead_m, 0.0, 0.0]), stage='dynamic', time_law='rest-to-rest', margin=0.5)
+    assert p.answer == 'planned' and p.dynamic.guess == 'loop'
+    assert p.feasibility_residual < 1.0
+    g, _, _ = p.trajectory.sample(p.trajectory.T_f)
+    assert np.linalg.norm(g[:3, 3] - [ahead_m, 0.0, 0.0]) < 1e-6
+
+
+def test_a_goal_beyond_the_horizon_limit_is_refused_at_once_naming_it():
+    # 2 km: the kinematic plan's 1459 s (0.5 of the limits, rest to rest) is beyond max_horizon_s; before the
+    # limit the guess's rollout and a 9 s mesh took 40 s and ignored max_time
+    with pytest.raises(PlanRefused) as info:
+        plan(gd=_goal([2000.0, 0.0, 0.0]), stage='dynamic', time_law='rest-to-rest', margin=0.5)
+    assert 'kinematic T=1458.8 s: beyond max_horizon_s=1200 s' in str(info.value)
+    assert 'T=' in str(info.value) and 'Solve' not in str(info.value)      # no NLP was solved
+
+
+def test_the_deadline_stops_an_ipopt_solve_in_progress():
+    # max_time inside an attempt: the NLP's iteration callback stops IPOPT once perf_counter() passes the
+    # deadline it holds (User_Requested_Stop, reported as 'stopped at the deadline'), and never without one
+    import time
+    model, limits = default_model(), default_limits('underactuated')
+    tmax = 0.75 * np.asarray(limits.tau_max)[list(dynamic.ACTUATED)]
+    opts, gd = dict(dynamic.DEFAULTS), _goal([20.0, 0.0, 0.0])
+    sample, T = dynamic.forward_sampler(model, tmax, np.eye(4), gd, opts)
+    n = dynamic._intervals(T, opts['interval_s'])
+    nlp = dynamic._nlp(model, tmax, n, opts, False)
+    x0 = dynamic._guess(nlp, dynamic.rollout(model, tmax, np.eye(4), sample, T), T)
+    p = np.concatenate([np.zeros(3), [0.0, 0.0, 0.0, 1.0], [20.0, 0.0, 0.0], [1.0, 0.0, 0.0, T / n]])
+    call = {'x0': x0, 'p': p, 'lbx': nlp.lbx, 'ubx': nlp.ubx, 'lbg': nlp.lbg, 'ubg': nlp.ubg}
+    with nlp.lock:
+        nlp.stop.deadline = time.perf_counter() - 1.0
+        nlp.solver(**call)
+        stopped = nlp.solver.stats()
+        nlp.stop.deadline = None
+        nlp.solver(**call)
+        free = nlp.solver.stats()
+    assert stopped['return_status'] == 'User_Requested_Stop' and stopped['iter_count'] == 0
+    assert free['return_status'] != 'User_Requested_Stop' and free['iter_count'] > 0
+
+
 def test_bad_stage_input_is_one_line():
     with pytest.raises(PlanInputError, match=r"^stage: unknown name 'warp'"):
         plan(gd=_goal([20.0, 0.0, 0.0]), stage='warp')
@@ -161,12 +206,12 @@ def test_auv_plan_reports_the_answer_the_residual_and_the_solve_time():
 def test_a_scenario_names_its_stage_and_a_bad_one_is_refused_in_one_line(tmp_path):
     from auv_bringup.scenarios import ScenarioError, load_scenario
     base = (load_scenario('calm').source)
-    text = open(base).read().replace('    limit_fraction: 0.5', '    limit_fraction: 0.5\n    stage: dynamic')
+    text = open(base).read().replace('    limit_fraction: 0.5', '    limit_fraction: 0.5\n    stage: kinematic')
     good = tmp_path / 'good.yaml'
     good.write_text(text)
-    assert load_scenario(str(good)).planner['stage'] == 'dynamic'
-    assert load_scenario('calm').planner['stage'] == 'kinematic'
+    assert load_scenario(str(good)).planner['stage'] == 'kinematic'
+    assert load_scenario('calm').planner['stage'] == 'dynamic'          # the default
     bad = tmp_path / 'bad.yaml'
-    bad.write_text(text.replace('stage: dynamic', 'stage: warp'))
+    bad.write_text(text.replace('stage: kinematic', 'stage: warp'))
     with pytest.raises(ScenarioError, match=r"planner.stage must be 'kinematic' or 'dynamic', got 'warp'"):
         load_scenario(str(bad))

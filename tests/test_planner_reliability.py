@@ -66,13 +66,20 @@ def test_auv_plan_max_time_exits_3_on_one_line(capfd):
 # ---- time law infeasible: the plan is still printed ------------------------------------------------
 
 def test_steep_pitch_prints_the_plan_with_exit_4(capfd):
-    rc = cli.main(['--goal-xyz', '10', '0', '0', '--goal-rpy-deg', '0', '70', '0', '--json'])
+    rc = cli.main(['--goal-xyz', '10', '0', '0', '--goal-rpy-deg', '0', '70', '0', '--stage', 'kinematic', '--json'])
     out, err = capfd.readouterr()
     assert rc == cli.EXIT_TIME_LAW == 4
     d = json.loads(out)
     assert d['converged'] is True and d['time_law_feasible'] is False
     assert 'hydrostatic' in d['time_law_reason'] and 'M ' in d['time_law_reason']
     assert err.count('\n') == 1 and 'time law infeasible' in err
+    # the dynamic stage (the default) answers the same goal with the pitch it can hold at rest, saying so
+    rc = cli.main(['--goal-xyz', '10', '0', '0', '--goal-rpy-deg', '0', '70', '0', '--time-law', 'rest-to-rest',
+                   '--margin', '0.5', '--json'])
+    out, err = capfd.readouterr()
+    d = json.loads(out)
+    assert rc == 0 and d['stage'] == 'dynamic' and d['answer'] == 'adjusted'
+    assert any(c.startswith('pitch:') for c in d['changes'])
 
 
 def test_no_finite_T_f_raises_with_the_plan_and_the_cli_prints_it(capfd, monkeypatch):

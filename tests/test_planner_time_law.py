@@ -102,7 +102,7 @@ def test_twist_and_acceleration_consistent_with_pose(plans, law):
 def test_steep_pitch_hydrostatics_flagged_infeasible():
     # z_G W sin(60 deg) = 5.07 N m > M_max = 4.83 N m: no T_f can hold that pitch.
     gd = se3.make_pose(se3.rpy_to_rotmat(np.radians([0.0, 60.0, 0.0])), [10.0, 0.0, 0.0])
-    p = plan(None, gd, time_law='uniform')
+    p = plan(None, gd, time_law='uniform', stage='kinematic')
     assert not p.trajectory.feasible
     assert p.trajectory.hydrostatic_peak[4] > MODEL.params.M_max
 

@@ -20,7 +20,9 @@ from auv_planner.planner import PlanningError
 
 WORLD, BODY = 'map_ned', 'base_link_frd'
 T0 = 1_000_000_000
-FAST = {'goal_position': [6.0, 0.0, 0.0], 'steps': 64}
+# the paper's plan (a few ms a plan): these are the node's mechanics; the dynamic stage through the node is
+# test_ros_mission's
+FAST = {'goal_position': [6.0, 0.0, 0.0], 'steps': 64, 'stage': 'kinematic'}
 
 
 def make(ctx, **params):

@@ -43,8 +43,11 @@ def _planner_status(diags, start=0):
 @pytest.mark.slow
 def test_a_far_goal_misses_its_deadline_in_one_line_and_the_node_keeps_answering(ctx, tmp_path):
     log = open(tmp_path / 'planner.log', 'w+')
+    # the paper's plan: its shooting misses the deadline (the dynamic stage refuses such a goal at once,
+    # beyond max_horizon_s: tests/test_planner_dynamic.py)
     proc = subprocess.Popen([sys.executable, '-m', 'auv_planner.node', '--ros-args', '-p', 'use_sim_time:=false',
-                             '-p', 'max_planning_time:=3.0', '-p', 'diagnostics_period:=0.25'],
+                             '-p', 'max_planning_time:=3.0', '-p', 'diagnostics_period:=0.25',
+                             '-p', 'stage:=kinematic'],
                             stdout=log, stderr=subprocess.STDOUT, text=True)
     probe = Node('probe', context=ctx)
     ex = EventsExecutor(context=ctx)

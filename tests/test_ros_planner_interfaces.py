@@ -20,7 +20,8 @@ from auv_planner.planner import PlanningError
 
 WORLD, BODY = 'map_ned', 'base_link_frd'
 T0 = 1_000_000_000
-FAST = {'goal_position': [6.0, 0.0, 0.0], 'steps': 64, 'markers.rate': 20.0}
+# the paper's plan (a few ms a plan): the node's interfaces; the dynamic stage through the node is test_ros_mission's
+FAST = {'goal_position': [6.0, 0.0, 0.0], 'steps': 64, 'markers.rate': 20.0, 'stage': 'kinematic'}
 
 
 class User(Node):

@@ -235,7 +235,7 @@ def _run_stack(group):
                 diverged |= bad
             p = pidx
             tau, tau_d, sat, d_hat, V_ref = ctl.step(t_k, g, nu, G_ref[p, k], V_ref_all[p, k], Vd_ref[p, k],
-                                                      V_ref_all[p, k + 1])
+                                                      V_ref_all[p, k + 1], Vd_ref[p, k + 1])
             bad = ~np.isfinite(tau_d).all(axis=1) & ~diverged
             if bad.any():
                 for j in np.nonzero(bad)[0]:

@@ -326,7 +326,12 @@ class ControllerCore:
         g_star, V_star, V_star_dot = self.trajectory.sample(t)
         V_ff = V_star_dot
         if self._step_average:
-            V_ff = (self.trajectory.sample(t + self.config.dt)[1] - V_star) / self.config.dt
+            _, V_next, Vd_next = self.trajectory.sample(t + self.config.dt)
+            if any(np.asarray(V_star).tolist()) and not any(np.asarray(V_next).tolist()) \
+                    and not any(np.asarray(Vd_next).tolist()):
+                V_ff = V_star_dot       # the plan ends within the step: its own acceleration, not the jump to rest
+            else:
+                V_ff = (V_next - V_star) / self.config.dt
         d_obs = d_hat if self.observer is not None else None
         st = self.station
         holding = st is not None and not any(np.asarray(V_star).tolist()) and not any(np.asarray(V_star_dot).tolist())

@@ -756,18 +756,25 @@ class ControllerStack:
         w_part = np.matmul(RT, w_star[:, :, None])[:, :, 0]
         return np.concatenate([v_part, w_part], axis=1) - self.k_p[:, None] * xi_e, Vff
 
-    def step(self, t: float, g: np.ndarray, nu: np.ndarray, g_star, V_star, V_star_dot, V_next):
+    def step(self, t: float, g: np.ndarray, nu: np.ndarray, g_star, V_star, V_star_dot, V_next, Vd_next=None):
         """One control step of every run at ``t``: pose ``g`` (N, 4, 4), twist ``nu`` (N, 6), the reference
-        at ``t`` (``g_star`` (N, 4, 4), ``V_star``, ``V_star_dot`` (N, 6)) and ``V*`` at ``t + dt``
-        (``V_next``, for the step-average feed-forward).  Returns ``(tau, tau_demand, saturated, d_hat,
-        V_ref)`` ((N, 6) each)."""
+        at ``t`` (``g_star`` (N, 4, 4), ``V_star``, ``V_star_dot`` (N, 6)) and ``V*``, ``V*'`` at ``t + dt``
+        (``V_next``, ``Vd_next``, for the step-average feed-forward; ``Vd_next`` None: zero).  Returns
+        ``(tau, tau_demand, saturated, d_hat, V_ref)`` ((N, 6) each)."""
         n = self.n
         nu_c = [nu[:, i] for i in range(6)]
         k_row = (g[:, 2, 0], g[:, 2, 1], g[:, 2, 2])
         N0 = self.models.N0
         N_now = np.stack(N0(*nu_c, *k_row), axis=1)
         d_hat = self.observer.update(nu, N_now, self.tau_prev) if self.observer is not None else self._zero6
-        V_ff = (V_next - V_star) / self.dt if self.step_average else V_star_dot
+        if self.step_average:
+            # the plan ends within the step: its own acceleration, not the jump to rest (ControllerCore.step)
+            ends = (V_star != 0.0).any(axis=1) & ~(V_next != 0.0).any(axis=1)
+            if Vd_next is not None:
+                ends = ends & ~(Vd_next != 0.0).any(axis=1)
+            V_ff = np.where(ends[:, None], V_star_dot, (V_next - V_star) / self.dt)
+        else:
+            V_ff = V_star_dot
         st = self.station
         if st is not None:
             holding = self.has_station & ~(V_star != 0.0).any(axis=1) & ~(V_star_dot != 0.0).any(axis=1)

@@ -70,6 +70,8 @@ DEFAULTS = {
     'cruise_speed': 0.8,      # forward guess [m/s]
     'turn_radius': 4.0,       # forward guess [m]
     'glide_max_deg': 15.0,    # forward guess: steeper depth changes get helical turns
+    'max_horizon_s': 1200.0,  # longer manoeuvres are refused (the guess's rollout and a 128-interval mesh of
+                              # 9+ s: fly them with the kinematic stage or as waypoints)
     'loop_below_m': 5.0,      # a goal nearer than this along the forward path: the loop guess comes first
 }
 
@@ -144,6 +146,45 @@ class Terminal:
 def _ca():
     import casadi
     return casadi
+
+
+def _deadline_callback(nx: int, ng: int):
+    """An IPOPT iteration callback that stops the solve (``User_Requested_Stop``) once ``perf_counter()``
+    passes its ``deadline`` attribute (None: never): the planner's ``max_time`` holds inside an attempt."""
+    ca = _ca()
+
+    class DeadlineStop(ca.Callback):
+        def __init__(self):
+            ca.Callback.__init__(self)
+            self.deadline = None
+            self.construct('deadline_stop', {})
+
+        def get_n_in(self):
+            return ca.nlpsol_n_out()
+
+        def get_n_out(self):
+            return 1
+
+        def get_name_in(self, i):
+            return ca.nlpsol_out(i)
+
+        def get_name_out(self, i):
+            return 'ret'
+
+        def get_sparsity_in(self, i):
+            name = ca.nlpsol_out(i)
+            if name == 'f':
+                return ca.Sparsity.scalar()
+            if name in ('x', 'lam_x'):
+                return ca.Sparsity.dense(nx)
+            if name in ('g', 'lam_g'):
+                return ca.Sparsity.dense(ng)
+            return ca.Sparsity(0, 0)
+
+        def eval(self, arg):
+            return [1 if self.deadline is not None and time.perf_counter() > self.deadline else 0]
+
+    return DeadlineStop()
 
 
 class _NLP:
@@ -233,12 +274,14 @@ class _NLP:
         self.lbx = np.concatenate([np.concatenate([xlb, ulb])] * n + [xlb])
         self.ubx = np.concatenate([np.concatenate([xub, uub])] * n + [xub])
         nlp = {'x': ca.vertcat(*w_), 'f': J, 'g': ca.vertcat(*g_), 'p': P}
+        self.stop = None
         if solver == 'fatrop':
             opts = {'structure_detection': 'auto', 'equality': eq, 'expand': True, 'print_time': False,
                     'fatrop.print_level': 0, 'fatrop.max_iter': max_iter, 'fatrop.tol': tol}
         elif solver == 'ipopt':
+            self.stop = _deadline_callback(nlp['x'].numel(), nlp['g'].numel())
             opts = {'print_time': False, 'ipopt.print_level': 0, 'ipopt.sb': 'yes', 'ipopt.max_iter': max_iter,
-                    'ipopt.tol': tol, 'ipopt.mumps_pivot_order': 5}
+                    'ipopt.tol': tol, 'ipopt.mumps_pivot_order': 5, 'iteration_callback': self.stop}
         else:
             raise ValueError(f"dynamic stage solver must be 'ipopt' or 'fatrop', got {solver!r}")
         self.solver_name = solver
@@ -727,9 +770,9 @@ def solve_dynamic(g0, gd, model, limits, margin: float, kinematic=None, terminal
 
     ``kinematic``: the kinematic plan's trajectory (``time_law.Trajectory``), the first guess and the
     first horizon; ``terminal``: :class:`Terminal`; ``options``: over :data:`DEFAULTS`; ``deadline``: a
-    ``time.perf_counter()`` value after which no further attempt starts (an attempt in progress is
-    bounded by IPOPT's ``max_wall_time``).  Raises :class:`DynamicStageError` naming the goal and what
-    each attempt reached.
+    ``time.perf_counter()`` value after which no further attempt starts and IPOPT stops the one in
+    progress (an iteration callback; fatrop finishes its attempt).  Raises :class:`DynamicStageError`
+    naming the goal and what each attempt reached.
     """
     opts = dict(DEFAULTS, **(options or {}))
     terminal = terminal or Terminal()
@@ -769,18 +812,26 @@ def solve_dynamic(g0, gd, model, limits, margin: float, kinematic=None, terminal
         for _ in range(int(opts['retries']) + 1):
             if deadline is not None and time.perf_counter() > deadline:
                 break
+            if T > float(opts['max_horizon_s']):
+                why = f"beyond max_horizon_s={float(opts['max_horizon_s']):g} s"
+                attempts.append({'guess': name, 'T': T, 'intervals': 0, 'success': False, 'iterations': 0,
+                                 'status': why, 'effort': math.nan})
+                break
             n = _intervals(T, float(opts['interval_s']))
             nlp = _nlp(model, tmax, n, opts, terminal.pitch is not None)
             z0 = _guess(nlp, make(T), T)
             p = np.concatenate([g0[:3, 3], q0, gd[:3, 3], [math.cos(psi_d), math.sin(psi_d), nose_z, T / n]])
             call = {'x0': z0, 'p': p, 'lbx': nlp.lbx, 'ubx': nlp.ubx, 'lbg': nlp.lbg, 'ubg': nlp.ubg}
             with nlp.lock:
+                if nlp.stop is not None:
+                    nlp.stop.deadline = deadline
                 sol = nlp.solver(**call)
                 stats = nlp.solver.stats()
             ok = bool(stats.get('success'))
+            status = str(stats.get('return_status'))
             attempts.append({'guess': name, 'T': T, 'intervals': n, 'success': ok,
-                             'status': str(stats.get('return_status')), 'iterations': int(stats.get('iter_count', -1)),
-                             'effort': float(sol['f'])})
+                             'status': 'stopped at the deadline' if status == 'User_Requested_Stop' else status,
+                             'iterations': int(stats.get('iter_count', -1)), 'effort': float(sol['f'])})
             if ok:
                 nodes, coll, _ = nlp.unpack(sol['x'])
                 traj = DynamicTrajectory(model, limits, share, T, nlp.tau_c, nodes, coll)

@@ -1054,7 +1054,8 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
     result.time_law_error = reason
     if time_law is not None and trajectory is None:
         raise TimeLawInfeasible(f'no time law for the converged plan: {reason}', result)
-    if stage == 'dynamic' and actuation == 'underactuated' and trajectory is not None and trajectory.T_f > 0.0:
+    if (stage == 'dynamic' and actuation == 'underactuated' and result.converged and trajectory is not None
+            and trajectory.T_f > 0.0):
         _dynamic_stage(result, g0, gd, model, limits, margin, terminal_pitch, dynamic_options, budget)
     elif actuation == 'underactuated' and trajectory is not None and trajectory.T_f > 0.0:
         # the paper's plan alone: whether X, M, N can fly it is not checked (tau_unactuated_peak says
