@@ -42,7 +42,8 @@ def held():
     cfg = controller_config(sc)
     plant_model, ctl_model, limits = make_models(sc)
     n = int(round((T_CHANGE + T_AFTER) / sc.control_dt))
-    traj = PrecomputedTrajectory(make_plan(sc).trajectory, sc.control_dt, n + 2)
+    # the paper's plan, on which T_CHANGE was chosen (the transfer does not depend on the plan)
+    traj = PrecomputedTrajectory(make_plan(sc, {'stage': 'kinematic'}).trajectory, sc.control_dt, n + 2)
     plant = Plant(plant_model, limits, Disturbances(sc.disturbance_config(), seed=sc.seed, dt=sc.plant_dt),
                   dt=sc.plant_dt, g0=sc.g0)
     core = ControllerCore(traj, ctl_model, limits, cfg, actuation=sc.actuation)
