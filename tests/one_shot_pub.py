@@ -4,7 +4,8 @@ the tests: ``python tests/one_shot_pub.py X Y Z [--qos-durability transient_loca
 What ros2topic's ``pub`` verb does with ``--once`` (ros2topic/verb/pub.py): a fresh process and node, a
 publisher with the ``default`` QoS profile (reliable, volatile, keep last 10) unless ``--qos-durability``
 overrides it, wait until at least ``-w`` (1 with ``--once``) subscriptions match, publish the message once,
-sleep ``--keep-alive`` (0.1 s) and exit.  The message is the README's goal command with the position given.
+sleep ``--keep-alive`` (0.1 s) and exit.  The message is the README's goal command
+(docs/ROS_INSTALL.md) with the position given.
 """
 
 from __future__ import annotations

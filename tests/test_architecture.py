@@ -193,7 +193,7 @@ def test_pip_keys_are_defined_in_the_projects_rosdep_file():
 
 
 def test_the_readme_names_the_project_rosdep_keys():
-    readme = (REPO / 'README.md').read_text()
+    readme = (REPO / 'docs' / 'ROS_INSTALL.md').read_text()       # the README's ROS walk-through (issue 20)
     line = next(ln for ln in readme.splitlines() if ln.startswith('rosdep install'))
     for key in yaml.safe_load((REPO / 'rosdep' / 'auv_se3.yaml').read_text()):
         assert key.split('-')[1] in line, (key, line)            # mcap, numba, distributed, pyarrow, casadi

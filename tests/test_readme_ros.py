@@ -1,10 +1,11 @@
-"""The README's ROS 2 facts against the code (issue 21, item 8: each of these was wrong once).
+"""The README's ROS 2 facts against the code (issue 21, item 8: each of these was wrong once), in
+docs/ROS_INSTALL.md since the README's ROS walk-through moved there (issue 20).
 
 * the ``ros2 run`` recorder command stamps the bag in sim time, as the launched recorder does (the node's
   own default is wall time);
 * the vehicle in ``planner/markers`` is an arrow (it was called a "hull");
 * after ``source install/setup.bash`` the packages' commands are not on ``PATH`` (ament_python installs
-  them to ``lib/<pkg>``): the README runs them with ``ros2 run``.
+  them to ``lib/<pkg>``): the walk-through runs them with ``ros2 run``.
 
 (The launch file's scenario list, the temporary folder of ``ros2 launch``, ``auv-bag recover``'s "not
 recovered" line and the rosdep keys are checked in test_launch.py, test_bag_cli.py and
@@ -23,7 +24,7 @@ from auv_msgs_py.params import load_defaults
 from auv_msgs_py.paths import config_file
 
 REPO = Path(__file__).resolve().parents[1]
-README = (REPO / 'README.md').read_text()
+README = (REPO / 'docs' / 'ROS_INSTALL.md').read_text()          # the README's ROS walk-through
 
 
 def test_the_readme_recorder_command_stamps_in_sim_time_like_the_launch():

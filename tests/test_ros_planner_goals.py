@@ -8,8 +8,8 @@ command reached the planner 2 of 6 times.  The planner therefore also subscribes
 planner that matches late still gets the goal; the copy that also comes on its volatile subscription is
 dropped.  Here: the planner as its own process, a second subscriber beside it, and ten one-shot publishers,
 each a fresh process (``tests/one_shot_pub.py``: what ``ros2 topic pub`` does, with the README's flags read
-from the README itself), each with another goal: every goal must be planned, once.  A long-lived volatile
-publisher (RViz's goal tool: reliable, volatile) is planned too.
+from its ROS walk-through, docs/ROS_INSTALL.md), each with another goal: every goal must be planned, once.
+A long-lived volatile publisher (RViz's goal tool: reliable, volatile) is planned too.
 """
 
 from __future__ import annotations
@@ -33,10 +33,11 @@ ONE_SHOT = Path(__file__).resolve().parent / 'one_shot_pub.py'
 
 
 def readme_pub_flags() -> list[str]:
-    """The options of the README's ``ros2 topic pub --once ... /goal_pose`` command."""
-    text = (REPO / 'README.md').read_text()
+    """The options of the README's ``ros2 topic pub --once ... /goal_pose`` command (its ROS walk-through,
+    docs/ROS_INSTALL.md since issue 20)."""
+    text = (REPO / 'docs' / 'ROS_INSTALL.md').read_text()
     m = re.search(r'ros2 topic pub (.*?) /goal_pose geometry_msgs/msg/PoseStamped', text)
-    assert m, 'the README has no ros2 topic pub command for /goal_pose'
+    assert m, 'docs/ROS_INSTALL.md has no ros2 topic pub command for /goal_pose'
     flags = shlex.split(m.group(1))
     assert '--once' in flags
     return [f for f in flags if f != '--once']
