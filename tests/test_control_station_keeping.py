@@ -159,15 +159,16 @@ def test_a_provisional_hold_is_not_re_decided_before_the_estimate_is_ready(remus
 
 
 def test_the_chosen_steady_state_is_held_still_at_its_balance(remus):
-    # On the steady state best_hold chose (the paper's d, the keeper's margins): the vehicle at its place on
-    # the circle with the state's attitude and twist gets V_ref = nu* on the actuated axes (no correction),
-    # and the outer loop then commands the state's X, M, N.
-    from auv_sim.steady_state import best_hold
+    # On the steady state the keeper chose (the paper's d, the keeper's margins: the hover that leaves
+    # hover_pitch_margin of M_max): the vehicle at its place on the circle with the state's attitude and twist
+    # gets V_ref = nu* on the actuated axes (no correction), and the outer loop then commands the state's X, M, N.
+    from auv_sim.steady_state import hold_options
     model, limits = remus
     sk = StationKeeping(model, limits, mode='auto', dt=0.05)
     for _ in range(int(round(22.0 / 0.05))):
         sk.observe(D_PAPER)
-    sol = best_hold(model, limits, D_PAPER, margins=sk.margins, nose='down')
+    sol = hold_options(model, limits, D_PAPER, margins=(sk.margins[0], sk.hover_pitch_margin, sk.margins[2]),
+                       nose='down')['hover']
     R = se3.rpy_to_rotmat(np.array([sol.roll, sol.pitch, 0.7]))
     goal = _pose(xyz=(3.0, -2.0, 10.0))
     g = se3.make_pose(R, goal[:3, 3] + R @ np.array(sol.offset_b))
@@ -199,11 +200,12 @@ def test_the_chosen_steady_state_is_held_still_at_its_balance(remus):
 def test_a_new_decision_keeps_the_turning_direction_unless_the_other_is_clearly_better(remus):
     # On the paper's d the best hover turns at +0.31 rad/s (0.090 m), the other way at -0.29 rad/s (0.095 m):
     # a hold turning the other way keeps turning so while the gain is below switch_margin (a reversal
-    # passes through no spin, where the drift runs away), and turns round when it is not.
+    # passes through no spin, where the drift runs away), and turns round when it is not (the least-radius
+    # choice: hover_pitch_margin 0 leaves out the preference for the hover with moment room).
     model, limits = remus
     d = tuple(D_PAPER)
     for margin, keep in ((0.05, True), (0.001, False)):
-        sk = StationKeeping(model, limits, switch_margin=margin)
+        sk = StationKeeping(model, limits, switch_margin=margin, hover_pitch_margin=0.0)
         for _ in range(int(round(22.0 / 0.05))):
             sk.observe(D_PAPER)
         best = choose_target(model, limits, d, sk.margins, sk.hover_slack, sk.tilt_margin, sk.u_steady_max)[1]
@@ -214,6 +216,65 @@ def test_a_new_decision_keeps_the_turning_direction_unless_the_other_is_clearly_
         s.t0, s.mode, s.target = 0.0, 'steady', other            # holding, turning the other way
         mode, kind, target = sk._choice(D_PAPER, d)
         assert mode == 'steady' and target == (other if keep else best), margin
+
+
+def test_the_choice_prefers_the_hover_with_moment_room(remus):
+    # On the paper's d the least-radius hover (+0.31 rad/s, 0.090 m) holds its tilt with M = -4.73 N m, 0.1 N m
+    # of M_max left, and the fluctuating disturbance saturated M half of the time there (paper, seeds 0-19:
+    # 0.20 m mean hold error); the other way round (-0.29 rad/s, 0.095 m, within hover_slack) needs -4.04 N m
+    # (0.16 m).  The keeper flies the roomy one; a circle (0.65 of d) has no hover to prefer and stays.
+    from auv_sim.steady_state import best_hold, hold_options
+    model, limits = remus
+    sk = StationKeeping(model, limits)
+    d = tuple(D_PAPER)
+    M_max = float(limits.tau_max[4])
+    args = (model, limits, d, sk.margins, sk.hover_slack, sk.tilt_margin, sk.u_steady_max)
+    least = best_hold(model, limits, d, margins=sk.margins, hover_slack=sk.hover_slack, nose='down')
+    assert least.mode == 'hover' and abs(least.tau[4]) > M_max - sk.hover_pitch_margin
+    roomy = hold_options(model, limits, d, margins=(sk.margins[0], sk.hover_pitch_margin, sk.margins[2]),
+                         nose='down')['hover']
+    assert roomy.mode == 'hover' and abs(roomy.tau[4]) <= M_max - sk.hover_pitch_margin + 1e-9
+    kind, T = choose_target(*args, hover_margin=sk.hover_pitch_margin)
+    assert kind == 'hover' and T.yaw_rate == roomy.yaw_rate < 0.0 < least.yaw_rate
+    assert least.error_m < T.error_m <= least.error_m + sk.hover_slack
+    assert choose_target(*args)[1].yaw_rate == least.yaw_rate           # without the preference
+    for keeper, want in ((sk, roomy), (StationKeeping(model, limits, hover_pitch_margin=0.0), least)):
+        for _ in range(int(round(22.0 / 0.05))):
+            keeper.observe(D_PAPER)
+        assert keeper._choice(D_PAPER, d)[2].yaw_rate == want.yaw_rate
+    d65 = tuple(0.65 * D_PAPER)
+    circle = choose_target(model, limits, d65, sk.margins, sk.hover_slack, sk.tilt_margin, sk.u_steady_max)
+    assert circle[0] == 'circle'
+    assert choose_target(model, limits, d65, sk.margins, sk.hover_slack, sk.tilt_margin, sk.u_steady_max,
+                         hover_margin=sk.hover_pitch_margin) == circle
+
+
+def test_the_sway_trim_integrates_the_body_y_error_into_the_surge(remus):
+    # A spinning hover has no loop on y_b: x_b' = u - u* + Omega k_z y_b makes its mean -(mean u - u*) / (Omega
+    # k_z), and the saturated half of the surge sinusoid leaves a mean backward u (0.1 m of y_b on the paper's
+    # roomy hover).  The trim adds k_y Omega k_z int(y_b) to u_ref once the hold has settled (blend_time): held
+    # 0.1 m off along body y, u_ref stays 0 for 8 s and then grows at k_y Omega k_z 0.1 per second; k_y = 0
+    # leaves it at 0; a new hold starts the integral anew.
+    model, limits = remus
+    goal = _pose(xyz=(3.0, -2.0, 10.0))
+    R = se3.rpy_to_rotmat(np.array([0.0, -0.7, 0.3]))
+    g = se3.make_pose(R, goal[:3, 3] + R @ np.array([0.0, 0.1, 0.0]))
+    for k_y in (0.05, 0.0):
+        sk = StationKeeping(model, limits, mode='hover', yaw_rate=0.25, k_y=k_y, dt=0.05)
+        u = {}
+        for k in range(241):
+            t = k * 0.05
+            V, _ = sk.reference(t, g, np.zeros(6), goal, D_PAPER)
+            u[k] = V[0]
+        assert abs(sk.last['x_b']) < 1e-12 and sk.last['y_b'] == pytest.approx(0.1, abs=1e-12)
+        assert abs(u[0]) < 1e-12 and all(u[k] == u[0] for k in range(158))     # t < 7.9 s: not settled yet
+        slope = (u[240] - u[220]) / 1.0
+        assert slope == pytest.approx(k_y * 0.25 * math.cos(0.7) * 0.1, rel=1e-9, abs=1e-15)
+        if k_y:
+            assert u[240] > 0.0
+            sk.leave()
+            V, _ = sk.reference(20.0, g, np.zeros(6), goal, D_PAPER)
+            assert sk.state.i_y == 0.0 and abs(V[0]) < 1e-12
 
 
 def test_the_depth_trim_is_bounded_in_newtons(remus):
@@ -438,7 +499,8 @@ def test_the_closed_loop_settles_on_the_chosen_circle_and_the_loiter_radius(pape
             _, ctl_model, limits = make_models(s2)
             st = ControllerCore(plan.trajectory, ctl_model, limits, controller_config(s2)).station
             want = choose_target(ctl_model, limits, (scale, scale, 5.0 * scale, 0.0, 0.0, 0.0), st.margins,
-                                 st.hover_slack, st.tilt_margin, st.u_steady_max)[1].error_m
+                                 st.hover_slack, st.tilt_margin, st.u_steady_max,
+                                 hover_margin=st.hover_pitch_margin)[1].error_m
             assert want == pytest.approx({'hover': 0.09, 'circle': 0.28}[kind], abs=0.01)
         assert radius.mean() == pytest.approx(want, rel=0.03), (kind, radius.mean(), want)
         assert radius.max() - radius.min() < 0.02 * want + 0.005

@@ -463,7 +463,7 @@ class _StationStack:
         S = stations[0]
         self.roll_neutral = S.roll_neutral
         for name in ('delta', 'm22', 'm33', 'dt', 'k_x', 'du_max', 'omega_z', 'zeta_z', 'f_z_max', 'k_i', 'f_i_max',
-                     'k_R', 'blend_time', 'decision_time', 'decision_period', 'ky_max', '_alpha', '_alpha_slow'):
+                     'k_y', 'k_R', 'blend_time', 'decision_time', 'decision_period', 'ky_max', '_alpha', '_alpha_slow'):
             setattr(self, name.lstrip('_'), _col([getattr(s, name) for s in stations]))
         self.warm = np.array([int(round(_WARMUP / s.dt)) for s in stations])
         self.blend_on = S.blend_time > 0.0           # shared by the stack (structure_of)
@@ -473,7 +473,7 @@ class _StationStack:
         z = np.zeros(n)
         self.hs = [HoldState() for _ in range(n)]     # the decisions' state per run (authoritative for them)
         self.active = np.zeros(n, dtype=bool)
-        self.t0, self.dz_f, self.dy_f, self.f_i = z.copy(), z.copy(), z.copy(), z.copy()
+        self.t0, self.dz_f, self.dy_f, self.f_i, self.i_y = z.copy(), z.copy(), z.copy(), z.copy(), z.copy()
         self.d_slow = np.zeros((n, 6))
         self.has_d_slow = np.zeros(n, dtype=bool)
         self.n_obs = np.zeros(n, dtype=np.int64)
@@ -526,7 +526,7 @@ class _StationStack:
         if not mask.any():
             return
         self.active = self.active & ~mask
-        for name in ('t0', 'dz_f', 'dy_f', 'f_i'):
+        for name in ('t0', 'dz_f', 'dy_f', 'f_i', 'i_y'):
             setattr(self, name, np.where(mask, 0.0, getattr(self, name)))
         self.has_d_hold = self.has_d_hold & ~mask
         self.n_hold = np.where(mask, 0, self.n_hold)
@@ -572,6 +572,7 @@ class _StationStack:
             self.dz_f = np.where(enter, dZ, self.dz_f)
             self.dy_f = np.where(enter, d_hat[:, 1], self.dy_f)
             self.f_i = np.where(enter, 0.0, self.f_i)
+            self.i_y = np.where(enter, 0.0, self.i_y)
             self.has_d_hold = self.has_d_hold & ~enter
             self.n_hold = np.where(enter, 0, self.n_hold)
             self.active = self.active | enter
@@ -657,6 +658,12 @@ class _StationStack:
         y_b = a01 * ex + a11 * ey + a21 * ez - T['rho1']
         z_b = a02 * ex + a12 * ey + a22 * ez - T['rho2']
         u_ref = T['u'] - _clip(self.k_x * x_b, self.du_max)
+        om_kz = T['yaw_rate'] * kz
+        # the sway trim (StationKeeping._steady), from blend_time after entry on
+        trim = m & (self.k_y > 0.0) & (om_kz != 0.0) & (T['u'] == 0.0) & (t - self.t0 >= self.blend_time)
+        iy = np.where(trim, self.i_y + y_b * self.dt, self.i_y)
+        self.i_y = iy
+        u_ref = np.where(trim, u_ref + _clip(self.k_y * om_kz * iy, self.du_max), u_ref)
         z = np.zeros(self.n)
         N_hyd = self.models.N0(*nu, z, z, z)
         f_trim = kz * fi

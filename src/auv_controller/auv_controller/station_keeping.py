@@ -25,7 +25,9 @@ averaged since the start (:meth:`StationKeeping.observe`; the first second, the 
 left out; a running mean, then a low-pass over ``decision_time``; for the later decisions the mean since
 the hold settled), with ``thrust_margin``,
 ``pitch_margin`` and ``yaw_margin`` of the limits left to the feedback, and flies the chosen state
-(:class:`SteadyTarget`: ``u*``, ``Omega``, the tilt bound, the vehicle's place on the circle ``rho_b``).
+(:class:`SteadyTarget`: ``u*``, ``Omega``, the tilt bound, the vehicle's place on the circle ``rho_b``); of two
+hovers within ``hover_slack`` of each other it flies the one that leaves ``hover_pitch_margin`` of ``M_max``
+(:func:`choose_target`).
 The decision is made when the hold starts and again every ``decision_period`` once the estimate has moved
 by more than ``decision_tolerance`` from the one it was made for (hysteresis; the turning direction is
 kept unless the other promises ``switch_margin`` less radius); a new target is blended in over
@@ -51,6 +53,9 @@ r_ref)`` (``v, w, p`` are not actuated):
   omega_z^2 e_z``, bounded by ``f_i_max`` (default the whole net buoyancy, 7 N: a saturated trim stays at
   the bound); it enters as the depth offset ``f_i / (m_33 omega_z^2)``, so that the surge along the pitched
   nose carries it as well as the tilt (its body-z share is added to ``f_z`` outside the clip);
+* sway trim (hovers): spinning, ``e_b' = v - Omega k x e_b`` makes the mean body-y error ``-(mean u - u*) / (Omega
+  k_z)``, which no loop steers (the surge sinusoid's saturated half leaves a mean backward ``u``); ``u_ref``
+  gains ``sat(k_y Omega k_z int(y_b), du_max)``, which moves the mean surge back to ``u*`` and ``y_b`` to 0;
 * tilt loop, ``k' = k x omega`` with ``p`` left to the righting moment: the tilt ``alpha = atan2(k_x, k_z)``
   has ``alpha' = -q``, so ``q_ref = Omega k_y + k_R (alpha - alpha_d)`` turns ``k`` towards the target from
   either side (``alpha_d`` on the target's nose side); ``r_ref = Omega k_z - k_R (k_y,d - k_y) / k_x``
@@ -163,7 +168,8 @@ class HoldState:
     (6,) ``d_hat`` averaged since the start of the run (None before the first sample), ``n_obs`` the
     samples seen; ``f_i`` the depth trim [N]; ``decided`` whether the decision had a mature estimate;
     ``d_dec`` the (rounded) estimate of the last decision, ``t_dec`` its time; ``d_hold`` (6,) the mean of
-    ``d_hat`` since the hold settled (``blend_time`` after entry), over ``n_hold`` samples.
+    ``d_hat`` since the hold settled (``blend_time`` after entry), over ``n_hold`` samples; ``i_y`` the integral of
+    the body-y error of the steady-state law since entry [m s] (the sway trim).
     """
 
     t0: float | None = None
@@ -183,27 +189,36 @@ class HoldState:
     t_dec: float = 0.0
     d_hold: tuple | None = None
     n_hold: int = 0
+    i_y: float = 0.0
 
 
 _CHOICES: dict = {}
 
 
 def choose_target(model, limits, d, margins, hover_slack: float, tilt_margin: float, u_max: float,
-                  spin: float | None = None):
+                  spin: float | None = None, hover_margin: float | None = None):
     """``(kind, SteadyTarget)`` of ``auv_sim.steady_state.best_hold`` for the estimate ``d`` (6,), nose down,
     within ``limits`` less ``margins`` ``(X, M, N)`` (turning the way ``spin`` says, if given);
     ``('loiter', None)`` where no steady state exists, or only one whose surge exceeds ``u_max`` [m/s] (its heave
     balance rests on the hull's lift and drag at speed, which the tilt law does not steer: the LOS loiter
-    flies those).
+    flies those).  Where that is a hover and another hover leaves ``hover_margin`` [N m] of ``M_max`` (instead of
+    ``margins[1]``) within ``hover_slack`` of its radius, that one: the fluctuating disturbance saturated M half
+    of the time at the least-radius hover (paper, seeds 0-19), and the tilt it cannot hold doubles the
+    along-nose swing (``benchmarks/hold_phase.py``; README, hold section).
     Memoised on the model's parameters and the numbers (the decision is a pure function of them)."""
-    from auv_sim.steady_state import as_input_limits, best_hold, tilt_bound
+    from auv_sim.steady_state import as_input_limits, best_hold, hold_options, tilt_bound
     p = model.params
     lim = as_input_limits(limits, (0.0, 0.0, 0.0))
-    key = (p, lim, tuple(d), tuple(margins), hover_slack, tilt_margin, u_max, spin)     # p: frozen, hashable
+    key = (p, lim, tuple(d), tuple(margins), hover_slack, tilt_margin, u_max, spin, hover_margin)   # p: hashable
     hit = _CHOICES.get(key)
     if hit is not None:
         return hit
     sol = best_hold(model, limits, d, margins=margins, hover_slack=hover_slack, nose='down', spin=spin)
+    if hover_margin is not None and hover_margin > margins[1] and sol.feasible and sol.mode == 'hover':
+        roomy = hold_options(model, limits, d, margins=(margins[0], hover_margin, margins[2]), nose='down',
+                             spin=spin)['hover']
+        if roomy.feasible and roomy.mode == 'hover' and roomy.error_m <= sol.error_m + hover_slack:
+            sol = roomy
     if not sol.feasible or abs(sol.nu[0]) > u_max:
         out = ('loiter', None)
     else:
@@ -250,6 +265,12 @@ class StationKeeping:
     tilt_margin : float
         The depth loop may tilt beyond the chosen steady state until the pitch moment leaves this of ``M_max``
         [N m].
+    hover_pitch_margin : float
+        A hover that leaves this of ``M_max`` [N m] is preferred to the least-radius one while its radius is within
+        ``hover_slack`` of it (:func:`choose_target`).
+    k_y : float
+        Gain [1/s] of the sway trim: the surge offset ``k_y Omega k_z int(y_b)`` that drives the mean body-y
+        error of a spinning hover to zero (module docstring).
     hover_slack : float
         The hover is chosen while its radius is within this of the best circle's [m].
     switch_margin : float
@@ -275,7 +296,8 @@ class StationKeeping:
                  f_z_max: float = 3.0, k_i: float = 0.05, f_i_max: float = 7.0, k_R: float = 1.0,
                  pitch_max: float = math.radians(60.0), moment_margin: float = 0.5, pitch_margin: float = 0.1,
                  thrust_margin: float = 0.5, yaw_margin: float = 0.2, tilt_margin: float = 0.05,
-                 hover_slack: float = 0.02, switch_margin: float = 0.05, u_steady_max: float = 0.1,
+                 hover_pitch_margin: float = 0.7, k_y: float = 0.05, hover_slack: float = 0.02,
+                 switch_margin: float = 0.05, u_steady_max: float = 0.1,
                  blend_time: float = 8.0, filter_time: float = 2.0, decision_time: float = 20.0,
                  decision_period: float = 10.0, decision_tolerance: float = 0.5, loiter_radius: float = 0.2,
                  loiter_speed: float = 0.07, los_params: dict | None = None):
@@ -304,6 +326,8 @@ class StationKeeping:
         self.thrust_margin = _number('thrust_margin', thrust_margin)
         self.yaw_margin = _number('yaw_margin', yaw_margin)
         self.tilt_margin = _number('tilt_margin', tilt_margin)
+        self.hover_pitch_margin = _number('hover_pitch_margin', hover_pitch_margin)
+        self.k_y = _number('k_y', k_y)
         self.hover_slack = _number('hover_slack', hover_slack)
         self.switch_margin = _number('switch_margin', switch_margin)
         self.u_steady_max = _number('u_steady_max', u_steady_max)
@@ -394,10 +418,11 @@ class StationKeeping:
             d = s.d_slow if s.d_slow is not None else tuple(float(x) for x in d_hat)
         s.d_dec = tuple(round(x / _ROUND) * _ROUND for x in d)
         args = (self.model, self.limits, s.d_dec, self.margins, self.hover_slack, self.tilt_margin, self.u_steady_max)
-        kind, target = choose_target(*args)
+        room = self.hover_pitch_margin
+        kind, target = choose_target(*args, hover_margin=room)
         if s.t0 is not None and s.mode == 'steady' and target is not None and s.target.yaw_rate != 0.0 \
                 and target.yaw_rate * s.target.yaw_rate < 0.0:
-            kind_k, keep = choose_target(*args, spin=1.0 if s.target.yaw_rate > 0.0 else -1.0)
+            kind_k, keep = choose_target(*args, spin=1.0 if s.target.yaw_rate > 0.0 else -1.0, hover_margin=room)
             if keep is not None and keep.error_m < target.error_m + self.switch_margin:
                 kind, target = kind_k, keep
         return ('loiter', 'loiter', None) if target is None else ('steady', kind, target)
@@ -439,6 +464,7 @@ class StationKeeping:
             s.dz_f = dZ
             s.dy_f = 0.0 if d_hat is None else float(d_hat[1])
             s.f_i = 0.0
+            s.i_y = 0.0
             s.d_hold, s.n_hold = None, 0
             self._enter(t, d_hat)
         else:
@@ -494,9 +520,9 @@ class StationKeeping:
             V_ref, _ = self._loiter.reference(g, nu, goal, np.zeros(6), np.zeros(6), d_hat,
                                               self.model if model is None else model)
             return V_ref
-        return self._steady(G, nu, goal, self._current_target(t))
+        return self._steady(G, nu, goal, self._current_target(t), t - self.state.t0 >= self.blend_time)
 
-    def _steady(self, G, nu, goal, T: SteadyTarget) -> np.ndarray:
+    def _steady(self, G, nu, goal, T: SteadyTarget, settled: bool = True) -> np.ndarray:
         s = self.state
         (a00, a01, a02, rx), (a10, a11, a12, ry), (a20, a21, a22, rz) = G[0], G[1], G[2]
         ex, ey, ez = rx - float(goal[0][3]), ry - float(goal[1][3]), rz - float(goal[2][3])
@@ -514,6 +540,16 @@ class StationKeeping:
         z_b = a02 * ex + a12 * ey + a22 * ez - T.rho[2]
         nu_l = nu.tolist() if type(nu) is np.ndarray else [float(x) for x in nu]
         u_ref = T.u - _clip(self.k_x * x_b, self.du_max)
+        om_kz = T.yaw_rate * kz
+        if self.k_y > 0.0 and om_kz != 0.0 and T.u == 0.0 and settled:
+            # Sway trim: spinning, e_b' = v - Omega k x e_b gives x_b' = u - u* + Omega k_z y_b about the target, so
+            # the mean body-y error is -(mean u - u*) / (Omega k_z), which nothing else steers: the saturated half
+            # of the surge sinusoid leaves a mean backward u (0.1 m of y_b at the paper's roomy hover).  Its
+            # integral moves the mean surge back to u*.  Hovers only (on a heeled circle it settles 5 % inside the
+            # promised radius under a constant disturbance), from blend_time after entry on (the arrival's
+            # transient would wind it up: 3 % on the radius of a constant-disturbance hover 80 s on).
+            s.i_y += y_b * self.dt
+            u_ref += _clip(self.k_y * om_kz * s.i_y, self.du_max)
         N_hyd = model_N(self.model, nu_l, _ZERO3)          # hydrodynamic forces at nu, no hydrostatics
         # Heave through the tilt of the buoyancy: (W - B) k_z + Z_hyd + d_Z = f_z; the trim's share unclipped.
         f_trim = kz * s.f_i
@@ -549,7 +585,7 @@ class StationKeeping:
         kxe = kx if abs(kx) > 0.2 else (0.2 if kx >= 0.0 else -0.2)
         r_ref = T.yaw_rate * kz - self.k_R * (ky_d - ky) / kxe
         self.last = {'mode': 'steady', 'kz_d': kz_d, 'ky_d': ky_d, 'f_z': f_z, 'f_i': f_i, 'x_b': x_b, 'y_b': y_b,
-                     'z_b': z_b, 'dz_f': s.dz_f, 'target': T}
+                     'z_b': z_b, 'dz_f': s.dz_f, 'i_y': s.i_y, 'target': T}
         return np.array([u_ref, 0.0, 0.0, 0.0, q_ref, r_ref])
 
 
