@@ -463,7 +463,8 @@ class _StationStack:
         S = stations[0]
         self.roll_neutral = S.roll_neutral
         for name in ('delta', 'm22', 'm33', 'dt', 'k_x', 'du_max', 'omega_z', 'zeta_z', 'f_z_max', 'k_i', 'f_i_max',
-                     'k_y', 'k_R', 'blend_time', 'decision_time', 'decision_period', 'ky_max', '_alpha', '_alpha_slow'):
+                     'k_y', 'du_y_max', 'k_R', 'blend_time', 'decision_time', 'decision_period', 'ky_max', '_alpha',
+                     '_alpha_slow'):
             setattr(self, name.lstrip('_'), _col([getattr(s, name) for s in stations]))
         self.warm = np.array([int(round(_WARMUP / s.dt)) for s in stations])
         self.blend_on = S.blend_time > 0.0           # shared by the stack (structure_of)
@@ -663,7 +664,7 @@ class _StationStack:
         trim = m & (self.k_y > 0.0) & (om_kz != 0.0) & (T['u'] == 0.0) & (t - self.t0 >= self.blend_time)
         iy = np.where(trim, self.i_y + y_b * self.dt, self.i_y)
         self.i_y = iy
-        u_ref = np.where(trim, u_ref + _clip(self.k_y * om_kz * iy, self.du_max), u_ref)
+        u_ref = np.where(trim, u_ref + _clip(self.k_y * om_kz * iy, self.du_y_max), u_ref)
         z = np.zeros(self.n)
         N_hyd = self.models.N0(*nu, z, z, z)
         f_trim = kz * fi

@@ -128,7 +128,8 @@ SETTINGS: tuple[ParamSpec, ...] = (
     ParamSpec('station.hover_pitch_margin', 'double', 'a hover leaving this of M_max is preferred to the least-radius '
               'one within hover_slack of its radius [N m]', low=0.0, high=100.0),
     ParamSpec('station.k_y', 'double', 'sway-trim gain [1/s] (the surge offset k_y Omega k_z int(y_b) that zeroes '
-              'the mean body-y error of a spinning hold)', low=0.0, high=10.0),
+              'the mean body-y error of a spinning hover)', low=0.0, high=10.0),
+    ParamSpec('station.du_y_max', 'double', 'bound of the sway trim\'s surge offset [m/s]', low=0.0, high=10.0),
     ParamSpec('station.hover_slack', 'double', 'the hover is chosen while its radius is within this of the best '
               'circle\'s [m]', low=0.0, high=100.0),
     ParamSpec('station.switch_margin', 'double', 'a new choice turns the other way only for a radius smaller by this '

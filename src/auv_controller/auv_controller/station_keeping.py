@@ -55,7 +55,7 @@ r_ref)`` (``v, w, p`` are not actuated):
   nose carries it as well as the tilt (its body-z share is added to ``f_z`` outside the clip);
 * sway trim (hovers): spinning, ``e_b' = v - Omega k x e_b`` makes the mean body-y error ``-(mean u - u*) / (Omega
   k_z)``, which no loop steers (the surge sinusoid's saturated half leaves a mean backward ``u``); ``u_ref``
-  gains ``sat(k_y Omega k_z int(y_b), du_max)``, which moves the mean surge back to ``u*`` and ``y_b`` to 0;
+  gains ``sat(k_y Omega k_z int(y_b), du_y_max)``, which moves the mean surge back to ``u*`` and ``y_b`` to 0;
 * tilt loop, ``k' = k x omega`` with ``p`` left to the righting moment: the tilt ``alpha = atan2(k_x, k_z)``
   has ``alpha' = -q``, so ``q_ref = Omega k_y + k_R (alpha - alpha_d)`` turns ``k`` towards the target from
   either side (``alpha_d`` on the target's nose side); ``r_ref = Omega k_z - k_R (k_y,d - k_y) / k_x``
@@ -268,9 +268,9 @@ class StationKeeping:
     hover_pitch_margin : float
         A hover that leaves this of ``M_max`` [N m] is preferred to the least-radius one while its radius is within
         ``hover_slack`` of it (:func:`choose_target`).
-    k_y : float
+    k_y, du_y_max : float
         Gain [1/s] of the sway trim: the surge offset ``k_y Omega k_z int(y_b)`` that drives the mean body-y
-        error of a spinning hover to zero (module docstring).
+        error of a spinning hover to zero (module docstring), and the bound of that offset [m/s].
     hover_slack : float
         The hover is chosen while its radius is within this of the best circle's [m].
     switch_margin : float
@@ -296,8 +296,8 @@ class StationKeeping:
                  f_z_max: float = 3.0, k_i: float = 0.05, f_i_max: float = 7.0, k_R: float = 1.0,
                  pitch_max: float = math.radians(60.0), moment_margin: float = 0.5, pitch_margin: float = 0.1,
                  thrust_margin: float = 0.5, yaw_margin: float = 0.2, tilt_margin: float = 0.05,
-                 hover_pitch_margin: float = 0.7, k_y: float = 0.05, hover_slack: float = 0.02,
-                 switch_margin: float = 0.05, u_steady_max: float = 0.1,
+                 hover_pitch_margin: float = 0.7, k_y: float = 0.05, du_y_max: float = 0.03,
+                 hover_slack: float = 0.02, switch_margin: float = 0.05, u_steady_max: float = 0.1,
                  blend_time: float = 8.0, filter_time: float = 2.0, decision_time: float = 20.0,
                  decision_period: float = 10.0, decision_tolerance: float = 0.5, loiter_radius: float = 0.2,
                  loiter_speed: float = 0.07, los_params: dict | None = None):
@@ -328,6 +328,7 @@ class StationKeeping:
         self.tilt_margin = _number('tilt_margin', tilt_margin)
         self.hover_pitch_margin = _number('hover_pitch_margin', hover_pitch_margin)
         self.k_y = _number('k_y', k_y)
+        self.du_y_max = _number('du_y_max', du_y_max)
         self.hover_slack = _number('hover_slack', hover_slack)
         self.switch_margin = _number('switch_margin', switch_margin)
         self.u_steady_max = _number('u_steady_max', u_steady_max)
@@ -549,7 +550,7 @@ class StationKeeping:
             # promised radius under a constant disturbance), from blend_time after entry on (the arrival's
             # transient would wind it up: 3 % on the radius of a constant-disturbance hover 80 s on).
             s.i_y += y_b * self.dt
-            u_ref += _clip(self.k_y * om_kz * s.i_y, self.du_max)
+            u_ref += _clip(self.k_y * om_kz * s.i_y, self.du_y_max)
         N_hyd = model_N(self.model, nu_l, _ZERO3)          # hydrodynamic forces at nu, no hydrostatics
         # Heave through the tilt of the buoyancy: (W - B) k_z + Z_hyd + d_Z = f_z; the trim's share unclipped.
         f_trim = kz * s.f_i
