@@ -296,7 +296,7 @@ class StationKeeping:
                  f_z_max: float = 3.0, k_i: float = 0.05, f_i_max: float = 7.0, k_R: float = 1.0,
                  pitch_max: float = math.radians(60.0), moment_margin: float = 0.5, pitch_margin: float = 0.1,
                  thrust_margin: float = 0.5, yaw_margin: float = 0.2, tilt_margin: float = 0.05,
-                 hover_pitch_margin: float = 0.7, k_y: float = 0.05, du_y_max: float = 0.03,
+                 hover_pitch_margin: float = 0.7, k_y: float = 0.1, du_y_max: float = 0.03,
                  hover_slack: float = 0.02, switch_margin: float = 0.05, u_steady_max: float = 0.1,
                  blend_time: float = 8.0, filter_time: float = 2.0, decision_time: float = 20.0,
                  decision_period: float = 10.0, decision_tolerance: float = 0.5, loiter_radius: float = 0.2,

@@ -66,7 +66,7 @@ controller_node:
       thrust_margin: 0.5          # [N] of X_max left to the feedback by a chosen steady state
       tilt_margin: 0.05           # [N m] the depth loop tilts on until the pitch moment leaves this of M_max
       hover_pitch_margin: 0.7     # [N m] ... but a hover leaving this of M_max within hover_slack of the least radius
-      k_y: 0.05                   # [1/s] sway trim: zeroes the mean body-y error of a spinning hover
+      k_y: 0.1                    # [1/s] sway trim: zeroes the mean body-y error of a spinning hover
       du_y_max: 0.03              # [m/s] bound of its surge offset (the mean backward surge it answers: 0.01-0.02)
       hover_slack: 0.02           # [m] hover while within this of the best circle
       switch_margin: 0.05         # [m] a new choice reverses the spin only for this much less radius
