@@ -547,8 +547,9 @@ class StationKeeping:
             # the mean body-y error is -(mean u - u*) / (Omega k_z), which nothing else steers: the saturated half
             # of the surge sinusoid leaves a mean backward u (0.1 m of y_b at the paper's roomy hover).  Its
             # integral moves the mean surge back to u*.  Hovers only (on a heeled circle it settles 5 % inside the
-            # promised radius under a constant disturbance), from blend_time after entry on (the arrival's
-            # transient would wind it up: 3 % on the radius of a constant-disturbance hover 80 s on).
+            # promised radius under a constant disturbance), from blend_time after entry on (integrated from entry,
+            # the arrival's transient winds it up: 3.1 % off a constant-disturbance hover's radius 80 s on, against
+            # 1.3 % so, which settle to it).
             s.i_y += y_b * self.dt
             u_ref += _clip(self.k_y * om_kz * s.i_y, self.du_y_max)
         N_hyd = model_N(self.model, nu_l, _ZERO3)          # hydrodynamic forces at nu, no hydrostatics
