@@ -220,9 +220,9 @@ def test_a_new_decision_keeps_the_turning_direction_unless_the_other_is_clearly_
 
 def test_the_choice_prefers_the_hover_with_moment_room(remus):
     # On the paper's d the least-radius hover (+0.31 rad/s, 0.090 m) holds its tilt with M = -4.73 N m, 0.1 N m
-    # of M_max left, and the fluctuating disturbance saturated M half of the time there (paper, seeds 0-19:
-    # 0.20 m mean hold error); the other way round (-0.29 rad/s, 0.095 m, within hover_slack) needs -4.04 N m
-    # (0.16 m).  The keeper flies the roomy one; a circle (0.65 of d) has no hover to prefer and stays.
+    # of M_max left (paper, seeds 0-19: 0.20 m mean hold error, 0.17 m rms along the nose); the other way round
+    # (-0.29 rad/s, 0.095 m, within hover_slack) needs -4.04 N m (0.16 m, 0.10 m rms).  The keeper flies the
+    # roomy one; a circle (0.65 of d) has no hover to prefer and stays.
     from auv_sim.steady_state import best_hold, hold_options
     model, limits = remus
     sk = StationKeeping(model, limits)

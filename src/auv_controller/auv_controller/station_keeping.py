@@ -202,9 +202,10 @@ def choose_target(model, limits, d, margins, hover_slack: float, tilt_margin: fl
     ``('loiter', None)`` where no steady state exists, or only one whose surge exceeds ``u_max`` [m/s] (its heave
     balance rests on the hull's lift and drag at speed, which the tilt law does not steer: the LOS loiter
     flies those).  Where that is a hover and another hover leaves ``hover_margin`` [N m] of ``M_max`` (instead of
-    ``margins[1]``) within ``hover_slack`` of its radius, that one: the fluctuating disturbance saturated M half
-    of the time at the least-radius hover (paper, seeds 0-19), and the tilt it cannot hold doubles the
-    along-nose swing (``benchmarks/hold_phase.py``; README, hold section).
+    ``margins[1]``) within ``hover_slack`` of its radius, that one: on ``paper`` (seeds 0-19) the runs that flew the
+    least-radius hover (+0.31 rad/s, M 4.73 of 4.83 N m at rest, N saturated 40 % of the hold) swung 0.17 m rms
+    along the nose, those that flew the other way (-0.29 rad/s, 4.04 N m, N saturated 20 %) 0.10 m (README,
+    hold section).
     Memoised on the model's parameters and the numbers (the decision is a pure function of them)."""
     from auv_sim.steady_state import as_input_limits, best_hold, hold_options, tilt_bound
     p = model.params
