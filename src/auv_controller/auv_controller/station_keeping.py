@@ -549,8 +549,8 @@ class StationKeeping:
             # of the surge sinusoid leaves a mean backward u (0.1 m of y_b at the paper's roomy hover).  Its
             # integral moves the mean surge back to u*.  Hovers only (on a heeled circle it settles 5 % inside the
             # promised radius under a constant disturbance), from blend_time after entry on (integrated from entry,
-            # the arrival's transient winds it up: 3.1 % off a constant-disturbance hover's radius 80 s on, against
-            # 1.3 % so, which settle to it).
+            # the arrival's transient winds it up: at k_y 0.05 3.1 % off a constant-disturbance hover's radius 80 s
+            # on, against 1.3 % so at k_y 0.1, which settles to it).
             s.i_y += y_b * self.dt
             u_ref += _clip(self.k_y * om_kz * s.i_y, self.du_y_max)
         N_hyd = model_N(self.model, nu_l, _ZERO3)          # hydrodynamic forces at nu, no hydrostatics
