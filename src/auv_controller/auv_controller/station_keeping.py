@@ -169,7 +169,7 @@ class HoldState:
     samples seen; ``f_i`` the depth trim [N]; ``decided`` whether the decision had a mature estimate;
     ``d_dec`` the (rounded) estimate of the last decision, ``t_dec`` its time; ``d_hold`` (6,) the mean of
     ``d_hat`` since the hold settled (``blend_time`` after entry), over ``n_hold`` samples; ``i_y`` the integral of
-    the body-y error of the steady-state law since entry [m s] (the sway trim).
+    the body-y error of the steady-state law since the hold settled [m s] (the sway trim).
     """
 
     t0: float | None = None
