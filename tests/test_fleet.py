@@ -502,3 +502,41 @@ def test_vectorised_runs_equal_the_scalar_loop_on_dynamic_plans():
     vec = run_fleet(c, rows, plans)
     sca = [run_row(c, r, p) for r, p in zip(rows, plans)]
     assert _compare(c, rows, vec, sca) == 0.0
+
+
+def test_vectorised_hover_of_a_roll_neutral_vehicle_off_the_goal_and_moving_equals_the_scalar_keeper():
+    """The heel that balances sway, k_y,d = (f_y - N_Y - d_Y) / (W - B), with both forces at work: off the
+    goal in y and moving (the demanded sway force f_y = -m22 (omega^2 y_b + 2 zeta omega v) and the
+    hydrodynamic sway force N_Y of the twist are nonzero; at rest at the goal, as in the hand computation
+    above, both vanish and their signs go unseen).  The stack's V_ref equals each scalar core's."""
+    from auv_controller.core import ControllerConfig, ControllerCore
+    from auv_controller.fleet import ControllerStack
+    from auv_msgs_py.paths import config_file
+    from auv_sim.fleet import ModelStack
+    from auv_sim.vehicle import load_vehicle
+    veh = load_vehicle(config_file('auv_sim', 'remus100_paper.yaml'), 'underactuated')
+    cfg = ControllerConfig.from_yaml().merged({'station_params': {'mode': 'hover', 'blend_time': 0.0}})
+    hold = type('Hold', (), {'T_f': 0.0, 'sample': lambda self, t: (np.eye(4), np.zeros(6), np.zeros(6))})()
+    d0s = [[0.5, 0.3, 5.0, 0.0, 0.0, 0.0], [0.5, -0.3, 5.0, 0.0, 0.0, 0.0]]
+    nus = np.array([[0.05, 0.02, -0.01, 0.005, -0.01, 0.01], [0.05, -0.015, 0.01, -0.005, 0.01, -0.01]])
+    ys = [0.1, -0.08]
+
+    def cores():
+        out = [ControllerCore(hold, veh.model, veh.limits, cfg) for _ in d0s]
+        for core, d0 in zip(out, d0s):
+            core.observer.reset(d0=np.asarray(d0, dtype=float))
+        return out
+    n = len(d0s)
+    g = np.tile(np.eye(4), (n, 1, 1))
+    c, s = np.cos(-0.8), np.sin(-0.8)
+    g[:, :3, :3] = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
+    for j, y in enumerate(ys):
+        g[j, :3, 3] = (0.2, y, 0.1)
+    scalar = [core.step(0.0, g[j], nus[j]).V_ref for j, core in enumerate(cores())]
+    stacked = cores()
+    stack = ControllerStack(stacked, ModelStack([veh.model] * n))
+    assert stacked[0].station.roll_neutral
+    z = np.zeros((n, 6))
+    V_ref = stack.step(0.0, g, nus, np.tile(np.eye(4), (n, 1, 1)), z, z, z)[4]
+    np.testing.assert_allclose(V_ref, np.array(scalar), rtol=1e-9, atol=1e-12)
+    assert np.all(np.abs(V_ref[:, 5]) > 1e-3)          # the heel loop acts: the balance is in r_ref
