@@ -291,3 +291,49 @@ def test_every_controller_setting_is_described_and_a_live_change_rebuilds_the_co
     assert not ctl.set_parameters([Parameter('los.theta_max', value=1.6)])[0].successful
     assert ctl.core is core and ctl.config.guidance_params['los']['theta_max'] < 1.6
     teardown(ex, ctl, world)
+
+
+def test_after_sim_end_the_controller_is_quiet_until_odometry_stamped_later(ctx, monkeypatch):
+    """After the sim's sim/end (its last step stamped ``end_time_s``) the silence of odometry is no outage: no
+    watchdog (no zero wrenches), no 'waiting for' lines; a resend of the last step's odometry (the sim lingering
+    for its acks) keeps the run ended; odometry stamped after the end (a longer duration set) resumes it."""
+    from auv_msgs_py.diagnostics import make_status
+    ctl, world, ex = setup(ctx, watchdog_timeout=0.3, wait_log_period=0.2)
+    lines = []
+    real = ctl.get_logger()
+
+    class Spy:
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+        def warning(self, msg, **kw):
+            lines.append(msg)
+            return real.warning(msg, **kw)
+    monkeypatch.setattr(ctl, 'get_logger', lambda: Spy())
+    world.publish_reference()
+    assert spin_until(ex, lambda: ctl._reference is not None)
+    k = 0
+    for k in range(20):
+        world.tick(T0 + k * DT)
+        assert spin_until(ex, lambda k=k: world.answers(T0 + k * DT), 5.0)
+    end_ns = T0 + k * DT
+    end = topics.create_publisher(world, topics.SIM_END)
+    end.publish(make_status('sim_node: run', OK, 'the run reached its duration',
+                            {'reason': 'duration', 'end_time_s': f'{end_ns * 1e-9:.9f}'}))
+    assert spin_until(ex, lambda: ctl.run_end is not None, 5.0)
+    lines.clear()                                                # (the waits before the run)
+    n_answers = len(world.answers(end_ns))
+    world.tick(end_ns, clock=False)                              # the last step's odometry again
+    assert spin_until(ex, lambda: len(world.answers(end_ns)) > n_answers, 5.0)
+    assert ctl.run_end == ('duration', end_ns)
+    n_before = len(world.wrenches)
+    for j in range(1, 61):                                        # 0.6 s of sim time without odometry
+        world.clock.publish(conversions.clock_msg(conversions.time_from_ns(end_ns + j * DT)))
+        spin_until(ex, lambda: False, 0.01)
+    spin_until(ex, lambda: False, 0.5)                            # > wait_log_period of wall time, too
+    assert ctl.state == 'ok' and len(world.wrenches) == n_before and ctl.stats['outages'] == 0
+    assert not [m for m in lines if 'waiting for' in m or 'watchdog' in m], lines
+    world.tick(end_ns + 61 * DT)                                  # the run goes on
+    assert spin_until(ex, lambda: world.answers(end_ns + 61 * DT), 5.0)
+    assert ctl.run_end is None
+    teardown(ex, ctl, world)

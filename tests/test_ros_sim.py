@@ -15,6 +15,7 @@ from rclpy.parameter import Parameter
 from ros_helpers import spin_until
 
 from auv_msgs_py import conversions, topics
+from auv_msgs_py.diagnostics import OK, WARN
 from auv_msgs_py.params import ParameterError
 from auv_sim.node import SimNode
 
@@ -189,3 +190,65 @@ def test_a_failing_plant_step_stops_the_run_without_a_crash_or_a_nan(ctx, monkey
     ex.shutdown()
     sim.destroy_node()
     echo.destroy_node()
+
+
+def _end_watcher(ctx):
+    node = Node('end_watcher', context=ctx)
+    ends = []
+    topics.create_subscription(node, topics.SIM_END, ends.append)
+    return node, ends
+
+
+def _values(msg):
+    return {kv.key: kv.value for kv in msg.values}
+
+
+@pytest.mark.parametrize('duration,level,needle',
+                         [(0.0, OK, 'stopped by SIGTERM'), (60.0, WARN, 'interrupted by SIGTERM')],
+                         ids=['without-duration', 'with-duration'])
+def test_a_signal_announces_the_end_once_interrupted_only_for_a_run_with_a_duration(ctx, duration, level, needle):
+    """sim/end on a stop signal (``stopping``, as ``run_node`` calls it): once, with the signal as its reason; a
+    run with a duration is cut short (WARN, "interrupted by"), one without ends as it should (OK)."""
+    sim = make(ctx, duration=duration, disturbances='none')
+    echo = Echo(ctx)
+    watcher, ends = _end_watcher(ctx)
+    ex = EventsExecutor(context=ctx)
+    for n in (sim, echo, watcher):
+        ex.add_node(n)
+    assert spin_until(ex, lambda: sim.k >= 20, 10.0)
+    assert not ends and sim.exit_status() is None                # running: nothing announced, no exit
+    sim.stopping('SIGTERM', ex)
+    sim.stopping('SIGINT', ex)                                    # a second signal: no second announcement
+    spin_until(ex, lambda: len(ends) > 1, 1.0)
+    assert len(ends) == 1, [e.message for e in ends]
+    assert ends[0].level == level, (ends[0].level, ends[0].message)
+    assert needle in ends[0].message and _values(ends[0])['reason'] == 'SIGTERM', ends[0].message
+    ex.shutdown()
+    for n in (sim, echo, watcher):
+        n.destroy_node()
+
+
+@pytest.mark.parametrize('case,code', [('duration', 0), ('diverged', 1)])
+def test_a_diverged_run_exits_1_and_a_run_at_its_duration_0_announcing_it_once(ctx, monkeypatch, case, code):
+    """``exit_status`` (``exit_at_end``): 0 once the duration is reached, 1 once the plant diverged; each end
+    said once on sim/end, and a signal after the end adds nothing."""
+    sim = make(ctx, duration=0.2, disturbances='none', exit_at_end=True)
+    echo = Echo(ctx)
+    watcher, ends = _end_watcher(ctx)
+    ex = EventsExecutor(context=ctx)
+    for n in (sim, echo, watcher):
+        ex.add_node(n)
+    if case == 'diverged':
+        assert spin_until(ex, lambda: sim.k >= 3, 10.0)
+
+        def broken(tau):
+            raise FloatingPointError('integration blew up')
+        monkeypatch.setattr(sim.plant, 'step', broken)
+    assert spin_until(ex, lambda: sim.finished and ends, 10.0)
+    assert sim.exit_status() == code
+    sim.stopping('SIGINT', ex)
+    spin_until(ex, lambda: len(ends) > 1, 0.5)
+    assert [_values(e)['reason'] for e in ends] == [case]
+    ex.shutdown()
+    for n in (sim, echo, watcher):
+        n.destroy_node()
