@@ -35,6 +35,17 @@ def test_a_short_curve_is_drawn_sample_by_sample():
     assert np.array_equal(te, t) and np.array_equal(ye, y)
 
 
+def test_a_curve_of_max_points_samples_is_drawn_whole_even_where_it_is_flat():
+    """Up to ``MAX_POINTS`` samples inclusive, every sample is drawn.  (Bins of two samples would keep both of a
+    pair that differ, but a flat stretch, an unactuated axis's zero or a saturated one, gives a tie whose
+    min and max are the same sample: the other is lost and the curve ends a sample early.)"""
+    t, y, _ = _spiky(MAX_POINTS)
+    y[1000:1500] = 0.0
+    y[-2:] = 7.0
+    te, ye = envelope(t, y)
+    assert np.array_equal(te, t) and np.array_equal(ye, y)
+
+
 @pytest.mark.parametrize('n', [MAX_POINTS + 1, 36_000, 100_003])
 def test_the_envelope_keeps_every_bins_extremes_in_time_order(n):
     t, y, spikes = _spiky(n)

@@ -127,6 +127,8 @@ def test_sighup_of_the_mission_is_taken_as_sigterm(tmp_path, processes):
     assert summary['interrupted'] is True and not (out / 'INCOMPLETE').exists()
     info = bag_info(out / 'bag')
     assert info.custom_data['run_status'] == 'interrupted' and info.complete, info.note
+    # the runner got it first (the sim's own "stopped by SIGHUP" on sim/end comes later and names no one else)
+    assert (summary['interrupted_by']['node'], summary['interrupted_by']['signal']) == ('auv-mission', 'SIGHUP')
     if processes:
         for name in ('sim_node', 'controller_node'):
             assert 'Traceback' not in text(out / 'logs' / f'{name}.log')
