@@ -10,7 +10,8 @@ Prints one JSON object:
 * ``scenarios.<name>.<variant>``: the ``auv-mission --json`` keys plus manoeuvre-phase velocity
   errors and per-axis RMS velocity errors, for ``full``, ``no-observer``, ``no-pose-feedback`` and
   ``paper-literal`` (see ``auv_bringup.batch.VARIANTS``), same plan and seed within a scenario
-  (``paper-literal`` replans with the uniform law at the full limits);
+  (a variant that changes the planner replans: ``paper-literal`` with the paper's plan under the uniform
+  law at the full limits, ``kinematic-plan`` / ``dynamic-plan`` with that stage);
 * ``scenarios.<name>.velocity_error_ratio_no_observer``: RMS velocity error without / with the observer;
 * ``observer_gain_sweep``: on ``paper``, the smooth-part observer error ratio and the errors for a
   range of ``K0`` (the random part is white at the plant step: a larger K0 lags less and passes
@@ -78,12 +79,12 @@ def _row(res) -> dict:
 def _scenario_block(name: str) -> dict:
     sc = load_scenario(name)
     plan = make_plan(sc)
-    literal_plan = make_plan(sc, VARIANTS['paper-literal']['planner'])
+    # a variant that changes the planner (paper-literal, kinematic-plan, dynamic-plan) flies its own plan
+    plans = {v: make_plan(sc, VARIANTS[v]['planner']) for v in VARIANTS if VARIANTS[v]['planner']}
     block = {'description': sc.description, 'actuation': sc.actuation, 'T_f': plan.trajectory.T_f,
              'tau_unactuated_peak': np.asarray(plan.trajectory.tau_unactuated_peak).tolist()}
     for variant in VARIANTS:
-        p = literal_plan if variant == 'paper-literal' else plan
-        block[variant] = _row(run_scenario(sc, variant=variant, plan_result=p))
+        block[variant] = _row(run_scenario(sc, variant=variant, plan_result=plans.get(variant, plan)))
     on, off = block['full']['rms_velocity_error'], block['no-observer']['rms_velocity_error']
     block['velocity_error_ratio_no_observer'] = off / on if on else None
     on_m = block['full']['manoeuvre_rms_velocity_error']
