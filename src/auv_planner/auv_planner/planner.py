@@ -404,6 +404,14 @@ _STALL = None
 _FALLBACK_DAMPING = (1.0 / 3.0, 2.0)
 # chord roll (rad) from which a failed first attempt is followed by the loop-then-run starts
 _ROLL_FIRST = math.radians(30.0)
+# goals whose attitude changes by more than this (rotation angle of D): the basic starts that did not
+# converge on the first segmentation run again on twice the segments even when another one converged, and
+# the cheaper plan wins (issue 18: there the segmentation decides which family a start reaches; unit_3 of
+# benchmarks/plan_sweep.py: 'backward' 975.40 on 32 segments where 'forward' failed, 'forward' 960.13 on 64;
+# the 3 goals of 220 random ones that this made cheaper turn by 118-164 deg, and below 110 deg none did)
+_FINER_ANGLE = math.radians(110.0)
+_FOUND = ('m_f', 'G_f', 'nrm_f', 'cost_f', 'conv_f', 'keep', 'names', 'skipped', 'res', 's_j', 'n', 'K', 'steps',
+          'it_f', 'okf', 'n_coarse', 'n_coarse_optima', 'ok')
 
 
 def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted, mesh, tol, max_iter, cfg,
@@ -517,102 +525,132 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
     # reached the cheapest family in 20 of the 19-start batches, and ran ~6x cheaper alone)
     basic_first = actuation != 'full' and not x_sym and not split
     stages = [(levels[0], 'basic')] + ([(levels[0], 'roll')] if roll_first else [])
+    if basic_first and len(levels) > 1 and np.linalg.norm(se3.so3_log(D[:3, :3])) >= _FINER_ANGLE:
+        stages.append((levels[1], 'basic-finer'))
     for k in levels[1:]:
         stages += [(k, 'basic-more'), (k, 'extra')] if basic_first else [(k, 'extra')]
-    for stage_i, (want, stage) in enumerate(stages):
-        attempt = levels.index(want)
-        if auto_steps:
-            K = want
-            steps = max(base_steps, per_seg * K)
-            steps = -(-steps // K) * K
-        else:
-            K = _choose_segments(steps, want)
-        if stage in ('extra', 'basic-more') and K == prev_K:
-            continue
-        budget.check()
-        if stage != 'basic-more':        # its 'extra' stage follows on the same segments
-            prev_K = K
-        n = steps // K
-        s_j = joint_times(K, lam, graded=(mesh == 'graded'))
-        names, m0, G0 = initial_guesses(D, c, actuation, s_j, extra=stage == 'extra' or split, loop_first=x_sym,
-                                        roll_first=stage == 'roll')
-        if stage == 'roll' or (stage == 'extra' and basic_first):
-            if stage == 'roll':
-                pick = [i for i, nm in enumerate(names) if 'loop-roll' in nm]
-            else:                   # the basic starts have just failed on these segments
-                tried = set(initial_guesses(D, c, actuation, s_j)[0])
-                pick = [i for i, nm in enumerate(names) if nm not in tried]
-            if not pick:            # no run to roll before (an in-place goal): nothing new to try
+    found, failed_first = None, set()    # the cheapest converged stage; the basic starts that failed first
+    try:
+        for stage_i, (want, stage) in enumerate(stages):
+            if stage == 'basic-finer' and found is None:
                 continue
-            names, m0, G0 = [names[i] for i in pick], m0[pick], G0[pick]
-        budget.check()
-        # coarse first pass (cheap), but never fewer than 32 steps over the horizon; x-symmetric
-        # goals: the coarse steps' residual floor (~1e-6) is above the usual coarse tolerance
-        n_coarse = n if exact_start else min(
-            n, max(int(cfg['coarse_steps_per_segment']) * (4 if x_sym and not split else 1), -(-32 // K)))
-        tol_c = tol if n_coarse == n else (1e-6 if x_sym and not split else 1e-7)
-        res = None
-        if exact_start and stage_i == 0:
-            # the closed-form optimum of the continuous problem: a chord refinement with the Jacobian
-            # of a quarter of the steps reaches the discrete optimum in 2-3 residual evaluations
-            res = refine_chord(m0, G0, cinv, n, integrator, s_j, jac_steps=max(1, n // 4), tol=tol)
-            if not res.converged.all():
-                res = None
-        if res is None:
-            res = solve_multiple(m0, G0, cinv, n_coarse, integrator, s_j, tol=tol_c,
-                                 max_iter=max_iter * (1 + attempt), stall=stall,
-                                 damping=_FALLBACK_DAMPING if attempt else None, **solve_kw)
-        if actuation == 'full' and not isotropic(c):
-            hom = _weight_homotopy(D, c, s_j, n_coarse, integrator, tol_c, max_iter, solve_kw)
-            if hom is not None:
-                names = names + ['full-weight-homotopy']
-                res = _concat(res, hom)
-        iters = res.iterations.copy()
-        ok = np.flatnonzero(res.converged)
-        if ok.size == 0:
-            finite = np.where(np.isfinite(res.residual_norm), res.residual_norm, np.inf)
-            best_nrm = min(best_nrm, float(np.min(finite)))
-            budget.best_residual = min(budget.best_residual, best_nrm)
-            continue
-        keep = ok[_distinct(res.m[ok], res.cost[ok])]
-        n_coarse_optima = len(keep)
-        if n_coarse != n:
-            # only the coarse optima that can still be the cheapest after refinement
-            band = res.cost[keep] <= np.min(res.cost[keep]) * (1.0 + _REFINE_BAND) + 1e-12
-            skipped = keep[~band]
-            keep = keep[band]
-            # chord iterations with the coarse Jacobian first (one residual evaluation each), then
-            # Levenberg-Marquardt at full resolution for any optimum that the chord did not finish
-            ref = refine_chord(res.m[keep], res.joints[keep], cinv, n, integrator, s_j, jac_steps=n_coarse, tol=tol)
-            redo = np.flatnonzero(~ref.converged)
-            if redo.size:
-                lm = solve_multiple(ref.m[redo], ref.joints[redo], cinv, n, integrator, s_j, tol=tol,
-                                    max_iter=max_iter, **solve_kw)
-                for f in ('m', 'joints', 'residual_norm', 'cost', 'converged'):
-                    getattr(ref, f)[redo] = getattr(lm, f)
-                ref.iterations[redo] += lm.iterations
-            m_f, G_f, nrm_f, cost_f, conv_f = ref.m, ref.joints, ref.residual_norm, ref.cost, ref.converged
-            it_f = iters[keep] + ref.iterations
-        else:
-            skipped = keep[:0]
-            m_f, G_f, nrm_f, cost_f, conv_f = res.m[keep], res.joints[keep], res.residual_norm[keep], \
-                res.cost[keep], res.converged[keep]
-            it_f = iters[keep]
-        okf = np.flatnonzero(conv_f)
-        if okf.size == 0 and n_coarse != n and not x_sym:
-            # the coarse optima did not survive refinement: solve at full resolution from the starts
-            ref = solve_multiple(m0, G0, cinv, n, integrator, s_j, tol=tol, max_iter=max_iter, **solve_kw)
-            keep = np.arange(len(names))
-            skipped = keep[:0]
-            m_f, G_f, nrm_f, cost_f, conv_f = ref.m, ref.joints, ref.residual_norm, ref.cost, ref.converged
-            it_f = iters + ref.iterations
+            if found is not None and stage != 'basic-finer':
+                continue
+            attempt = levels.index(want)
+            if auto_steps:
+                K = want
+                steps = max(base_steps, per_seg * K)
+                steps = -(-steps // K) * K
+            else:
+                K = _choose_segments(steps, want)
+            if stage in ('extra', 'basic-more', 'basic-finer') and K == prev_K:
+                continue
+            budget.check()
+            if stage != 'basic-more':        # its 'extra' stage follows on the same segments
+                prev_K = K
+            n = steps // K
+            s_j = joint_times(K, lam, graded=(mesh == 'graded'))
+            names, m0, G0 = initial_guesses(D, c, actuation, s_j, extra=stage == 'extra' or split, loop_first=x_sym,
+                                            roll_first=stage == 'roll')
+            if stage == 'basic-finer':
+                pick = [i for i, nm in enumerate(names) if nm in failed_first]
+                if not pick:
+                    continue
+                names, m0, G0 = [names[i] for i in pick], m0[pick], G0[pick]
+            if stage == 'roll' or (stage == 'extra' and basic_first):
+                if stage == 'roll':
+                    pick = [i for i, nm in enumerate(names) if 'loop-roll' in nm]
+                else:                   # the basic starts have just failed on these segments
+                    tried = set(initial_guesses(D, c, actuation, s_j)[0])
+                    pick = [i for i, nm in enumerate(names) if nm not in tried]
+                if not pick:            # no run to roll before (an in-place goal): nothing new to try
+                    continue
+                names, m0, G0 = [names[i] for i in pick], m0[pick], G0[pick]
+            budget.check()
+            # coarse first pass (cheap), but never fewer than 32 steps over the horizon; x-symmetric
+            # goals: the coarse steps' residual floor (~1e-6) is above the usual coarse tolerance
+            n_coarse = n if exact_start else min(
+                n, max(int(cfg['coarse_steps_per_segment']) * (4 if x_sym and not split else 1), -(-32 // K)))
+            tol_c = tol if n_coarse == n else (1e-6 if x_sym and not split else 1e-7)
+            res = None
+            if exact_start and stage_i == 0:
+                # the closed-form optimum of the continuous problem: a chord refinement with the Jacobian
+                # of a quarter of the steps reaches the discrete optimum in 2-3 residual evaluations
+                res = refine_chord(m0, G0, cinv, n, integrator, s_j, jac_steps=max(1, n // 4), tol=tol)
+                if not res.converged.all():
+                    res = None
+            if res is None:
+                res = solve_multiple(m0, G0, cinv, n_coarse, integrator, s_j, tol=tol_c,
+                                     max_iter=max_iter * (1 + attempt), stall=stall,
+                                     damping=_FALLBACK_DAMPING if attempt else None, **solve_kw)
+            if actuation == 'full' and not isotropic(c):
+                hom = _weight_homotopy(D, c, s_j, n_coarse, integrator, tol_c, max_iter, solve_kw)
+                if hom is not None:
+                    names = names + ['full-weight-homotopy']
+                    res = _concat(res, hom)
+            iters = res.iterations.copy()
+            ok = np.flatnonzero(res.converged)
+            if stage_i == 0:
+                failed_first = {names[i] for i in np.flatnonzero(~res.converged)}
+            if ok.size == 0:
+                finite = np.where(np.isfinite(res.residual_norm), res.residual_norm, np.inf)
+                best_nrm = min(best_nrm, float(np.min(finite)))
+                budget.best_residual = min(budget.best_residual, best_nrm)
+                continue
+            keep = ok[_distinct(res.m[ok], res.cost[ok])]
+            if stage == 'basic-finer':
+                # only a family cheaper than the plan in hand is worth refining (the coarse costs are within
+                # ~1e-6 of the refined ones)
+                keep = keep[res.cost[keep] < float(np.min(found['cost_f'][found['okf']])) * (1.0 - 1e-5)]
+                if keep.size == 0:
+                    continue
+            n_coarse_optima = len(keep)
+            if n_coarse != n:
+                # only the coarse optima that can still be the cheapest after refinement
+                band = res.cost[keep] <= np.min(res.cost[keep]) * (1.0 + _REFINE_BAND) + 1e-12
+                skipped = keep[~band]
+                keep = keep[band]
+                # chord iterations with the coarse Jacobian first (one residual evaluation each), then
+                # Levenberg-Marquardt at full resolution for any optimum that the chord did not finish
+                ref = refine_chord(res.m[keep], res.joints[keep], cinv, n, integrator, s_j, jac_steps=n_coarse, tol=tol)
+                redo = np.flatnonzero(~ref.converged)
+                if redo.size:
+                    lm = solve_multiple(ref.m[redo], ref.joints[redo], cinv, n, integrator, s_j, tol=tol,
+                                        max_iter=max_iter, **solve_kw)
+                    for f in ('m', 'joints', 'residual_norm', 'cost', 'converged'):
+                        getattr(ref, f)[redo] = getattr(lm, f)
+                    ref.iterations[redo] += lm.iterations
+                m_f, G_f, nrm_f, cost_f, conv_f = ref.m, ref.joints, ref.residual_norm, ref.cost, ref.converged
+                it_f = iters[keep] + ref.iterations
+            else:
+                skipped = keep[:0]
+                m_f, G_f, nrm_f, cost_f, conv_f = res.m[keep], res.joints[keep], res.residual_norm[keep], \
+                    res.cost[keep], res.converged[keep]
+                it_f = iters[keep]
             okf = np.flatnonzero(conv_f)
-        if okf.size:
-            break
-        refined_fail = (steps, float(np.nanmin(nrm_f)))
-        budget.best_residual = min(budget.best_residual, refined_fail[1])
-        if not x_sym and stage != 'basic-more':
-            break
+            if okf.size == 0 and n_coarse != n and not x_sym:
+                # the coarse optima did not survive refinement: solve at full resolution from the starts
+                ref = solve_multiple(m0, G0, cinv, n, integrator, s_j, tol=tol, max_iter=max_iter, **solve_kw)
+                keep = np.arange(len(names))
+                skipped = keep[:0]
+                m_f, G_f, nrm_f, cost_f, conv_f = ref.m, ref.joints, ref.residual_norm, ref.cost, ref.converged
+                it_f = iters + ref.iterations
+                okf = np.flatnonzero(conv_f)
+            if okf.size:
+                if found is None or np.min(cost_f[okf]) < found['cost_f'][found['okf']].min():
+                    found = dict(zip(_FOUND, (m_f, G_f, nrm_f, cost_f, conv_f, keep, names, skipped, res, s_j, n, K,
+                                          steps, it_f, okf, n_coarse, n_coarse_optima, ok)))
+                continue
+            refined_fail = (steps, float(np.nanmin(nrm_f)))
+            budget.best_residual = min(budget.best_residual, refined_fail[1])
+            if not x_sym and stage != 'basic-more':
+                break
+    except SolveInterrupted:
+        if found is None:        # the deadline during the finer check keeps the plan in hand
+            raise
+    if found is not None:             # the cheapest stage's results
+        (m_f, G_f, nrm_f, cost_f, conv_f, keep, names, skipped, res, s_j, n, K, steps, it_f, okf, n_coarse,
+         n_coarse_optima, ok) = (found[k] for k in _FOUND)
     if ok.size == 0:
         return no_plan(f'no start converged for {_goal_text(gd)}: best residual {best_nrm:.3e} > tol {tol:.1e}')
     if okf.size == 0:
@@ -662,6 +700,9 @@ _NEAR_SYMMETRIC = 0.02
 # |roll| below which a goal along x is a straight run, not an orbit (the general starts solve it)
 _MIN_ROLL = 1e-3
 _SYM_STEPS_PER_SEGMENT = 8       # 'split4': its error constant is ~10x RKMK4's
+# another mesh's family replaces the one in hand only when its coarse cost is below by this fraction (the
+# same family on two meshes differs by the discretisation, ~1e-5; the families found there by 0.3-3 %)
+_OTHER_MESH_GAIN = 1e-4
 
 
 def _solve_about_x(g0, gd, D, c, cinv, actuation, integrator, steps, seg_wanted, mesh, auto_mesh, tol, max_iter, cfg,
@@ -695,8 +736,31 @@ def _solve_about_x(g0, gd, D, c, cinv, actuation, integrator, steps, seg_wanted,
     integ = 'split4' if integrator is None else integrator
     kw = {'deadline': budget.deadline, 'cancel': budget.cancel}
     sols = solve_symmetric(D0, c, cinv, K, n_sym, graded, tol, **kw)
+    if steps is None:
+        # which family the starts reach depends on the mesh (issue 18: 10 m + 45 deg roll, 137.33 on the
+        # uniform 32 segments, 133.22 on graded ones; 40 m + 90 deg 1879.29 on 40 uniform, 1834.28 on 64
+        # graded; 60 m + 45 deg 3859.18 on 60, 3846.17 on 64 graded), so when the step count is ours a
+        # second coarse pass runs, on the other grading (the goal's own segmentation, when the mesh is ours)
+        # or, for the long runs given more segments, on twice the general segments, graded; only a clearly
+        # cheaper family is refined there (one extra pass: a second doubled the median time, for no goal)
+        if K > seg_wanted or not auto_mesh:
+            meshes = [(min(_MAX_SEGMENTS, 2 * seg_wanted if 2 * seg_wanted > K else 2 * K), graded or auto_mesh)]
+        else:
+            meshes = [(K, not graded)]
+        for Km, gm in meshes:
+            nm = max(_SYM_STEPS_PER_SEGMENT, -(-int(cfg['steps']) // Km))
+            try:
+                more = solve_symmetric(D0, c, cinv, Km, nm, gm, tol, below=sols[0].cost * (1.0 - _OTHER_MESH_GAIN)
+                                       if sols else None, **kw)
+            except SolveInterrupted:
+                if not sols:
+                    raise
+                break                  # the deadline: the extremals in hand
+            if more and (not sols or more[0].cost < sols[0].cost):
+                sols = more
     if not sols:
         return None
+    n = sols[0].n if steps is None else n
     candidates = [{'start': x.name, 'cost': x.cost, 'converged': True} for x in sols]
     if exact and integ == 'split4':
         return _plan_from(g0, gd, c, cinv, actuation, sols[0], budget.t_start, candidates, len(sols))

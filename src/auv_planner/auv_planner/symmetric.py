@@ -104,9 +104,10 @@ def rotate_about_x(m: np.ndarray, joints: np.ndarray, a: float):
 
 
 def solve_symmetric(D0: np.ndarray, c: np.ndarray, cinv: np.ndarray, K: int, n: int, graded: bool, tol: float,
-                    deadline=None, cancel=None, max_families: int = 4) -> list[Solution]:
+                    deadline=None, cancel=None, max_families: int = 4, below: float | None = None) -> list[Solution]:
     """Extremals to the symmetric goal ``D0`` with ``'split4'`` on ``K`` segments of ``n`` steps:
-    the converged ones, cheapest first (module doc)."""
+    the converged ones, cheapest first (module doc).  ``below``: refine only the coarse extremals
+    cheaper than this (a search for a cheaper family than one in hand)."""
     kw = {'deadline': deadline, 'cancel': cancel}
     lam = stiffness(D0, c, 'underactuated')
     s_j = joint_times(K, lam, graded=graded)
@@ -114,7 +115,7 @@ def solve_symmetric(D0: np.ndarray, c: np.ndarray, cinv: np.ndarray, K: int, n: 
     res = solve_multiple(m0, G0, cinv, min(n, 2), 'split4', s_j, tol=1e-7, max_iter=60, patience=None,
                          stall=10, **kw)
     cand = [int(i) for i in np.argsort(res.cost) if res.residual_norm[i] <= _CANDIDATE_RESIDUAL
-            and np.isfinite(res.cost[i])]
+            and np.isfinite(res.cost[i]) and (below is None or res.cost[i] < below)]
     out: list[Solution] = []
     seen: list[np.ndarray] = []
     for i in cand:
