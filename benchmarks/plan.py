@@ -5,7 +5,10 @@
   isotropic and anisotropic weights), the median wall time of ``plan(time_law=None)`` (warm, ``R``
   repeats) and of CasADi 3.8 + IPOPT direct multiple shooting of the same problem
   (``plan_ipopt.py``: N = 200, RK4, started from the straight line + slerp), interleaved goal by goal;
-  both costs, both residuals / statuses, and the relative cost difference.
+  both costs, both residuals / statuses, and the relative cost difference; and beside them the tight
+  baseline (``plan_ipopt.IpoptQuatBaseline``: unit quaternion state, one SX graph, N = 4 lambda in
+  [40, 200] per goal), whose medians and ratio are under ``medians.<mode>.tight`` (also over the goals
+  where all three converge).
 * ``medians``: over the goals where both converge, per actuation mode: our median, IPOPT's median,
   their ratio (and the median of per-goal ratios); our worst case; the goals IPOPT failed on or
   ended on a costlier local optimum (> 1e-3 relative: its transcription alone is ~1e-5..2e-4 above).
@@ -38,6 +41,10 @@ from auv_planner import kernels
 from auv_planner.planner import PlanningError, plan
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+# the tight baseline's wall-time cap per solve [s] (its failures, like the other baseline's, take minutes
+# to reach 3000 iterations; a capped solve counts as failed, as it would anyway)
+TIGHT_WALL_S = 60.0
 
 
 def _pose(xyz, rpy_deg):
@@ -106,19 +113,28 @@ def bench_table(repeats, ipopt_repeats, use_ipopt):
         if use_ipopt:
             key = (actuation, tuple(weights))
             if key not in baselines:
-                from plan_ipopt import IpoptBaseline
-                baselines[key] = IpoptBaseline(weights=weights, actuation=actuation)
-            sols = [baselines[key].solve(None, gd) for _ in range(ipopt_repeats)]
-            b = sols[-1]
-            row.update({'ipopt_s': float(np.median([s['time_s'] for s in sols])), 'ipopt_cost': b['cost'],
-                        'ipopt_status': b['status'], 'ipopt_iterations': b['iterations'],
-                        'ipopt_success': b['success'], 'ipopt_endpoint_error': b['endpoint_error']})
-            if p is not None and b['success']:
-                row['cost_rel_ours_minus_ipopt'] = (p.cost - b['cost']) / b['cost'] if b['cost'] else 0.0
-                row['speed_ratio'] = row['ipopt_s'] / t_ours
+                from plan_ipopt import IpoptBaseline, IpoptQuatBaseline
+                baselines[key] = (IpoptBaseline(weights=weights, actuation=actuation),
+                                  IpoptQuatBaseline(weights=weights, actuation=actuation,
+                                                    ipopt_options={'max_wall_time': TIGHT_WALL_S}))
+            # the two baselines side by side, goal by goal: 'ipopt' (12-state matrix transcription, N = 200)
+            # and 'ipopt_tight' (unit quaternion state, N per goal)
+            for tag, base in zip(('ipopt', 'ipopt_tight'), baselines[key]):
+                sols = [base.solve(None, gd) for _ in range(ipopt_repeats)]
+                b = sols[-1]
+                row.update({f'{tag}_s': float(np.median([s['time_s'] for s in sols])), f'{tag}_cost': b['cost'],
+                            f'{tag}_status': b['status'], f'{tag}_iterations': b['iterations'],
+                            f'{tag}_success': b['success'], f'{tag}_endpoint_error': b['endpoint_error']})
+                if 'N' in b:
+                    row[f'{tag}_N'] = b['N']
+                if p is not None and b['success']:
+                    row[f'cost_rel_ours_minus_{tag}'] = (p.cost - b['cost']) / b['cost'] if b['cost'] else 0.0
+                    row[f'speed_ratio_{tag}' if tag != 'ipopt' else 'speed_ratio'] = row[f'{tag}_s'] / t_ours
         rows.append(row)
         print(f"{name:28s} {actuation:13s} ours {t_ours * 1e3:8.2f} ms  J={row['ours_cost']}"
               + (f"  ipopt {row['ipopt_s'] * 1e3:8.1f} ms  J={row['ipopt_cost']:.6f} {row['ipopt_status']}"
+                 f"  tight(N={row['ipopt_tight_N']}) {row['ipopt_tight_s'] * 1e3:8.1f} ms"
+                 f"  J={row['ipopt_tight_cost']:.6f} {row['ipopt_tight_status']}"
                  if use_ipopt else ''), file=sys.stderr)
     return rows
 
@@ -152,6 +168,34 @@ def summarise(rows, use_ipopt):
             if both:
                 d['median_ratio_ipopt_over_ours'] = d['ipopt_median_s_where_both'] / d['ours_median_s_where_both']
                 d['median_of_per_goal_ratios'] = float(np.median([r['speed_ratio'] for r in both]))
+            # the tight baseline, over the goals where it and ours converge
+            bt = [r for r in rs if r['ours_cost'] is not None and r.get('ipopt_tight_success')]
+            t = {'both_converged': len(bt),
+                 'ours_median_s_where_both': float(np.median([r['ours_s'] for r in bt])) if bt else None,
+                 'ipopt_tight_median_s_where_both': float(np.median([r['ipopt_tight_s'] for r in bt])) if bt else None,
+                 'ipopt_tight_failed': [r['goal'] for r in rs if not r.get('ipopt_tight_success')],
+                 'N_per_goal': {r['goal']: r.get('ipopt_tight_N') for r in rs},
+                 'ipopt_tight_transcription_excess_median': float(np.median(
+                     [-r['cost_rel_ours_minus_ipopt_tight'] for r in bt])) if bt else None,
+                 'ipopt_tight_costlier_local_optimum_gt_1e-2': [r['goal'] for r in bt
+                                                               if r['cost_rel_ours_minus_ipopt_tight'] < -1e-2],
+                 'ours_above_ipopt_tight_by_gt_1e-6': [r['goal'] for r in bt
+                                                       if r['cost_rel_ours_minus_ipopt_tight'] > 1e-6]}
+            if bt:
+                t['median_ratio_ipopt_tight_over_ours'] = (t['ipopt_tight_median_s_where_both']
+                                                           / t['ours_median_s_where_both'])
+                t['median_of_per_goal_ratios'] = float(np.median([r['speed_ratio_ipopt_tight'] for r in bt]))
+            # all three converged: both ratios over the same goals
+            b3 = [r for r in both if r.get('ipopt_tight_success')]
+            if b3:
+                om = float(np.median([r['ours_s'] for r in b3]))
+                t['where_all_three'] = {'goals': len(b3), 'ours_median_s': om,
+                                        'ipopt_median_s': float(np.median([r['ipopt_s'] for r in b3])),
+                                        'ipopt_tight_median_s': float(np.median([r['ipopt_tight_s'] for r in b3])),
+                                        'ratio_ipopt_over_ours': float(np.median([r['ipopt_s'] for r in b3])) / om,
+                                        'ratio_ipopt_tight_over_ours':
+                                            float(np.median([r['ipopt_tight_s'] for r in b3])) / om}
+            d['tight'] = t
         out[mode] = d
     if use_ipopt:
         allb = [r for r in rows if r['ours_cost'] is not None and r.get('ipopt_success')]
@@ -267,6 +311,10 @@ def main():
         'median_ratio_ipopt_over_ours_underactuated': under.get('median_ratio_ipopt_over_ours'),
         'median_ratio_ipopt_over_ours_all': med.get('all', {}).get('median_ratio_ipopt_over_ours'),
         'ten_times_faster_underactuated': (under.get('median_ratio_ipopt_over_ours') or 0) >= 10.0,
+        'median_ratio_ipopt_tight_over_ours_underactuated':
+            under.get('tight', {}).get('median_ratio_ipopt_tight_over_ours'),
+        'ten_times_faster_than_tight_underactuated':
+            (under.get('tight', {}).get('median_ratio_ipopt_tight_over_ours') or 0) >= 10.0,
         'worst_case_s_within_100m': float(max(r['ours_s'] for r in within100)),
         'worst_case_goal': max(within100, key=lambda r: r['ours_s'])['goal'],
         'worst_case_le_1s': bool(max(r['ours_s'] for r in within100) <= 1.0),
