@@ -410,6 +410,7 @@ _ROLL_FIRST = math.radians(30.0)
 # benchmarks/plan_sweep.py: 'backward' 975.40 on 32 segments where 'forward' failed, 'forward' 960.13 on 64;
 # the 3 goals of 220 random ones that this made cheaper turn by 118-164 deg, and below 110 deg none did)
 _FINER_ANGLE = math.radians(110.0)
+_FINER_STALL, _FINER_ITER = 10, 40
 _FOUND = ('m_f', 'G_f', 'nrm_f', 'cost_f', 'conv_f', 'keep', 'names', 'skipped', 'res', 's_j', 'n', 'K', 'steps',
           'it_f', 'okf', 'n_coarse', 'n_coarse_optima', 'ok')
 
@@ -580,9 +581,14 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
                 if not res.converged.all():
                     res = None
             if res is None:
+                # the finer check looks for another family, not for any plan: a start that stalls there
+                # or needs more than _FINER_ITER iterations is dropped (the three goals it made cheaper
+                # converged in 16-25; without the cuts u_turn's failing starts took 4-5x the plan's time)
+                finer = stage == 'basic-finer'
                 res = solve_multiple(m0, G0, cinv, n_coarse, integrator, s_j, tol=tol_c,
-                                     max_iter=max_iter * (1 + attempt), stall=stall,
-                                     damping=_FALLBACK_DAMPING if attempt else None, **solve_kw)
+                                     max_iter=_FINER_ITER if finer else max_iter * (1 + attempt),
+                                     stall=_FINER_STALL if finer else stall,
+                                     damping=_FALLBACK_DAMPING if attempt and not finer else None, **solve_kw)
             if actuation == 'full' and not isotropic(c):
                 hom = _weight_homotopy(D, c, s_j, n_coarse, integrator, tol_c, max_iter, solve_kw)
                 if hom is not None:
