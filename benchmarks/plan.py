@@ -177,8 +177,8 @@ def summarise(rows, use_ipopt):
                  'N_per_goal': {r['goal']: r.get('ipopt_tight_N') for r in rs},
                  'ipopt_tight_transcription_excess_median': float(np.median(
                      [-r['cost_rel_ours_minus_ipopt_tight'] for r in bt])) if bt else None,
-                 'ipopt_tight_costlier_local_optimum_gt_1e-2': [r['goal'] for r in bt
-                                                               if r['cost_rel_ours_minus_ipopt_tight'] < -1e-2],
+                 'ipopt_tight_costlier_local_optimum_gt_2e-3': [r['goal'] for r in bt
+                                                               if r['cost_rel_ours_minus_ipopt_tight'] < -2e-3],
                  'ours_above_ipopt_tight_by_gt_1e-6': [r['goal'] for r in bt
                                                        if r['cost_rel_ours_minus_ipopt_tight'] > 1e-6]}
             if bt:
