@@ -411,6 +411,9 @@ _ROLL_FIRST = math.radians(30.0)
 # the 3 goals of 220 random ones that this made cheaper turn by 118-164 deg, and below 110 deg none did)
 _FINER_ANGLE = math.radians(110.0)
 _FINER_STALL, _FINER_ITER = 10, 40
+# ... and only the starts that ended at least this far from converging there (the six that reached a cheaper
+# family on 64 segments ended at 0.031-0.17; of the nine that found nothing, seven at 0.002-0.017)
+_FINER_FROM = 0.02
 _FOUND = ('m_f', 'G_f', 'nrm_f', 'cost_f', 'conv_f', 'keep', 'names', 'skipped', 'res', 's_j', 'n', 'K', 'steps',
           'it_f', 'okf', 'n_coarse', 'n_coarse_optima', 'ok')
 
@@ -572,6 +575,8 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
             # goals: the coarse steps' residual floor (~1e-6) is above the usual coarse tolerance
             n_coarse = n if exact_start else min(
                 n, max(int(cfg['coarse_steps_per_segment']) * (4 if x_sym and not split else 1), -(-32 // K)))
+            if stage == 'basic-finer':
+                n_coarse = min(n, max(1, -(-32 // K)))      # a family search: one step a segment finds them
             tol_c = tol if n_coarse == n else (1e-6 if x_sym and not split else 1e-7)
             res = None
             if exact_start and stage_i == 0:
@@ -597,7 +602,7 @@ def _solve(g0, gd, c, cinv, actuation, integrator, steps, auto_steps, seg_wanted
             iters = res.iterations.copy()
             ok = np.flatnonzero(res.converged)
             if stage_i == 0:
-                failed_first = {names[i] for i in np.flatnonzero(~res.converged)}
+                failed_first = {names[i] for i in np.flatnonzero(~res.converged & (res.residual_norm >= _FINER_FROM))}
             if ok.size == 0:
                 finite = np.where(np.isfinite(res.residual_norm), res.residual_norm, np.inf)
                 best_nrm = min(best_nrm, float(np.min(finite)))
