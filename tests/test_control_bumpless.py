@@ -39,7 +39,9 @@ N_WATCH = 10         # steps (0.5 s) in which each step's kick is checked
 def held():
     """``paper`` run in lockstep to ``T_CHANGE``: (scenario, its config, trajectory, models, plant, core)."""
     sc = load_scenario('paper')
-    cfg = controller_config(sc)
+    # the keeper without issue 19's roomy hover and sway trim: their hover is saturated nearly throughout, and
+    # T_CHANGE is a moment of this one where nothing is (the transfer does not depend on the keeper's law)
+    cfg = controller_config(sc).merged({'station_params': {'hover_pitch_margin': 0.0, 'k_y': 0.0}})
     plant_model, ctl_model, limits = make_models(sc)
     n = int(round((T_CHANGE + T_AFTER) / sc.control_dt))
     # the paper's plan, on which T_CHANGE was chosen (the transfer does not depend on the plan)
