@@ -50,16 +50,7 @@ class IpoptBaseline:
         h = 1.0 / N
         x = ca.SX.sym('x', 12)
         u = ca.SX.sym('u', nu)
-        xi = []
-        k = 0
-        for i in range(6):
-            if self.act[i]:
-                xi.append(u[k])
-                k += 1
-            else:
-                xi.append(ca.SX(0))
-        v = ca.vertcat(*xi[:3])
-        w = ca.vertcat(*xi[3:])
+        v, w = _twist(ca, self.act, u)
 
         def f(xx):
             R = ca.reshape(xx[3:], 3, 3).T                         # row-major storage
@@ -67,21 +58,8 @@ class IpoptBaseline:
             dR = R @ W
             return ca.vertcat(R @ v, ca.reshape(dR.T, 9, 1))
 
-        k1 = f(x)
-        k2 = f(x + 0.5 * h * k1)
-        k3 = f(x + 0.5 * h * k2)
-        k4 = f(x + h * k3)
-        step = ca.Function('step', [x, u], [x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)])
-        cw = self.weights[self.act]
-
-        X = ca.SX.sym('X', 12, N + 1)
-        U = ca.SX.sym('U', nu, N)
-        P = ca.SX.sym('P', 24)                                      # x0 (12), xd (12)
-        g = [X[:, 0] - P[:12]]
-        J = 0
-        for kk in range(N):
-            g.append(X[:, kk + 1] - step(X[:, kk], U[:, kk]))
-            J += h * ca.sum1(cw * U[:, kk] ** 2)
+        step = ca.Function('step', [x, u], [_rk4(f, x, h)])
+        X, U, P, g, J = _shooting(ca, step, 12, nu, N, self.weights[self.act], 24)   # P: x0 (12), xd (12)
         RN = ca.reshape(X[3:, N], 3, 3).T
         Rd = ca.reshape(P[15:], 3, 3).T
         E = Rd.T @ RN
@@ -90,9 +68,7 @@ class IpoptBaseline:
         n_eq = 12 * (N + 1) + 6
         g.append(ca.trace(E))
         self.n_eq = n_eq
-        opts = {'ipopt.print_level': 0, 'print_time': False, 'ipopt.sb': 'yes', 'ipopt.max_iter': 3000}
-        if ipopt_options:
-            opts.update({f'ipopt.{k}': v for k, v in ipopt_options.items()})
+        opts = _ipopt_opts(ipopt_options)
         nlp = {'x': ca.vertcat(ca.reshape(X, -1, 1), ca.reshape(U, -1, 1)), 'f': J, 'g': ca.vertcat(*g), 'p': P}
         self.solver = ca.nlpsol('ipopt_ms', 'ipopt', nlp, opts)
         self.nx = 12 * (N + 1)
@@ -108,11 +84,7 @@ class IpoptBaseline:
         R = R0 @ se3.so3_exp(s[:, None] * w)
         p = g0[:3, 3] + s[:, None] * dr
         X = np.concatenate([p, R.reshape(N + 1, 9)], axis=1)       # (N+1, 12), row-major R
-        sm = 0.5 * (s[:-1] + s[1:])
-        Rm = R0 @ se3.so3_exp(sm[:, None] * w)
-        v = np.einsum('kji,j->ki', Rm, dr)
-        xi = np.concatenate([v, np.broadcast_to(w, v.shape)], axis=1)[:, self.act]
-        return np.concatenate([X.reshape(-1), xi.reshape(-1)])
+        return np.concatenate([X.reshape(-1), _guess_controls(R0, dr, w, s, self.act)])
 
     def solve(self, g0, gd) -> dict:
         """Solve from the straight-line guess; returns ``cost, success, status, time_s, iterations,
@@ -165,9 +137,7 @@ class IpoptQuatBaseline:
         self.actuation = actuation
         self.act = np.ones(6, dtype=bool) if actuation == 'full' else np.array([1, 0, 0, 0, 1, 1], dtype=bool)
         self.nu = int(self.act.sum())
-        self.opts = {'ipopt.print_level': 0, 'print_time': False, 'ipopt.sb': 'yes', 'ipopt.max_iter': 3000}
-        if ipopt_options:
-            self.opts.update({f'ipopt.{k}': v for k, v in ipopt_options.items()})
+        self.opts = _ipopt_opts(ipopt_options)
         self._solvers = {}
 
     def _solver(self, N: int):
@@ -177,14 +147,7 @@ class IpoptQuatBaseline:
         nu, h = self.nu, 1.0 / N
         x = ca.SX.sym('x', 7)                                       # r (3), q = (x, y, z, w)
         u = ca.SX.sym('u', nu)
-        xi, k = [], 0
-        for i in range(6):
-            if self.act[i]:
-                xi.append(u[k])
-                k += 1
-            else:
-                xi.append(ca.SX(0))
-        v, w = ca.vertcat(*xi[:3]), ca.vertcat(*xi[3:])
+        v, w = _twist(ca, self.act, u)
 
         def rot(qv, qs, a):                                         # R(q) a
             t = 2.0 * ca.cross(qv, a)
@@ -194,21 +157,9 @@ class IpoptQuatBaseline:
             qv, qs = xx[3:6], xx[6]
             return ca.vertcat(rot(qv, qs, v), 0.5 * (qs * w + ca.cross(qv, w)), -0.5 * ca.dot(qv, w))
 
-        k1 = f(x)
-        k2 = f(x + 0.5 * h * k1)
-        k3 = f(x + 0.5 * h * k2)
-        k4 = f(x + h * k3)
-        xn = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        xn = _rk4(f, x, h)
         step = ca.Function('step', [x, u], [ca.vertcat(xn[:3], xn[3:] / ca.norm_2(xn[3:]))])
-        cw = self.weights[self.act]
-        X = ca.SX.sym('X', 7, N + 1)
-        U = ca.SX.sym('U', nu, N)
-        P = ca.SX.sym('P', 14)                                      # x0 (7), xd (7)
-        g = [X[:, 0] - P[:7]]
-        J = 0
-        for kk in range(N):
-            g.append(X[:, kk + 1] - step(X[:, kk], U[:, kk]))
-            J += h * ca.sum1(cw * U[:, kk] ** 2)
+        X, U, P, g, J = _shooting(ca, step, 7, nu, N, self.weights[self.act], 14)     # P: x0 (7), xd (7)
         qNv, qNs, qdv, qds = X[3:6, N], X[6, N], P[10:13], P[13]
         g.append(X[:3, N] - P[7:10])
         g.append(qds * qNv - qNs * qdv - ca.cross(qdv, qNv))
@@ -229,11 +180,7 @@ class IpoptQuatBaseline:
         q = _qmul(np.broadcast_to(q0, dq.shape), dq)
         p = g0[:3, 3] + s[:, None] * dr
         X = np.concatenate([p, q], axis=1)
-        sm = 0.5 * (s[:-1] + s[1:])
-        Rm = R0 @ se3.so3_exp(sm[:, None] * w)
-        vb = np.einsum('kji,j->ki', Rm, dr)
-        xi = np.concatenate([vb, np.broadcast_to(w, vb.shape)], axis=1)[:, self.act]
-        return np.concatenate([X.reshape(-1), xi.reshape(-1)])
+        return np.concatenate([X.reshape(-1), _guess_controls(R0, dr, w, s, self.act)])
 
     def solve(self, g0, gd, N: int | None = None) -> dict:
         g0 = np.eye(4) if g0 is None else np.asarray(g0, dtype=float)
@@ -252,6 +199,58 @@ class IpoptQuatBaseline:
         return {'cost': float(sol['f']), 'success': bool(st['success']), 'status': st['return_status'],
                 'time_s': dt, 'iterations': int(st.get('iter_count', -1)), 'N': N,
                 'endpoint_error': float(np.linalg.norm(se3.log(se3.inverse(gd) @ gN)))}
+
+
+def _ipopt_opts(ipopt_options: dict | None) -> dict:
+    opts = {'ipopt.print_level': 0, 'print_time': False, 'ipopt.sb': 'yes', 'ipopt.max_iter': 3000}
+    if ipopt_options:
+        opts.update({f'ipopt.{k}': v for k, v in ipopt_options.items()})
+    return opts
+
+
+def _twist(ca, act, u):
+    """The body twist ``(v, w)`` of the controls ``u`` on the actuated axes ``act`` (zero elsewhere)."""
+    xi, k = [], 0
+    for i in range(6):
+        if act[i]:
+            xi.append(u[k])
+            k += 1
+        else:
+            xi.append(ca.SX(0))
+    return ca.vertcat(*xi[:3]), ca.vertcat(*xi[3:])
+
+
+def _rk4(f, x, h):
+    """One classical RK4 step of ``x' = f(x)``."""
+    k1 = f(x)
+    k2 = f(x + 0.5 * h * k1)
+    k3 = f(x + 0.5 * h * k2)
+    k4 = f(x + h * k3)
+    return x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def _shooting(ca, step, n_state, nu, N, cw, n_param):
+    """Multiple shooting over ``N`` intervals of ``h = 1/N``: node states ``X``, controls ``U``, parameters
+    ``P`` (the start state first), the constraints ``g`` (start, then every join) and the cost
+    ``J = h sum_k sum_i c_i u_ik^2``."""
+    h = 1.0 / N
+    X = ca.SX.sym('X', n_state, N + 1)
+    U = ca.SX.sym('U', nu, N)
+    P = ca.SX.sym('P', n_param)
+    g = [X[:, 0] - P[:n_state]]
+    J = 0
+    for kk in range(N):
+        g.append(X[:, kk + 1] - step(X[:, kk], U[:, kk]))
+        J += h * ca.sum1(cw * U[:, kk] ** 2)
+    return X, U, P, g, J
+
+
+def _guess_controls(R0, dr, w, s, act):
+    """The straight-line + slerp guess's controls: the body twist at each interval's middle (flattened)."""
+    sm = 0.5 * (s[:-1] + s[1:])
+    Rm = R0 @ se3.so3_exp(sm[:, None] * w)
+    v = np.einsum('kji,j->ki', Rm, dr)
+    return np.concatenate([v, np.broadcast_to(w, v.shape)], axis=1)[:, act].reshape(-1)
 
 
 def _qmul(a, b):

@@ -325,16 +325,16 @@ class ControllerCore:
             d_hat = np.zeros(6)
         g_star, V_star, V_star_dot = self.trajectory.sample(t)
         V_ff = V_star_dot
+        moving = any(np.asarray(V_star).tolist())
         if self._step_average:
             _, V_next, Vd_next = self.trajectory.sample(t + self.config.dt)
-            if any(np.asarray(V_star).tolist()) and not any(np.asarray(V_next).tolist()) \
-                    and not any(np.asarray(Vd_next).tolist()):
+            if moving and not any(np.asarray(V_next).tolist()) and not any(np.asarray(Vd_next).tolist()):
                 V_ff = V_star_dot       # the plan ends within the step: its own acceleration, not the jump to rest
             else:
                 V_ff = (V_next - V_star) / self.config.dt
         d_obs = d_hat if self.observer is not None else None
         st = self.station
-        holding = st is not None and not any(np.asarray(V_star).tolist()) and not any(np.asarray(V_star_dot).tolist())
+        holding = st is not None and not moving and not any(np.asarray(V_star_dot).tolist())
         if st is not None:
             st.observe(d_obs)
             if not holding and st.active:

@@ -775,9 +775,10 @@ class ControllerStack:
         N0 = self.models.N0
         N_now = np.stack(N0(*nu_c, *k_row), axis=1)
         d_hat = self.observer.update(nu, N_now, self.tau_prev) if self.observer is not None else self._zero6
+        moving = (V_star != 0.0).any(axis=1)
         if self.step_average:
             # the plan ends within the step: its own acceleration, not the jump to rest (ControllerCore.step)
-            ends = (V_star != 0.0).any(axis=1) & ~(V_next != 0.0).any(axis=1)
+            ends = moving & ~(V_next != 0.0).any(axis=1)
             if Vd_next is not None:
                 ends = ends & ~(Vd_next != 0.0).any(axis=1)
             V_ff = np.where(ends[:, None], V_star_dot, (V_next - V_star) / self.dt)
@@ -785,7 +786,7 @@ class ControllerStack:
             V_ff = V_star_dot
         st = self.station
         if st is not None:
-            holding = self.has_station & ~(V_star != 0.0).any(axis=1) & ~(V_star_dot != 0.0).any(axis=1)
+            holding = self.has_station & ~moving & ~(V_star_dot != 0.0).any(axis=1)
             st.observe(d_hat)
             st.leave(~holding & st.active)
             rest = holding & st.active & (st.blend(t) >= 1.0)
