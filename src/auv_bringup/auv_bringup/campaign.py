@@ -413,10 +413,15 @@ class Campaign:
 
     def plan_key(self, row: dict) -> str:
         """What the row's plan depends on beyond the campaign's constants (start, planner settings,
-        vehicle): the goal, the actuation and the variant's planner settings."""
+        vehicle): the goal, the actuation, the variant's planner settings and the steady disturbance the
+        dynamic stage plans for (``planner.steady_disturbance: expected`` follows the row's disturbance scale)."""
         from .batch import VARIANTS
-        return json.dumps([row['goal_xyz'], row['goal_rpy_deg'], row['actuation'],
-                           VARIANTS[row['variant']]['planner']], sort_keys=True)
+        pl = VARIANTS[row['variant']]['planner']
+        steady = None
+        if pl.get('stage', self.base.planner['stage']) == 'dynamic':
+            d0 = self.scenario_of(row).planned_disturbance(pl.get('steady_disturbance'))
+            steady = None if d0 is None else d0.tolist()
+        return json.dumps([row['goal_xyz'], row['goal_rpy_deg'], row['actuation'], pl, steady], sort_keys=True)
 
     def varies_only_by_seed(self, row: dict) -> bool:
         """True when the row's scenario is the base scenario up to seed, duration and variant (then

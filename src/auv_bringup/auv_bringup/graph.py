@@ -125,6 +125,7 @@ def _scenario_values(sc, disturbances: str) -> dict[str, dict]:
 
     # null steps / integrator: the planner's own choice (node values 0 / 'auto'), as the batch runner calls it
     pl = dict(sc.planner, steps=sc.planner['steps'] or 0, integrator=sc.planner['integrator'] or 'auto')
+    d0 = sc.planned_disturbance()          # the node's zeros are calm water, the scenario's 'none'
     return {
         'planner_node': {
             'start_position': sc.start.position, 'start_rpy': sc.start.rpy,
@@ -132,6 +133,7 @@ def _scenario_values(sc, disturbances: str) -> dict[str, dict]:
             'weights': _plan_weights(sc, pl['weights']), 'actuation': sc.actuation, 'steps': int(pl['steps']),
             'integrator': pl['integrator'], 'time_law': pl['time_law'], 'limit_fraction': float(pl['limit_fraction']),
             'stage': pl['stage'], 'reference_dt': float(sc.control_dt), 'vehicle_file': sc.vehicle,
+            'steady_disturbance': [0.0] * 6 if d0 is None else [float(x) for x in d0],
         },
         'controller_node': {
             **settings_from_config(controller_config(sc), origin=f'{sc.source or sc.name}: controller'),
@@ -156,6 +158,7 @@ _SCENARIO_FIELDS = {
                      'goal_rpy': 'goal.rpy_deg', 'weights': 'planner.weights', 'steps': 'planner.steps',
                      'integrator': 'planner.integrator', 'time_law': 'planner.time_law',
                      'limit_fraction': 'planner.limit_fraction', 'stage': 'planner.stage', 'reference_dt': 'control_dt',
+                     'steady_disturbance': 'planner.steady_disturbance',
                      'actuation': 'actuation', 'vehicle_file': 'vehicle'},
     'controller_node': {'model_scale': 'model.scale', 'model_seed': 'model.seed', 'dt': 'control_dt',
                         'actuation': 'actuation', 'vehicle_file': 'vehicle'},

@@ -31,7 +31,11 @@ File format (top-level key ``scenario``; angles in degrees in the file, radians 
       goal:  {xyz: [20, 0, 0], rpy_deg: [0, 0, 0]}
       actuation: underactuated                        # or full
       planner: {weights: [1, 1, 1, 1, 1, 1], steps: null, integrator: null,   # null: planner defaults
-                time_law: rest-to-rest, limit_fraction: 0.5}  # weights: energy = paper (10)-(11)
+                time_law: rest-to-rest, limit_fraction: 0.5,  # weights: energy = paper (10)-(11)
+                stage: dynamic,                       # or kinematic (the paper's plan alone)
+                steady_disturbance: expected}         # what the dynamic stage plans for: expected (the
+                                                      # disturbances' expected value, body frame), none
+                                                      # (calm water) or 6 numbers [N, N m]
       disturbances: paper                             # paper | none | a mapping (auv_sim format)
       seed: 0
       duration: 100.0                                 # [s]
@@ -73,7 +77,7 @@ class ScenarioError(ConfigError):
 
 _TOP_KEYS = {'name', 'description', 'start', 'goal', 'actuation', 'planner', 'disturbances', 'seed', 'duration',
              'plant_dt', 'control_dt', 'controller', 'model', 'vehicle'}
-_PLANNER_KEYS = {'weights', 'steps', 'integrator', 'time_law', 'limit_fraction', 'stage'}
+_PLANNER_KEYS = {'weights', 'steps', 'integrator', 'time_law', 'limit_fraction', 'stage', 'steady_disturbance'}
 
 
 @dataclass(frozen=True)
@@ -112,8 +116,9 @@ class Scenario:
     ``disturbances`` is ``'paper'``, ``'none'`` or a mapping in ``auv_sim.disturbances`` format;
     ``planner`` a dict with ``weights`` (6 numbers, or ``'energy'``: the kinetic-energy weights of
     paper (10)-(11) of the scenario's vehicle, ``auv_planner.extremals.energy_weights``), ``steps``,
-    ``integrator``, ``time_law``, ``limit_fraction`` in (0, 1]; ``controller`` the controller overrides
-    (``auv_controller.settings.as_config_overrides`` form).
+    ``integrator``, ``time_law``, ``limit_fraction`` in (0, 1], ``stage``, ``steady_disturbance``
+    (``'expected'``, ``'none'`` or 6 numbers; :meth:`planned_disturbance` resolves it); ``controller`` the
+    controller overrides (``auv_controller.settings.as_config_overrides`` form).
     """
 
     name: str
@@ -142,6 +147,18 @@ class Scenario:
     def gd(self) -> np.ndarray:
         """Goal pose (4, 4)."""
         return self.goal.matrix
+
+    def planned_disturbance(self, setting=None):
+        """The steady disturbance the dynamic stage plans for, (6,) body frame [N, N m], or None (calm water):
+        ``planner.steady_disturbance`` (or ``setting``) resolved, ``'expected'`` being the expected value of
+        the scenario's disturbances (``DisturbanceConfig.mean_force``: their constant parts), which a
+        vehicle trimmed at the start knows."""
+        setting = self.planner.get('steady_disturbance', 'expected') if setting is None else setting
+        if isinstance(setting, str):
+            if setting == 'none':
+                return None
+            return np.asarray(self.disturbance_config().mean_force, dtype=float)
+        return np.asarray(setting, dtype=float)
 
     def disturbance_config(self):
         """The scenario's ``auv_sim.disturbances.DisturbanceConfig`` (a preset name or its mapping)."""
@@ -245,10 +262,17 @@ def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
     stage = pl.get('stage', 'dynamic')
     if stage not in ('kinematic', 'dynamic'):
         raise ScenarioError(f"{where}: planner.stage must be 'kinematic' or 'dynamic', got {excerpt(stage)}")
+    steady = pl.get('steady_disturbance', 'expected')
+    if isinstance(steady, str):
+        if steady not in ('expected', 'none'):
+            raise ScenarioError(f"{where}: planner.steady_disturbance must be 'expected', 'none' or 6 numbers "
+                                f'[N, N m], got {excerpt(steady)}')
+    else:
+        steady = _vector(steady, 6, f'{where}: planner.steady_disturbance').tolist()
     planner = {'weights': weights, 'steps': steps, 'integrator': integrator, 'time_law': time_law,
                'limit_fraction': _number(pl.get('limit_fraction', 0.5), f'{where}: planner.limit_fraction',
                                          positive=True, maximum=1.0),
-               'stage': stage}
+               'stage': stage, 'steady_disturbance': steady}
     dist = d.get('disturbances', 'paper')
     if not (dist in ('paper', 'none') or isinstance(dist, dict)):
         raise ScenarioError(f"{where}: disturbances must be 'paper', 'none' or a mapping, got {excerpt(dist)}")

@@ -342,7 +342,8 @@ class ControllerCore:
         if holding and st.active and st.blend(t) >= 1.0:
             V_ref, V_ref_dot = st.reference(t, g, nu, g_star, d_obs)     # blended in: the tracking law rests
         else:
-            V_ref, V_ref_dot = self.guidance.reference(g, nu, g_star, V_star, V_ff, d_obs, self.model)
+            V_ref, V_ref_dot = self.guidance.reference(g, nu, g_star, V_star, V_ff, d_obs, self.model,
+                                                       a_plan=V_star_dot)
             if holding:
                 V_h, V_h_dot = st.reference(t, g, nu, g_star, d_obs)
                 b = st.blend(t)

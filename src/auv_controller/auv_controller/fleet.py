@@ -177,9 +177,9 @@ class _LOSStack:
         self.calls = np.where(mask, 0, self.calls)
         self.trim_init = self.trim_init & ~mask
 
-    def reference(self, m, G, nu, S, Vs, Vsd, d_hat, holding):
+    def reference(self, m, G, nu, S, Vs, Vsd, d_hat, holding, a_plan=None):
         """``(V_ref, V_ref_dot)`` (six (N,) arrays each) of :meth:`UnderactuatedLOS.reference`; state
-        advanced where ``m``."""
+        advanced where ``m``; ``a_plan`` the plan's own ``V*'`` (six (N,) arrays; None: ``Vsd``)."""
         if self.hold_mode == 'loiter':
             lo = m & holding
             self.loiter_dir = np.where(m & ~holding, 0.0, self.loiter_dir)
@@ -190,10 +190,11 @@ class _LOSStack:
                 S2 = [[np.where(lo, a, b) for a, b in zip(ra, rb)] for ra, rb in zip(S_t, S)]
                 V2 = [np.where(lo, a, b) for a, b in zip(V_t, Vs)]
                 Vd2 = [np.where(lo, 0.0, b) for b in Vsd]
-                return self._track(m, G, nu, S2, V2, Vd2, d_hat)
+                Ap2 = None if a_plan is None else [np.where(lo, 0.0, b) for b in a_plan]
+                return self._track(m, G, nu, S2, V2, Vd2, d_hat, Ap2)
         else:
             self.loiter_dir = np.where(m & ~holding, 0.0, self.loiter_dir)
-        return self._track(m, G, nu, S, Vs, Vsd, d_hat)
+        return self._track(m, G, nu, S, Vs, Vsd, d_hat, a_plan)
 
     def _loiter_target(self, m, G, S):
         c0, c1, c2 = S[0][3], S[1][3], S[2][3]
@@ -253,7 +254,7 @@ class _LOSStack:
             v_out, w_out = np.where(self.obs_on, v_out, nu[1]), np.where(self.obs_on, w_out, nu[2])
         return v_out, w_out
 
-    def _pitch_trim(self, m, nu, k_star, dpsi, u_ref, v_s, a_ref, d_hat, w_star, Vs):
+    def _pitch_trim(self, m, nu, k_star, dpsi, u_ref, v_s, a_ref, d_hat, w_star, Vs, a_plan):
         dZ = d_hat[:, 2]                     # 0 without an observer, as the scalar law's
         dz_f = np.where(self.trim_init, self.dz_f + self.crab_alpha * (dZ - self.dz_f), dZ)
         self.dz_f = np.where(m, dz_f, self.dz_f)
@@ -267,12 +268,12 @@ class _LOSStack:
         p, q, r = nu[3], nu[4], nu[5]
         N0 = self.models.N0
         m20, m22, m24 = self.m20, self.m22, self.m24
-        # the scalar law's balance of a dynamically feasible plan (guidance._PLAN_TRIM_DEADBAND)
+        # the scalar law's balance of a dynamically feasible plan with its steady disturbance
+        # (guidance._PLAN_TRIM_DEADBAND): the step average's difference from V*' alone
         dynamic = (Vs[1] != 0.0) | (Vs[2] != 0.0)
-        f_plan = 0.0           # kinematic plans (every lane of most stacks): no second model evaluation
+        f_plan = 0.0
         if dynamic.any():
-            f_plan = np.where(dynamic, N0(Vs[0], Vs[1], Vs[2], Vs[3], Vs[4], Vs[5], k_star[0], k_star[1],
-                                          k_star[2])[2] - (m20 * ax + m22 * az + m24 * aq), 0.0)
+            f_plan = np.where(dynamic, m20 * (a_plan[0] - ax) + m22 * (a_plan[2] - az) + m24 * (a_plan[4] - aq), 0.0)
 
         def F(dl):
             c, s = np.cos(dl), np.sin(dl)
@@ -298,7 +299,7 @@ class _LOSStack:
         self.delta = np.where(m, dl, self.delta)
         return dl
 
-    def _track(self, m, G, nu, S, Vs, Vsd, d_hat):
+    def _track(self, m, G, nu, S, Vs, Vsd, d_hat, a_plan=None):
         (a00, a01, a02, rx), (a10, a11, a12, ry), (a20, a21, a22, rz) = G
         (b00, b01, b02, sx), (b10, b11, b12, sy), (b20, b21, b22, sz) = S
         A = B = None
@@ -342,7 +343,8 @@ class _LOSStack:
         u_se = np.where(aus < self.u_min, sigma * np.maximum(aus, self.u_min), u_star)
         dpsi = _clip(dpsi_los - np.arctan(v_s / u_eff) + np.arctan(Vs[1] / u_se), self.psi_max)
         if self.trim == 'pitch':
-            delta = self._pitch_trim(m, nu, (b20, b21, b22), dpsi, u_ref, v_s, Vsd, d_hat, Vs[2], Vs)
+            delta = self._pitch_trim(m, nu, (b20, b21, b22), dpsi, u_ref, v_s, Vsd, d_hat, Vs[2], Vs,
+                                     Vsd if a_plan is None else a_plan)
             dth = _clip(dth_los, self.theta_max) + delta
         else:
             dth = _clip(dth_los + np.arctan(w_s / u_eff), self.theta_max)
@@ -803,7 +805,8 @@ class ControllerStack:
             if m.any():
                 los_holding = ~(V_star != 0.0).any(axis=1) & ~(V_ff != 0.0).any(axis=1)
                 Vr, Vrd = self.los.reference(m, G, nu_c, S, [V_star[:, i] for i in range(6)],
-                                             [V_ff[:, i] for i in range(6)], d_hat, los_holding)
+                                             [V_ff[:, i] for i in range(6)], d_hat, los_holding,
+                                             [V_star_dot[:, i] for i in range(6)])
                 V_ref = np.where(self.is_los[:, None], np.stack(Vr, axis=1), V_ref)
                 V_ref_dot = np.where(self.is_los[:, None], np.stack(Vrd, axis=1), V_ref_dot)
         if self.k_p is not None:

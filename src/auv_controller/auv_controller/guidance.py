@@ -152,7 +152,7 @@ class PaperLiteral:
     def reset(self) -> None:
         pass
 
-    def reference(self, g, nu, g_star, V_star, V_star_dot, d_hat=None, model=None):
+    def reference(self, g, nu, g_star, V_star, V_star_dot, d_hat=None, model=None, a_plan=None):
         return np.array(V_star, dtype=float), np.array(V_star_dot, dtype=float)
 
 
@@ -170,7 +170,7 @@ class FullPoseFeedback:
     def reset(self) -> None:
         pass
 
-    def reference(self, g, nu, g_star, V_star, V_star_dot, d_hat=None, model=None):
+    def reference(self, g, nu, g_star, V_star, V_star_dot, d_hat=None, model=None, a_plan=None):
         g = np.asarray(g, dtype=float)
         g_star = np.asarray(g_star, dtype=float)
         E = np.empty((4, 4))
@@ -327,7 +327,7 @@ class UnderactuatedLOS:
         return v, w
 
     def _pitch_trim(self, nu, k_star, dpsi, u_ref, v_s, a_ref, d_hat, model, w_star=0.0,
-                    plan=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)) -> float:
+                    plan=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0), a_plan=None) -> float:
         """Pitch offset delta from the reference attitude at which the heave row balances (one Newton step).
 
         The vehicle moves with the reference's velocity ``(u_ref, v_s, w*)`` (reference frame; ``w* = 0`` on
@@ -337,8 +337,13 @@ class UnderactuatedLOS:
         ``F(delta) = N_Z(nu_b, k) + d_Z - (M nu_b')_Z``: hydrostatics, hull lift and cross-flow drag
         against the net heave force and the planned acceleration.  At rest it is the hover balance
         ``(W - B) cos(theta) + d_Z = 0``; at speed a small angle of attack.
+
+        A dynamically feasible plan's heave row balances with the steady disturbance it was planned for,
+        ``d0_Z = (M V*')_Z - N_Z(V*)`` (zero for a calm-water plan; ``a_plan`` = ``V*'``): the trim answers
+        ``d_Z - d0_Z``, and of the feed-forward's step-average acceleration ``a_ref`` only its difference
+        from ``V*'`` (``f_plan``), not the plan's own balance.
         """
-        u_star, v_star, _, p_star, q_star, r_star = plan
+        v_star = plan[1]
         dZ = 0.0 if d_hat is None else float(d_hat[2])
         self._dz_f += self._crab_alpha * (dZ - self._dz_f) if self._trim_init else 0.0
         if not self._trim_init:
@@ -355,12 +360,12 @@ class UnderactuatedLOS:
         p, q, r = float(nu[3]), float(nu[4]), float(nu[5])
 
         # A dynamically feasible plan (sway or heave in V*: the kinematic plans have none) balances its own
-        # heave row: the trim answers only what differs from the plan's balance, beyond its residual.
+        # heave row with d0: F(0) = d_Z - d0_Z, the step average's share of the acceleration taken out.
         f_plan = 0.0
         dynamic = v_star != 0.0 or w_star != 0.0
-        if dynamic:
-            f_plan = model_N(model, (u_star, v_star, w_star, p_star, q_star, r_star),
-                             ((0, 0, 0), (0, 0, 0), k_star))[2] - (m20 * ax + m22 * az + m24 * aq)
+        if dynamic and a_plan is not None:
+            f_plan = (m20 * (float(a_plan[0]) - ax) + m22 * (float(a_plan[2]) - az)
+                      + m24 * (float(a_plan[4]) - aq))
 
         def F(dl):
             c, s = math.cos(dl), math.sin(dl)
@@ -397,18 +402,20 @@ class UnderactuatedLOS:
         self._delta = dl
         return dl
 
-    def reference(self, g, nu, g_star, V_star, V_star_dot, d_hat=None, model=None):
+    def reference(self, g, nu, g_star, V_star, V_star_dot, d_hat=None, model=None, a_plan=None):
+        """``(V_ref, V_ref')``; ``V_star_dot`` the acceleration the feed-forward uses (the step average),
+        ``a_plan`` the plan's own ``V*'`` (None: the same), whose heave row the pitch trim reads."""
         # any() of the floats: the same test as np.any (NaN counts as nonzero), without numpy's reduction.
         holding = not any(np.asarray(V_star).tolist()) and not any(np.asarray(V_star_dot).tolist())
         if holding and self.hold_mode == 'loiter':
             g_t, V_t = self._loiter_target(g, g_star)
-            V_ref, V_ref_dot = self._track(g, nu, g_t, V_t, np.zeros(6), d_hat, model, shuttle=False)
+            V_ref, V_ref_dot = self._track(g, nu, g_t, V_t, np.zeros(6), d_hat, model, shuttle=False, a_plan=None)
             self.last['holding'] = True
             return V_ref, V_ref_dot
         if not holding:
             self._loiter_dir = 0.0
         return self._track(g, nu, g_star, V_star, V_star_dot, d_hat, model,
-                           shuttle=holding and self.hold_mode == 'shuttle')
+                           shuttle=holding and self.hold_mode == 'shuttle', a_plan=a_plan)
 
     def _loiter_target(self, g, g_star):
         """The point of the horizontal loiter circle around the goal nearest the vehicle, moving along it."""
@@ -430,7 +437,7 @@ class UnderactuatedLOS:
         V_t = np.array([self.loiter_speed, 0.0, 0.0, 0.0, 0.0, yaw_rate])
         return g_t, V_t
 
-    def _track(self, g, nu, g_star, V_star, V_star_dot, d_hat, model, shuttle):
+    def _track(self, g, nu, g_star, V_star, V_star_dot, d_hat, model, shuttle, a_plan=None):
         # Python floats throughout: on 3x3 matrices numpy's per-call overhead dominates.
         G = np.asarray(g, dtype=float).tolist()
         S = np.asarray(g_star, dtype=float).tolist()
@@ -486,7 +493,8 @@ class UnderactuatedLOS:
         v_star, w_star = Vs[1], Vs[2]
         dpsi = _clip(dpsi_los - math.atan(v_s / u_eff) + math.atan(v_star / u_se), self.psi_max)
         if self.trim == 'pitch' and model is not None:
-            delta = self._pitch_trim(nu, (b20, b21, b22), dpsi, u_ref, v_s, V_star_dot, d_hat, model, w_star, Vs)
+            delta = self._pitch_trim(nu, (b20, b21, b22), dpsi, u_ref, v_s, V_star_dot, d_hat, model, w_star, Vs,
+                                     V_star_dot if a_plan is None else a_plan)
             dth = _clip(dth_los, self.theta_max) + delta
         else:
             dth = _clip(dth_los + math.atan(w_s / u_eff), self.theta_max)

@@ -64,6 +64,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "'kinematic': the paper's plan alone (default: config/planner.yaml stage)")
     p.add_argument('--terminal-pitch-deg', type=float, default=None, metavar='DEG',
                    help='dynamic stage: the pitch to arrive with (default: free, the cheapest)')
+    p.add_argument('--steady-disturbance', type=float, nargs=6, default=None, metavar=('X', 'Y', 'Z', 'K', 'M', 'N'),
+                   help='dynamic stage: the steady body-frame disturbance [N, N m] to plan with, e.g. the '
+                        "paper's constant parts 1 1 5 0 0 0 (default: none, calm water)")
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.add_argument('--out', type=output_path, default=None,
                    help="write the plan (sampled reference and extremal) to an .npz file ('.npz' is appended "
@@ -163,6 +166,8 @@ def _print_text(d) -> None:
         print(f"dynamic stage: {d['answer']}, T_f = {d['T_f']:.3f} s (kinematic {d['kinematic_T_f']:.3f} s), "
               f"feasibility residual {d['feasibility_residual']:.3f} N, energy {d['energy']:.1f} J, "
               f"{d['dynamic_iterations']} iterations, {d['dynamic_solve_time_s']:.2f} s, guess {d['dynamic_guess']}")
+        if any(d['steady_disturbance']):
+            print(f"  planned for the steady disturbance (X Y Z K M N) = {d['steady_disturbance']} N, N m")
         for change in d['changes']:
             print(f'  changed: {change}')
     elif d.get('answer') == 'unchecked':
@@ -175,7 +180,7 @@ def _main(argv=None) -> int:
     time_law_failed = False
     try:
         for name in ('goal_xyz', 'goal_rpy_deg', 'start_xyz', 'start_rpy_deg', 'margin', 'max_time',
-                     'terminal_pitch_deg'):
+                     'terminal_pitch_deg', 'steady_disturbance'):
             _finite('--' + name.replace('_', '-'), getattr(args, name))
         weights = _weights(args.weights)
         if weights != 'energy':
@@ -191,7 +196,8 @@ def _main(argv=None) -> int:
                           integrator=args.integrator, time_law=args.time_law, margin=args.margin,
                           segments=args.segments, mesh=args.mesh, max_time=max_time, stage=args.stage,
                           terminal_pitch=None if args.terminal_pitch_deg is None
-                          else math.radians(args.terminal_pitch_deg))
+                          else math.radians(args.terminal_pitch_deg),
+                          steady_disturbance=args.steady_disturbance)
         except TimeLawInfeasible as e:
             result = e.plan
             time_law_failed = True

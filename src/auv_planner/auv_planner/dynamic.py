@@ -7,11 +7,12 @@ depth against the 7 N of buoyancy, pitches as steeply as the path asks (beyond ~
 hydrostatic moment exceeds M_max) and slows down where the vehicle needs speed for lift.
 
 This stage solves the optimal control problem of the model itself (``auv_sim.remus100``, paper (5)
-without disturbance): state ``x = (r, q, nu, tau_a)`` (position, unit quaternion body-to-NED in
+with the disturbance ``d`` replaced by its steady part ``d0``, zero by default): state
+``x = (r, q, nu, tau_a)`` (position, unit quaternion body-to-NED in
 ``(x, y, z, w)``, body twist, the actuated forces ``tau_a = (X, M, N)``), control ``tau_a'``,
 
     ``r' = R(q) nu_v``,  ``q' = q (x) (omega, 0) / 2``,
-    ``M nu' = tau + N(nu, eta)``,  ``tau = (X, 0, 0, 0, M, N)``          (paper (5)-(7), Y = Z = K = 0),
+    ``M nu' = tau + N(nu, eta) + d0``,  ``tau = (X, 0, 0, 0, M, N)``     (paper (5)-(7), Y = Z = K = 0),
 
 minimising the actuator effort ``J = int sum_i (tau_i / tau_max_i)^2 + eps (tau_i' / tau_max_i)^2 dt``
 over ``i in {X, M, N}`` (the energy measure of (9)-(11) carried from the twist to the force that
@@ -33,6 +34,12 @@ Initial guesses: the kinematic extremal (the paper's first stage, re-timed to ``
 guess (a Dubins path in the horizontal plane with helical turns for steep depth changes, flown at a
 cruise speed with the heave row trimmed by the angle of attack).  The kinematic guess is tried
 first when it is flyable (forward, within the pitch the moment budget holds), else the forward one.
+
+The steady disturbance ``d0`` (body frame, ``(X, Y, Z, K, M, N)`` [N, N m]; ``steady_disturbance``) is
+what a vehicle trimmed at the start knows of its environment: the paper's 5 N of heave disturbance takes
+five sevenths of the buoyancy that a calm-water plan spends to climb and that its slow phases fight
+nose down.  Planned for it, the unactuated rows balance with ``d0`` instead of zero, and the outer loop's
+observer cancels only what differs from it (docs/DYNAMIC_STAGE.md, "Planned for the steady disturbance").
 """
 
 from __future__ import annotations
@@ -207,12 +214,13 @@ class _NLP:
         e2 = float(abs_smoothing) ** 2
         n0 = model.N_terms(nu[0], nu[1], nu[2], nu[3], nu[4], nu[5], R[2, 0], R[2, 1], R[2, 2],
                            absf=(lambda a: ca.sqrt(a * a + e2)) if e2 > 0.0 else abs)
-        force = ca.vertcat(ta[0] + n0[0], n0[1], n0[2], n0[3], ta[1] + n0[4], ta[2] + n0[5])
+        ds = ca.SX.sym('d0', 6)     # the steady disturbance, a parameter: one NLP for every d0
+        force = ca.vertcat(ta[0] + n0[0], n0[1], n0[2], n0[3], ta[1] + n0[4], ta[2] + n0[5]) + ds
         w = nu[3:6]
         qd = ca.vertcat(0.5 * (q[3] * w + ca.cross(q[0:3], w)), -0.5 * ca.dot(q[0:3], w))
-        f = ca.Function('f', [xs, us], [ca.vertcat(R @ nu[0:3], qd, Mi @ force, us)])
+        f = ca.Function('f', [xs, us, ds], [ca.vertcat(R @ nu[0:3], qd, Mi @ force, us)])
         self.f = f
-        P = ca.SX.sym('P', 14)      # r0 (3), q0 (4), r_d (3), cos psi_d, sin psi_d, nose_z, h
+        P = ca.SX.sym('P', 20)      # r0 (3), q0 (4), r_d (3), cos psi_d, sin psi_d, nose_z, h, d0 (6)
         h = P[13]
         w_, g_, eq = [], [], []
         lbg, ubg = [], []
@@ -246,7 +254,7 @@ class _NLP:
                 xp = C[0, j] * xk
                 for r in range(DEGREE):
                     xp = xp + C[r + 1, j] * Xc[r]
-                con(h * f(Xc[j - 1], uk) - xp, 0.0, 0.0)
+                con(h * f(Xc[j - 1], uk, P[14:20]) - xp, 0.0, 0.0)
         xn = X[n]
         w_.append(xn)
         con(xn[0:3] - P[7:10], 0.0, 0.0)
@@ -341,14 +349,15 @@ def _intervals(T: float, interval_s: float) -> int:
 
 
 # -- initial guesses ---------------------------------------------------------------------------------
-def _states_from_path(model, tmax, t, g, nu, nu_dot):
-    """Guess states ``(len(t), 16)`` from poses, twists and accelerations along a path."""
+def _states_from_path(model, tmax, t, g, nu, nu_dot, d0):
+    """Guess states ``(len(t), 16)`` from poses, twists and accelerations along a path (``d0``: the steady
+    disturbance, whose share of the inverse dynamics the actuators need not give)."""
     q = se3.rotmat_to_quat(g[:, :3, :3])
     # one hemisphere: the quaternion is continuous along the path
     for i in range(1, len(q)):
         if np.dot(q[i], q[i - 1]) < 0.0:
             q[i] = -q[i]
-    tau = model.tau_required(nu, nu_dot, g[:, :3, :3])
+    tau = model.tau_required(nu, nu_dot, g[:, :3, :3]) - d0
     return np.concatenate([g[:, :3, 3], q, nu, np.clip(tau[:, ACTUATED], -tmax, tmax)], axis=1)
 
 
@@ -371,17 +380,17 @@ def _guess(nlp: _NLP, sample, T: float):
     return nlp.pack(nodes, coll, udot)
 
 
-def kinematic_sampler(model, tmax, trajectory, T: float):
+def kinematic_sampler(model, tmax, trajectory, T: float, d0):
     """States of the kinematic plan re-timed from its ``T_f`` to ``T`` (speeds scaled by ``T_f / T``)."""
     c = trajectory.T_f / T
 
     def sample(t):
         g, V, Vd = trajectory.sample_many(np.clip(t * c, 0.0, trajectory.T_f))
-        return _states_from_path(model, tmax, t, g, V * c, Vd * c * c)
+        return _states_from_path(model, tmax, t, g, V * c, Vd * c * c, d0)
     return sample
 
 
-def forward_sampler(model, tmax, g0, gd, opts, extra_loops: int = 0):
+def forward_sampler(model, tmax, g0, gd, opts, d0, extra_loops: int = 0):
     """A forward guess and its duration: the shortest Dubins path (turn radius ``turn_radius``) from the
     start's heading to the goal's in the horizontal plane, full helical turns added to the first arc
     while the depth change is steeper than ``glide_max_deg`` (and ``extra_loops`` more), flown at
@@ -398,10 +407,10 @@ def forward_sampler(model, tmax, g0, gd, opts, extra_loops: int = 0):
     sig, sd, _ = smooth_profile(ts / T, ramp)
     pts = _dubins_sample(q0, word, seg, rho, sig * L_h)
     r = np.stack([pts[:, 0], pts[:, 1], g0[2, 3] + sig * dz], axis=1)
-    R, nu = _trim(model, ts, np.unwrap(pts[:, 2]), gamma, sd / T * L)
+    R, nu = _trim(model, ts, np.unwrap(pts[:, 2]), gamma, sd / T * L, float(d0[2]))
     g = np.zeros((len(ts), 4, 4))
     g[:, :3, :3], g[:, :3, 3], g[:, 3, 3] = R, r, 1.0
-    table = _states_from_path(model, tmax, ts, g, nu, np.gradient(nu, ts, axis=0))
+    table = _states_from_path(model, tmax, ts, g, nu, np.gradient(nu, ts, axis=0), d0)
 
     def sample(t):
         t = np.clip(np.asarray(t, dtype=float), 0.0, T)
@@ -437,9 +446,9 @@ def _forward_path(g0, gd, opts, extra_loops: int = 0):
 _ALPHA_MAX = math.radians(40.0)
 
 
-def _trim(model, t, psi, gamma, speed, alpha_max=_ALPHA_MAX):
+def _trim(model, t, psi, gamma, speed, d0_z=0.0, alpha_max=_ALPHA_MAX):
     """Attitude and twist flying heading ``psi``, glide angle ``gamma`` at ``speed`` with the heave row
-    balanced: the angle of attack ``alpha`` solves ``Z(s cos a, 0, s sin a, 0, 0, 0; theta = a - gamma) = 0``
+    balanced: the angle of attack ``alpha`` solves ``Z(s cos a, 0, s sin a, 0, 0, 0; theta = a - gamma) + d0_z = 0``
     (hull lift and cross-flow drag against the buoyancy; Newton, capped at ``alpha_max``)."""
     n = len(t)
     alpha = np.zeros(n)
@@ -449,11 +458,11 @@ def _trim(model, t, psi, gamma, speed, alpha_max=_ALPHA_MAX):
         for _ in range(20):
             th = a - gamma
             f0 = model.N_single((s * math.cos(a), 0.0, s * math.sin(a), 0.0, 0.0, 0.0),
-                                (-math.sin(th), 0.0, math.cos(th)))[2]
+                                (-math.sin(th), 0.0, math.cos(th)))[2] + d0_z
             b = a + 1e-6
             th = b - gamma
             f1 = model.N_single((s * math.cos(b), 0.0, s * math.sin(b), 0.0, 0.0, 0.0),
-                                (-math.sin(th), 0.0, math.cos(th)))[2]
+                                (-math.sin(th), 0.0, math.cos(th)))[2] + d0_z
             df = (f1 - f0) / 1e-6
             if abs(df) < 1e-9:
                 break
@@ -479,8 +488,9 @@ def _trim(model, t, psi, gamma, speed, alpha_max=_ALPHA_MAX):
 
 
 # -- the rollout: a guess the model has flown --------------------------------------------------------
-def rollout(model, tmax, g0, sample, T: float, dt: float = 0.1, lookahead: float = 3.0):
-    """Fly the model (calm water) after a reference ``sample(t) -> states`` (the guess) for ``T`` seconds:
+def rollout(model, tmax, g0, sample, T: float, d0, dt: float = 0.1, lookahead: float = 3.0):
+    """Fly the model (under the steady disturbance ``d0`` alone) after a reference ``sample(t) -> states``
+    (the guess) for ``T`` seconds:
     the guess's own force as feed-forward plus PD laws on surge, pitch and heading toward line-of-sight
     targets (heading ``psi* - atan(e_y / lookahead)``, pitch ``theta* + atan(e_z / lookahead)``, ``e`` the
     position error in the reference frame), saturated at ``tmax``; classical RK4 on ``(r, q, nu)`` with the
@@ -501,6 +511,7 @@ def rollout(model, tmax, g0, sample, T: float, dt: float = 0.1, lookahead: float
     q = se3.rotmat_to_quat(g0[:3, :3])
     nu = np.zeros(6)
     nu_dot = model.nu_dot_single
+    d0 = [float(x) for x in d0]
 
     def deriv(qq, vv, f):
         x, y, z, w = qq
@@ -529,7 +540,7 @@ def rollout(model, tmax, g0, sample, T: float, dt: float = 0.1, lookahead: float
         out[i, :3], out[i, 3:7], out[i, 7:13], out[i, 13:16] = r, q, nu, tau
         if i == steps:
             break
-        f = (float(tau[0]), 0.0, 0.0, 0.0, float(tau[1]), float(tau[2]))
+        f = (float(tau[0]) + d0[0], d0[1], d0[2], d0[3], float(tau[1]) + d0[4], float(tau[2]) + d0[5])
         d1 = deriv(q, nu, f)
         d2 = deriv(q + 0.5 * dt * d1[1], nu + 0.5 * dt * d1[2], f)
         d3 = deriv(q + 0.5 * dt * d2[1], nu + 0.5 * dt * d2[2], f)
@@ -631,10 +642,11 @@ class DynamicTrajectory(SampledPath):
     """The dynamic plan as the controller consumes it (``auv_planner.reference.Trajectory``).
 
     ``sample(t)``: the collocation polynomials of the solution (the Lagrange basis on the Radau points
-    of each interval) give ``r``, ``q`` (normalised) and ``nu``; ``V*' = M^-1 (tau* + N(V*, eta*))``, the
-    model's own acceleration under the planned force, so that the outer loop's feed-forward
-    ``M V*' - N(V*, eta*)`` is ``tau*`` with ``Y = Z = K = 0`` exactly.  Before 0: the start at rest;
-    after ``T_f``: the end pose at rest.  Attributes as :class:`time_law.Trajectory` (``T_f``,
+    of each interval) give ``r``, ``q`` (normalised) and ``nu``; ``V*' = M^-1 (tau* + N(V*, eta*) + d0)``,
+    the model's own acceleration under the planned force and the steady disturbance it was planned for
+    (``steady_disturbance``, zero by default), so that the outer loop's feed-forward ``M V*' - N(V*, eta*)
+    - d_hat`` is ``tau*`` with ``Y = Z = K = 0`` exactly where the observer's estimate is ``d0``.  Before 0:
+    the start at rest; after ``T_f``: the end pose at rest.  Attributes as :class:`time_law.Trajectory` (``T_f``,
     ``time_law = 'dynamic'``, ``margin``, ``tau_limit``, ``tau_peak``, ``tau_unactuated_peak`` (zero:
     the plan asks for no Y, Z, K), ``feasible``, ``actuated``) plus ``feasibility_residual`` (see
     :func:`feasibility_residual`).
@@ -643,8 +655,10 @@ class DynamicTrajectory(SampledPath):
     time_law = 'dynamic'
     rho = None
 
-    def __init__(self, model, limits, margin, T, tau_c, nodes, coll):
+    def __init__(self, model, limits, margin, T, tau_c, nodes, coll, steady_disturbance=None):
         self.model = model
+        self.steady_disturbance = (np.zeros(6) if steady_disturbance is None
+                                   else np.asarray(steady_disturbance, dtype=float).copy())
         self.limits = limits
         self.margin = float(margin)
         self.actuated = np.asarray(limits.actuated, dtype=bool)
@@ -694,7 +708,7 @@ class DynamicTrajectory(SampledPath):
         V = x[:, 7:13].copy()
         tau = np.zeros((len(t), 6))
         tau[:, ACTUATED] = x[:, 13:16]
-        Vd = self.model.nu_dot(V, g[:, :3, :3], tau)
+        Vd = self.model.nu_dot(V, g[:, :3, :3], tau + self.steady_disturbance)
         before, after = t < 0.0, t > self.T_f
         g[before], g[after] = self.g_start, self.g_end
         V[before | after] = 0.0
@@ -718,9 +732,10 @@ def feasibility_residual(traj: DynamicTrajectory, per_interval: int = 16) -> dic
 
     At ``per_interval`` points of each interval the inverse dynamics of the interpolated motion,
     ``tau_req = M nu_poly' - N(nu, eta)`` (``nu_poly'`` the derivative of the collocation polynomial),
-    is compared with the planned force: ``Y, Z, K`` should be zero (``max_unactuated`` [N, N m], the
-    number ``auv-plan`` reports), ``X, M, N`` equal to ``tau*`` (``max_actuated``).  Also the largest
-    position defect ``|r' - R nu_v|`` [m/s] and the quaternion norm error.
+    is compared with the planned force plus the steady disturbance: ``Y, Z, K`` should be zero
+    (``max_unactuated`` [N, N m], the number ``auv-plan`` reports), ``X, M, N`` equal to ``tau*``
+    (``max_actuated``).  Also the largest position defect ``|r' - R nu_v|`` [m/s] and the quaternion norm
+    error.
     """
     t = np.linspace(0.0, traj.T_f, per_interval * traj.n + 1)
     x, dx = traj.states(t, derivative=True)
@@ -729,7 +744,7 @@ def feasibility_residual(traj: DynamicTrajectory, per_interval: int = 16) -> dic
     req = traj.model.tau_required(x[:, 7:13], dx[:, 7:13], R)
     planned = np.zeros_like(req)
     planned[:, ACTUATED] = x[:, 13:16]
-    err = req - planned
+    err = req - planned - traj.steady_disturbance
     un = [1, 2, 3]
     kin = np.linalg.norm(dx[:, 0:3] - np.einsum('kij,kj->ki', R, x[:, 7:10]), axis=1)
     return {'max_unactuated': float(np.max(np.abs(err[:, un]))),
@@ -765,13 +780,15 @@ def _flyable(traj, model, limits, margin) -> bool:
 
 
 def solve_dynamic(g0, gd, model, limits, margin: float, kinematic=None, terminal: Terminal | None = None,
-                  options: dict | None = None, deadline: float | None = None) -> DynamicResult:
+                  options: dict | None = None, deadline: float | None = None,
+                  steady_disturbance=None) -> DynamicResult:
     """The dynamic plan from ``g0`` (at rest) to ``gd`` (module docstring).
 
     ``kinematic``: the kinematic plan's trajectory (``time_law.Trajectory``), the first guess and the
     first horizon; ``terminal``: :class:`Terminal`; ``options``: over :data:`DEFAULTS`; ``deadline``: a
     ``time.perf_counter()`` value after which no further attempt starts and IPOPT stops the one in
-    progress (an iteration callback; fatrop finishes its attempt).  Raises :class:`DynamicStageError`
+    progress (an iteration callback; fatrop finishes its attempt); ``steady_disturbance``: ``d0`` (6,) in the
+    body frame [N, N m] (module docstring), None for calm water.  Raises :class:`DynamicStageError`
     naming the goal and what each attempt reached.
     """
     opts = dict(DEFAULTS, **(options or {}))
@@ -780,24 +797,26 @@ def solve_dynamic(g0, gd, model, limits, margin: float, kinematic=None, terminal
     # The dynamic plan's own share of the limits, not the time law's margin (which bounds the kinematic
     # plan): at 0.5 of the 7 N thruster the 7 N positively buoyant vehicle can hardly dive (README).
     share = float(opts['force_share'])
+    d0 = np.zeros(6) if steady_disturbance is None else np.asarray(steady_disturbance, dtype=float).reshape(6)
     tmax = share * np.asarray(limits.tau_max, dtype=float)[list(ACTUATED)]
     psi_d = math.atan2(gd[1, 0], gd[0, 0])
     nose_z = 0.0 if terminal.pitch is None else -math.sin(terminal.pitch)
     q0 = se3.rotmat_to_quat(g0[:3, :3])
-    fwd, T_fwd = forward_sampler(model, tmax, g0, gd, opts)
+    fwd, T_fwd = forward_sampler(model, tmax, g0, gd, opts, d0)
 
     # Each guess is flown by the model first (rollout): the NLP then starts nearly feasible, which is what
     # makes it converge on goals whose paths the model cannot follow as drawn.
     def forward(T):
-        return rollout(model, tmax, g0, fwd if T == T_fwd else _stretched(fwd, T_fwd, T), T)
+        return rollout(model, tmax, g0, fwd if T == T_fwd else _stretched(fwd, T_fwd, T), T, d0)
 
     def looped(T):            # built only when tried
-        loop, T_loop = forward_sampler(model, tmax, g0, gd, opts, extra_loops=1)
-        return rollout(model, tmax, g0, loop if T == T_loop else _stretched(loop, T_loop, T), T)
+        loop, T_loop = forward_sampler(model, tmax, g0, gd, opts, d0, extra_loops=1)
+        return rollout(model, tmax, g0, loop if T == T_loop else _stretched(loop, T_loop, T), T, d0)
 
     guesses = [('forward', forward, T_fwd)]
     if kinematic is not None and kinematic.T_f > 0.0:
-        kin = ('kinematic', lambda T: rollout(model, tmax, g0, kinematic_sampler(model, tmax, kinematic, T), T),
+        kin = ('kinematic',
+               lambda T: rollout(model, tmax, g0, kinematic_sampler(model, tmax, kinematic, T, d0), T, d0),
                kinematic.T_f)
         guesses = [kin] + guesses if _flyable(kinematic, model, limits, share) else guesses + [kin]
     # A near goal at rest: from rest the 7 N of buoyancy lifts the vehicle at once, and only speed (hull
@@ -820,7 +839,7 @@ def solve_dynamic(g0, gd, model, limits, margin: float, kinematic=None, terminal
             n = _intervals(T, float(opts['interval_s']))
             nlp = _nlp(model, tmax, n, opts, terminal.pitch is not None)
             z0 = _guess(nlp, make(T), T)
-            p = np.concatenate([g0[:3, 3], q0, gd[:3, 3], [math.cos(psi_d), math.sin(psi_d), nose_z, T / n]])
+            p = np.concatenate([g0[:3, 3], q0, gd[:3, 3], [math.cos(psi_d), math.sin(psi_d), nose_z, T / n], d0])
             call = {'x0': z0, 'p': p, 'lbx': nlp.lbx, 'ubx': nlp.ubx, 'lbg': nlp.lbg, 'ubg': nlp.ubg}
             with nlp.lock:
                 if nlp.stop is not None:
@@ -834,7 +853,7 @@ def solve_dynamic(g0, gd, model, limits, margin: float, kinematic=None, terminal
                              'iterations': int(stats.get('iter_count', -1)), 'effort': float(sol['f'])})
             if ok:
                 nodes, coll, _ = nlp.unpack(sol['x'])
-                traj = DynamicTrajectory(model, limits, share, T, nlp.tau_c, nodes, coll)
+                traj = DynamicTrajectory(model, limits, share, T, nlp.tau_c, nodes, coll, d0)
                 tt = np.linspace(0.0, T, 8 * n + 1)
                 g, V, _ = traj.sample_many(tt)
                 tau = traj.tau_star(tt)

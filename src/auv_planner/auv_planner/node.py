@@ -61,7 +61,7 @@ from auv_msgs_py.markers import mission_markers
 from auv_msgs_py.nodes import ConfiguredNode, run_node
 from auv_msgs_py.params import ParameterError, ParamSpec
 from auv_planner import kernels
-from auv_planner.planner import PlanningError, PlanningTimeout, plan
+from auv_planner.planner import STEADY_DISTURBANCE_MAX, PlanningError, PlanningTimeout, plan
 from auv_planner.reference import SampledReference
 from auv_sim.vehicle import VehicleError, load_vehicle
 
@@ -107,6 +107,10 @@ PARAMS = [
     ParamSpec('stage', 'string', "'dynamic': the underactuated plan is a trajectory of the vehicle's own dynamics "
               "(auv_planner.dynamic: X, M, N within limits, Y = Z = K = 0); 'kinematic': the paper's plan alone",
               choices=('kinematic', 'dynamic')),
+    ParamSpec('steady_disturbance', 'double_array', 'the steady body-frame disturbance (X, Y, Z, K, M, N) '
+              '[N, N m] the dynamic stage plans for (the constant part of d in paper (6), e.g. what the observer '
+              'estimates at rest; zeros: calm water)', length=6, low=-STEADY_DISTURBANCE_MAX,
+              high=STEADY_DISTURBANCE_MAX),
     ParamSpec('limit_fraction', 'double', 'fraction of the actuator limits the time law may use (the rest is '
               "the controller's authority)", low=1e-3, high=1.0),
     ParamSpec('vehicle_file', 'string', "vehicle description YAML for the inverse dynamics ('' = auv_sim default)",
@@ -380,7 +384,7 @@ class PlannerNode(ConfiguredNode):
                       steps=p['steps'] or None, integrator=None if p['integrator'] == 'auto' else p['integrator'],
                       time_law=p['time_law'], model=self.model, limits=limits,
                       margin=p['limit_fraction'], max_time=p['max_planning_time'], cancel=job.cancel,
-                      warm_start=warm, stage=p['stage'])
+                      warm_start=warm, stage=p['stage'], steady_disturbance=list(p['steady_disturbance']))
         if not result.converged:
             raise PlanningError(f'shooting did not converge (residual {result.residual_norm:.3g})')
         traj = result.trajectory

@@ -40,7 +40,7 @@ from .symmetric import Solution, orbit_seeds, solve_symmetric, symmetric_part
 from .time_law import TimeLawError, Trajectory, check_time_law
 
 __all__ = ['plan', 'Plan', 'PlanningError', 'PlanningTimeout', 'TimeLawInfeasible', 'PlanInputError', 'PlanRefused',
-           'STAGES',
+           'STAGES', 'check_steady_disturbance', 'STEADY_DISTURBANCE_MAX',
            'load_defaults', 'DEFAULTS', 'default_model', 'default_limits']
 
 
@@ -214,6 +214,8 @@ class Plan:
             'dynamic_attempts': None if dyn is None else dyn.attempts,
             'dynamic_residual': None if dyn is None else dyn.residual,
             'reverse_fraction': None if dyn is None else dyn.reverse_fraction,
+            # the body-frame force the dynamic plan was made for [N, N m]; None: no dynamic stage
+            'steady_disturbance': None if dyn is None else dyn.trajectory.steady_disturbance.tolist(),
         })
         return d
 
@@ -993,7 +995,8 @@ def _check_max_time(max_time) -> float | None:
 def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated', steps=None,
          integrator: str | None = None, time_law: str | None = 'default', model=None, limits=None,
          margin=None, segments=None, mesh=None, tol=None, max_iter=None, max_time='default',
-         cancel=None, warm_start=None, stage=None, terminal_pitch=None, dynamic_options=None) -> Plan:
+         cancel=None, warm_start=None, stage=None, terminal_pitch=None, dynamic_options=None,
+         steady_disturbance=None) -> Plan:
     """Energy-optimal manoeuvre from ``g0`` to ``gd`` (paper (8), (9), Steps 1-4).
 
     Parameters
@@ -1032,6 +1035,9 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
         ``'kinematic'`` for it either way.  Needs a time law.
     terminal_pitch : the pitch to arrive with [rad] (e.g. the hold's tilt), or None (free).
     dynamic_options : over :data:`dynamic.DEFAULTS` (mesh width, solver, ...).
+    steady_disturbance : the steady part ``d0`` of the disturbance ``d`` of paper (6) that the dynamic stage
+        plans with: 6 numbers, body frame ``(X, Y, Z, K, M, N)`` [N, N m] (e.g. the 1, 1, 5 N of the paper's
+        constant disturbances), or None (calm water).  The kinematic stage does not use it.
 
     Returns a :class:`Plan` whose ``answer`` is ``'planned'`` (the goal as given) or ``'adjusted'`` (the
     nearest goal the vehicle can hold: ``changes`` says what, e.g. a goal roll an X/M/N vehicle cannot
@@ -1064,6 +1070,7 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
         raise PlanInputError(f'terminal_pitch: must be None or a number of radians in (-pi/2, pi/2), '
                              f'got {terminal_pitch!r}')
 
+    steady_disturbance = check_steady_disturbance(steady_disturbance)
     g0 = np.eye(4) if g0 is None else _check_pose('g0', g0)
     if gd is None:
         raise PlanInputError('gd: the goal pose is required')
@@ -1131,7 +1138,8 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
         raise TimeLawInfeasible(f'no time law for the converged plan: {reason}', result)
     if (stage == 'dynamic' and actuation == 'underactuated' and result.converged and trajectory is not None
             and trajectory.T_f > 0.0):
-        _dynamic_stage(result, g0, gd, model, limits, margin, terminal_pitch, dynamic_options, budget)
+        _dynamic_stage(result, g0, gd, model, limits, margin, terminal_pitch, dynamic_options, budget,
+                       steady_disturbance)
     elif actuation == 'underactuated' and trajectory is not None and trajectory.T_f > 0.0:
         # the paper's plan alone: whether X, M, N can fly it is not checked (tau_unactuated_peak says
         # what Y, Z, K it needs)
@@ -1139,7 +1147,29 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
     return result
 
 
-def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, options, budget) -> None:
+def check_steady_disturbance(value, name: str = 'steady_disturbance'):
+    """``value`` as a (6,) float array (None stays None); :class:`PlanInputError` naming ``name`` and the
+    value when it is not 6 finite numbers of at most ``STEADY_DISTURBANCE_MAX`` [N, N m] each."""
+    if value is None:
+        return None
+    try:
+        if isinstance(value, (str, bytes)) or any(isinstance(x, bool) for x in value):
+            raise TypeError
+        d0 = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise PlanInputError(f'{name}: must be 6 numbers (X, Y, Z, K, M, N) [N, N m], got {value!r}') from None
+    if d0.shape != (6,) or not np.all(np.isfinite(d0)) or np.max(np.abs(d0)) > STEADY_DISTURBANCE_MAX:
+        raise PlanInputError(f'{name}: must be 6 finite numbers (X, Y, Z, K, M, N) within '
+                             f'+-{STEADY_DISTURBANCE_MAX:g} [N, N m], got {np.round(d0, 6).tolist()}')
+    return d0
+
+
+# Beyond this a steady force is a unit mistake, not a disturbance (the paper's reach 15 N).
+STEADY_DISTURBANCE_MAX = 1000.0
+
+
+def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, options, budget,
+                   steady_disturbance=None) -> None:
     """Replace the kinematic plan's trajectory by the dynamic stage's (:mod:`dynamic`), in place; the
     answer and its changes from what the goal asks that the vehicle cannot hold."""
     from . import dynamic
@@ -1165,7 +1195,7 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
     try:
         dyn = dynamic.solve_dynamic(g0, gd, model, limits, margin, kinematic=result.trajectory,
                                     terminal=dynamic.Terminal(pitch=terminal_pitch), options=options,
-                                    deadline=budget.deadline)
+                                    deadline=budget.deadline, steady_disturbance=steady_disturbance)
     except dynamic.DynamicStageError as e:
         result.stage, result.answer = 'dynamic', 'refused'
         raise PlanRefused(str(e), result) from None
