@@ -163,7 +163,7 @@ def test_the_deadline_stops_an_ipopt_solve_in_progress():
     n = dynamic._intervals(T, opts['interval_s'])
     nlp = dynamic._nlp(model, tmax, n, opts, False)
     x0 = dynamic._guess(nlp, dynamic.rollout(model, tmax, np.eye(4), sample, T), T)
-    p = np.concatenate([np.zeros(3), [0.0, 0.0, 0.0, 1.0], [20.0, 0.0, 0.0], [1.0, 0.0, 0.0, T / n]])
+    p = np.concatenate([np.zeros(3), [0.0, 0.0, 0.0, 1.0], [20.0, 0.0, 0.0], [1.0, 0.0, 0.0, T / n], np.zeros(6)])
     call = {'x0': x0, 'p': p, 'lbx': nlp.lbx, 'ubx': nlp.ubx, 'lbg': nlp.lbg, 'ubg': nlp.ubg}
     with nlp.lock:
         nlp.stop.deadline = time.perf_counter() - 1.0

@@ -349,7 +349,7 @@ def _intervals(T: float, interval_s: float) -> int:
 
 
 # -- initial guesses ---------------------------------------------------------------------------------
-def _states_from_path(model, tmax, t, g, nu, nu_dot, d0):
+def _states_from_path(model, tmax, t, g, nu, nu_dot, d0=None):
     """Guess states ``(len(t), 16)`` from poses, twists and accelerations along a path (``d0``: the steady
     disturbance, whose share of the inverse dynamics the actuators need not give)."""
     q = se3.rotmat_to_quat(g[:, :3, :3])
@@ -357,7 +357,7 @@ def _states_from_path(model, tmax, t, g, nu, nu_dot, d0):
     for i in range(1, len(q)):
         if np.dot(q[i], q[i - 1]) < 0.0:
             q[i] = -q[i]
-    tau = model.tau_required(nu, nu_dot, g[:, :3, :3]) - d0
+    tau = model.tau_required(nu, nu_dot, g[:, :3, :3]) - (0.0 if d0 is None else d0)
     return np.concatenate([g[:, :3, 3], q, nu, np.clip(tau[:, ACTUATED], -tmax, tmax)], axis=1)
 
 
@@ -380,7 +380,7 @@ def _guess(nlp: _NLP, sample, T: float):
     return nlp.pack(nodes, coll, udot)
 
 
-def kinematic_sampler(model, tmax, trajectory, T: float, d0):
+def kinematic_sampler(model, tmax, trajectory, T: float, d0=None):
     """States of the kinematic plan re-timed from its ``T_f`` to ``T`` (speeds scaled by ``T_f / T``)."""
     c = trajectory.T_f / T
 
@@ -390,7 +390,7 @@ def kinematic_sampler(model, tmax, trajectory, T: float, d0):
     return sample
 
 
-def forward_sampler(model, tmax, g0, gd, opts, d0, extra_loops: int = 0):
+def forward_sampler(model, tmax, g0, gd, opts, d0=None, extra_loops: int = 0):
     """A forward guess and its duration: the shortest Dubins path (turn radius ``turn_radius``) from the
     start's heading to the goal's in the horizontal plane, full helical turns added to the first arc
     while the depth change is steeper than ``glide_max_deg`` (and ``extra_loops`` more), flown at
@@ -407,7 +407,7 @@ def forward_sampler(model, tmax, g0, gd, opts, d0, extra_loops: int = 0):
     sig, sd, _ = smooth_profile(ts / T, ramp)
     pts = _dubins_sample(q0, word, seg, rho, sig * L_h)
     r = np.stack([pts[:, 0], pts[:, 1], g0[2, 3] + sig * dz], axis=1)
-    R, nu = _trim(model, ts, np.unwrap(pts[:, 2]), gamma, sd / T * L, float(d0[2]))
+    R, nu = _trim(model, ts, np.unwrap(pts[:, 2]), gamma, sd / T * L, 0.0 if d0 is None else float(d0[2]))
     g = np.zeros((len(ts), 4, 4))
     g[:, :3, :3], g[:, :3, 3], g[:, 3, 3] = R, r, 1.0
     table = _states_from_path(model, tmax, ts, g, nu, np.gradient(nu, ts, axis=0), d0)
@@ -488,7 +488,7 @@ def _trim(model, t, psi, gamma, speed, d0_z=0.0, alpha_max=_ALPHA_MAX):
 
 
 # -- the rollout: a guess the model has flown --------------------------------------------------------
-def rollout(model, tmax, g0, sample, T: float, d0, dt: float = 0.1, lookahead: float = 3.0):
+def rollout(model, tmax, g0, sample, T: float, d0=None, dt: float = 0.1, lookahead: float = 3.0):
     """Fly the model (under the steady disturbance ``d0`` alone) after a reference ``sample(t) -> states``
     (the guess) for ``T`` seconds:
     the guess's own force as feed-forward plus PD laws on surge, pitch and heading toward line-of-sight
@@ -511,7 +511,7 @@ def rollout(model, tmax, g0, sample, T: float, d0, dt: float = 0.1, lookahead: f
     q = se3.rotmat_to_quat(g0[:3, :3])
     nu = np.zeros(6)
     nu_dot = model.nu_dot_single
-    d0 = [float(x) for x in d0]
+    d0 = [0.0] * 6 if d0 is None else [float(x) for x in d0]
 
     def deriv(qq, vv, f):
         x, y, z, w = qq

@@ -1164,8 +1164,8 @@ def check_steady_disturbance(value, name: str = 'steady_disturbance'):
     return d0
 
 
-# Beyond this a steady force is a unit mistake, not a disturbance (the paper's reach 15 N).
-STEADY_DISTURBANCE_MAX = 1000.0
+# A sanity bound only (a campaign scales disturbances by up to 1e6 to test divergence; the paper reaches 15 N).
+STEADY_DISTURBANCE_MAX = 1e9
 
 
 def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, options, budget,
@@ -1192,13 +1192,31 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
         changes.append(f'pitch: the goal\'s {math.degrees(rpy[1]):.4g} deg is not held at rest (the vehicle arrives '
                        f'with the pitch that costs least; terminal_pitch, auv-plan --terminal-pitch-deg, sets '
                        f'one within +-{math.degrees(bound):.4g} deg)')
-    try:
-        dyn = dynamic.solve_dynamic(g0, gd, model, limits, margin, kinematic=result.trajectory,
-                                    terminal=dynamic.Terminal(pitch=terminal_pitch), options=options,
-                                    deadline=budget.deadline, steady_disturbance=steady_disturbance)
-    except dynamic.DynamicStageError as e:
-        result.stage, result.answer = 'dynamic', 'refused'
-        raise PlanRefused(str(e), result) from None
+    terminal = dynamic.Terminal(pitch=terminal_pitch)
+    dyn = None
+    d0_cap = 10.0 * float(np.max(limits.tau_max))
+    if steady_disturbance is not None and np.max(np.abs(steady_disturbance)) > d0_cap:
+        changes.append(f'steady disturbance: none of {np.round(steady_disturbance, 4).tolist()} N, N m (beyond '
+                       f'{d0_cap:g}, ten times the largest actuator limit: no plan answers it); planned for calm water')
+    elif steady_disturbance is not None and np.any(steady_disturbance != 0.0):
+        # Planned for the steady disturbance first, each guess once (a strong one can leave no plan that ends
+        # at rest, e.g. 2 N of sway with 10 N of heave): then the calm-water plan, saying so.
+        try:
+            dyn = dynamic.solve_dynamic(g0, gd, model, limits, margin, kinematic=result.trajectory, terminal=terminal,
+                                        options=dict(options or {}, retries=0), deadline=budget.deadline,
+                                        steady_disturbance=steady_disturbance)
+        except dynamic.DynamicStageError as e:
+            reason = str(e)
+            reason = reason[reason.find('(') + 1:-1] if '(' in reason else reason
+            changes.append(f'steady disturbance: none of {np.round(steady_disturbance, 4).tolist()} N, N m (no '
+                           f'feasible plan for it: {reason}); planned for calm water')
+    if dyn is None:
+        try:
+            dyn = dynamic.solve_dynamic(g0, gd, model, limits, margin, kinematic=result.trajectory, terminal=terminal,
+                                        options=options, deadline=budget.deadline)
+        except dynamic.DynamicStageError as e:
+            result.stage, result.answer = 'dynamic', 'refused'
+            raise PlanRefused(str(e), result) from None
     result.kinematic_trajectory = result.trajectory
     result.trajectory = dyn.trajectory
     result.dynamic = dyn
