@@ -11,6 +11,6 @@ campaign:
   seed: 3
   success_threshold_m: 0.4
   grid:
-    variant: [kinematic-plan, dynamic-plan]
+    variant: [kinematic-plan, dynamic-calm-plan, dynamic-plan]
   sample:
     goal.xyz: {uniform: [[-20, 20], [-20, 20], [-20, 20]]}

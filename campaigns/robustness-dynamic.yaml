@@ -13,7 +13,7 @@ campaign:
   seed: 14
   success_threshold_m: 0.3
   grid:
-    variant: [kinematic-plan, dynamic-plan]
+    variant: [kinematic-plan, dynamic-calm-plan, dynamic-plan]
     model_scale: [1.2]
   sample:
     disturbance_scale: {uniform: [0.5, 2.0]}

@@ -144,6 +144,6 @@ def test_control_slower_than_the_plant_and_variants(plans):
     assert r.series['t'].shape == (200,) and r.series['t'][1] == pytest.approx(0.05)
     assert r.config.dt == 0.05 and r.metrics['max_position_error_m'] < 1.0
     assert set(VARIANTS) == {'full', 'no-observer', 'no-pose-feedback', 'paper-literal', 'dynamic-plan',
-                             'kinematic-plan'}
+                             'dynamic-calm-plan', 'kinematic-plan'}
     with pytest.raises(ValueError, match='variant'):
         run_scenario(sc, variant='magic', plan_result=plan)

@@ -321,6 +321,8 @@ def test_a_dynamic_stage_mission_reproduces_the_batch_runner(tmp_path):
     path.write_text(yaml.safe_dump({'scenario': d}))
     b = run_scenario(str(path), duration=SHORT)
     assert type(b.trajectory).__name__ == 'DynamicTrajectory' and b.plan.answer == 'planned'
+    # planned for the paper's steady disturbance (planner.steady_disturbance: expected), the node as the batch runner
+    assert b.trajectory.steady_disturbance.tolist() == [1.0, 1.0, 5.0, 0.0, 0.0, 0.0]
     summary = run_mission(str(path), tmp_path / 'mission', duration=SHORT, progress=False)
     series = dict(np.load(tmp_path / 'mission' / 'series.npz'))
     assert series['g'].shape == b.series['g'].shape

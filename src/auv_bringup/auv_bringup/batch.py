@@ -60,8 +60,9 @@ VARIANTS = {
                       'planner': {'time_law': 'uniform', 'limit_fraction': 1.0, 'stage': 'kinematic'}},
     # the plan's second stage (auv_planner.dynamic) on or off, whatever the scenario says
     'dynamic-plan': {'controller': {}, 'planner': {'stage': 'dynamic'}},
-    # the dynamic stage planned for calm water, whatever the scenario's planner.steady_disturbance
-    'dynamic-calm-plan': {'controller': {}, 'planner': {'stage': 'dynamic', 'steady_disturbance': 'none'}},
+    # the dynamic stage as first shipped: planned for calm water, arriving with the cheapest pitch
+    'dynamic-calm-plan': {'controller': {}, 'planner': {'stage': 'dynamic', 'steady_disturbance': 'none',
+                                                        'terminal_pitch': 'free'}},
     'kinematic-plan': {'controller': {}, 'planner': {'stage': 'kinematic'}},
 }
 
@@ -143,7 +144,8 @@ def make_plan(scenario: Scenario, planner_overrides: dict | None = None):
     result = plan(scenario.g0, scenario.gd, weights=weights, actuation=scenario.actuation,
                   steps=pl['steps'], integrator=pl['integrator'], time_law=pl['time_law'], model=vehicle.model,
                   limits=vehicle.limits, margin=pl['limit_fraction'], stage=pl['stage'],
-                  steady_disturbance=scenario.planned_disturbance(pl.get('steady_disturbance')))
+                  steady_disturbance=scenario.planned_disturbance(pl.get('steady_disturbance')),
+                  terminal_pitch='hold' if pl.get('terminal_pitch', 'hold') == 'hold' else None)
     if not result.converged:
         raise PlanningError(f'scenario {scenario.name}: the plan to {scenario.gd[:3, 3].tolist()} did not converge '
                             f'(residual {result.residual_norm:.3g})')

@@ -134,6 +134,7 @@ def _scenario_values(sc, disturbances: str) -> dict[str, dict]:
             'integrator': pl['integrator'], 'time_law': pl['time_law'], 'limit_fraction': float(pl['limit_fraction']),
             'stage': pl['stage'], 'reference_dt': float(sc.control_dt), 'vehicle_file': sc.vehicle,
             'steady_disturbance': [0.0] * 6 if d0 is None else [float(x) for x in d0],
+            'terminal_pitch': pl.get('terminal_pitch', 'hold'),
         },
         'controller_node': {
             **settings_from_config(controller_config(sc), origin=f'{sc.source or sc.name}: controller'),
@@ -158,7 +159,7 @@ _SCENARIO_FIELDS = {
                      'goal_rpy': 'goal.rpy_deg', 'weights': 'planner.weights', 'steps': 'planner.steps',
                      'integrator': 'planner.integrator', 'time_law': 'planner.time_law',
                      'limit_fraction': 'planner.limit_fraction', 'stage': 'planner.stage', 'reference_dt': 'control_dt',
-                     'steady_disturbance': 'planner.steady_disturbance',
+                     'steady_disturbance': 'planner.steady_disturbance', 'terminal_pitch': 'planner.terminal_pitch',
                      'actuation': 'actuation', 'vehicle_file': 'vehicle'},
     'controller_node': {'model_scale': 'model.scale', 'model_seed': 'model.seed', 'dt': 'control_dt',
                         'actuation': 'actuation', 'vehicle_file': 'vehicle'},

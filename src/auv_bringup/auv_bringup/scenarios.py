@@ -33,6 +33,7 @@ File format (top-level key ``scenario``; angles in degrees in the file, radians 
       planner: {weights: [1, 1, 1, 1, 1, 1], steps: null, integrator: null,   # null: planner defaults
                 time_law: rest-to-rest, limit_fraction: 0.5,  # weights: energy = paper (10)-(11)
                 stage: dynamic,                       # or kinematic (the paper's plan alone)
+                terminal_pitch: hold,                 # dynamic stage: arrive with the keeper's tilt, or free
                 steady_disturbance: expected}         # what the dynamic stage plans for: expected (the
                                                       # disturbances' expected value, body frame), none
                                                       # (calm water) or 6 numbers [N, N m]
@@ -77,7 +78,8 @@ class ScenarioError(ConfigError):
 
 _TOP_KEYS = {'name', 'description', 'start', 'goal', 'actuation', 'planner', 'disturbances', 'seed', 'duration',
              'plant_dt', 'control_dt', 'controller', 'model', 'vehicle'}
-_PLANNER_KEYS = {'weights', 'steps', 'integrator', 'time_law', 'limit_fraction', 'stage', 'steady_disturbance'}
+_PLANNER_KEYS = {'weights', 'steps', 'integrator', 'time_law', 'limit_fraction', 'stage', 'steady_disturbance',
+                 'terminal_pitch'}
 
 
 @dataclass(frozen=True)
@@ -116,7 +118,8 @@ class Scenario:
     ``disturbances`` is ``'paper'``, ``'none'`` or a mapping in ``auv_sim.disturbances`` format;
     ``planner`` a dict with ``weights`` (6 numbers, or ``'energy'``: the kinetic-energy weights of
     paper (10)-(11) of the scenario's vehicle, ``auv_planner.extremals.energy_weights``), ``steps``,
-    ``integrator``, ``time_law``, ``limit_fraction`` in (0, 1], ``stage``, ``steady_disturbance``
+    ``integrator``, ``time_law``, ``limit_fraction`` in (0, 1], ``stage``, ``terminal_pitch`` (``'hold'`` or
+    ``'free'``), ``steady_disturbance``
     (``'expected'``, ``'none'`` or 6 numbers; :meth:`planned_disturbance` resolves it); ``controller`` the
     controller overrides (``auv_controller.settings.as_config_overrides`` form).
     """
@@ -262,6 +265,9 @@ def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
     stage = pl.get('stage', 'dynamic')
     if stage not in ('kinematic', 'dynamic'):
         raise ScenarioError(f"{where}: planner.stage must be 'kinematic' or 'dynamic', got {excerpt(stage)}")
+    terminal_pitch = pl.get('terminal_pitch', 'hold')
+    if terminal_pitch not in ('hold', 'free'):
+        raise ScenarioError(f"{where}: planner.terminal_pitch must be 'hold' or 'free', got {excerpt(terminal_pitch)}")
     steady = pl.get('steady_disturbance', 'expected')
     if isinstance(steady, str):
         if steady not in ('expected', 'none'):
@@ -272,7 +278,7 @@ def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
     planner = {'weights': weights, 'steps': steps, 'integrator': integrator, 'time_law': time_law,
                'limit_fraction': _number(pl.get('limit_fraction', 0.5), f'{where}: planner.limit_fraction',
                                          positive=True, maximum=1.0),
-               'stage': stage, 'steady_disturbance': steady}
+               'stage': stage, 'terminal_pitch': terminal_pitch, 'steady_disturbance': steady}
     dist = d.get('disturbances', 'paper')
     if not (dist in ('paper', 'none') or isinstance(dist, dict)):
         raise ScenarioError(f"{where}: disturbances must be 'paper', 'none' or a mapping, got {excerpt(dist)}")

@@ -64,6 +64,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "'kinematic': the paper's plan alone (default: config/planner.yaml stage)")
     p.add_argument('--terminal-pitch-deg', type=float, default=None, metavar='DEG',
                    help='dynamic stage: the pitch to arrive with (default: free, the cheapest)')
+    p.add_argument('--terminal-pitch', default='free', choices=('free', 'hold'),
+                   help="dynamic stage: 'hold' arrives with the station keeper's tilt for the steady disturbance "
+                        "(what a scenario's planner.terminal_pitch: hold does); 'free' (default): the cheapest")
     p.add_argument('--steady-disturbance', type=float, nargs=6, default=None, metavar=('X', 'Y', 'Z', 'K', 'M', 'N'),
                    help='dynamic stage: the steady body-frame disturbance [N, N m] to plan with, e.g. the '
                         "paper's constant parts 1 1 5 0 0 0 (default: none, calm water)")
@@ -188,6 +191,9 @@ def _main(argv=None) -> int:
         max_time = load_defaults()['max_time'] if args.max_time is None else args.max_time
         if not max_time > 0.0:
             raise PlanInputError(f'--max-time: must be a positive number of seconds, got {args.max_time}')
+        if args.terminal_pitch == 'hold' and args.terminal_pitch_deg is not None:
+            raise PlanInputError(f'--terminal-pitch hold and --terminal-pitch-deg {args.terminal_pitch_deg:g}: '
+                                 f'give one of them')
         out_path = _out_path(args.out) if args.out else None
         kernels.settled()       # one code path: the bits of the batch runner's plan (kernels.settled)
         try:
@@ -195,8 +201,8 @@ def _main(argv=None) -> int:
                           weights=weights, actuation=args.actuation, steps=args.steps,
                           integrator=args.integrator, time_law=args.time_law, margin=args.margin,
                           segments=args.segments, mesh=args.mesh, max_time=max_time, stage=args.stage,
-                          terminal_pitch=None if args.terminal_pitch_deg is None
-                          else math.radians(args.terminal_pitch_deg),
+                          terminal_pitch=('hold' if args.terminal_pitch == 'hold' else None)
+                          if args.terminal_pitch_deg is None else math.radians(args.terminal_pitch_deg),
                           steady_disturbance=args.steady_disturbance)
         except TimeLawInfeasible as e:
             result = e.plan

@@ -107,6 +107,9 @@ PARAMS = [
     ParamSpec('stage', 'string', "'dynamic': the underactuated plan is a trajectory of the vehicle's own dynamics "
               "(auv_planner.dynamic: X, M, N within limits, Y = Z = K = 0); 'kinematic': the paper's plan alone",
               choices=('kinematic', 'dynamic')),
+    ParamSpec('terminal_pitch', 'string', "the dynamic plan's arrival pitch: 'hold' (the station keeper's tilt for "
+              "steady_disturbance, within the plan's pitch-moment share) or 'free' (the cheapest)",
+              choices=('free', 'hold')),
     ParamSpec('steady_disturbance', 'double_array', 'the steady body-frame disturbance (X, Y, Z, K, M, N) '
               '[N, N m] the dynamic stage plans for (the constant part of d in paper (6), e.g. what the observer '
               'estimates at rest; zeros: calm water)', length=6, low=-STEADY_DISTURBANCE_MAX,
@@ -384,7 +387,8 @@ class PlannerNode(ConfiguredNode):
                       steps=p['steps'] or None, integrator=None if p['integrator'] == 'auto' else p['integrator'],
                       time_law=p['time_law'], model=self.model, limits=limits,
                       margin=p['limit_fraction'], max_time=p['max_planning_time'], cancel=job.cancel,
-                      warm_start=warm, stage=p['stage'], steady_disturbance=list(p['steady_disturbance']))
+                      warm_start=warm, stage=p['stage'], steady_disturbance=list(p['steady_disturbance']),
+                      terminal_pitch='hold' if p['terminal_pitch'] == 'hold' else None)
         if not result.converged:
             raise PlanningError(f'shooting did not converge (residual {result.residual_norm:.3g})')
         traj = result.trajectory

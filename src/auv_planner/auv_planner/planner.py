@@ -164,6 +164,7 @@ class Plan:
     # vehicle, whose kinematic plan every axis can fly); the answer 'planned' | 'adjusted' (and what was
     # changed) | 'refused' | 'unchecked' (the underactuated vehicle's kinematic plan: not checked)
     stage: str = 'kinematic'
+    terminal_pitch: float | None = None   # the dynamic plan's arrival pitch [rad] (None: free)
     answer: str = 'planned'
     changes: list = field(default_factory=list)
     kinematic_trajectory: object = None
@@ -216,6 +217,7 @@ class Plan:
             'reverse_fraction': None if dyn is None else dyn.reverse_fraction,
             # the body-frame force the dynamic plan was made for [N, N m]; None: no dynamic stage
             'steady_disturbance': None if dyn is None else dyn.trajectory.steady_disturbance.tolist(),
+            'terminal_pitch_deg': None if self.terminal_pitch is None else math.degrees(self.terminal_pitch),
         })
         return d
 
@@ -1033,7 +1035,10 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
         ``kinematic_trajectory``) as its first guess and horizon; ``'kinematic'``: the paper's plan alone.
         A fully actuated vehicle flies its kinematic plan as it is (every axis is actuated): stage
         ``'kinematic'`` for it either way.  Needs a time law.
-    terminal_pitch : the pitch to arrive with [rad] (e.g. the hold's tilt), or None (free).
+    terminal_pitch : the pitch to arrive with [rad], None (free: the pitch that costs least) or ``'hold'``: the
+        pitch of the station keeper's steady state for ``steady_disturbance`` (``auv_sim.steady_state.best_hold``,
+        nose down: the hover's tilt, or the circle's in calm water), within what the plan's share of the pitch
+        moment holds at rest (the keeper takes over a vehicle already tilted toward its hold).
     dynamic_options : over :data:`dynamic.DEFAULTS` (mesh width, solver, ...).
     steady_disturbance : the steady part ``d0`` of the disturbance ``d`` of paper (6) that the dynamic stage
         plans with: 6 numbers, body frame ``(X, Y, Z, K, M, N)`` [N, N m] (e.g. the 1, 1, 5 N of the paper's
@@ -1065,9 +1070,11 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
     stage = cfg['stage'] if stage is None else stage
     if stage not in STAGES:
         raise PlanInputError(f'stage: unknown name {stage!r} (expected one of {list(STAGES)})')
-    if terminal_pitch is not None and not (isinstance(terminal_pitch, (int, float)) and math.isfinite(terminal_pitch)
-                                           and abs(terminal_pitch) < math.pi / 2):
-        raise PlanInputError(f'terminal_pitch: must be None or a number of radians in (-pi/2, pi/2), '
+    if terminal_pitch is not None and not (
+            (isinstance(terminal_pitch, str) and terminal_pitch == 'hold')
+            or (isinstance(terminal_pitch, (int, float)) and not isinstance(terminal_pitch, bool)
+                and math.isfinite(terminal_pitch) and abs(terminal_pitch) < math.pi / 2)):
+        raise PlanInputError(f"terminal_pitch: must be None, 'hold' or a number of radians in (-pi/2, pi/2), "
                              f'got {terminal_pitch!r}')
 
     steady_disturbance = check_steady_disturbance(steady_disturbance)
@@ -1147,6 +1154,21 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
     return result
 
 
+def hold_arrival_pitch(model, limits, steady_disturbance, bound: float) -> float:
+    """The pitch [rad] of the station keeper's steady state under ``steady_disturbance`` (None: calm water),
+    nose down as the keeper flies it (``auv_sim.steady_state.best_hold``), within ``+-bound`` (a millirad
+    inside: at the bound itself the end is a single point of the feasible set); 0 where none exists."""
+    from auv_sim.steady_state import best_hold, unsupported_model
+    if unsupported_model(model):
+        return 0.0
+    d0 = np.zeros(6) if steady_disturbance is None else np.asarray(steady_disturbance, dtype=float)
+    sol = best_hold(model, limits, d0, nose='down')
+    if not sol.feasible:
+        return 0.0
+    b = max(bound - 1e-3, 0.0)
+    return float(min(b, max(-b, sol.pitch)))
+
+
 def check_steady_disturbance(value, name: str = 'steady_disturbance'):
     """``value`` as a (6,) float array (None stays None); :class:`PlanInputError` naming ``name`` and the
     value when it is not 6 finite numbers of at most ``STEADY_DISTURBANCE_MAX`` [N, N m] each."""
@@ -1184,6 +1206,12 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
     # point of the feasible set, which the NLP does not find)
     share = 0.9 * float(dict(dynamic.DEFAULTS, **(options or {}))['force_share'])
     bound = dynamic.hold_pitch_bound(model, limits, share)
+    if isinstance(terminal_pitch, str):           # 'hold': the keeper's tilt, the plan's own choice
+        terminal_pitch = hold_arrival_pitch(model, limits, steady_disturbance, bound)
+        if abs(rpy[1]) > 1e-9:
+            changes.append(f'pitch: the goal\'s {math.degrees(rpy[1]):.4g} deg is not held at rest (the vehicle '
+                           f'arrives with the hold\'s tilt, {math.degrees(terminal_pitch):.4g} deg: terminal_pitch '
+                           f'\'hold\')')
     if terminal_pitch is not None and abs(terminal_pitch) > bound:
         changes.append(f'pitch: {math.degrees(terminal_pitch):.4g} deg capped at {math.degrees(bound):.4g} deg, '
                        f'what the plan\'s share of the pitch moment (x {share:g}) holds at rest')
@@ -1195,6 +1223,9 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
     terminal = dynamic.Terminal(pitch=terminal_pitch)
     dyn = None
     d0_cap = 10.0 * float(np.max(limits.tau_max))
+    # the first pass may use half of what is left of the deadline: the calm-water plan must still fit
+    now = time.perf_counter()
+    d0_deadline = None if budget.deadline is None else now + 0.5 * max(budget.deadline - now, 0.0)
     if steady_disturbance is not None and np.max(np.abs(steady_disturbance)) > d0_cap:
         changes.append(f'steady disturbance: none of {np.round(steady_disturbance, 4).tolist()} N, N m (beyond '
                        f'{d0_cap:g}, ten times the largest actuator limit: no plan answers it); planned for calm water')
@@ -1203,7 +1234,7 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
         # at rest, e.g. 2 N of sway with 10 N of heave): then the calm-water plan, saying so.
         try:
             dyn = dynamic.solve_dynamic(g0, gd, model, limits, margin, kinematic=result.trajectory, terminal=terminal,
-                                        options=dict(options or {}, retries=0), deadline=budget.deadline,
+                                        options=dict(options or {}, retries=0), deadline=d0_deadline,
                                         steady_disturbance=steady_disturbance)
         except dynamic.DynamicStageError as e:
             reason = str(e)
@@ -1221,5 +1252,6 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
     result.trajectory = dyn.trajectory
     result.dynamic = dyn
     result.stage = 'dynamic'
+    result.terminal_pitch = terminal_pitch
     result.answer = 'adjusted' if changes else 'planned'
     result.changes = changes

@@ -14,6 +14,7 @@ planner_node:
     integrator: rkmk4                     # paper | rkmk4 | split4
     time_law: rest-to-rest                # uniform (paper (14)) | rest-to-rest
     stage: dynamic                        # dynamic (auv_planner/dynamic.py) | kinematic (the paper's plan alone)
+    terminal_pitch: hold                  # hold (arrive with the keeper's tilt) | free (the cheapest pitch)
     steady_disturbance: [1.0, 1.0, 5.0, 0.0, 0.0, 0.0]   # [N, N m] body frame, what the dynamic stage plans for
                                           # (the paper's constant disturbances; zeros: calm water)
     limit_fraction: 0.5                   # of the actuator limits, for the time law
