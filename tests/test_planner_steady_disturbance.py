@@ -149,3 +149,40 @@ def test_a_campaign_plans_once_per_goal_and_steady_disturbance():
     assert len(keys['dynamic-plan']) == 2 and len(keys['kinematic-plan']) == 1 and len(keys['dynamic-calm-plan']) == 1
     r2 = next(r for r in c.rows() if r['variant'] == 'dynamic-plan' and r['disturbance_scale'] == 2.0)
     assert c.scenario_of(r2).planned_disturbance().tolist() == [2.0, 2.0, 10.0, 0.0, 0.0, 0.0]
+
+
+def test_arriving_for_the_hold_ends_at_the_keepers_tilt_within_the_plans_share():
+    from auv_sim.steady_state import best_hold
+    model, limits = default_model(), default_limits('underactuated')
+    p = plan(gd=_goal([20.0, 0.0, 0.0]), time_law='rest-to-rest', margin=0.45, stage='dynamic',
+             steady_disturbance=PAPER_D0, terminal_pitch='hold')
+    assert p.answer == 'planned' and p.changes == []
+    g1 = p.trajectory.sample(p.trajectory.T_f)[0]
+    pitch = math.asin(-g1[2, 0])
+    # the keeper's hover under the paper's constant parts: -48.06 deg, nose down (hand check: cos(theta) =
+    # d_Z / (B - W) = 5 / 7 gives 44.4 deg; the 1 N of surge and sway move it); the plan's share holds 33.7 deg
+    sol = best_hold(model, limits, np.asarray(PAPER_D0), nose='down')
+    assert sol.mode == 'hover' and math.degrees(sol.pitch) == pytest.approx(-48.06, abs=0.05)
+    bound = dynamic.hold_pitch_bound(model, limits, 0.9 * dynamic.DEFAULTS['force_share'])
+    assert pitch == pytest.approx(-(bound - 1e-3), abs=1e-6) and math.degrees(bound) == pytest.approx(33.8, abs=0.1)
+    assert p.to_dict()['terminal_pitch_deg'] == pytest.approx(math.degrees(pitch), abs=1e-6)
+    with pytest.raises(PlanInputError, match=r"terminal_pitch: must be None, 'hold' or a number of radians"):
+        plan(gd=_goal([20.0, 0.0, 0.0]), stage='dynamic', terminal_pitch='down')
+    both = subprocess.run([sys.executable, '-m', 'auv_planner.cli', '--goal-xyz', '20', '0', '0', '--goal-rpy-deg',
+                           '0', '0', '0', '--terminal-pitch', 'hold', '--terminal-pitch-deg', '-20'],
+                          capture_output=True, text=True, timeout=300)
+    assert both.returncode == 2 and both.stderr.strip().splitlines() == [
+        'auv-plan: bad input: --terminal-pitch hold and --terminal-pitch-deg -20: give one of them']
+
+
+def test_a_scenario_arrives_for_the_hold_by_default_and_refuses_a_bad_terminal_pitch(tmp_path):
+    import yaml
+
+    from auv_bringup.scenarios import ScenarioError, load_scenario
+    d = load_scenario('paper').to_dict()
+    assert d['planner']['terminal_pitch'] == 'hold'
+    d['planner'] = dict(d['planner'], terminal_pitch='up')
+    path = tmp_path / 'bad.yaml'
+    path.write_text(yaml.safe_dump({'scenario': d}))
+    with pytest.raises(ScenarioError, match=r"planner.terminal_pitch must be 'hold' or 'free', got 'up'"):
+        load_scenario(str(path))
