@@ -1154,17 +1154,18 @@ def plan(g0=None, gd=None, weights=(1.0,) * 6, actuation: str = 'underactuated',
     return result
 
 
-def hold_arrival_pitch(model, limits, steady_disturbance, bound: float) -> float:
+def hold_arrival_pitch(model, limits, steady_disturbance, bound: float) -> float | None:
     """The pitch [rad] of the station keeper's steady state under ``steady_disturbance`` (None: calm water),
     nose down as the keeper flies it (``auv_sim.steady_state.best_hold``), within ``+-bound`` (a millirad
-    inside: at the bound itself the end is a single point of the feasible set); 0 where none exists."""
+    inside: at the bound itself the end is a single point of the feasible set); None (free) where the
+    analysis does not apply to the vehicle or finds no steady state."""
     from auv_sim.steady_state import best_hold, unsupported_model
     if unsupported_model(model):
-        return 0.0
+        return None
     d0 = np.zeros(6) if steady_disturbance is None else np.asarray(steady_disturbance, dtype=float)
     sol = best_hold(model, limits, d0, nose='down')
     if not sol.feasible:
-        return 0.0
+        return None
     b = max(bound - 1e-3, 0.0)
     return float(min(b, max(-b, sol.pitch)))
 
@@ -1208,7 +1209,7 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
     bound = dynamic.hold_pitch_bound(model, limits, share)
     if isinstance(terminal_pitch, str):           # 'hold': the keeper's tilt, the plan's own choice
         terminal_pitch = hold_arrival_pitch(model, limits, steady_disturbance, bound)
-        if abs(rpy[1]) > 1e-9:
+        if terminal_pitch is not None and abs(rpy[1]) > 1e-9:
             changes.append(f'pitch: the goal\'s {math.degrees(rpy[1]):.4g} deg is not held at rest (the vehicle '
                            f'arrives with the hold\'s tilt, {math.degrees(terminal_pitch):.4g} deg: terminal_pitch '
                            f'\'hold\')')
@@ -1230,11 +1231,11 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
         changes.append(f'steady disturbance: none of {np.round(steady_disturbance, 4).tolist()} N, N m (beyond '
                        f'{d0_cap:g}, ten times the largest actuator limit: no plan answers it); planned for calm water')
     elif steady_disturbance is not None and np.any(steady_disturbance != 0.0):
-        # Planned for the steady disturbance first, each guess once (a strong one can leave no plan that ends
-        # at rest, e.g. 2 N of sway with 10 N of heave): then the calm-water plan, saying so.
+        # Planned for the steady disturbance first, one solve from the first guess (a strong one can leave no
+        # plan that ends at rest, e.g. 2 N of sway with 10 N of heave): then the calm-water plan, saying so.
         try:
             dyn = dynamic.solve_dynamic(g0, gd, model, limits, margin, kinematic=result.trajectory, terminal=terminal,
-                                        options=dict(options or {}, retries=0), deadline=d0_deadline,
+                                        options=dict(options or {}, max_attempts=1), deadline=d0_deadline,
                                         steady_disturbance=steady_disturbance)
         except dynamic.DynamicStageError as e:
             reason = str(e)
