@@ -1207,8 +1207,10 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
     # point of the feasible set, which the NLP does not find)
     share = 0.9 * float(dict(dynamic.DEFAULTS, **(options or {}))['force_share'])
     bound = dynamic.hold_pitch_bound(model, limits, share)
-    if isinstance(terminal_pitch, str):           # 'hold': the keeper's tilt, the plan's own choice
+    hold_chosen = isinstance(terminal_pitch, str)
+    if hold_chosen:                               # 'hold': the keeper's tilt, the plan's own choice
         terminal_pitch = hold_arrival_pitch(model, limits, steady_disturbance, bound)
+        hold_chosen = terminal_pitch is not None
         if terminal_pitch is not None and abs(rpy[1]) > 1e-9:
             changes.append(f'pitch: the goal\'s {math.degrees(rpy[1]):.4g} deg is not held at rest (the vehicle '
                            f'arrives with the hold\'s tilt, {math.degrees(terminal_pitch):.4g} deg: terminal_pitch '
@@ -1239,16 +1241,36 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
                                         steady_disturbance=steady_disturbance)
         except dynamic.DynamicStageError as e:
             reason = str(e)
-            reason = reason[reason.find('(') + 1:-1] if '(' in reason else reason
+            reason = reason[reason.rfind(' (') + 2:-1] if reason.endswith(')') else reason   # the attempts
             changes.append(f'steady disturbance: none of {np.round(steady_disturbance, 4).tolist()} N, N m (no '
                            f'feasible plan for it: {reason}); planned for calm water')
     if dyn is None:
-        try:
-            dyn = dynamic.solve_dynamic(g0, gd, model, limits, margin, kinematic=result.trajectory, terminal=terminal,
-                                        options=options, deadline=budget.deadline)
-        except dynamic.DynamicStageError as e:
+        # The calm-water plan; the hold's tilt is the planner's own wish, not the goal's: where no plan arrives
+        # with it (or the steady disturbance's plan failed already), the cheapest arrival pitch.
+        fell_back = bool(changes) and changes[-1].startswith('steady disturbance:')
+        tries = [terminal]
+        if hold_chosen:
+            tries = [dynamic.Terminal()] if fell_back else [terminal, dynamic.Terminal()]
+        error = None
+        for term in tries:
+            if error is not None and budget.deadline is not None and time.perf_counter() > budget.deadline:
+                break
+            try:
+                dyn = dynamic.solve_dynamic(g0, gd, model, limits, margin, kinematic=result.trajectory, terminal=term,
+                                            options=options, deadline=budget.deadline)
+            except dynamic.DynamicStageError as e:
+                error = e
+                continue
+            if term.pitch is None and hold_chosen:
+                terminal_pitch = None
+                if fell_back:
+                    changes[-1] += ', with the cheapest arrival pitch'
+                else:
+                    changes.append(f"pitch: not the hold's tilt (no plan arrives with it: {error}); the cheapest")
+            break
+        if dyn is None:
             result.stage, result.answer = 'dynamic', 'refused'
-            raise PlanRefused(str(e), result) from None
+            raise PlanRefused(str(error), result) from None
     result.kinematic_trajectory = result.trajectory
     result.trajectory = dyn.trajectory
     result.dynamic = dyn
