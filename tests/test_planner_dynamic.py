@@ -179,7 +179,7 @@ def test_the_deadline_stops_an_ipopt_solve_in_progress():
 def test_bad_stage_input_is_one_line():
     with pytest.raises(PlanInputError, match=r"^stage: unknown name 'warp'"):
         plan(gd=_goal([20.0, 0.0, 0.0]), stage='warp')
-    with pytest.raises(PlanInputError, match=r'^terminal_pitch: must be None or a number'):
+    with pytest.raises(PlanInputError, match=r"^terminal_pitch: must be None, 'hold' or a number"):
         plan(gd=_goal([20.0, 0.0, 0.0]), stage='dynamic', terminal_pitch=float('nan'))
 
 

@@ -81,11 +81,14 @@ def test_the_plant_under_that_disturbance_flies_the_plan_open_loop_and_not_the_c
 
 def test_a_steady_disturbance_no_plan_answers_falls_back_to_calm_water_and_says_so():
     gd = _goal([4.606, -12.92, 4.123])
-    p = plan(gd=gd, time_law='rest-to-rest', margin=0.45, stage='dynamic', steady_disturbance=[2, 2, 10, 0, 0, 0])
+    p = plan(gd=gd, time_law='rest-to-rest', margin=0.45, stage='dynamic', steady_disturbance=[2, 2, 10, 0, 0, 0],
+             terminal_pitch='hold')
     assert p.answer == 'adjusted' and p.stage == 'dynamic'
     assert len(p.changes) == 1
     assert p.changes[0].startswith('steady disturbance: none of [2.0, 2.0, 10.0, 0.0, 0.0, 0.0]')
-    assert 'planned for calm water' in p.changes[0] and not p.trajectory.steady_disturbance.any()
+    # the calm-water plan, which the stage as first shipped found for every goal: the cheapest arrival pitch
+    assert p.changes[0].endswith('planned for calm water, with the cheapest arrival pitch')
+    assert not p.trajectory.steady_disturbance.any() and p.to_dict()['terminal_pitch_deg'] is None
     huge = plan(gd=gd, time_law='rest-to-rest', margin=0.45, stage='dynamic', steady_disturbance=[1e6, 0, 0, 0, 0, 0])
     assert huge.answer == 'adjusted' and 'ten times the largest actuator limit' in huge.changes[0]
 

@@ -74,7 +74,7 @@ DEFAULTS = {
     'max_iter': 300,
     'tol': 1e-7,
     'retries': 2,             # longer horizons tried after a failed solve (x 1.5 each)
-    'max_attempts': 0,        # solves tried in all before giving up (0: no limit but the guesses and retries)
+    'max_guesses': 0,         # guesses tried (each with its retries) before giving up; 0: all of them
     'cruise_speed': 0.8,      # forward guess [m/s]
     'turn_radius': 4.0,       # forward guess [m]
     'glide_max_deg': 15.0,    # forward guess: steeper depth changes get helical turns
@@ -827,11 +827,12 @@ def solve_dynamic(g0, gd, model, limits, margin: float, kinematic=None, terminal
     loop_guess = ('loop', looped, _forward_path(g0, gd, opts, extra_loops=1)[-1])
     guesses = [loop_guess] + guesses if math.hypot(L_h, dz) < float(opts['loop_below_m']) else guesses + [loop_guess]
     attempts = []
-    max_attempts = int(opts['max_attempts']) or math.inf
+    if int(opts['max_guesses']) > 0:
+        guesses = guesses[:int(opts['max_guesses'])]
     for name, make, T0 in guesses:
         T = T0
         for _ in range(int(opts['retries']) + 1):
-            if (deadline is not None and time.perf_counter() > deadline) or len(attempts) >= max_attempts:
+            if deadline is not None and time.perf_counter() > deadline:
                 break
             if T > float(opts['max_horizon_s']):
                 why = f"beyond max_horizon_s={float(opts['max_horizon_s']):g} s"

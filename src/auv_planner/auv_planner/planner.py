@@ -1233,11 +1233,11 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
         changes.append(f'steady disturbance: none of {np.round(steady_disturbance, 4).tolist()} N, N m (beyond '
                        f'{d0_cap:g}, ten times the largest actuator limit: no plan answers it); planned for calm water')
     elif steady_disturbance is not None and np.any(steady_disturbance != 0.0):
-        # Planned for the steady disturbance first, one solve from the first guess (a strong one can leave no
-        # plan that ends at rest, e.g. 2 N of sway with 10 N of heave): then the calm-water plan, saying so.
+        # Planned for the steady disturbance first, from the first guess with its longer horizons (a strong one
+        # can leave no plan that ends at rest, e.g. 2 N of sway with 10 N of heave): then the calm-water plan.
         try:
             dyn = dynamic.solve_dynamic(g0, gd, model, limits, margin, kinematic=result.trajectory, terminal=terminal,
-                                        options=dict(options or {}, max_attempts=1), deadline=d0_deadline,
+                                        options=dict(options or {}, max_guesses=1), deadline=d0_deadline,
                                         steady_disturbance=steady_disturbance)
         except dynamic.DynamicStageError as e:
             reason = str(e)
