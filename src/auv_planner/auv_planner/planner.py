@@ -1208,10 +1208,12 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
     share = 0.9 * float(dict(dynamic.DEFAULTS, **(options or {}))['force_share'])
     bound = dynamic.hold_pitch_bound(model, limits, share)
     hold_chosen = isinstance(terminal_pitch, str)
+    tilt_change = None                            # the index of the change saying the goal's pitch gave way to it
     if hold_chosen:                               # 'hold': the keeper's tilt, the plan's own choice
         terminal_pitch = hold_arrival_pitch(model, limits, steady_disturbance, bound)
         hold_chosen = terminal_pitch is not None
         if terminal_pitch is not None and abs(rpy[1]) > 1e-9:
+            tilt_change = len(changes)
             changes.append(f'pitch: the goal\'s {math.degrees(rpy[1]):.4g} deg is not held at rest (the vehicle '
                            f'arrives with the hold\'s tilt, {math.degrees(terminal_pitch):.4g} deg: terminal_pitch '
                            f'\'hold\')')
@@ -1225,6 +1227,7 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
                        f'one within +-{math.degrees(bound):.4g} deg)')
     terminal = dynamic.Terminal(pitch=terminal_pitch)
     dyn = None
+    fell_back = False                             # the steady disturbance's plan was not made: calm water
     d0_cap = 10.0 * float(np.max(limits.tau_max))
     # the first pass may use half of what is left of the deadline: the calm-water plan must still fit
     now = time.perf_counter()
@@ -1232,6 +1235,7 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
     if steady_disturbance is not None and np.max(np.abs(steady_disturbance)) > d0_cap:
         changes.append(f'steady disturbance: none of {np.round(steady_disturbance, 4).tolist()} N, N m (beyond '
                        f'{d0_cap:g}, ten times the largest actuator limit: no plan answers it); planned for calm water')
+        fell_back = True
     elif steady_disturbance is not None and np.any(steady_disturbance != 0.0):
         # Planned for the steady disturbance first, from the first guess with its longer horizons (a strong one
         # can leave no plan that ends at rest, e.g. 2 N of sway with 10 N of heave): then the calm-water plan.
@@ -1244,10 +1248,10 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
             reason = reason[reason.rfind(' (') + 2:-1] if reason.endswith(')') else reason   # the attempts
             changes.append(f'steady disturbance: none of {np.round(steady_disturbance, 4).tolist()} N, N m (no '
                            f'feasible plan for it: {reason}); planned for calm water')
+            fell_back = True
     if dyn is None:
         # The calm-water plan; the hold's tilt is the planner's own wish, not the goal's: where no plan arrives
         # with it (or the steady disturbance's plan failed already), the cheapest arrival pitch.
-        fell_back = bool(changes) and changes[-1].startswith('steady disturbance:')
         tries = [terminal]
         if hold_chosen:
             tries = [dynamic.Terminal()] if fell_back else [terminal, dynamic.Terminal()]
@@ -1263,6 +1267,9 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
                 continue
             if term.pitch is None and hold_chosen:
                 terminal_pitch = None
+                if tilt_change is not None:
+                    changes[tilt_change] = (f'pitch: the goal\'s {math.degrees(rpy[1]):.4g} deg is not held at rest '
+                                            f'(the vehicle arrives with the pitch that costs least)')
                 if fell_back:
                     changes[-1] += ', with the cheapest arrival pitch'
                 else:
