@@ -322,6 +322,7 @@ class Campaign:
         self._radix = [len(grid[a]) for a in self._grid_axes]
         self.grid_size = int(np.prod(self._radix)) if self._radix else 1
         self.n_rows = self.samples * self.grid_size
+        self._mean_force = None                 # the base scenario's expected disturbance (plan_key), on demand
         self.controller_axes = sorted(a for a in itertools.chain(grid, sampled) if a.startswith('controller.'))
 
     # -- identity ------------------------------------------------------------------------------------
@@ -419,9 +420,15 @@ class Campaign:
         pl = VARIANTS[row['variant']]['planner']
         steady = None
         if pl.get('stage', self.base.planner['stage']) == 'dynamic':
-            d0 = self.scenario_of(row).planned_disturbance(pl.get('steady_disturbance'))
-            steady = None if d0 is None else d0.tolist()
+            steady = pl.get('steady_disturbance', self.base.planner['steady_disturbance'])
+            if steady == 'expected' and self._base_mean_force().any():
+                steady = ['expected', row['disturbance_scale']]     # scaled_disturbances scales the mean with it
         return json.dumps([row['goal_xyz'], row['goal_rpy_deg'], row['actuation'], pl, steady], sort_keys=True)
+
+    def _base_mean_force(self):
+        if self._mean_force is None:
+            self._mean_force = np.asarray(self.base.disturbance_config().mean_force, dtype=float)
+        return self._mean_force
 
     def varies_only_by_seed(self, row: dict) -> bool:
         """True when the row's scenario is the base scenario up to seed, duration and variant (then

@@ -254,7 +254,7 @@ class _LOSStack:
             v_out, w_out = np.where(self.obs_on, v_out, nu[1]), np.where(self.obs_on, w_out, nu[2])
         return v_out, w_out
 
-    def _pitch_trim(self, m, nu, k_star, dpsi, u_ref, v_s, a_ref, d_hat, w_star, Vs, a_plan):
+    def _pitch_trim(self, m, nu, k_star, dpsi, u_ref, v_s, a_ref, d_hat, w_star, v_star, a_plan):
         dZ = d_hat[:, 2]                     # 0 without an observer, as the scalar law's
         dz_f = np.where(self.trim_init, self.dz_f + self.crab_alpha * (dZ - self.dz_f), dZ)
         self.dz_f = np.where(m, dz_f, self.dz_f)
@@ -270,7 +270,7 @@ class _LOSStack:
         m20, m22, m24 = self.m20, self.m22, self.m24
         # the scalar law's balance of a dynamically feasible plan with its steady disturbance
         # (guidance._PLAN_TRIM_DEADBAND): the step average's difference from V*' alone
-        dynamic = (Vs[1] != 0.0) | (Vs[2] != 0.0)
+        dynamic = (v_star != 0.0) | (w_star != 0.0)
         f_plan = 0.0
         if dynamic.any():
             f_plan = np.where(dynamic, m20 * (a_plan[0] - ax) + m22 * (a_plan[2] - az) + m24 * (a_plan[4] - aq), 0.0)
@@ -343,7 +343,7 @@ class _LOSStack:
         u_se = np.where(aus < self.u_min, sigma * np.maximum(aus, self.u_min), u_star)
         dpsi = _clip(dpsi_los - np.arctan(v_s / u_eff) + np.arctan(Vs[1] / u_se), self.psi_max)
         if self.trim == 'pitch':
-            delta = self._pitch_trim(m, nu, (b20, b21, b22), dpsi, u_ref, v_s, Vsd, d_hat, Vs[2], Vs,
+            delta = self._pitch_trim(m, nu, (b20, b21, b22), dpsi, u_ref, v_s, Vsd, d_hat, Vs[2], Vs[1],
                                      Vsd if a_plan is None else a_plan)
             dth = _clip(dth_los, self.theta_max) + delta
         else:

@@ -326,8 +326,8 @@ class UnderactuatedLOS:
         self._vw = (v, w)
         return v, w
 
-    def _pitch_trim(self, nu, k_star, dpsi, u_ref, v_s, a_ref, d_hat, model, w_star=0.0,
-                    plan=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0), a_plan=None) -> float:
+    def _pitch_trim(self, nu, k_star, dpsi, u_ref, v_s, a_ref, d_hat, model, w_star=0.0, v_star=0.0,
+                    a_plan=None) -> float:
         """Pitch offset delta from the reference attitude at which the heave row balances (one Newton step).
 
         The vehicle moves with the reference's velocity ``(u_ref, v_s, w*)`` (reference frame; ``w* = 0`` on
@@ -343,7 +343,6 @@ class UnderactuatedLOS:
         ``d_Z - d0_Z``, and of the feed-forward's step-average acceleration ``a_ref`` only its difference
         from ``V*'`` (``f_plan``), not the plan's own balance.
         """
-        v_star = plan[1]
         dZ = 0.0 if d_hat is None else float(d_hat[2])
         self._dz_f += self._crab_alpha * (dZ - self._dz_f) if self._trim_init else 0.0
         if not self._trim_init:
@@ -493,7 +492,7 @@ class UnderactuatedLOS:
         v_star, w_star = Vs[1], Vs[2]
         dpsi = _clip(dpsi_los - math.atan(v_s / u_eff) + math.atan(v_star / u_se), self.psi_max)
         if self.trim == 'pitch' and model is not None:
-            delta = self._pitch_trim(nu, (b20, b21, b22), dpsi, u_ref, v_s, V_star_dot, d_hat, model, w_star, Vs,
+            delta = self._pitch_trim(nu, (b20, b21, b22), dpsi, u_ref, v_s, V_star_dot, d_hat, model, w_star, v_star,
                                      V_star_dot if a_plan is None else a_plan)
             dth = _clip(dth_los, self.theta_max) + delta
         else:

@@ -85,7 +85,12 @@ DEFAULTS = {
 
 
 class DynamicStageError(RuntimeError):
-    """No dynamically feasible plan was found; the message names the goal and the reason."""
+    """No dynamically feasible plan was found; the message names the goal and the reason, ``tried`` what
+    each attempt reached (the message's last parenthesis)."""
+
+    def __init__(self, message: str, tried: str = ''):
+        super().__init__(message)
+        self.tried = tried
 
 
 def _collocation():
@@ -868,7 +873,7 @@ def solve_dynamic(g0, gd, model, limits, margin: float, kinematic=None, terminal
             T *= 1.5
     tried = '; '.join(f"{a['guess']} T={a['T']:.1f} s: {a['status']}" for a in attempts) or 'no attempt (deadline)'
     raise DynamicStageError(f'dynamic stage: no feasible plan to {np.round(gd[:3, 3], 3).tolist()} '
-                            f'(heading {math.degrees(psi_d):.1f} deg) within the limits x {share:g} ({tried})')
+                            f'(heading {math.degrees(psi_d):.1f} deg) within the limits x {share:g} ({tried})', tried)
 
 
 def _stretched(sample, T_from, T_to):

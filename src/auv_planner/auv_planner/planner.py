@@ -1229,25 +1229,23 @@ def _dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitch, 
     dyn = None
     fell_back = False                             # the steady disturbance's plan was not made: calm water
     d0_cap = 10.0 * float(np.max(limits.tau_max))
-    # the first pass may use half of what is left of the deadline: the calm-water plan must still fit
-    now = time.perf_counter()
-    d0_deadline = None if budget.deadline is None else now + 0.5 * max(budget.deadline - now, 0.0)
     if steady_disturbance is not None and np.max(np.abs(steady_disturbance)) > d0_cap:
         changes.append(f'steady disturbance: none of {np.round(steady_disturbance, 4).tolist()} N, N m (beyond '
                        f'{d0_cap:g}, ten times the largest actuator limit: no plan answers it); planned for calm water')
         fell_back = True
     elif steady_disturbance is not None and np.any(steady_disturbance != 0.0):
         # Planned for the steady disturbance first, from the first guess with its longer horizons (a strong one
-        # can leave no plan that ends at rest, e.g. 2 N of sway with 10 N of heave): then the calm-water plan.
+        # can leave no plan that ends at rest, e.g. 2 N of sway with 10 N of heave): then the calm-water plan,
+        # which must still fit in the other half of what is left of the deadline.
+        now = time.perf_counter()
+        d0_deadline = None if budget.deadline is None else now + 0.5 * max(budget.deadline - now, 0.0)
         try:
             dyn = dynamic.solve_dynamic(g0, gd, model, limits, margin, kinematic=result.trajectory, terminal=terminal,
                                         options=dict(options or {}, max_guesses=1), deadline=d0_deadline,
                                         steady_disturbance=steady_disturbance)
         except dynamic.DynamicStageError as e:
-            reason = str(e)
-            reason = reason[reason.rfind(' (') + 2:-1] if reason.endswith(')') else reason   # the attempts
             changes.append(f'steady disturbance: none of {np.round(steady_disturbance, 4).tolist()} N, N m (no '
-                           f'feasible plan for it: {reason}); planned for calm water')
+                           f'feasible plan for it: {e.tried}); planned for calm water')
             fell_back = True
     if dyn is None:
         # The calm-water plan; the hold's tilt is the planner's own wish, not the goal's: where no plan arrives
