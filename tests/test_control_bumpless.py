@@ -156,7 +156,7 @@ def test_the_transfer_ends_after_transfer_time_and_a_change_during_it_goes_on_fr
         _step(sc, plant, second, j)
     assert second._bias is not None                              # half way through the second transfer
     _step(sc, plant, second, k0 + 32)
-    assert second._bias is None and second._transfer_from is None
+    assert second._bias is None and second.transfer_from is None
 
 
 def test_what_a_change_makes_invalid_starts_afresh(held):
@@ -171,7 +171,7 @@ def test_what_a_change_makes_invalid_starts_afresh(held):
     new, restarted = rebuilt(K0=[2.0] * 6)
     assert restarted == [] and np.array_equal(new.observer.d_hat, core.observer.d_hat)
     # q re-derived for the new gain: d_hat = q + K0 M nu (16) holds at the last sample
-    np.testing.assert_allclose(new.observer.q + new.observer._K0M @ new.observer._nu_prev, core.observer.d_hat,
+    np.testing.assert_allclose(new.observer.q + new.observer.K0M @ new.observer._nu_prev, core.observer.d_hat,
                                rtol=0, atol=1e-12)
     assert new.station.state == core.station.state and new.station.state is not core.station.state
     assert new.guidance._delta == core.guidance._delta

@@ -7,6 +7,7 @@ from hypothesis import strategies as st
 
 from auv_controller.core import ConfigError, ControllerConfig
 from auv_controller.guidance import make_guidance, model_N
+from auv_controller.settings import default_config
 from auv_controller.tracking import OuterLoop
 from auv_msgs_py import se3
 from auv_sim.actuators import ActuatorLimits
@@ -83,7 +84,7 @@ def test_bad_settings_are_named():
 
 
 def test_shipped_controller_defaults_load():
-    cfg = ControllerConfig.from_yaml()
+    cfg = default_config()
     assert cfg.guidance_law('underactuated') == 'los' and cfg.guidance_law('full') == 'pose-full'
     assert np.all(np.asarray(cfg.k3) > 0.5)
 
@@ -92,8 +93,8 @@ def test_malformed_controller_file_is_one_named_error(tmp_path):
     bad = tmp_path / 'controller.yaml'
     bad.write_text('controller: {k3: [1, 2\n')
     with pytest.raises(ConfigError, match='controller.yaml: not valid YAML') as info:
-        ControllerConfig.from_yaml(bad)
+        default_config(bad)
     assert len(str(info.value).splitlines()) == 1
     bad.write_bytes(b'controller: \xff\xfe\n')
     with pytest.raises(ConfigError, match='controller.yaml: not a text file'):
-        ControllerConfig.from_yaml(bad)
+        default_config(bad)

@@ -19,6 +19,7 @@ from auv_controller.settings import (
     SETTINGS,
     as_config_overrides,
     config_from_settings,
+    default_config,
     default_settings,
     law_prefix,
     settings_from_config,
@@ -81,7 +82,7 @@ def test_every_station_keeping_keyword_has_a_setting_and_the_defaults_agree():
 
 
 def test_controller_config_code_defaults_agree_with_the_yaml():
-    code, shipped = ControllerConfig(), ControllerConfig.from_yaml()
+    code, shipped = ControllerConfig(), default_config()
     for f in dataclasses.fields(ControllerConfig):
         if f.name in ('guidance_params', 'station_params'):
             continue                                        # {} = the laws' own defaults (tests above)
@@ -114,7 +115,7 @@ def test_overrides_take_either_vocabulary():
 
 
 def test_what_has_no_parameter_is_a_named_error():
-    cfg = ControllerConfig.from_yaml()
+    cfg = default_config()
     with pytest.raises(ConfigError, match='guidance_params.los.gain'):
         settings_from_config(cfg.merged({'guidance_params': {'los': {'gain': 1.0}}}))
     full = np.diag([1.0, 2, 3, 4, 5, 6])

@@ -250,12 +250,13 @@ def test_unsupported_campaigns_say_why():
 def _hold_stack(vehicle, d0s, pitch=-0.8, **station):
     """A stack of cores holding the goal (hover, no blend), each observer starting at its ``d0`` (so the
     first step's estimate is ``d0``), the vehicle at the goal at rest, pitched nose down by ``pitch``."""
-    from auv_controller.core import ControllerConfig, ControllerCore
+    from auv_controller.core import ControllerCore
     from auv_controller.fleet import ControllerStack
+    from auv_controller.settings import default_config
     from auv_sim.fleet import ModelStack
     from auv_sim.vehicle import load_vehicle
     veh = load_vehicle(vehicle, 'underactuated')
-    cfg = ControllerConfig.from_yaml().merged({'station_params': dict({'mode': 'hover', 'blend_time': 0.0},
+    cfg = default_config().merged({'station_params': dict({'mode': 'hover', 'blend_time': 0.0},
                                                                       **station)})
     hold = type('Hold', (), {'T_f': 0.0, 'sample': lambda self, t: (np.eye(4), np.zeros(6), np.zeros(6))})()
     cores = [ControllerCore(hold, veh.model, veh.limits, cfg) for _ in d0s]
@@ -511,13 +512,14 @@ def test_vectorised_hover_of_a_roll_neutral_vehicle_off_the_goal_and_moving_equa
     goal in y and moving (the demanded sway force f_y = -m22 (omega^2 y_b + 2 zeta omega v) and the
     hydrodynamic sway force N_Y of the twist are nonzero; at rest at the goal, as in the hand computation
     above, both vanish and their signs go unseen).  The stack's V_ref equals each scalar core's."""
-    from auv_controller.core import ControllerConfig, ControllerCore
+    from auv_controller.core import ControllerCore
     from auv_controller.fleet import ControllerStack
+    from auv_controller.settings import default_config
     from auv_msgs_py.paths import config_file
     from auv_sim.fleet import ModelStack
     from auv_sim.vehicle import load_vehicle
     veh = load_vehicle(config_file('auv_sim', 'remus100_paper.yaml'), 'underactuated')
-    cfg = ControllerConfig.from_yaml().merged({'station_params': {'mode': 'hover', 'blend_time': 0.0}})
+    cfg = default_config().merged({'station_params': {'mode': 'hover', 'blend_time': 0.0}})
     hold = type('Hold', (), {'T_f': 0.0, 'sample': lambda self, t: (np.eye(4), np.zeros(6), np.zeros(6))})()
     d0s = [[0.5, 0.3, 5.0, 0.0, 0.0, 0.0], [0.5, -0.3, 5.0, 0.0, 0.0, 0.0]]
     nus = np.array([[0.05, 0.02, -0.01, 0.005, -0.01, 0.01], [0.05, -0.015, 0.01, -0.005, 0.01, -0.01]])

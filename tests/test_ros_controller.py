@@ -96,8 +96,8 @@ def test_rejects_invalid_parameters_on_set_and_keeps_running(ctx):
                                 ('reference_source', 'x', 'x'), ('los.lookahead', -1.0, 'lookahead')]:
         result = ctl.set_parameters([Parameter(name, value=value)])[0]
         assert not result.successful and needle in result.reason
-    from auv_controller.core import ControllerConfig
-    assert np.allclose(ctl.config.K0, ControllerConfig.from_yaml().K0)        # unchanged
+    from auv_controller.settings import default_config
+    assert np.allclose(ctl.config.K0, default_config().K0)        # unchanged
     assert ctl.set_parameters([Parameter('k3', value=[25.0] * 6)])[0].successful
     assert ctl.config.k3 == [25.0] * 6
     assert ctl.set_parameters([Parameter('los.hold_mode', value='shuttle')])[0].successful
@@ -285,8 +285,8 @@ def test_every_controller_setting_is_described_and_a_live_change_rebuilds_the_co
     # bumpless (issue 21, item 5): the new core goes on from the old one's estimate and held command
     assert np.array_equal(ctl.core.observer.d_hat, core.observer.d_hat)
     assert np.array_equal(ctl.core.observer._nu_prev, core.observer._nu_prev)
-    assert np.array_equal(ctl.core._tau_prev, core._tau_prev) and ctl.core._t_prev == core._t_prev
-    assert ctl.core._transfer_from is not None      # the old settings' demand fades out over transfer_time
+    assert np.array_equal(ctl.core._tau_prev, core._tau_prev) and ctl.core.t_prev == core.t_prev
+    assert ctl.core.transfer_from is not None      # the old settings' demand fades out over transfer_time
     core = ctl.core
     assert not ctl.set_parameters([Parameter('los.theta_max', value=1.6)])[0].successful
     assert ctl.core is core and ctl.config.guidance_params['los']['theta_max'] < 1.6

@@ -3,7 +3,8 @@
 import pytest
 
 from auv_bringup.scenarios import ScenarioError, load_scenario
-from auv_controller.core import ConfigError, ControllerConfig
+from auv_controller.core import ConfigError
+from auv_controller.settings import default_config
 from auv_msgs_py.params import ParameterError as NodeParameterError
 from auv_msgs_py.params import load_defaults
 from auv_msgs_py.yaml_files import load_yaml, parse_yaml
@@ -14,7 +15,7 @@ READERS = [
     (lambda p: Remus100Params.from_yaml(p), ParameterError),
     (lambda p: DisturbanceConfig.from_yaml(p), DisturbanceConfigError),
     (lambda p: load_scenario(str(p)), ScenarioError),
-    (lambda p: ControllerConfig.from_yaml(p), ConfigError),
+    (lambda p: default_config(p), ConfigError),
     (lambda p: load_defaults(p, 'node'), NodeParameterError),
 ]
 

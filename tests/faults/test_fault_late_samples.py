@@ -16,8 +16,9 @@ from rclpy.parameter import Parameter
 from ros_helpers import spin_until
 from test_control_observer import M_TOY, n_toy
 
-from auv_controller.core import ControllerConfig, ControllerCore
+from auv_controller.core import ControllerCore
 from auv_controller.observer import DisturbanceObserver
+from auv_controller.settings import default_config
 from auv_sim.disturbances import DisturbanceConfig, Disturbances
 from auv_sim.plant import Plant
 from auv_sim.vehicle import load_vehicle
@@ -75,7 +76,7 @@ def _closed_loop(late_at: int, n: int = 140):
             g[0, 3] = 0.05 * t * t
             return g, np.array([0.1 * t, 0, 0, 0, 0, 0.0]), np.array([0.1, 0, 0, 0, 0, 0.0])
 
-    core = ControllerCore(Accelerating(), veh.model, veh.limits, ControllerConfig.from_yaml().merged({'dt': H}))
+    core = ControllerCore(Accelerating(), veh.model, veh.limits, default_config().merged({'dt': H}))
     t, errs = 0.0, []
     for k in range(n):
         out = core.step(t, plant.g, plant.nu)

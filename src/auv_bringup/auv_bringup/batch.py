@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from auv_controller.core import ControllerConfig, ControllerCore
-from auv_controller.settings import as_config_overrides
+from auv_controller.settings import as_config_overrides, default_config
 from auv_msgs_py.inputs import excerpt
 from auv_planner.reference import PrecomputedTrajectory
 from auv_sim.vehicle import load_vehicle
@@ -97,7 +97,7 @@ def controller_config(scenario: Scenario, variant: str = 'full', overrides: dict
     mission gives it to ``controller_node`` as typed parameters (``mission.node_parameters``)."""
     if variant not in VARIANTS:
         raise ScenarioError(f'unknown variant {excerpt(variant)}; expected one of {", ".join(VARIANTS)}')
-    cfg = ControllerConfig.from_yaml()
+    cfg = default_config()
     origin = f'{scenario.source or scenario.name}: controller'
     cfg = cfg.merged(as_config_overrides(scenario.controller, origin), origin=origin)
     cfg = cfg.merged(dict(VARIANTS[variant]['controller'], dt=scenario.control_dt), origin=f'variant {variant}')

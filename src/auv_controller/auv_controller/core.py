@@ -19,7 +19,6 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass, field, fields, replace
 from math import isfinite as _isfinite
-from pathlib import Path
 
 import numpy as np
 
@@ -79,13 +78,6 @@ class ControllerConfig:
         cfg = cls(**d)
         cfg.validate(origin)
         return cfg
-
-    @classmethod
-    def from_yaml(cls, path: str | Path | None = None) -> ControllerConfig:
-        """The settings of a ``controller_node`` params file (default: the shipped
-        ``config/controller_node.yaml``, the node's and the batch runner's defaults; ``settings.py``)."""
-        from .settings import config_from_settings, default_settings
-        return config_from_settings(default_settings(path), origin=str(path or 'controller_node.yaml'))
 
     def merged(self, overrides: dict | None, origin: str = 'controller') -> ControllerConfig:
         """A copy with some settings replaced (``guidance_params`` merged per law)."""
@@ -226,7 +218,7 @@ class ControllerCore:
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
         self.outer = OuterLoop(model, config.k3, limits)
-        self._step_average = config.feedforward == 'step-average'
+        self.step_average = config.feedforward == 'step-average'
         self.reset()
 
     def reset(self) -> None:
@@ -237,8 +229,8 @@ class ControllerCore:
         if self.station is not None:
             self.station.reset()
         self._tau_prev = np.zeros(6)
-        self._t_prev: float | None = None
-        self._transfer_from: ControllerCore | None = None   # the replaced core, evaluated at the next step
+        self.t_prev: float | None = None
+        self.transfer_from: ControllerCore | None = None   # the replaced core, evaluated at the next step
         self._bias: np.ndarray | None = None                # old minus new demand at the change, fading out
         self._bias_t0 = 0.0
 
@@ -270,7 +262,7 @@ class ControllerCore:
         """
         restarted = []
         self._tau_prev = np.array(old._tau_prev, dtype=float)
-        self._t_prev = old._t_prev
+        self.t_prev = old.t_prev
         if self.observer is not None:
             if old.observer is not None:
                 self.observer.continue_from(old.observer)
@@ -283,32 +275,32 @@ class ControllerCore:
             if was is not None:
                 st.state = replace(was.state)
                 st.last = dict(was.last)
-                carry_state(was._loiter, st._loiter)
+                carry_state(was.loiter, st.loiter)
             if was is None or was.mode != st.mode:
                 if st.active:
                     st.leave()              # keeps the slow heave estimate; the hold blends in again
                 restarted.append('hold')
         self._bias = None
-        self._transfer_from = None
-        if old._t_prev is not None and self.config.transfer_time > 0.0:
+        self.transfer_from = None
+        if old.t_prev is not None and self.config.transfer_time > 0.0:
             shared = {id(x): x for x in (old.trajectory, old.model, old.limits)}     # not state: shared
-            self._transfer_from = copy.deepcopy(old, shared)
+            self.transfer_from = copy.deepcopy(old, shared)
         return restarted
 
     def set_trajectory(self, trajectory) -> None:
         """Switch to a new plan (a new goal) without resetting the observer."""
         self.trajectory = trajectory
-        if self._transfer_from is not None:
-            self._transfer_from.set_trajectory(trajectory)
+        if self.transfer_from is not None:
+            self.transfer_from.set_trajectory(trajectory)
         self.guidance.reset()
         if self.station is not None:
             self.station.leave()         # a hold under the new plan blends in afresh
 
     def step(self, t: float, g: np.ndarray, nu: np.ndarray) -> ControlStep:
         """One control step at time ``t`` [s] with pose ``g`` (4, 4) and body twist ``nu`` (6,)."""
-        old = self._transfer_from
+        old = self.transfer_from
         if old is not None:
-            self._transfer_from = None
+            self.transfer_from = None
             was = old.step(t, g, nu)        # what the replaced settings command on this sample
         g = np.asarray(g, dtype=float)
         nu = np.asarray(nu, dtype=float)
@@ -319,14 +311,14 @@ class ControllerCore:
         R = g[:3, :3]
         N_now = np.array(model_N(self.model, nu, R))
         if self.observer is not None:
-            step_dt = None if self._t_prev is None else t - self._t_prev
+            step_dt = None if self.t_prev is None else t - self.t_prev
             d_hat = self.observer.update(nu, R, self._tau_prev, N_value=N_now, dt=step_dt)
         else:
             d_hat = np.zeros(6)
         g_star, V_star, V_star_dot = self.trajectory.sample(t)
         V_ff = V_star_dot
         moving = any(np.asarray(V_star).tolist())
-        if self._step_average:
+        if self.step_average:
             _, V_next, Vd_next = self.trajectory.sample(t + self.config.dt)
             if moving and not any(np.asarray(V_next).tolist()) and not any(np.asarray(Vd_next).tolist()):
                 V_ff = V_star_dot       # the plan ends within the step: its own acceleration, not the jump to rest
@@ -350,7 +342,7 @@ class ControllerCore:
                 V_ref = V_ref + b * (V_h - V_ref)
                 V_ref_dot = V_ref_dot + b * (V_h_dot - V_ref_dot)
         N_ff = N_now
-        if self._step_average:
+        if self.step_average:
             # N at mid-step of the predicted motion: the held command meets the step-average N.
             N_ff = np.array(model_N(self.model, nu + 0.5 * self.config.dt * V_ff, R))
         bias = None
@@ -365,6 +357,6 @@ class ControllerCore:
             self._bias, self._bias_t0 = was.tau_demand - out.tau_demand, float(t)
             out = self.outer.command(nu, R, V_ref, V_ref_dot, d_obs, N_ff, bias=self._bias)
         self._tau_prev = out.tau
-        self._t_prev = float(t)
+        self.t_prev = float(t)
         return ControlStep(float(t), out.tau, out.tau_demand, out.saturated, d_hat, np.asarray(g_star),
                            np.asarray(V_star), np.asarray(V_star_dot), V_ref)

@@ -94,12 +94,12 @@ __all__ = ['model_N', 'trim_pitch_bound', 'PaperLiteral', 'FullPoseFeedback', 'U
            'GUIDANCE_NAMES']
 
 GUIDANCE_NAMES = ('paper', 'pose-full', 'los')
-_JAC_EVERY = 10       # control steps between refreshes of the crab solve's Jacobian
-_CRAB_STEP = 0.02     # m/s, largest change of the crab velocities per control step
+JAC_EVERY = 10       # control steps between refreshes of the crab solve's Jacobian
+CRAB_STEP = 0.02     # m/s, largest change of the crab velocities per control step
 # N: heave-row differences from a dynamically feasible plan's own balance that the pitch trim leaves alone
 # (the plan's feasibility residual is 0.2-0.6 N; at low speed the row hardly depends on the pitch, and the
 # clamped Newton step would walk a residual of a few tenths of a newton to the trim bound)
-_PLAN_TRIM_DEADBAND = 0.25
+PLAN_TRIM_DEADBAND = 0.25
 
 
 def model_N(model, nu, R) -> list[float]:
@@ -250,7 +250,7 @@ class UnderactuatedLOS:
         if crab not in ('observer', 'measured', 'none'):
             raise ValueError(f"guidance parameter crab must be 'observer', 'measured' or 'none', got {excerpt(crab)}")
         self.crab = crab
-        self._tan_max = math.tan(max(self.psi_max, self.theta_max))
+        self.tan_max = math.tan(max(self.psi_max, self.theta_max))
         if hold_mode not in ('loiter', 'shuttle', 'none'):
             raise ValueError(f"guidance parameter hold_mode must be 'loiter', 'shuttle' or 'none', "
                              f'got {excerpt(hold_mode)}')
@@ -259,7 +259,7 @@ class UnderactuatedLOS:
         self.loiter_speed = _positive('loiter_speed', loiter_speed)
         self.crab_time_constant = _positive('crab_time_constant', crab_time_constant, allow_zero=True)
         self.dt = _positive('dt', dt)
-        self._crab_alpha = 1.0 if self.crab_time_constant == 0.0 else 1.0 - math.exp(-self.dt / self.crab_time_constant)
+        self.crab_alpha = 1.0 if self.crab_time_constant == 0.0 else 1.0 - math.exp(-self.dt / self.crab_time_constant)
         self.u_hold = _positive('u_hold', u_hold, allow_zero=True)
         self.hold_band = _positive('hold_band', hold_band, allow_zero=True)
         if trim not in ('pitch', 'crab'):
@@ -277,7 +277,7 @@ class UnderactuatedLOS:
     def reset(self) -> None:
         self._vw = (0.0, 0.0)      # warm start of the crab solve
         self._crab_f = (0.0, 0.0)  # its low-passed value
-        self._jac = None           # its chord Jacobian (inverse), refreshed every _JAC_EVERY calls
+        self._jac = None           # its chord Jacobian (inverse), refreshed every JAC_EVERY calls
         self._calls = 0
         self._delta = 0.0          # pitch trim (warm start)
         self._dz_f = 0.0
@@ -294,7 +294,7 @@ class UnderactuatedLOS:
         balance is the plan's own sideslip ``v*``.
 
         The 2x2 Jacobian of ``N_Y, N_Z`` in ``(v, w)`` (finite differences, damped by -1 N s/m because
-        the hydrodynamic slope vanishes at rest) is refreshed every ``_JAC_EVERY`` calls; the
+        the hydrodynamic slope vanishes at rest) is refreshed every ``JAC_EVERY`` calls; the
         residual is evaluated every call, so the iteration converges to the same balance.
         """
         if self.crab == 'none':
@@ -304,7 +304,7 @@ class UnderactuatedLOS:
         v, w = self._vw
         p, q, r = float(nu[3]), float(nu[4]), float(nu[5])
         f0 = model_N(model, (u_ref, v, w, p, q, r), R)
-        if self._jac is None or self._calls % _JAC_EVERY == 0:
+        if self._jac is None or self._calls % JAC_EVERY == 0:
             h = 1e-4
             fv = model_N(model, (u_ref, v + h, w, p, q, r), R)
             fw = model_N(model, (u_ref, v, w + h, p, q, r), R)
@@ -319,10 +319,10 @@ class UnderactuatedLOS:
             return v, w
         i00, i01, i10, i11 = self._jac
         r1, r2 = f0[1] + float(d_hat[1]) - a_yz[0], f0[2] + float(d_hat[2]) - a_yz[1]
-        vmax = max(abs(u_ref), self.u_min) * self._tan_max
-        # Steps limited to _CRAB_STEP: the v|v| terms make a full Newton step from rest overshoot wildly.
-        v = _clip(v - _clip(i00 * r1 + i01 * r2, _CRAB_STEP), vmax)
-        w = _clip(w - _clip(i10 * r1 + i11 * r2, _CRAB_STEP), vmax)
+        vmax = max(abs(u_ref), self.u_min) * self.tan_max
+        # Steps limited to CRAB_STEP: the v|v| terms make a full Newton step from rest overshoot wildly.
+        v = _clip(v - _clip(i00 * r1 + i01 * r2, CRAB_STEP), vmax)
+        w = _clip(w - _clip(i10 * r1 + i11 * r2, CRAB_STEP), vmax)
         self._vw = (v, w)
         return v, w
 
@@ -344,7 +344,7 @@ class UnderactuatedLOS:
         from ``V*'`` (``f_plan``), not the plan's own balance.
         """
         dZ = 0.0 if d_hat is None else float(d_hat[2])
-        self._dz_f += self._crab_alpha * (dZ - self._dz_f) if self._trim_init else 0.0
+        self._dz_f += self.crab_alpha * (dZ - self._dz_f) if self._trim_init else 0.0
         if not self._trim_init:
             self._dz_f = dZ
             self._trim_init = True
@@ -378,7 +378,7 @@ class UnderactuatedLOS:
         f_raw = F(dl)
         f0 = f_raw
         if dynamic:
-            f0 = 0.0 if abs(f_raw) <= _PLAN_TRIM_DEADBAND else f_raw - math.copysign(_PLAN_TRIM_DEADBAND, f_raw)
+            f0 = 0.0 if abs(f_raw) <= PLAN_TRIM_DEADBAND else f_raw - math.copysign(PLAN_TRIM_DEADBAND, f_raw)
         h = 1e-4
         d = (F(dl + h) - f_raw) / h
         # The branch with dF/ddelta < 0 (nose down when buoyant, up when heavy): never the mirror root.
@@ -479,11 +479,11 @@ class UnderactuatedLOS:
             ad = np.asarray(V_star_dot, dtype=float).tolist()
             a_yz = (sum(float(Mx[1, j]) * ad[j] for j in range(6)), sum(float(Mx[2, j]) * ad[j] for j in range(6)))
         v_s, w_s = self._crab_velocities(nu, G, u_ref, d_hat, model, a_yz)
-        if self.crab == 'observer' and self._crab_alpha < 1.0:
+        if self.crab == 'observer' and self.crab_alpha < 1.0:
             # Low-pass the balance velocities: d_hat carries the white random part of d (K0 trades
             # lag for noise), which would otherwise shake the attitude reference.
             vf, wf = self._crab_f
-            a = self._crab_alpha
+            a = self.crab_alpha
             v_s, w_s = vf + a * (v_s - vf), wf + a * (w_s - wf)
             self._crab_f = (v_s, w_s)
         u_eff = sigma * max(abs(u_ref), self.u_min) if abs(u_ref) < self.u_min else u_ref

@@ -215,7 +215,7 @@ class ControllerNode(HistoryNode):
             self.config, self.core = config, core
             kept = '' if core is None else ('; started afresh: ' + ', '.join(restarted) if restarted else
                                             '; observer estimate, hold and guidance state kept')
-            if core is not None and core._transfer_from is not None:
+            if core is not None and core.transfer_from is not None:
                 kept += f'; the wrench goes over within {config.transfer_time:g} s'
             self.get_logger().info('controller settings changed: '
                                    + ', '.join(f'{n} = {excerpt(changed[n])}' for n in settings) + kept)

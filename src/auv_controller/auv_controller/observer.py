@@ -109,20 +109,20 @@ class DisturbanceObserver:
         self.dt = float(dt)
         self.hold = hold
         self.Phi = expm(-self.K0 * self.dt)            # computed once: exact transition over h
-        self._I_minus_Phi = np.eye(6) - self.Phi
-        self._K0M = self.K0 @ self.M
-        self._M_over_dt = self.M / self.dt
+        self.I_minus_Phi = np.eye(6) - self.Phi
+        self.K0M = self.K0 @ self.M
+        self.M_over_dt = self.M / self.dt
         self._cache: dict[float, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self._d0 = np.zeros(6) if d0 is None else np.asarray(d0, dtype=float).copy()
-        if self._d0.shape != (6,) or not np.all(np.isfinite(self._d0)):
+        self.d_hat0 = np.zeros(6) if d0 is None else np.asarray(d0, dtype=float).copy()
+        if self.d_hat0.shape != (6,) or not np.all(np.isfinite(self.d_hat0)):
             raise ValueError(f'd0 must be 6 finite numbers, got {excerpt(d0)}')
         self.reset()
 
     def reset(self, d0: np.ndarray | None = None) -> None:
         """Forget the history; the next :meth:`update` only records its sample."""
         if d0 is not None:
-            self._d0 = np.asarray(d0, dtype=float).copy()
-        self.d_hat = self._d0.copy()
+            self.d_hat0 = np.asarray(d0, dtype=float).copy()
+        self.d_hat = self.d_hat0.copy()
         self.q: np.ndarray | None = None           # paper's state, set at the first sample
         self._nu_prev: np.ndarray | None = None
         self._N_prev: np.ndarray | None = None
@@ -135,12 +135,12 @@ class DisturbanceObserver:
         self.d_hat = np.array(other.d_hat, dtype=float)
         self._nu_prev = None if other._nu_prev is None else np.array(other._nu_prev, dtype=float)
         self._N_prev = None if other._N_prev is None else np.array(other._N_prev, dtype=float)
-        self.q = None if self._nu_prev is None else self.d_hat - self._K0M @ self._nu_prev
+        self.q = None if self._nu_prev is None else self.d_hat - self.K0M @ self._nu_prev
 
     def _transition(self, dt: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``Phi``, ``I - Phi`` and ``M / h`` for the nominal step or an irregular one (cached)."""
         if dt is None or abs(dt - self.dt) <= 1e-9 * self.dt:
-            return self.Phi, self._I_minus_Phi, self._M_over_dt
+            return self.Phi, self.I_minus_Phi, self.M_over_dt
         if not (np.isfinite(dt) and dt > 0.0):
             raise ValueError(f'observer step dt must be a positive number of seconds, got {excerpt(dt)}')
         key = round(float(dt), 12)
@@ -166,7 +166,7 @@ class DisturbanceObserver:
         N_now = self.N(nu, R) if N_value is None else np.asarray(N_value, dtype=float)
         if self._nu_prev is None:
             # First sample: q chosen so that d_hat = d0 (16).
-            self.q = self.d_hat - self._K0M @ nu
+            self.q = self.d_hat - self.K0M @ nu
         else:
             if tau_prev is None:
                 raise ValueError('tau_prev is required after the first observer update')
@@ -175,11 +175,11 @@ class DisturbanceObserver:
             if self.hold == 'foh':
                 d_avg = M_over_dt @ (nu - self._nu_prev) - 0.5 * (self._N_prev + N_now) - tau_prev
                 self.d_hat = Phi @ self.d_hat + I_minus_Phi @ d_avg
-                self.q = self.d_hat - self._K0M @ nu
+                self.q = self.d_hat - self.K0M @ nu
             else:
-                u = self._N_prev + tau_prev + self._K0M @ self._nu_prev
+                u = self._N_prev + tau_prev + self.K0M @ self._nu_prev
                 self.q = Phi @ self.q - I_minus_Phi @ u
-                self.d_hat = self.q + self._K0M @ nu
+                self.d_hat = self.q + self.K0M @ nu
         self._nu_prev = nu.copy()
         self._N_prev = N_now
         return self.d_hat.copy()

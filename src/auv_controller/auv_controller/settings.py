@@ -30,12 +30,13 @@ from typing import Any
 
 from auv_msgs_py.inputs import excerpt
 from auv_msgs_py.params import ParameterError, ParamSpec, load_defaults, validate_value
+from auv_msgs_py.paths import config_file
 
 from .core import ConfigError, ControllerConfig
 from .guidance import GUIDANCE_NAMES
 
-__all__ = ['SETTINGS', 'SETTING_NAMES', 'STATION_PREFIX', 'NODE_NAME', 'default_settings', 'config_from_settings',
-           'settings_from_config', 'as_config_overrides', 'law_prefix']
+__all__ = ['SETTINGS', 'SETTING_NAMES', 'STATION_PREFIX', 'NODE_NAME', 'default_settings', 'default_config',
+           'config_from_settings', 'settings_from_config', 'as_config_overrides', 'law_prefix']
 
 NODE_NAME = 'controller_node'
 _HALF_TURN = math.pi / 2
@@ -170,7 +171,6 @@ def default_settings(path: str | Path | None = None) -> dict[str, Any]:
     """The settings' values in a ``controller_node`` params file (default: the shipped
     ``config/controller_node.yaml``), validated; raises :class:`ConfigError` naming the file."""
     if path is None:
-        from auv_msgs_py.paths import config_file
         path = config_file('auv_controller', f'{NODE_NAME}.yaml')
     try:
         values = load_defaults(path, NODE_NAME)
@@ -180,6 +180,12 @@ def default_settings(path: str | Path | None = None) -> dict[str, Any]:
         return {n: validate_value(_BY_NAME[n], values[n]) for n in SETTING_NAMES}
     except ParameterError as exc:
         raise ConfigError(str(exc)) from None
+
+
+def default_config(path: str | Path | None = None) -> ControllerConfig:
+    """The :class:`ControllerConfig` of a ``controller_node`` params file (default: the shipped
+    ``config/controller_node.yaml``, the node's and the batch runner's defaults)."""
+    return config_from_settings(default_settings(path), origin=str(path or f'{NODE_NAME}.yaml'))
 
 
 def config_from_settings(values: Mapping[str, Any], origin: str = f'{NODE_NAME} parameters') -> ControllerConfig:

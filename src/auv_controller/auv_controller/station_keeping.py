@@ -92,10 +92,10 @@ __all__ = ['StationKeeping', 'HoldState', 'SteadyTarget', 'HOLD_MODES', 'smooths
 
 HOLD_MODES = ('auto', 'hover', 'loiter')
 SMOOTHSTEP_MAX_SLOPE = 15.0 / 8.0      # max of d/dx (6x^5 - 15x^4 + 10x^3) on [0, 1], at x = 1/2
-_WARMUP = 1.0        # s of observer start-up left out of the decision's estimate
+WARMUP_TIME = 1.0        # s of observer start-up left out of the decision's estimate
 _ZERO3 = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))   # an "attitude" whose k is 0: no hydrostatics
 _ROUND = 0.01        # N, N m: the estimate a decision is made for is rounded to this (the same choice, cached)
-_SIN_FLOOR = math.sin(math.radians(25.0))   # least slope d(cos alpha)/d(alpha) of the tilt law's heave balance
+SIN_FLOOR = math.sin(math.radians(25.0))   # least slope d(cos alpha)/d(alpha) of the tilt law's heave balance
 
 
 def _clip(x: float, lim: float) -> float:
@@ -340,8 +340,8 @@ class StationKeeping:
         self.decision_tolerance = _number('decision_tolerance', decision_tolerance)
         self.loiter_radius = _number('loiter_radius', loiter_radius, strict=True)
         self.loiter_speed = _number('loiter_speed', loiter_speed, strict=True)
-        self._alpha = 1.0 - math.exp(-self.dt / self.filter_time) if self.filter_time > 0.0 else 1.0
-        self._alpha_slow = 1.0 - math.exp(-self.dt / self.decision_time) if self.decision_time > 0.0 else 1.0
+        self.alpha = 1.0 - math.exp(-self.dt / self.filter_time) if self.filter_time > 0.0 else 1.0
+        self.alpha_slow = 1.0 - math.exp(-self.dt / self.decision_time) if self.decision_time > 0.0 else 1.0
         # The fixed hover's tilt bound: the hydrostatic pitch moment must leave moment_margin of M_max.
         M_max = float(limits.tau_max[4]) if limits is not None else math.inf
         wz = abs(p.W * p.z_G - p.B * p.z_B)
@@ -358,20 +358,20 @@ class StationKeeping:
         self.can_choose = (mode == 'auto' and limits is not None and self.delta != 0.0 and _steady_ok(model))
         lp = dict(los_params or {})
         lp.update(hold_mode='loiter', loiter_radius=self.loiter_radius, loiter_speed=self.loiter_speed, dt=self.dt)
-        self._loiter = UnderactuatedLOS(**lp)
+        self.loiter = UnderactuatedLOS(**lp)
         self.state = HoldState()
         self.last: dict = {}
 
     def reset(self) -> None:
         """Forget everything (a new run)."""
         self.state = HoldState()
-        self._loiter.reset()
+        self.loiter.reset()
         self.last = {}
 
     def leave(self) -> None:
         """The reference moves again (a new plan): end the hold, keep the slow estimate."""
         self.state = HoldState(d_slow=self.state.d_slow, n_obs=self.state.n_obs)
-        self._loiter.reset()
+        self.loiter.reset()
 
     @property
     def active(self) -> bool:
@@ -388,12 +388,12 @@ class StationKeeping:
             return
         s = self.state
         s.n_obs += 1
-        k = s.n_obs - int(round(_WARMUP / self.dt))      # samples after the observer's start-up
+        k = s.n_obs - int(round(WARMUP_TIME / self.dt))      # samples after the observer's start-up
         if k <= 0:
             return
         d = [float(x) for x in d_hat]
         # Running mean at first (unbiased while short), then a low-pass over decision_time.
-        a = max(1.0 / k, self._alpha_slow)
+        a = max(1.0 / k, self.alpha_slow)
         s.d_slow = tuple(d) if s.d_slow is None else tuple(x + a * (y - x) for x, y in zip(s.d_slow, d))
 
     def blend(self, t: float) -> float:
@@ -406,7 +406,7 @@ class StationKeeping:
         return smoothstep((t - t0) / self.blend_time)
 
     def _mature(self) -> bool:
-        return self.state.n_obs * self.dt >= _WARMUP + self.decision_time
+        return self.state.n_obs * self.dt >= WARMUP_TIME + self.decision_time
 
     def _choice(self, d_hat, d=None):
         """``(mode, kind, target)`` for the estimate ``d`` (default: the slow one; ``self.state.d_dec`` set to it).
@@ -468,18 +468,18 @@ class StationKeeping:
             s.f_i = 0.0
             s.i_y = 0.0
             s.d_hold, s.n_hold = None, 0
-            self._enter(t, d_hat)
+            self.enter(t, d_hat)
         else:
-            s.dz_f += self._alpha * (dZ - s.dz_f)
+            s.dz_f += self.alpha * (dZ - s.dz_f)
             if d_hat is not None:
-                s.dy_f += self._alpha * (float(d_hat[1]) - s.dy_f)
+                s.dy_f += self.alpha * (float(d_hat[1]) - s.dy_f)
                 if t - s.t0 >= self.blend_time:
                     # the mean since the hold settled: the sinusoids average out as 1 / (omega T)
                     s.n_hold += 1
                     a = 1.0 / s.n_hold
                     d = [float(x) for x in d_hat]
                     s.d_hold = tuple(d) if s.d_hold is None else tuple(x + a * (y - x) for x, y in zip(s.d_hold, d))
-            self._reconsider(t, d_hat)
+            self.reconsider(t, d_hat)
         V = self._mode_reference(s.mode, t, G, g, nu, goal, d_hat, model)
         if s.prev_mode is not None:
             b = self._weight(t)
@@ -490,7 +490,7 @@ class StationKeeping:
                 V = V_old + b * (V - V_old)
         return V, np.zeros(6)
 
-    def _enter(self, t: float, d_hat) -> None:
+    def enter(self, t: float, d_hat) -> None:
         """The first decision of a hold (``HoldState`` only: the vectorised loop calls it per run too)."""
         s = self.state
         s.prev_mode, s.prev_target = None, None
@@ -501,7 +501,7 @@ class StationKeeping:
         s.decided = not self.can_choose or d_hat is None or self._mature()
         s.t_dec = float(t)
 
-    def _reconsider(self, t: float, d_hat) -> None:
+    def reconsider(self, t: float, d_hat) -> None:
         """A hold that began before the estimate was ready decides once it is; then every ``decision_period``
         when the estimate moved by more than ``decision_tolerance`` (``HoldState`` only)."""
         s = self.state
@@ -519,7 +519,7 @@ class StationKeeping:
 
     def _mode_reference(self, mode, t, G, g, nu, goal, d_hat, model) -> np.ndarray:
         if mode == 'loiter':
-            V_ref, _ = self._loiter.reference(g, nu, goal, np.zeros(6), np.zeros(6), d_hat,
+            V_ref, _ = self.loiter.reference(g, nu, goal, np.zeros(6), np.zeros(6), d_hat,
                                               self.model if model is None else model)
             return V_ref
         return self._steady(G, nu, goal, self._current_target(t), t - self.state.t0 >= self.blend_time)
@@ -568,7 +568,7 @@ class StationKeeping:
             kz_eq = (-N_hyd[2] - s.dz_f) / self.delta
             kz_eq = 1.0 if kz_eq > 1.0 else (T.kz_min if kz_eq < T.kz_min else kz_eq)
             a_eq = math.acos(kz_eq)
-            a_d = a_eq + (kz_eq - kz_raw) / max(math.sin(a_eq), _SIN_FLOOR)
+            a_d = a_eq + (kz_eq - kz_raw) / max(math.sin(a_eq), SIN_FLOOR)
             a_max = math.acos(T.kz_min)
             a_d = 0.0 if a_d < 0.0 else (a_max if a_d > a_max else a_d)
             kz_d = math.cos(a_d)

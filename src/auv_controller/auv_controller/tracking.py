@@ -69,8 +69,8 @@ class OuterLoop:
         if limits is not None and not callable(getattr(limits, 'saturate', None)):
             raise ValueError(f'limits must provide saturate(tau), got {type(limits).__name__}')
         self._single = getattr(limits, 'saturate_single', None)
-        self._diag_k3 = np.allclose(self.k3, np.diag(np.diag(self.k3)))
-        self._k3_diag = np.diag(self.k3).copy()
+        self.diag_k3 = np.allclose(self.k3, np.diag(np.diag(self.k3)))
+        self.k3_diag = np.diag(self.k3).copy()
 
     def command(self, nu: np.ndarray, R: np.ndarray, V_ref: np.ndarray, V_ref_dot: np.ndarray,
                 d_hat: np.ndarray | None = None, N_value: np.ndarray | None = None,
@@ -86,7 +86,7 @@ class OuterLoop:
         nu = np.asarray(nu, dtype=float)
         N_now = self.model.N(nu, R) if N_value is None else N_value
         e = nu - V_ref
-        fb = self._k3_diag * e if self._diag_k3 else self.k3 @ e
+        fb = self.k3_diag * e if self.diag_k3 else self.k3 @ e
         tau = -fb + self.M @ V_ref_dot - N_now
         if d_hat is not None:
             tau = tau - d_hat
