@@ -227,3 +227,102 @@ def test_code_and_readmes_cite_the_design_notes_in_docs():
     assert problems == [], '\n'.join(problems)
     assert {'ARCHITECTURE.md', 'CONVENTIONS.md', 'MATH.md', 'REMUS100.md', 'TOOLCHAIN.md'} <= {
         p.name for p in (REPO / 'docs').glob('*.md')}
+
+
+# -- modules cut by concern: no import circle, no oversized file (issue 20) ------------------------------------
+
+MAX_MODULE_LINES = 700
+
+
+def module_name(path: Path) -> str:
+    """``auv_sim.plant`` for ``src/auv_sim/auv_sim/plant.py`` (``auv_sim`` for its ``__init__``)."""
+    parts = list(path.relative_to(SRC).with_suffix('').parts[1:])
+    return '.'.join(parts[:-1] if parts[-1] == '__init__' else parts)
+
+
+def module_imports(module: str, source: str, known: set[str]) -> set[str]:
+    """The modules of ``known`` that ``source`` (of ``module``) imports anywhere, also inside functions;
+    ``from pkg import name`` counts as importing ``pkg.name`` when that is a module."""
+    out = set()
+    package = module if module in {m.split('.')[0] for m in known} and '.' not in module else module.rsplit('.', 1)[0]
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            targets = [(a.name, []) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split('.')
+                base = base[:len(base) - (node.level - 1)]
+                name = '.'.join(base + ([node.module] if node.module else []))
+            else:
+                name = node.module or ''
+            targets = [(name, [a.name for a in node.names])]
+        else:
+            continue
+        for name, names in targets:
+            for sub in names:
+                if f'{name}.{sub}' in known:
+                    out.add(f'{name}.{sub}')
+            if name in known:
+                out.add(name)
+    out.discard(module)
+    return out
+
+
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The import circles of a module graph (one per strongly connected set of more than one module)."""
+    index, low, stack, on, cycles, counter = {}, {}, [], set(), [], [0]
+
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            scc = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                scc.append(w)
+                if w == v:
+                    break
+            if len(scc) > 1:
+                cycles.append(sorted(scc))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return cycles
+
+
+def source_graph() -> dict[str, set[str]]:
+    files = {module_name(p): p for pkg in LAYERS for p in package_sources(pkg) if 'launch' not in p.parts}
+    known = set(files)
+    return {m: module_imports(m, p.read_text(), known) for m, p in files.items()}
+
+
+def test_no_import_circle_even_inside_functions():
+    cycles = import_cycles(source_graph())
+    assert not cycles, 'import circles: ' + '; '.join(' <-> '.join(c) for c in cycles)
+
+
+def test_the_cycle_check_catches_a_circle_hidden_in_a_function():
+    known = {'p.a', 'p.b', 'p.c', 'p'}
+    graph = {'p.a': module_imports('p.a', 'from .b import x\n', known),
+             'p.b': module_imports('p.b', 'def f():\n    from p.c import y\n', known),
+             'p.c': module_imports('p.c', 'def g():\n    from . import a\n', known),
+             'p': set()}
+    assert import_cycles(graph) == [['p.a', 'p.b', 'p.c']]
+    graph['p.c'] = set()
+    assert import_cycles(graph) == []
+
+
+def test_no_module_over_the_size_limit():
+    long = [f'{p.relative_to(REPO)}: {n} lines' for pkg in LAYERS for p in package_sources(pkg)
+            if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES]
+    assert not long, f'over {MAX_MODULE_LINES} lines (cut by concern): ' + ', '.join(long)
