@@ -9,7 +9,7 @@ the single-twist kernels; :class:`DisturbanceStack` is ``Disturbances.force_tupl
 counter-based random blocks).  Each run's result is therefore the scalar plant's, bit for bit
 (``tests/test_fleet.py``).
 
-The RKMK4 step runs as one compiled loop over the runs (:func:`_advance_runs`, numba: the scalar
+The RKMK4 step runs as one compiled loop over the runs (:func:`advance_runs`, numba: the scalar
 ``_advance_fast`` transcribed, ``auv_msgs_py.se3_kernels`` for the exponential) when numba is there,
 else as numpy operations on (N,) arrays (:meth:`PlantStack._advance_numpy`); both give the scalar
 plant's bits.  The pose update ``g exp(theta)`` is the single path's ``@`` (BLAS): in the compiled loop
@@ -30,8 +30,9 @@ from auv_msgs_py import se3, se3_kernels
 from auv_msgs_py.inputs import excerpt
 
 from .disturbances import _BLOCK, _STREAM_RANDOM, Disturbances, _block_uniform
-from .plant import _dexpinv_s, _rkmk4_increment
 from .remus100 import Remus100
+from .rkmk import rkmk4_increment
+from .run_kernels import N0_runs, advance_runs, forces_runs, saturate_runs
 
 __all__ = ['ModelStack', 'DisturbanceStack', 'PlantStack', 'unsupported_model', 'unsupported_disturbances']
 
@@ -86,7 +87,7 @@ class ModelStack:
         for i, a in enumerate((u, v, w, p, q, r, k1, k2, k3)):
             x[:, i] = a
         out = np.empty((6, self.n))
-        _N0_runs(self.P, x, out)
+        N0_runs(self.P, x, out)
         return tuple(out)
 
 
@@ -130,7 +131,7 @@ class DisturbanceStack:
         self._amp = np.stack([d._amp for d in dists])          # (N, 6)
         self._block_index = -1
         self._block = None
-        # run-major copies for the compiled forces (:func:`_forces`)
+        # run-major copies for the compiled forces (:func:`forces_runs`)
         self._const_rm = np.ascontiguousarray(np.stack(self.const, axis=1))
         self._sin_rm = np.ascontiguousarray(amp.T), np.ascontiguousarray(phase.T)
         self._sin_on = np.array([bool(amp[i].any()) for i in range(6)])
@@ -146,7 +147,7 @@ class DisturbanceStack:
                 raise ValueError(f'disturbance time t must be >= 0, got {excerpt(t)}')
             b, j = divmod(int(math.floor(t / self.hold + 1e-9)), _BLOCK)
             row, use_random = self._random_block(b)[:, j, :], True
-        _forces(t, applied, self._const_rm, self._sin_rm[0], self._sin_rm[1], self._sin_on, self.omega, row,
+        forces_runs(t, applied, self._const_rm, self._sin_rm[0], self._sin_rm[1], self._sin_on, self.omega, row,
                 self.random_on, use_random, d_out, s_out, f_out)
 
     def smooth(self, t: float) -> list:
@@ -251,7 +252,7 @@ class PlantStack:
             applied, sat = self.saturate([tau[:, i] for i in range(6)])
             return np.stack(applied, axis=1), np.stack(sat, axis=1)
         applied, sat = np.empty((self.n, 6)), np.empty((self.n, 6), dtype=np.bool_)
-        _saturate_runs(np.ascontiguousarray(tau, dtype=float), self.tau_max, self.actuated, applied, sat)
+        saturate_runs(np.ascontiguousarray(tau, dtype=float), self.tau_max, self.actuated, applied, sat)
         return applied, sat
 
     def step(self, tau, applied=None) -> tuple[list, list, list]:
@@ -278,7 +279,7 @@ class PlantStack:
         E = np.empty((self.n, 4, 4))
         fused = se3_kernels.matmul_matches_numpy()
         g_new = np.empty((self.n, 4, 4)) if fused else E
-        _advance_runs(self.nu_array, self.g, f, self.model.P, self.model.Mi, self.dt, 0.5, nu, E, g_new, fused)
+        advance_runs(self.nu_array, self.g, f, self.model.P, self.model.Mi, self.dt, 0.5, nu, E, g_new, fused)
         self.nu_array = nu
         self.g = g_new if fused else np.matmul(self.g, E)
         self.steps += 1
@@ -287,130 +288,11 @@ class PlantStack:
         """``Plant._advance_fast`` on arrays: the same RKMK4 stages, operations and order."""
         h, h2, h6 = self._h            # the scalar's dt, 0.5 dt, dt / 6.0 as arrays (the same values)
         g = self.g
-        theta, nu = _rkmk4_increment(self.model.nu_dot, se3.so3_rotate_many, self.nu,
+        theta, nu = rkmk4_increment(self.model.nu_dot, se3.so3_rotate_many, self.nu,
                                      (g[:, 2, 0], g[:, 2, 1], g[:, 2, 2]), f, h, h2, h6, self._two)
         self.nu = list(nu)
         self.g = np.matmul(g, se3.exp_many(theta))
         self.steps += 1
-
-
-# ---- the compiled RKMK4 step (numba): Plant._advance_fast and Remus100._make_nu_dot_fast per run --------------
-
-_jit = se3_kernels.jit
-
-
-@_jit
-def _N0_j(P, j, u, v, w, p, q, r, k1, k2, k3):
-    """``Remus100._N0_prestero`` for run ``j`` (coefficients ``P[j]``, 35); the expressions of
-    ``_make_nu_dot_fast``'s closure, whose ``f + (...)`` is ``f + N0``."""
-    WmB, Xuu, Xwq_m, Xqq, Xvr_m, Xrr, mzg = P[j, 0], P[j, 1], P[j, 2], P[j, 3], P[j, 4], P[j, 5], P[j, 6]
-    Yvv, Yrr, Yuv, Ywp_m, Yur_m, Ypq = P[j, 7], P[j, 8], P[j, 9], P[j, 10], P[j, 11], P[j, 12]
-    Zww, Zqq, Zuw, Zuq_m, Zvp_m, Zrp = P[j, 13], P[j, 14], P[j, 15], P[j, 16], P[j, 17], P[j, 18]
-    Kg, Kpp, Kqr = P[j, 19], P[j, 20], P[j, 21]
-    Mg, Mww, Mqq, Mrp_I, Muq, Muw, Mvp = P[j, 22], P[j, 23], P[j, 24], P[j, 25], P[j, 26], P[j, 27], P[j, 28]
-    Nvv, Nrr, Nuv, Npq_I, Nwp, Nur = P[j, 29], P[j, 30], P[j, 31], P[j, 32], P[j, 33], P[j, 34]
-    X = WmB * k1 + Xuu * u * abs(u) + Xwq_m * w * q + Xqq * q * q + Xvr_m * v * r + Xrr * r * r - mzg * p * r
-    Y = (WmB * k2 + Yvv * v * abs(v) + Yrr * r * abs(r) + Yuv * u * v + Ywp_m * w * p + Yur_m * u * r
-         - mzg * q * r + Ypq * p * q)
-    Z = (WmB * k3 + Zww * w * abs(w) + Zqq * q * abs(q) + Zuw * u * w + Zuq_m * u * q + Zvp_m * v * p
-         + mzg * (p * p + q * q) + Zrp * r * p)
-    K = Kg * k2 + Kpp * p * abs(p) + Kqr * q * r + mzg * (u * r - w * p)
-    M = (Mg * k1 + Mww * w * abs(w) + Mqq * q * abs(q) + Mrp_I * r * p + mzg * (v * r - w * q) + Muq * u * q
-         + Muw * u * w + Mvp * v * p)
-    N = Nvv * v * abs(v) + Nrr * r * abs(r) + Nuv * u * v + Npq_I * p * q + Nwp * w * p + Nur * u * r
-    return X, Y, Z, K, M, N
-
-
-@_jit
-def _nu_dot(P, Mi, j, u, v, w, p, q, r, k1, k2, k3, f0, f1, f2, f3, f4, f5):
-    """``Remus100._make_nu_dot_fast``'s closure for run ``j`` (``Mi[j]``: M^-1 row-major, 36)."""
-    X, Y, Z, K, M, N = _N0_j(P, j, u, v, w, p, q, r, k1, k2, k3)
-    a0, a1, a2, a3, a4, a5 = f0 + X, f1 + Y, f2 + Z, f3 + K, f4 + M, f5 + N
-    return (Mi[j, 0] * a0 + Mi[j, 2] * a2 + Mi[j, 4] * a4, Mi[j, 7] * a1 + Mi[j, 9] * a3 + Mi[j, 11] * a5,
-            Mi[j, 12] * a0 + Mi[j, 14] * a2 + Mi[j, 16] * a4, Mi[j, 19] * a1 + Mi[j, 21] * a3 + Mi[j, 23] * a5,
-            Mi[j, 24] * a0 + Mi[j, 26] * a2 + Mi[j, 28] * a4, Mi[j, 31] * a1 + Mi[j, 33] * a3 + Mi[j, 35] * a5)
-
-
-_dexpinv = _jit(_dexpinv_s)          # plant._dexpinv_s compiled as it stands
-
-
-@_jit
-def _saturate_runs(tau, c, act, applied, sat):
-    """``PlantStack.saturate`` per entry: ``tau`` clipped to ``[-c, c]`` where actuated, else 0."""
-    for j in range(tau.shape[0]):
-        for i in range(6):
-            x, lim = tau[j, i], c[j, i]
-            clipped = lim if x > lim else (-lim if x < -lim else x)
-            applied[j, i] = clipped if act[j, i] else 0.0
-            sat[j, i] = act[j, i] and (x > lim or x < -lim)
-
-
-@_jit
-def _forces(t, applied, const, amp, phase, sin_on, omega, row, random_on, use_random, d_out, s_out, f_out):
-    """``DisturbanceStack.force_and_smooth(t)`` per run and axis (``const + a sin(omega t + ph)`` on the axes
-    any run has a sinusoid on, plus the held random ``row`` where the run has one) and ``f = applied + d``."""
-    for j in range(applied.shape[0]):
-        rand = use_random and random_on[j]
-        for i in range(6):
-            s = const[j, i]
-            if sin_on[i]:
-                s = s + amp[j, i] * math.sin(omega[j] * t + phase[j, i])
-            d = s + row[j, i] if rand else s
-            s_out[j, i] = s
-            d_out[j, i] = d
-            f_out[j, i] = applied[j, i] + d
-
-
-@_jit
-def _N0_runs(P, x, out):
-    """``Remus100._N0_prestero`` for each run ``j``: state ``x[j]`` = (u, v, w, p, q, r, k1, k2, k3) ->
-    ``out[:, j]`` = (X, Y, Z, K, M, N)."""
-    for j in range(x.shape[0]):
-        n0 = _N0_j(P, j, x[j, 0], x[j, 1], x[j, 2], x[j, 3], x[j, 4], x[j, 5], x[j, 6], x[j, 7], x[j, 8])
-        for i in range(6):
-            out[i, j] = n0[i]
-
-
-@_jit
-def _advance_runs(nu0, g, f, P, Mi, h, half, nu_out, E_out, g_out, fused):
-    """``Plant._advance_fast`` for each run ``j``: twist ``nu0[j]``, pose ``g[j]``, force ``f[j]`` ->
-    the new twist ``nu_out[j]`` and ``exp(theta)`` in ``E_out[j]``; with ``fused``, also the new pose
-    ``g[j] @ E_out[j]`` in ``g_out[j]`` (``se3_kernels.matmul4_into``: only where it is numpy's matmul
-    bit for bit), else the caller multiplies.  ``half`` is 0.5 (``se3_kernels``: Python's ``x ** 0.5``)."""
-    h2 = 0.5 * h
-    h6 = h / 6.0
-    rotate = se3_kernels.so3_rotate
-    for j in range(nu0.shape[0]):
-        kr0, kr1, kr2 = g[j, 2, 0], g[j, 2, 1], g[j, 2, 2]
-        f0, f1, f2, f3, f4, f5 = f[j, 0], f[j, 1], f[j, 2], f[j, 3], f[j, 4], f[j, 5]
-        u, v, w, p, q, r = nu0[j, 0], nu0[j, 1], nu0[j, 2], nu0[j, 3], nu0[j, 4], nu0[j, 5]
-        a10, a11, a12, a13, a14, a15 = _nu_dot(P, Mi, j, u, v, w, p, q, r, kr0, kr1, kr2, f0, f1, f2, f3, f4, f5)
-        t0, t1, t2, t3, t4, t5 = h2 * u, h2 * v, h2 * w, h2 * p, h2 * q, h2 * r
-        n0, n1, n2, n3, n4, n5 = u + h2 * a10, v + h2 * a11, w + h2 * a12, p + h2 * a13, q + h2 * a14, r + h2 * a15
-        j0, j1, j2 = rotate(-t3, -t4, -t5, kr0, kr1, kr2, half)
-        a20, a21, a22, a23, a24, a25 = _nu_dot(P, Mi, j, n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
-        K20, K21, K22, K23, K24, K25 = _dexpinv(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
-        t0, t1, t2, t3, t4, t5 = h2 * K20, h2 * K21, h2 * K22, h2 * K23, h2 * K24, h2 * K25
-        n0, n1, n2, n3, n4, n5 = u + h2 * a20, v + h2 * a21, w + h2 * a22, p + h2 * a23, q + h2 * a24, r + h2 * a25
-        j0, j1, j2 = rotate(-t3, -t4, -t5, kr0, kr1, kr2, half)
-        a30, a31, a32, a33, a34, a35 = _nu_dot(P, Mi, j, n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
-        K30, K31, K32, K33, K34, K35 = _dexpinv(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
-        t0, t1, t2, t3, t4, t5 = h * K30, h * K31, h * K32, h * K33, h * K34, h * K35
-        n0, n1, n2, n3, n4, n5 = u + h * a30, v + h * a31, w + h * a32, p + h * a33, q + h * a34, r + h * a35
-        j0, j1, j2 = rotate(-t3, -t4, -t5, kr0, kr1, kr2, half)
-        a40, a41, a42, a43, a44, a45 = _nu_dot(P, Mi, j, n0, n1, n2, n3, n4, n5, j0, j1, j2, f0, f1, f2, f3, f4, f5)
-        K40, K41, K42, K43, K44, K45 = _dexpinv(t0, t1, t2, t3, t4, t5, n0, n1, n2, n3, n4, n5)
-        se3_kernels.exp_into(h6 * (u + 2.0 * (K20 + K30) + K40), h6 * (v + 2.0 * (K21 + K31) + K41),
-                             h6 * (w + 2.0 * (K22 + K32) + K42), h6 * (p + 2.0 * (K23 + K33) + K43),
-                             h6 * (q + 2.0 * (K24 + K34) + K44), h6 * (r + 2.0 * (K25 + K35) + K45), half, E_out, j)
-        nu_out[j, 0] = u + h6 * (a10 + 2.0 * (a20 + a30) + a40)
-        nu_out[j, 1] = v + h6 * (a11 + 2.0 * (a21 + a31) + a41)
-        nu_out[j, 2] = w + h6 * (a12 + 2.0 * (a22 + a32) + a42)
-        nu_out[j, 3] = p + h6 * (a13 + 2.0 * (a23 + a33) + a43)
-        nu_out[j, 4] = q + h6 * (a14 + 2.0 * (a24 + a34) + a44)
-        nu_out[j, 5] = r + h6 * (a15 + 2.0 * (a25 + a35) + a45)
-        if fused:
-            se3_kernels.matmul4_into(g, E_out, g_out, j)
 
 
 def warm_up() -> None:

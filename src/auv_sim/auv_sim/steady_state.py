@@ -50,8 +50,9 @@ import numpy as np
 
 from auv_msgs_py.se3_kernels import jit as _jit
 
-from .fleet import _N0_j
+from . import run_kernels
 from .remus100 import Remus100
+from .run_kernels import N0_j
 
 __all__ = ['HoldSolution', 'best_hold', 'hold_options', 'static_hover', 'steady_rows', 'as_input_limits',
            'unsupported_model', 'tilt_bound']
@@ -135,7 +136,7 @@ def _rows(P, d, u, v, w, th, ph, om):
     """The unactuated rows ``Y, Z, K`` of ``N(nu, k) + d``, 100 x the vertical speed, and the inputs ``X, M, N``."""
     ct = math.cos(th)
     k1, k2, k3 = -math.sin(th), math.sin(ph) * ct, math.cos(ph) * ct
-    X, Y, Z, K, M, N = _N0_j(P, 0, u, v, w, om * k1, om * k2, om * k3, k1, k2, k3)
+    X, Y, Z, K, M, N = N0_j(P, 0, u, v, w, om * k1, om * k2, om * k3, k1, k2, k3)
     return (Y + d[1], Z + d[2], K + d[3], _DEPTH_SCALE * (k1 * u + k2 * v + k3 * w),
             -(X + d[0]), -(M + d[4]), -(N + d[5]))
 
@@ -464,7 +465,7 @@ def _coefficients(model) -> np.ndarray:
     why = unsupported_model(model)
     if why:
         raise ValueError(f'steady states: {why}')
-    return np.array([model._prestero], dtype=float)
+    return run_kernels.model_rows(model)[0][None]
 
 
 def steady_rows(model, d_body, u, v, w, theta, phi, omega) -> tuple[float, ...]:
