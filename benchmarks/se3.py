@@ -28,7 +28,7 @@ import numpy as np
 import scipy
 from scipy.spatial.transform import Rotation
 
-from auv_msgs_py import se3
+from auv_msgs_py import se3, se3_single
 
 
 def per_call_us(fn, repeats: int, target_ms: float) -> float:
@@ -91,7 +91,7 @@ def main(argv=None) -> int:
         'compose': entry(t(lambda: se3.compose(T_1, T2_1)), t(lambda: se3.compose(T_b, T2_b)), n),
     }
     if hasattr(se3, 'exp_single'):                  # the simulator's unbatched fast path
-        out_se3['exp_single'] = {'single_us': round(t(lambda: se3.exp_single(xi_1)), 3)}
+        out_se3['exp_single'] = {'single_us': round(t(lambda: se3_single.exp_single(xi_1)), 3)}
 
     pairs = {
         'exp': ((lambda: se3.so3_exp(w_1), lambda: se3.so3_exp(w_b)),

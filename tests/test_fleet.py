@@ -20,7 +20,7 @@ import pytest
 
 from auv_bringup.campaign import campaign_from_dict, plan_for, run_row
 from auv_bringup.fleet import run_fleet, unsupported
-from auv_msgs_py import se3
+from auv_msgs_py import se3_many, se3_single
 
 
 def _plans(c, rows):
@@ -37,21 +37,21 @@ def _plans(c, rows):
 def test_se3_many_kernels_equal_the_single_paths_bit_for_bit(scale):
     rng = np.random.default_rng(int(scale * 1000))
     xi = rng.normal(size=(6, 400)) * scale
-    assert np.array_equal(se3.exp_many(xi), np.array([se3.exp_single(x) for x in xi.T]))
-    rot = np.array(se3.so3_rotate_many(xi[3:], xi[:3])).T
-    assert np.array_equal(rot, np.array([se3.so3_rotate_single(w, a) for w, a in zip(xi[3:].T, xi[:3].T)]))
-    T = np.array([se3.exp_single(x) for x in xi.T])
-    logs = np.array(se3.log_many([[T[:, i, j] for j in range(4)] for i in range(3)])).T
-    assert np.array_equal(logs, np.array([se3.log_single(t) for t in T]))
+    assert np.array_equal(se3_many.exp_many(xi), np.array([se3_single.exp_single(x) for x in xi.T]))
+    rot = np.array(se3_many.so3_rotate_many(xi[3:], xi[:3])).T
+    assert np.array_equal(rot, np.array([se3_single.so3_rotate_single(w, a) for w, a in zip(xi[3:].T, xi[:3].T)]))
+    T = np.array([se3_single.exp_single(x) for x in xi.T])
+    logs = np.array(se3_many.log_many([[T[:, i, j] for j in range(4)] for i in range(3)])).T
+    assert np.array_equal(logs, np.array([se3_single.log_single(t) for t in T]))
 
 
 def test_so3_log_many_near_pi_equals_the_single_path():
     rng = np.random.default_rng(5)
     w = rng.normal(size=(3, 300))
     w = w / np.linalg.norm(w, axis=0) * (np.pi - rng.uniform(0.0, 1e-3, 300))
-    R = np.array([np.reshape(se3.so3_exp_single(x), (3, 3)) for x in w.T])
-    many = np.array(se3.so3_log_many([[R[:, i, j] for j in range(3)] for i in range(3)])).T
-    assert np.array_equal(many, np.array([se3.so3_log_single(r) for r in R]))
+    R = np.array([np.reshape(se3_single.so3_exp_single(x), (3, 3)) for x in w.T])
+    many = np.array(se3_many.so3_log_many([[R[:, i, j] for j in range(3)] for i in range(3)])).T
+    assert np.array_equal(many, np.array([se3_single.so3_log_single(r) for r in R]))
 
 
 @pytest.mark.parametrize('scale', [1e-3, 0.05, 0.3, 1.0, 3.0])
@@ -63,15 +63,15 @@ def test_se3_numba_kernels_equal_the_single_paths_bit_for_bit(scale):
     out = np.empty((1, 4, 4))
     for x in rng.normal(size=(300, 6)) * scale:
         K.exp_into(*x, 0.5, out, 0)
-        assert np.array_equal(out[0], se3.exp_single(x))
-        assert K.so3_rotate(*x[3:], *x[:3], 0.5) == se3.so3_rotate_single(x[3:], x[:3])
-        T = se3.exp_single(x)
-        assert K.log(*T[:3].ravel(), 0.5) == se3.log_single(T)
+        assert np.array_equal(out[0], se3_single.exp_single(x))
+        assert K.so3_rotate(*x[3:], *x[:3], 0.5) == se3_single.so3_rotate_single(x[3:], x[:3])
+        T = se3_single.exp_single(x)
+        assert K.log(*T[:3].ravel(), 0.5) == se3_single.log_single(T)
     w = rng.normal(size=(300, 3))
     w = w / np.linalg.norm(w, axis=1)[:, None] * (np.pi - rng.uniform(0.0, 1e-3, (300, 1)))
     for x in w:                          # the log's branch near pi
-        R = np.reshape(se3.so3_exp_single(x), (3, 3))
-        assert K.so3_log(*R.ravel(), 0.5) == se3.so3_log_single(R)
+        R = np.reshape(se3_single.so3_exp_single(x), (3, 3))
+        assert K.so3_log(*R.ravel(), 0.5) == se3_single.so3_log_single(R)
 
 
 def test_the_compiled_pose_product_is_numpys_matmul_bit_for_bit_where_used():

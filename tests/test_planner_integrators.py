@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from auv_msgs_py import se3
+from auv_msgs_py import se3, se3_cm
 from auv_planner import extremals as X
 from auv_planner import integrators as I
 
@@ -22,13 +22,13 @@ twists = st.lists(st.floats(-4.0, 4.0), min_size=6, max_size=6).map(np.array)
 def test_fused_exp_and_coadjoint_equal_se3(xi, scale):
     xi = xi.copy()
     xi[3:] *= scale
-    E, t = se3.exp_parts(xi[None])
+    E, t = se3_cm.exp_parts(xi[None])
     T = se3.exp(xi)
     assert np.max(np.abs(E[0] - T[:3, :3])) < 1e-14
     assert np.max(np.abs(t[0] - T[:3, 3])) < 1e-13 * (1 + np.abs(xi).max())
     mu = np.arange(1.0, 7.0)
     ref = se3.coadjoint(se3.inverse(T), mu)            # Ad_F^T mu
-    assert np.allclose(se3.coadjoint_parts(E, t, mu[None])[0], ref, atol=1e-12 * (1 + np.abs(ref).max()))
+    assert np.allclose(se3_cm.coadjoint_parts(E, t, mu[None])[0], ref, atol=1e-12 * (1 + np.abs(ref).max()))
 
 
 def test_lie_poisson_is_ad_transpose_and_control_law():

@@ -163,14 +163,14 @@ def test_paced_real_time(ctx):
 
 
 def test_rotmat_to_quat_single_matches_the_batched_form():
-    from auv_msgs_py import se3
+    from auv_msgs_py import se3, se3_single
     rng = np.random.default_rng(3)
     R = se3.so3_exp(np.concatenate([rng.normal(size=(500, 3)) * 1.5, np.diag([math.pi] * 3), np.zeros((1, 3))]))
-    q = np.array([se3.rotmat_to_quat_single(r) for r in R])
+    q = np.array([se3_single.rotmat_to_quat_single(r) for r in R])
     assert np.abs(q - se3.rotmat_to_quat(R)).max() < 1e-15
     assert np.all(q[:, 3] >= 0.0)
     g = se3.make_pose(R[0], np.ones(3))
-    assert se3.rotmat_to_quat_single(g) == se3.rotmat_to_quat_single(R[0])     # a pose's rotation block
+    assert se3_single.rotmat_to_quat_single(g) == se3_single.rotmat_to_quat_single(R[0])     # a pose's rotation block
 
 
 def test_a_failing_plant_step_stops_the_run_without_a_crash_or_a_nan(ctx, monkeypatch):

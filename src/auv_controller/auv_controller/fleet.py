@@ -24,7 +24,7 @@ import math
 
 import numpy as np
 
-from auv_msgs_py import se3, se3_kernels
+from auv_msgs_py import se3_kernels, se3_many
 
 from .guidance import (
     _CRAB_STEP,
@@ -316,7 +316,7 @@ class _LOSStack:
                   b01 * a02 + b11 * a12 + b21 * a22, b01 * dx + b11 * dy + b21 * dz],
                  [b02 * a00 + b12 * a10 + b22 * a20, b02 * a01 + b12 * a11 + b22 * a21,
                   b02 * a02 + b12 * a12 + b22 * a22, b02 * dx + b12 * dy + b22 * dz]]
-            rho = se3.log_many(E)
+            rho = se3_many.log_many(E)
             x_b = a00 * dx + a10 * dy + a20 * dz
         u_star = Vs[0]
         sigma = np.where(u_star < -self.u_min, -1.0, 1.0)
@@ -371,7 +371,7 @@ class _LOSStack:
         F = [[d00 * a00 + d10 * a10 + d20 * a20, d00 * a01 + d10 * a11 + d20 * a21, d00 * a02 + d10 * a12 + d20 * a22],
              [d01 * a00 + d11 * a10 + d21 * a20, d01 * a01 + d11 * a11 + d21 * a21, d01 * a02 + d11 * a12 + d21 * a22],
              [d02 * a00 + d12 * a10 + d22 * a20, d02 * a01 + d12 * a11 + d22 * a21, d02 * a02 + d12 * a12 + d22 * a22]]
-        ex, ey, ez = se3.so3_log_many(F)
+        ex, ey, ez = se3_many.so3_log_many(F)
         q_ref = F[0][1] * wx + F[1][1] * wy + F[2][1] * wz - k_R * ey
         r_ref = F[0][2] * wx + F[1][2] * wy + F[2][2] * wz - k_R * ez
         return [u_ref, Vs[1], Vs[2], Vs[3], q_ref, r_ref], list(Vsd)
@@ -755,7 +755,7 @@ class ControllerStack:
         E[:, :3, :3] = np.matmul(RsT, Rg)
         E[:, :3, 3] = np.matmul(RsT, (g[:, :3, 3] - S[:, :3, 3])[:, :, None])[:, :, 0]
         E[:, 3, 3] = 1.0
-        xi_e = np.stack(se3.log_many([[E[:, i, j] for j in range(4)] for i in range(3)]), axis=1)
+        xi_e = np.stack(se3_many.log_many([[E[:, i, j] for j in range(4)] for i in range(3)]), axis=1)
         RT = np.swapaxes(E[:, :3, :3], 1, 2)
         w_star = V[:, 3:]
         Et = E[:, :3, 3]

@@ -87,7 +87,7 @@ import math
 
 import numpy as np
 
-from auv_msgs_py import se3
+from auv_msgs_py import se3_single
 from auv_msgs_py.inputs import excerpt
 
 __all__ = ['model_N', 'trim_pitch_bound', 'PaperLiteral', 'FullPoseFeedback', 'UnderactuatedLOS', 'make_guidance',
@@ -177,7 +177,7 @@ class FullPoseFeedback:
         E[:3, :3] = g_star[:3, :3].T @ g[:3, :3]
         E[:3, 3] = g_star[:3, :3].T @ (g[:3, 3] - g_star[:3, 3])
         E[3] = (0.0, 0.0, 0.0, 1.0)
-        xi_e = np.array(se3.log_single(E))
+        xi_e = np.array(se3_single.log_single(E))
         # Ad_{E^-1} = [[R_E^T, -R_E^T skew(p_E)], [0, R_E^T]]
         RT = E[:3, :3].T
         V = np.asarray(V_star, dtype=float)
@@ -451,7 +451,7 @@ class UnderactuatedLOS:
               b01 * dx + b11 * dy + b21 * dz],
              [b02 * a00 + b12 * a10 + b22 * a20, b02 * a01 + b12 * a11 + b22 * a21, b02 * a02 + b12 * a12 + b22 * a22,
               b02 * dx + b12 * dy + b22 * dz]]
-        rho = se3.log_single(E)
+        rho = se3_single.log_single(E)
         u_star = Vs[0]
         sigma = -1.0 if u_star < -self.u_min else 1.0
         # Surge: the along-body position error (vehicle ahead of the reference -> slow down).
@@ -515,7 +515,7 @@ class UnderactuatedLOS:
         F = [[d00 * a00 + d10 * a10 + d20 * a20, d00 * a01 + d10 * a11 + d20 * a21, d00 * a02 + d10 * a12 + d20 * a22],
              [d01 * a00 + d11 * a10 + d21 * a20, d01 * a01 + d11 * a11 + d21 * a21, d01 * a02 + d11 * a12 + d21 * a22],
              [d02 * a00 + d12 * a10 + d22 * a20, d02 * a01 + d12 * a11 + d22 * a21, d02 * a02 + d12 * a12 + d22 * a22]]
-        ex, ey, ez = se3.so3_log_single(F)
+        ex, ey, ez = se3_single.so3_log_single(F)
         # omega_ref = F^T omega* - k_R e_R  (R^T R_d = F^T); only q and r are used.
         wx, wy, wz = Vs[3], Vs[4], Vs[5]
         k_R = self.k_R

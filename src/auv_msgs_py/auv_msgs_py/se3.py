@@ -14,8 +14,11 @@ Taylor series, and ``log`` has a dedicated branch for ``theta`` near ``pi``, so 
 ``log(exp(xi)) = xi`` holds to about 1e-15 (absolute) up to ``theta = pi - 1e-6``.  ``exp`` and
 ``so3_exp`` end with one Newton-Schulz step, so that ``max |R^T R - I| <= 1e-15`` (plain Rodrigues
 leaves about 2.5e-15 near pi).  Batches are computed entry by entry (elementwise numpy, no stacked
-3x3 matmuls); a single twist, pose or rotation goes through the unbatched Python-float paths at
-the end of the module (same formulas; tests/test_se3.py checks batched against looped results).
+3x3 matmuls); a single twist, pose or rotation goes through the unbatched Python-float paths of
+:mod:`auv_msgs_py.se3_single` (same formulas; tests/test_se3.py checks batched against looped results).
+The series and thresholds live in :mod:`auv_msgs_py.se3_series`; the component-major kernels of the
+planner's integrators in :mod:`auv_msgs_py.se3_cm`, the many-vehicle arrays in :mod:`auv_msgs_py.se3_many`,
+their numba forms in :mod:`auv_msgs_py.se3_kernels`.
 
 The typed wrapper :class:`SE3` follows the spirit of ``jaxlie``: ``SE3.exp(xi)``, ``T.log()``,
 ``T1 @ T2``, ``T.inverse()``, ``T.adjoint()``.
@@ -27,17 +30,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .se3_series import A_SERIES, B_SERIES, C_SERIES, D_SERIES, LOG_PI_BRANCH, SERIES_THETA, horner
+from .se3_single import exp_single, log_single, so3_exp_single, so3_log_single
+
 __all__ = [
     'SE3', 'skew', 'unskew', 'hat', 'vee', 'so3_exp', 'so3_log', 'so3_left_jacobian',
     'so3_left_jacobian_inverse', 'exp', 'log', 'compose', 'inverse', 'act', 'Ad', 'ad',
     'coadjoint', 'make_pose', 'rotation', 'translation', 'quat_to_rotmat', 'rotmat_to_quat',
     'rpy_to_rotmat', 'rotmat_to_rpy', 'rotation_angle',
 ]
-
-# Below this angle the coefficients come from their Taylor series (see _coefficients).
-_SERIES_THETA = 0.5
-# Above this angle log takes the symmetric-part branch (robust near theta = pi).
-_LOG_PI_BRANCH = np.pi / 2
 
 
 def skew(w: np.ndarray) -> np.ndarray:
@@ -76,44 +77,20 @@ def vee(X: np.ndarray) -> np.ndarray:
     return np.concatenate([X[..., :3, 3], unskew(X[..., :3, :3])], axis=-1)
 
 
-def _series(t2: np.ndarray, coeffs: tuple[float, ...]) -> np.ndarray:
-    """Evaluate ``sum_k coeffs[k] t2**k`` by Horner's rule."""
-    acc = np.full_like(t2, coeffs[-1])
-    for c in coeffs[-2::-1]:
-        acc = acc * t2 + c
-    return acc
-
-
-def _fact(n: int) -> float:
-    out = 1.0
-    for k in range(2, n + 1):
-        out *= k
-    return out
-
-
-# Taylor coefficients in theta^2 (enough terms for 1e-17 truncation error below theta = 0.5).
-_A_SERIES = tuple((-1) ** k / _fact(2 * k + 1) for k in range(9))   # sin t / t
-_B_SERIES = tuple((-1) ** k / _fact(2 * k + 2) for k in range(9))   # (1 - cos t) / t^2
-_C_SERIES = tuple((-1) ** k / _fact(2 * k + 3) for k in range(9))   # (t - sin t) / t^3
-# (1 - (t/2) cot(t/2)) / t^2 = sum_k |B_{2k+2}| t^{2k} / (2k+2)!  (Bernoulli numbers)
-_D_SERIES = (1 / 12, 1 / 720, 1 / 30240, 1 / 1209600, 1 / 47900160, 691 / 1307674368000 / 1,
-             1 / 74724249600 / 1, 3617 / 10670622842880000)
-
-
 def _coefficients(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``A = sin t/t``, ``B = (1 - cos t)/t^2``, ``C = (t - sin t)/t^3`` without cancellation."""
-    small = theta < _SERIES_THETA
+    small = theta < SERIES_THETA
     t2 = theta * theta
     # Evaluate only the branches the batch needs (a planner's steps are all small, for instance).
     if small.all():
-        return _series(t2, _A_SERIES), _series(t2, _B_SERIES), _series(t2, _C_SERIES)
+        return horner(t2, A_SERIES), horner(t2, B_SERIES), horner(t2, C_SERIES)
     t = np.where(small, 1.0, theta)
     s, c = np.sin(t), np.cos(t)
     A, B, C = s / t, (1.0 - c) / (t * t), (t - s) / (t * t * t)
     if not small.any():
         return A, B, C
-    return (np.where(small, _series(t2, _A_SERIES), A), np.where(small, _series(t2, _B_SERIES), B),
-            np.where(small, _series(t2, _C_SERIES), C))
+    return (np.where(small, horner(t2, A_SERIES), A), np.where(small, horner(t2, B_SERIES), B),
+            np.where(small, horner(t2, C_SERIES), C))
 
 
 def _polish_rotation(E: np.ndarray, theta: np.ndarray) -> np.ndarray:
@@ -125,7 +102,7 @@ def _polish_rotation(E: np.ndarray, theta: np.ndarray) -> np.ndarray:
     Below the series threshold the formula is already at round-off and is left untouched.
     """
     err = np.swapaxes(E, -1, -2) @ E - np.eye(3)
-    return E - np.where((theta >= _SERIES_THETA)[..., None, None], 0.5 * (E @ err), 0.0)
+    return E - np.where((theta >= SERIES_THETA)[..., None, None], 0.5 * (E @ err), 0.0)
 
 
 # Batched kernels written entry by entry: on a batch of 3x3 matrices numpy's stacked matmul costs
@@ -143,7 +120,7 @@ def _rotation_entries(x, y, z, theta, A, B) -> list:
          Bxz - Ay, Byz + Ax, 1.0 - B * (xx + yy))
     e00, e01, e02, e10, e11, e12, e20, e21, e22 = e
     # S = (E^T E - I) / 2 where polished, 0 below the series threshold; then E <- E - E S.
-    h = np.where(theta >= _SERIES_THETA, 0.5, 0.0)
+    h = np.where(theta >= SERIES_THETA, 0.5, 0.0)
     s00 = h * (e00 * e00 + e10 * e10 + e20 * e20 - 1.0)
     s11 = h * (e01 * e01 + e11 * e11 + e21 * e21 - 1.0)
     s22 = h * (e02 * e02 + e12 * e12 + e22 * e22 - 1.0)
@@ -188,9 +165,9 @@ def so3_left_jacobian_inverse(w: np.ndarray) -> np.ndarray:
     """``V^-1 = I - W/2 + D W^2`` with ``D = (1 - (t/2) cot(t/2)) / t^2``; valid for ``|w| < 2 pi``."""
     w = np.asarray(w, dtype=float)
     theta = rotation_angle(w)
-    small = theta < _SERIES_THETA
+    small = theta < SERIES_THETA
     t = np.where(small, 1.0, theta)
-    D = np.where(small, _series(theta * theta, _D_SERIES),
+    D = np.where(small, horner(theta * theta, D_SERIES),
                  (1.0 - 0.5 * t * np.sin(t) / (1.0 - np.cos(t))) / (t * t))
     W = skew(w)
     return np.eye(3) - 0.5 * W + D[..., None, None] * (W @ W)
@@ -215,7 +192,7 @@ def so3_log(R: np.ndarray) -> np.ndarray:
     ratio = np.where(small, 1.0 + theta * theta / 6.0,
                      theta / np.where(small, 1.0, sin_t))
     w_small = ratio[..., None] * s
-    big = theta > _LOG_PI_BRANCH
+    big = theta > LOG_PI_BRANCH
     if not big.any():
         return w_small
     # Branch 2: theta > pi/2, axis from the symmetric part.
@@ -285,9 +262,9 @@ def log(T: np.ndarray) -> np.ndarray:
     w = so3_log(T[..., :3, :3])
     x, y, z = w[..., 0], w[..., 1], w[..., 2]
     t2 = x * x + y * y + z * z
-    small = t2 < _SERIES_THETA * _SERIES_THETA
+    small = t2 < SERIES_THETA * SERIES_THETA
     t = np.where(small, 1.0, np.sqrt(t2))
-    D = np.where(small, _series(t2, _D_SERIES), (1.0 - 0.5 * t * np.sin(t) / (1.0 - np.cos(t))) / (t * t))
+    D = np.where(small, horner(t2, D_SERIES), (1.0 - 0.5 * t * np.sin(t) / (1.0 - np.cos(t))) / (t * t))
     # V^-1 p = p - (w x p)/2 + D w x (w x p), as so3_left_jacobian_inverse(w) @ p
     px, py, pz = T[..., 0, 3], T[..., 1, 3], T[..., 2, 3]
     c = _cross(x, y, z, px, py, pz)
@@ -482,362 +459,3 @@ class SE3:
         if isinstance(other, SE3):
             return SE3(self.matrix @ other.matrix)
         return act(self.matrix, other)
-
-
-# ---------------------------------------------------------------------------------------------
-# Unbatched fast paths (appended for the simulator's integrator, helper "sim"): one twist, Python
-# floats.  On a single 3- or 6-vector numpy's per-call overhead dominates (``exp`` takes ~50 us,
-# these ~3 us); same formulas as :func:`so3_exp` / :func:`exp`, series below ``_SERIES_THETA`` and
-# the same one-step polish above it, tested equal to them to round-off (tests/test_sim_plant.py).
-
-def _coefficients_single(theta: float) -> tuple[float, float, float]:
-    t2 = theta * theta
-    if t2 < 0.01:
-        # theta < 0.1 (every integrator step): five terms are exact to < 3e-18.
-        return (1.0 + t2 * (-1.0 / 6 + t2 * (1.0 / 120 + t2 * (-1.0 / 5040 + t2 / 362880))),
-                0.5 + t2 * (-1.0 / 24 + t2 * (1.0 / 720 + t2 * (-1.0 / 40320 + t2 / 3628800))),
-                1.0 / 6 + t2 * (-1.0 / 120 + t2 * (1.0 / 5040 + t2 * (-1.0 / 362880 + t2 / 39916800))))
-    if theta < _SERIES_THETA:
-        t2 = theta * theta
-        out = []
-        for coeffs in (_A_SERIES, _B_SERIES, _C_SERIES):
-            acc = coeffs[-1]
-            for c in coeffs[-2::-1]:
-                acc = acc * t2 + c
-            out.append(acc)
-        return out[0], out[1], out[2]
-    s, c = float(np.sin(theta)), float(np.cos(theta))
-    return s / theta, (1.0 - c) / (theta * theta), (theta - s) / (theta * theta * theta)
-
-
-def _so3_exp_parts(wx: float, wy: float, wz: float):
-    theta = (wx * wx + wy * wy + wz * wz) ** 0.5
-    A, B, C = _coefficients_single(theta)
-    xx, yy, zz, xy, xz, yz = wx * wx, wy * wy, wz * wz, wx * wy, wx * wz, wy * wz
-    # W^2 = w w^T - |w|^2 I
-    E = [1.0 - B * (yy + zz), -A * wz + B * xy, A * wy + B * xz,
-         A * wz + B * xy, 1.0 - B * (xx + zz), -A * wx + B * yz,
-         -A * wy + B * xz, A * wx + B * yz, 1.0 - B * (xx + yy)]
-    if theta >= _SERIES_THETA:
-        # One Newton-Schulz step, as _polish_rotation: E <- E - E (E^T E - I) / 2.
-        e = [[E[0], E[1], E[2]], [E[3], E[4], E[5]], [E[6], E[7], E[8]]]
-        err = [[sum(e[k][i] * e[k][j] for k in range(3)) - (1.0 if i == j else 0.0) for j in range(3)]
-               for i in range(3)]
-        E = [e[i][j] - 0.5 * sum(e[i][k] * err[k][j] for k in range(3)) for i in range(3) for j in range(3)]
-    return E, B, C, (xx, yy, zz, xy, xz, yz)
-
-
-def so3_exp_single(w) -> list[float]:
-    """Rodrigues' formula for one rotation vector: 9 floats, row-major (``so3_exp(w).ravel()``)."""
-    E, _, _, _ = _so3_exp_parts(float(w[0]), float(w[1]), float(w[2]))
-    return E
-
-
-def exp_single(xi) -> np.ndarray:
-    """:func:`exp` for one twist ``(v, w)`` (6 numbers) -> pose (4, 4), without numpy overhead."""
-    vx, vy, vz = float(xi[0]), float(xi[1]), float(xi[2])
-    wx, wy, wz = float(xi[3]), float(xi[4]), float(xi[5])
-    E, B, C, (xx, yy, zz, xy, xz, yz) = _so3_exp_parts(wx, wy, wz)
-    # V = I + B W + C W^2
-    tx = (1.0 - C * (yy + zz)) * vx + (-B * wz + C * xy) * vy + (B * wy + C * xz) * vz
-    ty = (B * wz + C * xy) * vx + (1.0 - C * (xx + zz)) * vy + (-B * wx + C * yz) * vz
-    tz = (-B * wy + C * xz) * vx + (B * wx + C * yz) * vy + (1.0 - C * (xx + yy)) * vz
-    return np.array([[E[0], E[1], E[2], tx], [E[3], E[4], E[5], ty], [E[6], E[7], E[8], tz],
-                     [0.0, 0.0, 0.0, 1.0]])
-
-
-def so3_rotate_single(w, a) -> tuple[float, float, float]:
-    """``so3_exp(w) @ a`` for one rotation vector and one 3-vector (Rodrigues on the vector)."""
-    wx, wy, wz = float(w[0]), float(w[1]), float(w[2])
-    ax, ay, az = float(a[0]), float(a[1]), float(a[2])
-    A, B, _ = _coefficients_single((wx * wx + wy * wy + wz * wz) ** 0.5)
-    cx, cy, cz = wy * az - wz * ay, wz * ax - wx * az, wx * ay - wy * ax          # w x a
-    dx, dy, dz = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx          # w x (w x a)
-    return ax + A * cx + B * dx, ay + A * cy + B * dy, az + A * cz + B * dz
-
-
-# ---------------------------------------------------------------------------------------------
-# Unbatched logarithms (appended for the controller's per-step pose error, helper "control"):
-# one rotation / pose, Python floats, the same branches as :func:`so3_log` / :func:`log`, tested
-# equal to them to 1e-12 (tests/test_control_se3_single.py).
-
-def so3_log_single(R) -> tuple[float, float, float]:
-    """:func:`so3_log` of one rotation (3x3 nested sequence or array) -> 3 floats, ``|w| <= pi``."""
-    r00, r01, r02 = float(R[0][0]), float(R[0][1]), float(R[0][2])
-    r10, r11, r12 = float(R[1][0]), float(R[1][1]), float(R[1][2])
-    r20, r21, r22 = float(R[2][0]), float(R[2][1]), float(R[2][2])
-    sx, sy, sz = 0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)
-    sin_t = (sx * sx + sy * sy + sz * sz) ** 0.5
-    cos_t = 0.5 * (r00 + r11 + r22 - 1.0)
-    theta = float(np.arctan2(sin_t, cos_t))
-    if theta <= _LOG_PI_BRANCH:
-        ratio = 1.0 + theta * theta / 6.0 if theta < 1e-4 else theta / sin_t
-        return ratio * sx, ratio * sy, ratio * sz
-    # Near pi: the axis from the symmetric part (R + R^T)/2 - cos(theta) I = (1 - cos theta) a a^T.
-    S = ((r00 - cos_t, 0.5 * (r01 + r10), 0.5 * (r02 + r20)),
-         (0.5 * (r01 + r10), r11 - cos_t, 0.5 * (r12 + r21)),
-         (0.5 * (r02 + r20), 0.5 * (r12 + r21), r22 - cos_t))
-    k = max(range(3), key=lambda i: S[i][i])
-    denom = max(S[k][k] * (1.0 - cos_t), 1e-300) ** 0.5
-    ax, ay, az = S[0][k] / denom, S[1][k] / denom, S[2][k] / denom
-    sign = -1.0 if ax * sx + ay * sy + az * sz < 0.0 else 1.0
-    return sign * theta * ax, sign * theta * ay, sign * theta * az
-
-
-def log_single(T) -> tuple[float, ...]:
-    """:func:`log` of one pose (4x4) -> 6 floats ``(v, w)``."""
-    wx, wy, wz = so3_log_single(T)
-    t2 = wx * wx + wy * wy + wz * wz
-    theta = t2 ** 0.5
-    if theta < _SERIES_THETA:
-        D = _D_SERIES[-1]
-        for c in _D_SERIES[-2::-1]:
-            D = D * t2 + c
-    else:
-        D = (1.0 - 0.5 * theta * float(np.sin(theta)) / (1.0 - float(np.cos(theta)))) / t2
-    px, py, pz = float(T[0][3]), float(T[1][3]), float(T[2][3])
-    # V^-1 p = p - (w x p)/2 + D w x (w x p)
-    cx, cy, cz = wy * pz - wz * py, wz * px - wx * pz, wx * py - wy * px
-    dx, dy, dz = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx
-    return (px - 0.5 * cx + D * dx, py - 0.5 * cy + D * dy, pz - 0.5 * cz + D * dz, wx, wy, wz)
-
-
-def rotmat_to_quat_single(R) -> tuple[float, float, float, float]:
-    """:func:`rotmat_to_quat` of one rotation (a 3x3 matrix, or a 4x4 pose's rotation block) -> 4 floats
-    ``(x, y, z, w)`` with ``w >= 0``: the same Shepperd pivots, without numpy's per-call overhead (the
-    simulator publishes one pose per step)."""
-    r00, r01, r02 = float(R[0][0]), float(R[0][1]), float(R[0][2])
-    r10, r11, r12 = float(R[1][0]), float(R[1][1]), float(R[1][2])
-    r20, r21, r22 = float(R[2][0]), float(R[2][1]), float(R[2][2])
-    tr = r00 + r11 + r22
-    d = (r00, r11, r22, tr)
-    k = max(range(4), key=d.__getitem__)           # first largest, as np.argmax
-    if k == 0:
-        q = (1.0 + r00 - r11 - r22, r01 + r10, r02 + r20, r21 - r12)
-    elif k == 1:
-        q = (r01 + r10, 1.0 - r00 + r11 - r22, r12 + r21, r02 - r20)
-    elif k == 2:
-        q = (r02 + r20, r12 + r21, 1.0 - r00 - r11 + r22, r10 - r01)
-    else:
-        q = (r21 - r12, r02 - r20, r10 - r01, 1.0 + tr)
-    n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]) ** 0.5
-    s = -1.0 / n if q[3] < 0.0 else 1.0 / n
-    return q[0] * s, q[1] * s, q[2] * s, q[3] * s
-
-
-# ---- component-major batched kernels --------------------------------------------------------------------
-# Vectors ``(3, B)``, matrices ``(3, 3, B)``, costates / twists ``(6, B)`` (batch axis last).  Used by the
-# planner's Lie group integrators, which advance (starts) x (segments) x 7 trajectories at once: numpy's
-# batched 3x3 matmul costs ~40 ns per product, several times an elementwise update, so these work on
-# components with explicit cross products.  Same closed forms as :func:`exp` and :func:`coadjoint`
-# (without the Newton-Schulz polish; tests/test_planner_integrators.py checks them equal to 1e-14).
-# Below this angle the exponential's coefficients use their series (the closed forms lose nothing that
-# matters above it: (t - sin t)/t^3 loses digits as t -> 0 but multiplies W^2 = O(t^2)).
-_CM_SERIES_THETA = 1e-4
-
-
-def cross_cm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product of component-major vectors ``a, b (3, B) -> (3, B)``."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
-def exp_cm(v: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``exp(hat(v, w)) = [[E, t], [0, 1]]`` component-major: ``v, w (3, B) -> E (3, 3, B), t (3, B)``.
-
-    ``E = cos(th) I + (sin th / th) W + ((1 - cos th) / th^2) w w^T`` (Rodrigues), ``t = V v`` with
-    ``V = I + ((1 - cos th) / th^2) W + ((th - sin th) / th^3) W^2`` (MATH.md), ``th = |w|``.
-    """
-    th2 = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
-    th = np.sqrt(th2)
-    small = th < _CM_SERIES_THETA
-    if small.any():
-        t_ = np.where(small, 1.0, th)
-        s = np.sin(t_)
-        A = np.where(small, 1.0 - th2 / 6.0, s / t_)
-        B = np.where(small, 0.5 - th2 / 24.0, 2.0 * (np.sin(0.5 * t_) / t_) ** 2)
-        C = np.where(small, 1.0 / 6.0 - th2 / 120.0, (t_ - s) / (t_ * t_ * t_))
-    else:
-        s = np.sin(th)
-        A = s / th
-        B = 2.0 * (np.sin(0.5 * th) / th) ** 2
-        C = (th - s) / (th2 * th)
-    wxv = cross_cm(w, v)
-    t = v + B * wxv + C * cross_cm(w, wxv)
-    # E = cos(t) I + A W + B w w^T  (W^2 = w w^T - t^2 I)
-    E = (B * w)[:, None, :] * w[None, :, :]
-    c = 1.0 - B * th2
-    Aw = A * w
-    E[0, 0] += c
-    E[1, 1] += c
-    E[2, 2] += c
-    E[0, 1] -= Aw[2]
-    E[0, 2] += Aw[1]
-    E[1, 0] += Aw[2]
-    E[1, 2] -= Aw[0]
-    E[2, 0] -= Aw[1]
-    E[2, 1] += Aw[0]
-    return E, t
-
-
-def coadjoint_cm(E: np.ndarray, t: np.ndarray, mu: np.ndarray) -> np.ndarray:
-    """``Ad_F^T mu = (E^T mu_v, E^T (mu_w + mu_v x t))`` for ``F = [[E, t], [0, 1]]``, component-major:
-    ``E (3, 3, B), t (3, B), mu (6, B) -> (6, B)`` (the costate update of paper (13))."""
-    X = np.concatenate([mu[:3], mu[3:] + cross_cm(mu[:3], t)]).reshape(2, 3, 1, -1)
-    return (E[None] * X).sum(axis=1).reshape(6, -1)
-
-
-def bracket_cm(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Lie bracket ``[a, b] = ad_a b = (w_a x v_b + v_a x w_b, w_a x w_b)`` of twists ``(6, B)``."""
-    return np.concatenate([cross_cm(a[3:], b[:3]) + cross_cm(a[:3], b[3:]), cross_cm(a[3:], b[3:])])
-
-
-def compose_cm(R: np.ndarray, p: np.ndarray, E: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``[[R, p], [0, 1]] [[E, t], [0, 1]]`` component-major: ``(R E, p + R t)``, ``R, E (3, 3, B)``,
-    ``p, t (3, B)``."""
-    p = p + (R * t[None]).sum(axis=1)
-    R = (R[:, :, None, :] * E[None]).sum(axis=1)
-    return R, p
-
-
-def exp_parts(xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Row-major :func:`exp_cm`: ``xi (B, 6) -> E (B, 3, 3), t (B, 3)`` (``exp(hat(xi))`` unpacked)."""
-    xi = np.asarray(xi, dtype=float).T
-    E, t = exp_cm(xi[:3], xi[3:])
-    return np.moveaxis(E, -1, 0), t.T
-
-
-def coadjoint_parts(E: np.ndarray, t: np.ndarray, mu: np.ndarray) -> np.ndarray:
-    """Row-major :func:`coadjoint_cm`: ``E (B, 3, 3), t (B, 3), mu (B, 6) -> Ad_F^T mu (B, 6)``."""
-    return coadjoint_cm(np.moveaxis(E, 0, -1), t.T, np.asarray(mu, dtype=float).T).T
-
-
-__all__ += ['cross_cm', 'exp_cm', 'coadjoint_cm', 'bracket_cm', 'compose_cm', 'exp_parts', 'coadjoint_parts']
-
-
-# ---- the unbatched fast paths on arrays: many vehicles at once ------------------------------------------
-# The formulas of so3_rotate_single / exp_single / so3_log_single / log_single, operation for operation,
-# on arrays of shape (N,) (one entry per vehicle; appended for the campaigns' vectorised closed loop,
-# helper "campaign"), each branch taken per entry by a mask.  Python's ``x ** 0.5`` is libm's pow, which
-# is not always the correctly rounded sqrt: np.power with an array exponent calls the same pow, so these
-# give the single paths' results bit for bit (tests/test_fleet.py).
-
-def _pow_half(x: np.ndarray) -> np.ndarray:
-    """``x ** 0.5`` per entry as Python computes it for a float (libm ``pow``, not ``sqrt``)."""
-    return np.power(x, np.full(np.shape(x), 0.5))
-
-
-def _coefficients_many(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_coefficients_single` per entry of ``theta`` (N,)."""
-    t2 = theta * theta
-    tiny = t2 < 0.01
-    out5 = (1.0 + t2 * (-1.0 / 6 + t2 * (1.0 / 120 + t2 * (-1.0 / 5040 + t2 / 362880))),
-            0.5 + t2 * (-1.0 / 24 + t2 * (1.0 / 720 + t2 * (-1.0 / 40320 + t2 / 3628800))),
-            1.0 / 6 + t2 * (-1.0 / 120 + t2 * (1.0 / 5040 + t2 * (-1.0 / 362880 + t2 / 39916800))))
-    if tiny.all():
-        return out5
-    series = []
-    for coeffs in (_A_SERIES, _B_SERIES, _C_SERIES):
-        acc = np.full(np.shape(theta), coeffs[-1])
-        for c in coeffs[-2::-1]:
-            acc = acc * t2 + c
-        series.append(acc)
-    with np.errstate(divide='ignore', invalid='ignore'):
-        s, c = np.sin(theta), np.cos(theta)
-        closed = (s / theta, (1.0 - c) / (theta * theta), (theta - s) / (theta * theta * theta))
-    mid = theta < _SERIES_THETA
-    return tuple(np.where(tiny, a, np.where(mid, b, cl)) for a, b, cl in zip(out5, series, closed))
-
-
-def _so3_exp_parts_many(wx, wy, wz):
-    theta = _pow_half(wx * wx + wy * wy + wz * wz)
-    A, B, C = _coefficients_many(theta)
-    xx, yy, zz, xy, xz, yz = wx * wx, wy * wy, wz * wz, wx * wy, wx * wz, wy * wz
-    E = [1.0 - B * (yy + zz), -A * wz + B * xy, A * wy + B * xz,
-         A * wz + B * xy, 1.0 - B * (xx + zz), -A * wx + B * yz,
-         -A * wy + B * xz, A * wx + B * yz, 1.0 - B * (xx + yy)]
-    big = theta >= _SERIES_THETA
-    if big.any():
-        # The single path's Newton-Schulz step, where it takes it; sum() starts from the integer 0.
-        e = [[E[0], E[1], E[2]], [E[3], E[4], E[5]], [E[6], E[7], E[8]]]
-        err = [[(0 + e[0][i] * e[0][j] + e[1][i] * e[1][j] + e[2][i] * e[2][j]) - (1.0 if i == j else 0.0)
-                for j in range(3)] for i in range(3)]
-        P = [e[i][j] - 0.5 * (0 + e[i][0] * err[0][j] + e[i][1] * err[1][j] + e[i][2] * err[2][j])
-             for i in range(3) for j in range(3)]
-        E = [np.where(big, p, x) for p, x in zip(P, E)]
-    return E, B, C, (xx, yy, zz, xy, xz, yz)
-
-
-def exp_many(xi) -> np.ndarray:
-    """:func:`exp_single` for N twists: ``xi`` (6, N) (or six (N,) arrays) -> poses (N, 4, 4)."""
-    vx, vy, vz, wx, wy, wz = xi
-    E, B, C, (xx, yy, zz, xy, xz, yz) = _so3_exp_parts_many(wx, wy, wz)
-    tx = (1.0 - C * (yy + zz)) * vx + (-B * wz + C * xy) * vy + (B * wy + C * xz) * vz
-    ty = (B * wz + C * xy) * vx + (1.0 - C * (xx + zz)) * vy + (-B * wx + C * yz) * vz
-    tz = (-B * wy + C * xz) * vx + (B * wx + C * yz) * vy + (1.0 - C * (xx + yy)) * vz
-    out = np.zeros((np.shape(vx)[0], 4, 4))
-    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2], out[:, 0, 3] = E[0], E[1], E[2], tx
-    out[:, 1, 0], out[:, 1, 1], out[:, 1, 2], out[:, 1, 3] = E[3], E[4], E[5], ty
-    out[:, 2, 0], out[:, 2, 1], out[:, 2, 2], out[:, 2, 3] = E[6], E[7], E[8], tz
-    out[:, 3, 3] = 1.0
-    return out
-
-
-def so3_rotate_many(w, a):
-    """:func:`so3_rotate_single` for N rotation vectors ``w`` and vectors ``a`` (three (N,) arrays each)."""
-    wx, wy, wz = w
-    ax, ay, az = a
-    A, B, _ = _coefficients_many(_pow_half(wx * wx + wy * wy + wz * wz))
-    cx, cy, cz = wy * az - wz * ay, wz * ax - wx * az, wx * ay - wy * ax
-    dx, dy, dz = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx
-    return ax + A * cx + B * dx, ay + A * cy + B * dy, az + A * cz + B * dz
-
-
-def so3_log_many(R):
-    """:func:`so3_log_single` for N rotations: ``R`` a 3x3 nested sequence of (N,) arrays -> three (N,) arrays."""
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
-    sx, sy, sz = 0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)
-    sin_t = _pow_half(sx * sx + sy * sy + sz * sz)
-    cos_t = 0.5 * (r00 + r11 + r22 - 1.0)
-    theta = np.arctan2(sin_t, cos_t)
-    with np.errstate(divide='ignore', invalid='ignore'):
-        ratio = np.where(theta < 1e-4, 1.0 + theta * theta / 6.0, theta / sin_t)
-    wx, wy, wz = ratio * sx, ratio * sy, ratio * sz
-    far = theta > _LOG_PI_BRANCH
-    if not far.any():
-        return wx, wy, wz
-    S = ((r00 - cos_t, 0.5 * (r01 + r10), 0.5 * (r02 + r20)),
-         (0.5 * (r01 + r10), r11 - cos_t, 0.5 * (r12 + r21)),
-         (0.5 * (r02 + r20), 0.5 * (r12 + r21), r22 - cos_t))
-    # k = the first index of the largest diagonal entry (max over range(3) keeps the first).
-    d0, d1, d2 = S[0][0], S[1][1], S[2][2]
-    k0 = (d0 >= d1) & (d0 >= d2)
-    k1 = ~k0 & (d1 >= d2)
-    col = [np.where(k0, S[i][0], np.where(k1, S[i][1], S[i][2])) for i in range(3)]
-    skk = np.where(k0, d0, np.where(k1, d1, d2))
-    denom = _pow_half(np.maximum(skk * (1.0 - cos_t), 1e-300))
-    ax, ay, az = col[0] / denom, col[1] / denom, col[2] / denom
-    sign = np.where(ax * sx + ay * sy + az * sz < 0.0, -1.0, 1.0)
-    return (np.where(far, sign * theta * ax, wx), np.where(far, sign * theta * ay, wy),
-            np.where(far, sign * theta * az, wz))
-
-
-def log_many(T):
-    """:func:`log_single` for N poses: ``T`` a 3x4 nested sequence of (N,) arrays (the top rows) -> six (N,) arrays."""
-    wx, wy, wz = so3_log_many([row[:3] for row in T])
-    t2 = wx * wx + wy * wy + wz * wz
-    theta = _pow_half(t2)
-    D = np.full(np.shape(t2), _D_SERIES[-1])
-    for c in _D_SERIES[-2::-1]:
-        D = D * t2 + c
-    big = theta >= _SERIES_THETA
-    if big.any():
-        with np.errstate(divide='ignore', invalid='ignore'):
-            Dc = (1.0 - 0.5 * theta * np.sin(theta) / (1.0 - np.cos(theta))) / t2
-        D = np.where(big, Dc, D)
-    px, py, pz = T[0][3], T[1][3], T[2][3]
-    cx, cy, cz = wy * pz - wz * py, wz * px - wx * pz, wx * py - wy * px
-    dx, dy, dz = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx
-    return (px - 0.5 * cx + D * dx, py - 0.5 * cy + D * dy, pz - 0.5 * cz + D * dz, wx, wy, wz)
-
-
-__all__ += ['exp_many', 'so3_rotate_many', 'so3_log_many', 'log_many']

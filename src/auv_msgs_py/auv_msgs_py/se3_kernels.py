@@ -1,13 +1,13 @@
-"""numba forms of ``se3``'s single-twist fast paths, for compiled loops along a run axis.
+"""numba forms of ``se3_single``'s single-twist fast paths, for compiled loops along a run axis.
 
 :func:`coefficients`, :func:`so3_rotate`, :func:`exp_into` and :func:`log` are
-``se3._coefficients_single`` (compiled as it stands), ``so3_rotate_single``, ``exp_single`` and ``log_single``: the same
-operations in the same order on float64 scalars (numba compiles the same expressions; no fast-math,
-so no reassociation and no fused multiply-add), so the same bits (``tests/test_fleet.py``).  Two
-details keep them so: Python's ``x ** 0.5`` is libm's ``pow``, which is not always the correctly
-rounded ``sqrt``, and LLVM turns ``pow(x, 0.5)`` with a constant exponent into ``sqrt``; so the
-exponent comes in as an argument (``half``, 0.5 at run time) and the compiler cannot see it.
-``sin``, ``cos`` and ``atan2`` are libm's in both (numpy's float64 loops give libm's results here).
+``se3_single.coefficients_single`` (compiled as it stands), ``so3_rotate_single``, ``exp_single`` and
+``log_single``: the same operations in the same order on float64 scalars (numba compiles the same expressions;
+no fast-math, so no reassociation and no fused multiply-add), so the same bits (``tests/test_fleet.py``).  Two
+details keep them so: Python's ``x ** 0.5`` is libm's ``pow``, which is not always the correctly rounded
+``sqrt``, and LLVM turns ``pow(x, 0.5)`` with a constant exponent into ``sqrt``; so the exponent comes in as
+an argument (``half``, 0.5 at run time) and the compiler cannot see it.  ``sin``, ``cos`` and ``atan2`` are
+libm's in both (numpy's float64 loops give libm's results here).
 
 Used by ``auv_sim.fleet`` and ``auv_controller.fleet`` (the campaigns' vectorised closed loop).
 The pose update ``g @ E`` of 4x4 matrices is numpy's matmul, i.e. BLAS: :func:`matmul4_into` is the
@@ -25,7 +25,8 @@ from __future__ import annotations
 import math
 import os
 
-from .se3 import _D_SERIES, _LOG_PI_BRANCH, _SERIES_THETA, _coefficients_single
+from .se3_series import D_SERIES, LOG_PI_BRANCH, SERIES_THETA
+from .se3_single import coefficients_single
 
 __all__ = ['AVAILABLE', 'jit', 'coefficients', 'so3_rotate', 'exp_into', 'so3_log', 'log', 'matmul4_into',
            'matmul_matches_numpy']
@@ -49,13 +50,13 @@ def jit(f):
     return numba.njit(cache=True, nogil=True, error_model='numpy')(f)
 
 
-coefficients = jit(_coefficients_single)       # se3's own function compiled: A, B, C of theta
-_D7, _D6, _D5, _D4, _D3, _D2, _D1, _D0 = _D_SERIES[::-1]
+coefficients = jit(coefficients_single)       # se3_single's own function compiled: A, B, C of theta
+_D7, _D6, _D5, _D4, _D3, _D2, _D1, _D0 = D_SERIES[::-1]
 
 
 @jit
 def so3_rotate(wx, wy, wz, ax, ay, az, half):
-    """``se3.so3_rotate_single``: ``so3_exp(w) @ a`` (``half`` = 0.5, module docstring)."""
+    """``se3_single.so3_rotate_single``: ``so3_exp(w) @ a`` (``half`` = 0.5, module docstring)."""
     A, B, _ = coefficients((wx * wx + wy * wy + wz * wz) ** half)
     cx, cy, cz = wy * az - wz * ay, wz * ax - wx * az, wx * ay - wy * ax
     dx, dy, dz = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx
@@ -64,14 +65,14 @@ def so3_rotate(wx, wy, wz, ax, ay, az, half):
 
 @jit
 def exp_into(vx, vy, vz, wx, wy, wz, half, out, j):
-    """``se3.exp_single((v, w))`` written into ``out[j]`` (a (N, 4, 4) array)."""
+    """``se3_single.exp_single((v, w))`` written into ``out[j]`` (a (N, 4, 4) array)."""
     theta = (wx * wx + wy * wy + wz * wz) ** half
     A, B, C = coefficients(theta)
     xx, yy, zz, xy, xz, yz = wx * wx, wy * wy, wz * wz, wx * wy, wx * wz, wy * wz
     e00, e01, e02 = 1.0 - B * (yy + zz), -A * wz + B * xy, A * wy + B * xz
     e10, e11, e12 = A * wz + B * xy, 1.0 - B * (xx + zz), -A * wx + B * yz
     e20, e21, e22 = -A * wy + B * xz, A * wx + B * yz, 1.0 - B * (xx + yy)
-    if theta >= _SERIES_THETA:
+    if theta >= SERIES_THETA:
         # the single path's Newton-Schulz step: err = E^T E - I, E <- E - E err / 2 (sum() from the integer 0)
         r00 = (0.0 + e00 * e00 + e10 * e10 + e20 * e20) - 1.0
         r01 = (0.0 + e00 * e01 + e10 * e11 + e20 * e21) - 0.0
@@ -103,12 +104,12 @@ def exp_into(vx, vy, vz, wx, wy, wz, half, out, j):
 
 @jit
 def so3_log(r00, r01, r02, r10, r11, r12, r20, r21, r22, half):
-    """``se3.so3_log_single`` -> ``(wx, wy, wz)``, ``|w| <= pi``."""
+    """``se3_single.so3_log_single`` -> ``(wx, wy, wz)``, ``|w| <= pi``."""
     sx, sy, sz = 0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)
     sin_t = (sx * sx + sy * sy + sz * sz) ** half
     cos_t = 0.5 * (r00 + r11 + r22 - 1.0)
     theta = math.atan2(sin_t, cos_t)
-    if theta <= _LOG_PI_BRANCH:
+    if theta <= LOG_PI_BRANCH:
         ratio = 1.0 + theta * theta / 6.0 if theta < 1e-4 else theta / sin_t
         return ratio * sx, ratio * sy, ratio * sz
     s00, s01, s02 = r00 - cos_t, 0.5 * (r01 + r10), 0.5 * (r02 + r20)
@@ -128,11 +129,11 @@ def so3_log(r00, r01, r02, r10, r11, r12, r20, r21, r22, half):
 
 @jit
 def log(r00, r01, r02, px, r10, r11, r12, py, r20, r21, r22, pz, half):
-    """``se3.log_single`` of the pose with top rows ``(r00 r01 r02 px) (r10 ..) (r20 ..)`` -> ``(v, w)``."""
+    """``se3_single.log_single`` of the pose with top rows ``(r00 r01 r02 px) (r10 ..) (r20 ..)`` -> ``(v, w)``."""
     wx, wy, wz = so3_log(r00, r01, r02, r10, r11, r12, r20, r21, r22, half)
     t2 = wx * wx + wy * wy + wz * wz
     theta = t2 ** half
-    if theta < _SERIES_THETA:
+    if theta < SERIES_THETA:
         D = (((((((_D7 * t2 + _D6) * t2 + _D5) * t2 + _D4) * t2 + _D3) * t2 + _D2) * t2 + _D1) * t2 + _D0)
     else:
         D = (1.0 - 0.5 * theta * math.sin(theta) / (1.0 - math.cos(theta))) / t2

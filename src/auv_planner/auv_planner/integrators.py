@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from auv_msgs_py import se3
+from auv_msgs_py import se3, se3_cm
 from auv_msgs_py.inputs import excerpt
 
 from .extremals import hamiltonian, running_cost, spatial_momentum
@@ -69,12 +69,12 @@ def check_integrator(name: str, steps) -> tuple[str, int]:
 
 # ---- kernels: auv_msgs_py.se3's component-major ones (vectors (3, B), matrices (3, 3, B), costates (6, B))
 
-_exp_cm = se3.exp_cm
-_coad_cm = se3.coadjoint_cm
-_bracket_cm = se3.bracket_cm
-_advance = se3.compose_cm          # g <- g F: p += R t, R <- R E
-_exp_parts = se3.exp_parts
-_coadjoint = se3.coadjoint_parts
+_exp_cm = se3_cm.exp_cm
+_coad_cm = se3_cm.coadjoint_cm
+_bracket_cm = se3_cm.bracket_cm
+_advance = se3_cm.compose_cm          # g <- g F: p += R t, R <- R E
+_exp_parts = se3_cm.exp_parts
+_coadjoint = se3_cm.coadjoint_parts
 
 
 def _dexpinv_neg(u, f):

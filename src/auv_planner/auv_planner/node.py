@@ -54,7 +54,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from auv_msgs_py import conversions, frames, se3, topics
+from auv_msgs_py import conversions, frames, se3, se3_single, topics
 from auv_msgs_py.diagnostics import ERROR, OK, WARN, DropCounter, make_array, make_status
 from auv_msgs_py.inputs import excerpt
 from auv_msgs_py.markers import mission_markers
@@ -570,7 +570,7 @@ class PlannerNode(ConfiguredNode):
         g, V, V_dot = self.sampled.sample_ns(now_ns - self.plan_stamp_ns)
         stamp = conversions.time_from_ns(now_ns)
         pose = topics.POSE_REF.type(header=conversions.header_msg(stamp, self.world_frame))
-        pose.pose = conversions.pose_msg_from_pq(g[:3, 3], se3.rotmat_to_quat_single(g))   # per-tick fast path
+        pose.pose = conversions.pose_msg_from_pq(g[:3, 3], se3_single.rotmat_to_quat_single(g))   # per-tick fast path
         self.pub_pose.publish(pose)
         self.pub_twist.publish(conversions.twist_stamped(V, stamp, self.body_frame))
         self.pub_accel.publish(conversions.accel_stamped(V_dot, stamp, self.body_frame))

@@ -4,7 +4,7 @@ For campaigns on one machine (``auv_bringup.fleet``): ``N`` independent runs ste
 entry of an ``(N,)`` array one vehicle.  This is a second implementation of the scalar inner loop,
 not new maths: :class:`ModelStack` evaluates ``Remus100``'s own functions (``_N0_prestero``, the fused
 ``nu'`` closure of ``_make_nu_dot_fast``) on arrays of coefficients; :class:`PlantStack` is
-``Plant._advance_fast`` (RKMK4) operation for operation, with ``auv_msgs_py.se3``'s ``*_many`` forms of
+``Plant._advance_fast`` (RKMK4) operation for operation, with ``auv_msgs_py.se3_many``'s ``*_many`` forms of
 the single-twist kernels; :class:`DisturbanceStack` is ``Disturbances.force_tuple`` per entry (the same
 counter-based random blocks).  Each run's result is therefore the scalar plant's, bit for bit
 (``tests/test_fleet.py``).
@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from auv_msgs_py import se3, se3_kernels
+from auv_msgs_py import se3_kernels, se3_many
 from auv_msgs_py.inputs import excerpt
 
 from .disturbances import _BLOCK, _STREAM_RANDOM, Disturbances, _block_uniform
@@ -287,10 +287,10 @@ class PlantStack:
         """``Plant._advance_fast`` on arrays: the same RKMK4 stages, operations and order."""
         h, h2, h6 = self._h            # the scalar's dt, 0.5 dt, dt / 6.0 as arrays (the same values)
         g = self.g
-        theta, nu = _rkmk4_increment(self.model.nu_dot, se3.so3_rotate_many, self.nu,
+        theta, nu = _rkmk4_increment(self.model.nu_dot, se3_many.so3_rotate_many, self.nu,
                                      (g[:, 2, 0], g[:, 2, 1], g[:, 2, 2]), f, h, h2, h6, self._two)
         self.nu = list(nu)
-        self.g = np.matmul(g, se3.exp_many(theta))
+        self.g = np.matmul(g, se3_many.exp_many(theta))
         self.steps += 1
 
 

@@ -51,7 +51,7 @@ from collections import deque
 import numpy as np
 from rclpy.clock import Clock, ClockType
 
-from auv_msgs_py import conversions, se3, topics
+from auv_msgs_py import conversions, se3, se3_single, topics
 from auv_msgs_py.diagnostics import ERROR, OK, WARN, DropCounter, make_array, make_status
 from auv_msgs_py.inputs import excerpt
 from auv_msgs_py.nodes import HistoryNode, run_node
@@ -336,7 +336,7 @@ class SimNode(HistoryNode):
         g = self.plant.g
         msg = topics.ODOM.type(header=conversions.header_msg(stamp, self.world_frame),
                                child_frame_id=self.body_frame)
-        msg.pose.pose = conversions.pose_msg_from_pq(g[:3, 3], se3.rotmat_to_quat_single(g), 'pose.pose')
+        msg.pose.pose = conversions.pose_msg_from_pq(g[:3, 3], se3_single.rotmat_to_quat_single(g), 'pose.pose')
         msg.twist.twist = conversions.twist_msg(self.plant.nu)
         return msg
 

@@ -25,7 +25,7 @@ from operator import add as _add
 
 import numpy as np
 
-from auv_msgs_py import se3
+from auv_msgs_py import se3, se3_single
 
 from .actuators import ActuatorLimits, SaturationMonitor
 from .disturbances import Disturbances
@@ -243,7 +243,7 @@ class Plant:
             c = [R[0][j] * v_c_ned[0] + R[1][j] * v_c_ned[1] + R[2][j] * v_c_ned[2] for j in range(3)]
         nu0 = self._nu
 
-        rotate = se3.so3_rotate_single
+        rotate = se3_single.so3_rotate_single
 
         def stage(theta, nu):
             # The attitude R_n exp(theta_w) enters only through k = R^T e3 = exp(-theta_w) k_n
@@ -271,7 +271,7 @@ class Plant:
         h6 = h / 6.0
         theta = [h6 * (k1 + 2.0 * (k2 + k3) + k4) for k1, k2, k3, k4 in zip(K1, K2, K3, K4)]
         self._nu = [x + h6 * (b1 + 2.0 * (b2 + b3) + b4) for x, b1, b2, b3, b4 in zip(nu0, a1, a2, a3, a4)]
-        self.g = g @ se3.exp_single(theta)
+        self.g = g @ se3_single.exp_single(theta)
         self.steps += 1
 
     def _advance_fast(self, acc, f) -> None:
@@ -280,10 +280,10 @@ class Plant:
         ``acc`` is the model's fused ``nu'`` (``Remus100._nu_dot_fast``)."""
         h = self.dt
         g = self.g
-        theta, nu = _rkmk4_increment(acc, se3.so3_rotate_single, self._nu, g[2, :3].tolist(), f,
+        theta, nu = _rkmk4_increment(acc, se3_single.so3_rotate_single, self._nu, g[2, :3].tolist(), f,
                                      h, 0.5 * h, h / 6.0, 2.0)
         self._nu = list(nu)
-        self.g = g @ se3.exp_single(theta)
+        self.g = g @ se3_single.exp_single(theta)
         self.steps += 1
 
     # -- convenience -----------------------------------------------------------------------------------
