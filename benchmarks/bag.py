@@ -3,7 +3,7 @@
 Prints one JSON object.  For each storage (mcap, sqlite3), medians over ``--repeats`` rounds
 (each round runs every variant once, round-robin, so machine load hits all of them alike) of:
 
-* ``record``: :class:`auv_msgs_py.bag.BagRecorder` writing rclpy ``Odometry`` messages
+* ``record``: :class:`auv_msgs_py.bag_write.BagRecorder` writing rclpy ``Odometry`` messages
   (rclpy serialisation included, periodic flushes at the default 1 s) and writing the CDR bytes
   a ``raw=True`` subscription delivers; baseline: rosbags' plain ``Writer`` with the same bytes.
 * ``read``: :func:`auv_msgs_py.bag.read_bag` (decoded rclpy messages) and ``read_bag_raw``
@@ -73,7 +73,9 @@ def bench_storage(storage, msgs, raw, nbytes, fresh, repeats):
     from rosbags.typesys import Stores, get_typestore
 
     from auv_msgs_py import topics
-    from auv_msgs_py.bag import _CACHE, BagRecorder, _msgdef, qos_to_rosbags, read_bag, read_bag_raw, type_hash
+    from auv_msgs_py.bag import _CACHE, read_bag, read_bag_raw
+    from auv_msgs_py.bag_types import message_definition, qos_to_rosbags, type_hash
+    from auv_msgs_py.bag_write import BagRecorder
 
     typestore = get_typestore(Stores.ROS2_JAZZY)
     n = len(msgs)
@@ -94,7 +96,7 @@ def bench_storage(storage, msgs, raw, nbytes, fresh, repeats):
 
     def rosbags_write():
         with Writer(fresh(), version=9, storage_plugin=plugin) as w:
-            conn = w.add_connection(topic, msgtype, msgdef=_msgdef(msgtype), rihs01=type_hash(msgtype),
+            conn = w.add_connection(topic, msgtype, msgdef=message_definition(msgtype), rihs01=type_hash(msgtype),
                                     offered_qos_profiles=[qos_to_rosbags(topics.ODOM.qos)])
             for t, d in raw:
                 w.write(conn, t, d)

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 from test_bag_io import WRENCH, _abandon, mission_stream, qos_for, wrench, write_stream
 
-from auv_msgs_py.bag import BagRecorder, bag_info, read_bag
+from auv_msgs_py.bag import bag_info, read_bag
+from auv_msgs_py.bag_write import BagRecorder
 
 CLI = [sys.executable, '-m', 'auv_bringup.bag_cli']
 # Play tests publish on topics of their own: another test's node still alive in this process's
@@ -117,7 +118,7 @@ class _Listener:
         from rclpy.qos import QoSProfile
         from rosgraph_msgs.msg import Clock
 
-        from auv_msgs_py.bag import message_class
+        from auv_msgs_py.bag_types import message_class
 
         self.context = rclpy.Context()
         rclpy.init(context=self.context)

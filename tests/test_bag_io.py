@@ -19,8 +19,10 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from auv_msgs_py import bag
-from auv_msgs_py.bag import BagError, BagRecorder, bag_info, read_bag, recover_bag
+from auv_msgs_py import bag, bag_types
+from auv_msgs_py.bag import bag_info, read_bag, recover_bag
+from auv_msgs_py.bag_types import BagError
+from auv_msgs_py.bag_write import BagRecorder
 
 ODOM = ('/odom', 'nav_msgs/msg/Odometry')
 WRENCH = ('/controller/wrench', 'geometry_msgs/msg/WrenchStamped')
@@ -204,8 +206,8 @@ def test_metadata_is_rosbag2_v9_with_contract_qos_and_hashes(tmp_path, stream, s
         assert tm['serialization_format'] == 'cdr'
         # The hash the installed interface package advertises (share/<pkg>/msg/<Name>.json),
         # which equals rosbags' own computation for these types.
-        assert tm['type_description_hash'] == bag._wheel_type_hash(tm['type'])
-        assert tm['type_description_hash'] == bag._typestore().hash_rihs01(tm['type'])
+        assert tm['type_description_hash'] == bag_types._wheel_type_hash(tm['type'])
+        assert tm['type_description_hash'] == bag_types._typestore().hash_rihs01(tm['type'])
         assert tm['type_description_hash'].startswith('RIHS01_')
     odom_qos = topics['/odom']['topic_metadata']['offered_qos_profiles'][0]
     assert odom_qos['reliability'] == 'reliable' and odom_qos['depth'] == 10
@@ -472,7 +474,7 @@ def test_split_and_compressed_bags_as_ros2_bag_writes_them(tmp_path):
     w = Writer(tmp_path / 'z', version=9, storage_plugin=StoragePlugin.MCAP)
     w.set_compression(CompressionMode.FILE, CompressionFormat.ZSTD)
     w.open()
-    conn = w.add_connection(WRENCH[0], WRENCH[1], typestore=bag._typestore())
+    conn = w.add_connection(WRENCH[0], WRENCH[1], typestore=bag_types._typestore())
     for i, m in enumerate(msgs):
         w.write(conn, i, serialize_message(m))
     w.close()

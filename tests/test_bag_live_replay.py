@@ -65,7 +65,7 @@ def test_lockstep_play_without_a_controller_is_one_line(tmp_path):
     from test_bag_cli import _one_line_error, run_cli
 
     from auv_msgs_py import topics
-    from auv_msgs_py.bag import BagRecorder
+    from auv_msgs_py.bag_write import BagRecorder
     bag = tmp_path / 'b'
     rec = BagRecorder(bag, 'mcap')
     rec.add_topic('/odom', topics.ODOM.type, topics.ODOM.qos)

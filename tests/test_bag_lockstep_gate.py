@@ -22,8 +22,9 @@ from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 
 from auv_msgs_py import conversions, topics
-from auv_msgs_py.bag import BagError, BagRecorder
 from auv_msgs_py.bag_cli import play_bag
+from auv_msgs_py.bag_types import BagError
+from auv_msgs_py.bag_write import BagRecorder
 
 BODY, WORLD = 'base_link_frd', 'map_ned'
 STAMPS = [10**9 + k * 50_000_000 for k in range(6)]

@@ -106,7 +106,7 @@ def _start_mission(out):
 def _wait_for_bag_seconds(bag, seconds, timeout=60.0):
     import time
 
-    from auv_msgs_py.bag import BagError
+    from auv_msgs_py.bag_types import BagError
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         try:
@@ -129,7 +129,7 @@ def test_sigkilled_mission_bag_reads_up_to_its_last_flush(tmp_path):
     import signal
 
     from auv_bringup.bag_cli import replay_controller
-    from auv_msgs_py.bag import BagError
+    from auv_msgs_py.bag_types import BagError
 
     out = tmp_path / 'm'
     proc = _start_mission(out)

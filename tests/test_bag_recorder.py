@@ -15,7 +15,8 @@ import yaml
 from test_bag_io import odometry, wrench
 
 from auv_msgs_py import topics
-from auv_msgs_py.bag import BagError, bag_info, read_bag
+from auv_msgs_py.bag import bag_info, read_bag
+from auv_msgs_py.bag_types import BagError
 from auv_msgs_py.recorder import attach_recorder, contract_topics
 
 # Own namespace (and /clock) for this module: another test's node still alive in this process's

@@ -20,7 +20,8 @@ import yaml
 from fault_helpers import PY, one_line, run
 from test_bag_io import WRENCH, wrench
 
-from auv_msgs_py.bag import BagRecorder, bag_info, read_bag, read_bag_raw
+from auv_msgs_py.bag import bag_info, read_bag, read_bag_raw
+from auv_msgs_py.bag_write import BagRecorder
 
 N, PER_CHUNK = 2000, 100          # 20 chunks
 

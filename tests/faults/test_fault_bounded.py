@@ -208,7 +208,7 @@ def test_an_empty_output_path_is_bad_input_for_every_command(tmp_path):
 def test_a_bad_clock_topic_is_one_line(tmp_path, topic, needle):
     from test_bag_io import WRENCH, wrench
 
-    from auv_msgs_py.bag import BagRecorder
+    from auv_msgs_py.bag_write import BagRecorder
     with BagRecorder(tmp_path / 'b') as rec:
         rec.add_topic(*WRENCH)
         rec.write(WRENCH[0], wrench(1_000_000_000, [1, 0, 0, 0, 0, 0]), 1_000_000_000)

@@ -138,7 +138,7 @@ def test_sighup_of_the_mission_is_taken_as_sigterm(tmp_path, processes):
 def test_bag_play_stops_at_once_on_sigterm(tmp_path, flags):
     from test_bag_io import WRENCH, wrench
 
-    from auv_msgs_py.bag import BagRecorder
+    from auv_msgs_py.bag_write import BagRecorder
     with BagRecorder(tmp_path / 'b') as rec:
         rec.add_topic(*WRENCH)
         for i in range(3):

@@ -25,7 +25,8 @@ import sys
 from pathlib import Path
 
 from auv_msgs_py import bag_cli as generic
-from auv_msgs_py.bag import BagError, BagInfo, bag_info, node_parameters_file, topic_in_bag
+from auv_msgs_py.bag import bag_info, node_parameters_file, topic_in_bag
+from auv_msgs_py.bag_types import BagError, BagInfo
 from auv_msgs_py.cli_support import cli_main, output_path
 
 __all__ = ['main', 'add_commands', 'replay_controller', 'bag_series', 'plot_bag', 'controller_parameters']

@@ -32,8 +32,9 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from auv_msgs_py.bag import BagError, BagInfo, bag_info, message_class, qos_from_rosbags, read_bag_raw, recover_bag
+from auv_msgs_py.bag import bag_info, read_bag_raw, recover_bag
 from auv_msgs_py.bag import select_topics as _select
+from auv_msgs_py.bag_types import BagError, BagInfo, message_class, qos_from_rosbags
 from auv_msgs_py.cli_support import ArgumentParser, StopSignals, cli_main, output_path
 from auv_msgs_py.inputs import excerpt
 

@@ -2,7 +2,7 @@
 
 * :class:`BagSubscriber` subscribes (``raw=True``: the CDR bytes as published, no decode and
   re-encode) to a list of topics on an existing node and writes every message into a
-  :class:`auv_msgs_py.bag.BagRecorder` with the node's clock at reception (the sim time when the
+  :class:`auv_msgs_py.bag_write.BagRecorder` with the node's clock at reception (the sim time when the
   node has ``use_sim_time``; messages that arrive while that clock still reads 0 are written
   at its first non-zero time).  Contract topics (``auv_msgs_py.topics``) are subscribed with the
   contract's type and QoS and their offered QoS goes into the bag;
@@ -40,7 +40,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile
 
 from auv_msgs_py import topics as contract
-from auv_msgs_py.bag import STORAGES, BagError, BagRecorder, message_class, normalize_type
+from auv_msgs_py.bag_types import STORAGES, BagError, message_class, normalize_type
+from auv_msgs_py.bag_write import BagRecorder
 from auv_msgs_py.inputs import excerpt
 from auv_msgs_py.params import ParameterError, ParamSpec, declare_parameters, load_defaults
 from auv_msgs_py.paths import config_file
