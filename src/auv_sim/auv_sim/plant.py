@@ -25,7 +25,7 @@ from operator import add as _add
 
 import numpy as np
 
-from auv_msgs_py import se3, se3_kernels
+from auv_msgs_py import se3, se3_kernels, se3_single
 
 from . import run_kernels
 from .actuators import ActuatorLimits, SaturationMonitor
@@ -247,7 +247,7 @@ class Plant:
             c = [R[0][j] * v_c_ned[0] + R[1][j] * v_c_ned[1] + R[2][j] * v_c_ned[2] for j in range(3)]
         nu0 = self._nu
 
-        rotate = se3.so3_rotate_single
+        rotate = se3_single.so3_rotate_single
 
         def stage(theta, nu):
             # The attitude R_n exp(theta_w) enters only through k = R^T e3 = exp(-theta_w) k_n
@@ -275,7 +275,7 @@ class Plant:
         h6 = h / 6.0
         theta = [h6 * (k1 + 2.0 * (k2 + k3) + k4) for k1, k2, k3, k4 in zip(K1, K2, K3, K4)]
         self._nu = [x + h6 * (b1 + 2.0 * (b2 + b3) + b4) for x, b1, b2, b3, b4 in zip(nu0, a1, a2, a3, a4)]
-        self.g = g @ se3.exp_single(theta)
+        self.g = g @ se3_single.exp_single(theta)
         self.steps += 1
 
     def _advance_fast(self, acc, f) -> None:
@@ -299,10 +299,10 @@ class Plant:
             self._nu = nu[0].tolist()
             self.g = g_new[0]
         else:
-            theta, nu = rkmk4_increment(acc, se3.so3_rotate_single, self._nu, g[2, :3].tolist(), f,
+            theta, nu = rkmk4_increment(acc, se3_single.so3_rotate_single, self._nu, g[2, :3].tolist(), f,
                                         h, 0.5 * h, h / 6.0, 2.0)
             self._nu = list(nu)
-            self.g = g @ se3.exp_single(theta)
+            self.g = g @ se3_single.exp_single(theta)
         self.steps += 1
 
     # -- convenience -----------------------------------------------------------------------------------
