@@ -5,6 +5,10 @@ Prints one JSON object (medians over repeats, all measured side by side in this 
 
     .venv/bin/python benchmarks/sim.py [--repeats 5] [--accuracy]
 
+``plant_paths``: the same run with the plant's RKMK4 step compiled (``run_kernels.advance_runs`` on a fleet of
+one, the default with numba) and as the pure-Python stages (``rkmk.rkmk4_increment``), alternated, with the
+microseconds per ``Plant.step`` of each, their ratio and whether the two end in the same bits.
+
 The plain solve_ivp run (default tolerances) ends ~0.2 m from the plant after 100 s; that is
 solve_ivp's error: ``--accuracy`` compares the plant with a tight reference (measured 1.5e-6 m).
 """
@@ -22,6 +26,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from auv_msgs_py import se3
+from auv_sim import run_kernels
 from auv_sim.actuators import ActuatorLimits
 from auv_sim.disturbances import DisturbanceConfig, Disturbances
 from auv_sim.plant import Plant
@@ -78,6 +83,32 @@ def bench_plant(model, repeats):
     wall, cpu = _median_time(run, repeats)
     return {'steps': steps, 'wall_s': wall, 'cpu_s': cpu, 'realtime_factor': T_RUN / wall,
             'realtime_factor_cpu': T_RUN / cpu, 'model_evals_per_s': 4 * steps / wall}, final
+
+
+def bench_plant_paths(model, repeats):
+    """The compiled step against the pure-Python one, alternated in this process (the same run)."""
+    limits = ActuatorLimits.for_mode('underactuated', model.params)
+    steps = int(round(T_RUN / DT))
+    walls = {'compiled': [], 'python': []}
+    final = {}
+    saved = run_kernels.AVAILABLE
+    try:
+        for _ in range(repeats):
+            for path in ('compiled', 'python'):
+                run_kernels.AVAILABLE = saved and path == 'compiled'
+                plant = Plant(model, limits, Disturbances(DisturbanceConfig.preset('paper'), seed=0, dt=DT), dt=DT)
+                w0 = time.perf_counter()
+                for _ in range(steps):
+                    plant.step(TAU)
+                walls[path].append(time.perf_counter() - w0)
+                final[path] = (plant.g.copy(), plant.nu)
+    finally:
+        run_kernels.AVAILABLE = saved
+    us = {k: statistics.median(v) / steps * 1e6 for k, v in walls.items()}
+    return {'numba': bool(saved), 'step_us_compiled': us['compiled'], 'step_us_python': us['python'],
+            'ratio_python_to_compiled': us['python'] / us['compiled'],
+            'same_bits': bool(np.array_equal(final['compiled'][0], final['python'][0])
+                              and np.array_equal(final['compiled'][1], final['python'][1]))}
 
 
 def bench_solve_ivp(model, repeats):
@@ -152,6 +183,7 @@ def main():
     model = Remus100()
     model_res = bench_model(model, args.repeats)
     plant_res, final = bench_plant(model, args.repeats)
+    paths_res = bench_plant_paths(model, args.repeats)
     ivp_res, y_ivp = bench_solve_ivp(model, max(1, args.repeats // 2))
     R_ivp = se3.quat_to_rotmat(y_ivp[3:7] / np.linalg.norm(y_ivp[3:7]))
     agreement = {'position_m': float(np.max(np.abs(final['g'][:3, 3] - y_ivp[:3]))),
@@ -160,7 +192,7 @@ def main():
     out = {'benchmark': 'auv_sim', 'python': platform.python_version(), 'machine': platform.machine(),
            'run': {'duration_s': T_RUN, 'dt_s': DT, 'disturbance': 'paper', 'actuation': 'underactuated',
                    'tau': TAU},
-           'model': model_res, 'plant_rkmk4': plant_res, 'solve_ivp': ivp_res,
+           'model': model_res, 'plant_rkmk4': plant_res, 'plant_paths': paths_res, 'solve_ivp': ivp_res,
            'speedup_plant_vs_solve_ivp': ivp_res['wall_s'] / plant_res['wall_s'],
            'target_realtime_factor': 200.0,
            # Wall time suffers when other processes share the 2 cores; CPU time is the plant's own cost.
