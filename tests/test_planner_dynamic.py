@@ -15,6 +15,9 @@ import pytest
 
 from auv_msgs_py import se3
 from auv_planner import dynamic
+from auv_planner.collocation import ACTUATED, cached_nlp, guess_vector, mesh_intervals
+from auv_planner.dynamic_guesses import forward_sampler, rollout
+from auv_planner.dynamic_trajectory import DynamicTrajectory, feasibility_residual
 from auv_planner.planner import PlanInputError, PlanRefused, default_limits, default_model, plan
 from auv_sim.plant import Plant
 
@@ -98,9 +101,9 @@ def test_the_feasibility_residual_measures_the_unactuated_force():
     pts = tr._pts.copy()
     # a constant sway velocity offset needs sway force the plan does not apply
     pts[:, :, 8] += 0.1
-    bad = dynamic.DynamicTrajectory(tr.model, tr.limits, tr.margin, tr.T_f, tr._tau,
-                                    np.vstack([pts[:, 0], tr._end[None]]), pts[:, 1:])
-    assert dynamic.feasibility_residual(bad)['max_unactuated'] > 5.0 * p.feasibility_residual
+    bad = DynamicTrajectory(tr.model, tr.limits, tr.margin, tr.T_f, tr._tau,
+                            np.vstack([pts[:, 0], tr._end[None]]), pts[:, 1:])
+    assert feasibility_residual(bad)['max_unactuated'] > 5.0 * p.feasibility_residual
 
 
 def test_a_goal_roll_the_vehicle_cannot_hold_is_adjusted_and_says_so():
@@ -157,12 +160,12 @@ def test_the_deadline_stops_an_ipopt_solve_in_progress():
     # deadline it holds (User_Requested_Stop, reported as 'stopped at the deadline'), and never without one
     import time
     model, limits = default_model(), default_limits('underactuated')
-    tmax = 0.75 * np.asarray(limits.tau_max)[list(dynamic.ACTUATED)]
+    tmax = 0.75 * np.asarray(limits.tau_max)[list(ACTUATED)]
     opts, gd = dict(dynamic.DEFAULTS), _goal([20.0, 0.0, 0.0])
-    sample, T = dynamic.forward_sampler(model, tmax, np.eye(4), gd, opts)
-    n = dynamic._intervals(T, opts['interval_s'])
-    nlp = dynamic._nlp(model, tmax, n, opts, False)
-    x0 = dynamic._guess(nlp, dynamic.rollout(model, tmax, np.eye(4), sample, T), T)
+    sample, T = forward_sampler(model, tmax, np.eye(4), gd, opts)
+    n = mesh_intervals(T, opts['interval_s'])
+    nlp = cached_nlp(model, tmax, n, opts, False)
+    x0 = guess_vector(nlp, rollout(model, tmax, np.eye(4), sample, T), T)
     p = np.concatenate([np.zeros(3), [0.0, 0.0, 0.0, 1.0], [20.0, 0.0, 0.0], [1.0, 0.0, 0.0, T / n], np.zeros(6)])
     call = {'x0': x0, 'p': p, 'lbx': nlp.lbx, 'ubx': nlp.ubx, 'lbg': nlp.lbg, 'ubg': nlp.ubg}
     with nlp.lock:

@@ -17,6 +17,7 @@ import pytest
 
 from auv_msgs_py import se3
 from auv_planner import dynamic
+from auv_planner.dynamic_trajectory import DynamicTrajectory, feasibility_residual
 from auv_planner.planner import PlanInputError, default_limits, default_model, plan
 from auv_sim.disturbances import DisturbanceConfig, Disturbances
 from auv_sim.plant import Plant
@@ -51,9 +52,9 @@ def test_the_plan_balances_its_unactuated_rows_with_the_steady_disturbance(climb
     # measured against tau* + d0 between the collocation points: 1.24 N here (the calm plan's 0.35 N; the 2.5 s mesh)
     assert p.feasibility_residual < 1.5
     # the same motion read as a calm-water plan needs the 5 N of heave (and the 1 N of sway) from nowhere
-    as_calm = dynamic.DynamicTrajectory(tr.model, tr.limits, tr.margin, tr.T_f, tr._tau,
-                                        np.vstack([tr._pts[:, 0], tr._end[None]]), tr._pts[:, 1:])
-    assert dynamic.feasibility_residual(as_calm)['max_unactuated'] > 4.0
+    as_calm = DynamicTrajectory(tr.model, tr.limits, tr.margin, tr.T_f, tr._tau,
+                                np.vstack([tr._pts[:, 0], tr._end[None]]), tr._pts[:, 1:])
+    assert feasibility_residual(as_calm)['max_unactuated'] > 4.0
     # V*' is the model's acceleration under tau* + d0: the feed-forward M V*' - N - d0 is tau*
     g, V, Vd = tr.sample_many(np.linspace(1.0, tr.T_f - 1.0, 50))
     req = tr.model.tau_required(V, Vd, g[:, :3, :3])
