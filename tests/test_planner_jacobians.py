@@ -3,7 +3,7 @@
 Every Jacobian of the planner (issue: a solver can still converge with a wrong one, only slower):
 
 * single shooting (``shooting._evaluate``: ``dr/dmu0`` by forward differences in the batch);
-* multiple shooting (``multiple_shooting._evaluate`` and the compiled ``kernels.ms_evaluate``: the
+* multiple shooting (``multiple_shooting._evaluate`` and the compiled ``shooting_kernels.ms_evaluate``: the
   ``dr_j/dmu_j`` blocks by forward differences, the pose couplings ``dr_j/dm``, ``dr_j/dg_j``,
   ``dr_j/dg_{j+1}`` in closed form, with ``Jr^-1`` to third order);
 
@@ -17,10 +17,11 @@ import numpy as np
 import pytest
 
 from auv_msgs_py import se3
-from auv_planner import kernels
+from auv_planner import kernels, numba_config
 from auv_planner import multiple_shooting as MS
 from auv_planner import shooting as SS
 from auv_planner.extremals import closed_form_full, inverse_weights
+from auv_planner.flow_kernels import INTEGRATOR_IDS, flow
 from auv_planner.starts import initial_guesses, joint_times, stiffness
 
 GD_TURN = se3.make_pose(se3.rpy_to_rotmat(np.radians([0.0, 10.0, 150.0])), np.array([5.0, 15.0, 2.0]))
@@ -217,13 +218,14 @@ def test_cache_directory_falls_back_when_the_package_is_read_only(monkeypatch, t
     """Non-editable install in a read-only site-packages: the cache goes to a per-user directory."""
     monkeypatch.delenv('NUMBA_CACHE_DIR', raising=False)
     monkeypatch.setenv('XDG_CACHE_HOME', str(tmp_path))
-    here = kernels.os.path.join(kernels.os.path.dirname(kernels.os.path.abspath(kernels.__file__)), '__pycache__')
-    real = kernels._writable
-    monkeypatch.setattr(kernels, '_writable', lambda p: False if p == here else real(p))
-    d = kernels._choose_cache_dir()
-    assert d is not None and d.startswith(str(tmp_path)) and kernels.os.path.isdir(d)
+    os = numba_config.os
+    here = os.path.join(os.path.dirname(os.path.abspath(numba_config.__file__)), '__pycache__')
+    real = numba_config._writable
+    monkeypatch.setattr(numba_config, '_writable', lambda p: False if p == here else real(p))
+    d = numba_config._choose_cache_dir()
+    assert d is not None and d.startswith(str(tmp_path)) and os.path.isdir(d)
     monkeypatch.setenv('NUMBA_CACHE_DIR', str(tmp_path / 'given'))
-    assert kernels._choose_cache_dir() == str(tmp_path / 'given')
+    assert numba_config._choose_cache_dir() == str(tmp_path / 'given')
 
 
 def test_numpy_path_without_numba_gives_the_same_plan():
@@ -233,7 +235,7 @@ def test_numpy_path_without_numba_gives_the_same_plan():
             'from auv_planner import kernels\nassert not kernels.AVAILABLE\n'
             'gd = se3.make_pose(se3.rpy_to_rotmat(np.radians([0, 10, 150])), np.array([5.0, 15, 2]))\n'
             'print(repr(plan(None, gd, time_law=None).cost))\n')
-    env = dict(kernels.os.environ, AUV_PLANNER_NUMBA='0')
+    env = dict(numba_config.os.environ, AUV_PLANNER_NUMBA='0')
     out = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     from auv_planner.planner import plan
@@ -266,7 +268,7 @@ def test_split4_kernel_equals_numpy_and_is_refused_where_it_does_not_apply():
     if kernels.AVAILABLE:
         mu0 = np.array([12.0, 0.3, -0.2, 1.5, -2.0, 3.0])
         R, p, mu = np.empty((3, 3)), np.empty(3), np.empty(6)
-        J = kernels.flow(mu0, CINV_U, 1 / 64, 64, kernels.INTEGRATOR_IDS['split4'], R, p, mu)
+        J = flow(mu0, CINV_U, 1 / 64, 64, INTEGRATOR_IDS['split4'], R, p, mu)
         Rn, pn, mun, Jn = I.propagate(mu0[None], CINV_U, 64, 'split4')
         assert np.allclose(R, Rn[0], atol=1e-13) and np.allclose(p, pn[0], atol=1e-12)
         assert np.allclose(mu, mun[0], atol=1e-12) and J == pytest.approx(Jn[0], rel=1e-13)

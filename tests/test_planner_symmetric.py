@@ -14,6 +14,7 @@ from auv_msgs_py import se3
 from auv_planner import kernels
 from auv_planner import multiple_shooting as MS
 from auv_planner.extremals import inverse_weights
+from auv_planner.linalg_kernels import lu_factor, lu_solve, matmul, orthonormalize
 from auv_planner.planner import plan
 from auv_planner.starts import fit_momentum, flip_path, joint_times, stiffness, symmetric_starts
 from auv_planner.symmetric import orbit_seeds, rotate_about_x, solve_symmetric, symmetric_part
@@ -149,16 +150,16 @@ def test_dense_lu_kernels_match_numpy():
     A = rng.standard_normal((40, 40))
     B = rng.standard_normal((40, 3))
     LU, piv = A.copy(), np.empty(40, dtype=np.int64)
-    assert kernels.lu_factor(LU, piv)
+    assert lu_factor(LU, piv)
     for trans in (0, 1):
         X = B.copy()
-        kernels.lu_solve(LU, piv, X, trans)
+        lu_solve(LU, piv, X, trans)
         assert np.abs(X - np.linalg.solve(A.T if trans else A, B)).max() < 1e-10
     Q = rng.standard_normal((40, 4))
-    kernels.orthonormalize(Q)
+    orthonormalize(Q)
     assert np.abs(Q.T @ Q - np.eye(4)).max() < 1e-13
     out = np.empty((40, 3))
-    kernels.matmul(A, B, out)
+    matmul(A, B, out)
     assert np.abs(out - A @ B).max() < 1e-12
 
 

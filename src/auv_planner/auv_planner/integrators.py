@@ -275,9 +275,10 @@ class Extremal:
         and ``mu_v . mu_w`` over ``|mu_0|^2``; ``momentum_drift`` = max |m_k - m_0| / |m_0|.
         """
         from . import kernels
+        from .flow_kernels import conservation
         if kernels.ready() and self.g.dtype == np.float64 and self.mu.dtype == np.float64:
-            e, cd, md = kernels.conservation(np.ascontiguousarray(self.g), np.ascontiguousarray(self.mu),
-                                             np.ascontiguousarray(self.cinv, dtype=float))
+            e, cd, md = conservation(np.ascontiguousarray(self.g), np.ascontiguousarray(self.mu),
+                                     np.ascontiguousarray(self.cinv, dtype=float))
             return {'energy_drift': float(e), 'casimir_drift': float(cd), 'momentum_drift': float(md)}
         H = hamiltonian(self.mu, self.cinv)
         H0 = max(abs(H[0]), 1e-300)

@@ -30,7 +30,10 @@ import numpy as np
 from auv_msgs_py import se3
 
 from . import kernels
+from .flow_kernels import INTEGRATOR_IDS
 from .integrators import propagate
+from .linalg_kernels import lu_factor, lu_solve, matmul, orthonormalize
+from .shooting_kernels import apply_step, arrow_solve, ms_evaluate
 
 __all__ = ['MultipleShootingResult', 'SolveInterrupted', 'solve_multiple', 'refine_chord', 'refine_valley',
            'orbit_tangent']
@@ -119,7 +122,7 @@ def _evaluate(m, joints, cinv, seg_steps, integrator, seg_h, jac=1):
 
 
 def _evaluate_compiled(m, joints, cinv, seg_steps, integrator, seg_h, jac=True):
-    """:func:`_evaluate` by the compiled kernel (:func:`kernels.ms_evaluate`), same outputs."""
+    """:func:`_evaluate` by the compiled kernel (:func:`shooting_kernels.ms_evaluate`), same outputs."""
     S, Kp1 = joints.shape[:2]
     K = Kp1 - 1
     cs = np.empty((S, 6))
@@ -127,9 +130,9 @@ def _evaluate_compiled(m, joints, cinv, seg_steps, integrator, seg_h, jac=True):
     r = np.empty((S, K, 6))
     blocks = tuple(np.empty((S, K, 6, 6)) for _ in range(3))
     cost = np.empty(S)
-    kernels.ms_evaluate(np.ascontiguousarray(m, dtype=float), np.ascontiguousarray(joints, dtype=float), cs,
+    ms_evaluate(np.ascontiguousarray(m, dtype=float), np.ascontiguousarray(joints, dtype=float), cs,
                         np.ascontiguousarray(seg_h, dtype=float), int(seg_steps),
-                        kernels.INTEGRATOR_IDS[integrator], r, *blocks, cost, int(jac))
+                        INTEGRATOR_IDS[integrator], r, *blocks, cost, int(jac))
     return r, blocks, cost
 
 
@@ -143,9 +146,9 @@ def _residual_compiled(m, joints, cinv, seg_steps, integrator, seg_h):
     cs[:] = cinv
     r = np.empty((S, Kp1 - 1, 6))
     cost = np.empty(S)
-    kernels.ms_evaluate(np.ascontiguousarray(m, dtype=float), np.ascontiguousarray(joints, dtype=float), cs,
+    ms_evaluate(np.ascontiguousarray(m, dtype=float), np.ascontiguousarray(joints, dtype=float), cs,
                         np.ascontiguousarray(seg_h, dtype=float), int(seg_steps),
-                        kernels.INTEGRATOR_IDS[integrator], r, _NO_BLOCKS, _NO_BLOCKS, _NO_BLOCKS, cost, 0)
+                        INTEGRATOR_IDS[integrator], r, _NO_BLOCKS, _NO_BLOCKS, _NO_BLOCKS, cost, 0)
     return r, cost
 
 
@@ -153,7 +156,7 @@ def _solve_compiled(r, blocks, lam):
     """:func:`_solve_arrow` by the compiled kernel: ``(dy (S, 6(K-1)), dm (S, 6), ok (S,))``."""
     S, K = r.shape[:2]
     step = np.zeros((S, 6 * K))
-    ok = kernels.arrow_solve(r, *blocks, np.ascontiguousarray(lam, dtype=float), step)
+    ok = arrow_solve(r, *blocks, np.ascontiguousarray(lam, dtype=float), step)
     return step[:, 6:], step[:, :6], ok
 
 
@@ -216,7 +219,7 @@ def _solve_arrow(Tdiag, Toff, C, Amm, by, bm, lam):
 def _apply(m, joints, step, compiled=False):
     if compiled:
         out = np.empty_like(joints)
-        kernels.apply_step(joints, np.ascontiguousarray(step), out)
+        apply_step(joints, np.ascontiguousarray(step), out)
         return m + step[:, :6], out
     K = joints.shape[1] - 1
     m2 = m + step[:, :6]
@@ -411,7 +414,7 @@ def _dense_jacobian(dm, dgj, dgn) -> np.ndarray:
 
 
 class _LU:
-    """A dense LU factorisation, compiled (single-threaded: see :func:`kernels.lu_factor`) when the
+    """A dense LU factorisation, compiled (single-threaded: see :func:`linalg_kernels.lu_factor`) when the
     kernels are ready, else numpy's (which re-factorises on every solve)."""
 
     def __init__(self, A: np.ndarray, compiled: bool):
@@ -419,7 +422,7 @@ class _LU:
         if compiled:
             self.LU = np.array(A, dtype=float, order='C')
             self.piv = np.empty(A.shape[0], dtype=np.int64)
-            if not kernels.lu_factor(self.LU, self.piv):
+            if not lu_factor(self.LU, self.piv):
                 raise np.linalg.LinAlgError('singular matrix')
         else:
             self.A = np.array(A, dtype=float)
@@ -427,7 +430,7 @@ class _LU:
     def solve(self, B: np.ndarray, trans: bool = False) -> np.ndarray:
         B2 = np.array(B, dtype=float, order='C').reshape(B.shape[0], -1)
         if self.compiled:
-            kernels.lu_solve(self.LU, self.piv, B2, 1 if trans else 0)
+            lu_solve(self.LU, self.piv, B2, 1 if trans else 0)
             out = B2
         else:
             out = np.linalg.solve(self.A.T if trans else self.A, B2)
@@ -437,7 +440,7 @@ class _LU:
 def _orth(X: np.ndarray, compiled: bool) -> np.ndarray:
     if compiled:
         X = np.array(X, dtype=float, order='C')
-        kernels.orthonormalize(X)
+        orthonormalize(X)
         return X
     return np.linalg.qr(X)[0]
 
@@ -445,7 +448,7 @@ def _orth(X: np.ndarray, compiled: bool) -> np.ndarray:
 def _matmul(A: np.ndarray, B: np.ndarray, compiled: bool) -> np.ndarray:
     if compiled:
         out = np.empty((A.shape[0], B.shape[1]))
-        kernels.matmul(np.ascontiguousarray(A), np.ascontiguousarray(B), out)
+        matmul(np.ascontiguousarray(A), np.ascontiguousarray(B), out)
         return out
     return A @ B
 
@@ -574,7 +577,7 @@ def refine_valley(m0: np.ndarray, joints0: np.ndarray, cinv: np.ndarray, seg_ste
             raise SolveInterrupted(nrm, its)
         its += 1
         # the unknowns reordered (joints, then m: the dense columns last, so that the LU of the
-        # block-bidiagonal Jacobian fills in only within its band, see kernels.lu_factor)
+        # block-bidiagonal Jacobian fills in only within its band, see lu_factor)
         J = _dense_jacobian(*(B[0] for B in blocks))[:, perm]
         if not np.all(np.isfinite(J)):
             break

@@ -32,6 +32,8 @@ from auv_msgs_py import se3
 
 from . import kernels
 from .extremals import ExtremalInputError, actuated_mask, check_weights, energy_weights
+from .flow_kernels import INTEGRATOR_IDS, flow
+from .flow_kernels import assemble as assemble_nodes
 from .integrators import Extremal, IntegratorInputError, check_integrator, propagate, split_applies
 from .multiple_shooting import SolveInterrupted, refine_chord, refine_valley, solve_multiple
 from .shooting import euler_error
@@ -268,9 +270,9 @@ def _assemble(g0, m, joints, cinv, s_j, n, integrator) -> Extremal:
     s_nodes = np.concatenate([s.reshape(-1), [1.0]])
     if kernels.AVAILABLE and kernels.ready():
         g_nodes, mu_nodes = np.empty((K * n + 1, 4, 4)), np.empty((K * n + 1, 6))
-        J = kernels.assemble(np.ascontiguousarray(g0, dtype=float), np.ascontiguousarray(m, dtype=float),
+        J = assemble_nodes(np.ascontiguousarray(g0, dtype=float), np.ascontiguousarray(m, dtype=float),
                              np.ascontiguousarray(joints, dtype=float), np.ascontiguousarray(cinv, dtype=float),
-                             h, n, kernels.INTEGRATOR_IDS[integrator], g_nodes, mu_nodes)
+                             h, n, INTEGRATOR_IDS[integrator], g_nodes, mu_nodes)
         return Extremal(g0=g0, mu0=np.array(m, dtype=float), cinv=cinv, integrator=integrator, s=s_nodes,
                         g=g_nodes, mu=mu_nodes, cost=float(J))
     mu_j = np.einsum('kba,b->ka', se3.Ad(joints[:K]), m)
@@ -872,8 +874,8 @@ def _endpoint(m, cinv, steps, integrator):
     """``g(1)`` (4, 4) and the cost of the discrete extremal from ``g = I`` with costate ``m``, one segment."""
     if kernels.AVAILABLE and kernels.ready():
         R, p, mu = np.empty((3, 3)), np.empty(3), np.empty(6)
-        J = kernels.flow(np.ascontiguousarray(m, dtype=float), cinv, 1.0 / steps, steps,
-                         kernels.INTEGRATOR_IDS[integrator], R, p, mu)
+        J = flow(np.ascontiguousarray(m, dtype=float), cinv, 1.0 / steps, steps,
+                         INTEGRATOR_IDS[integrator], R, p, mu)
     else:
         Rb, pb, _, Jb = propagate(np.asarray(m, dtype=float)[None], cinv, steps, integrator)
         R, p, J = Rb[0], pb[0], Jb[0]
