@@ -106,7 +106,7 @@ W76 = dict(g0=_pose([1.2661, 9.0449, 3.2776], [20.9851, 6.1212, -139.0434]),
 def test_fallback_segmentations_use_their_own_damping_and_reach_the_same_extremal(monkeypatch):
     """The fallback stages run Levenberg-Marquardt with ``_FALLBACK_DAMPING`` (the first stage with the
     default): on this goal in fewer iterations than with the default damping, to the same optimum."""
-    from auv_planner import planner as P
+    from auv_planner import kinematic_plan as P
     seen = []
     real = P.solve_multiple
 
@@ -145,7 +145,7 @@ def test_fallback_tries_the_basic_starts_first_and_the_variants_when_they_fail(m
     them converges (W76: they converge, 3 starts; W86: they fail, then the 14 others), with the plan
     of main's code before this change (W86: 2924.6275108 from 'forward-long-roll' on 70 segments,
     `plan_sweep.py --weights 120`)."""
-    from auv_planner import planner as P
+    from auv_planner import kinematic_plan as P
     seen = []
     real = P.solve_multiple
 

@@ -31,7 +31,9 @@ from auv_msgs_py.inputs import excerpt
 
 from . import kernels
 from .integrators import INTEGRATORS
-from .planner import STAGES, PlanInputError, PlanningError, PlanRefused, TimeLawInfeasible, load_defaults, plan
+from .plan_inputs import STAGES, load_defaults
+from .plan_result import PlanInputError, PlanningError, PlanRefused, TimeLawInfeasible
+from .planner import plan
 from .time_law import TIME_LAWS
 
 EXIT_OK, EXIT_INPUT, EXIT_NO_PLAN, EXIT_TIME_LAW, EXIT_WRITE = 0, 2, 3, 4, 5

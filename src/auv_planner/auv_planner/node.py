@@ -13,7 +13,7 @@ A thin shell around :func:`auv_planner.planner.plan`:
   within 1e-3 of unit norm is normalised (``conversions.GOAL_QUATERNION_TOLERANCE``), one beyond is
   refused with the field and the value;
 * plans in a worker thread, never on the executor's, with a deadline (``max_planning_time``: the
-  planner's ``max_time``, :class:`~auv_planner.planner.PlanningTimeout` beyond it): parameters,
+  planner's ``max_time``, :class:`~auv_planner.plan_result.PlanningTimeout` beyond it): parameters,
   ``/diagnostics``, the streamed references, ``~/replan`` and SIGTERM keep answering while a hard goal
   is solved.  A newer goal supersedes the one being planned (it is cancelled: the planner checks once
   per iteration, and its result is dropped).  A replan to the goal in force starts from the current
@@ -61,7 +61,9 @@ from auv_msgs_py.markers import mission_markers
 from auv_msgs_py.nodes import ConfiguredNode, run_node
 from auv_msgs_py.params import ParameterError, ParamSpec
 from auv_planner import kernels
-from auv_planner.planner import STEADY_DISTURBANCE_MAX, PlanningError, PlanningTimeout, plan
+from auv_planner.plan_inputs import STEADY_DISTURBANCE_MAX
+from auv_planner.plan_result import PlanningError, PlanningTimeout
+from auv_planner.planner import plan
 from auv_planner.reference import SampledReference
 from auv_sim.vehicle import VehicleError, load_vehicle
 
