@@ -246,6 +246,8 @@ _NLPS_LOCK = threading.Lock()
 
 
 def cached_nlp(model, tau_max, n, opts, pitch_fixed) -> _NLP:
+    """The collocation NLP of ``n`` intervals for the vehicle, its force limits ``tau_max`` and the options
+    ``opts`` (:data:`dynamic.DEFAULTS`), built once per process and reused (thread-safe)."""
     key = (tuple(model.params.to_dict().items()), tuple(float(x) for x in tau_max), n, opts['smoothing'],
            opts['solver'], pitch_fixed, opts['max_iter'], opts['tol'], opts['abs_smoothing'],
            bool(opts['forward_only']))

@@ -34,7 +34,6 @@ def _states_from_path(model, tmax, t, g, nu, nu_dot, d0=None):
     return np.concatenate([g[:, :3, 3], q, nu, np.clip(tau[:, ACTUATED], -tmax, tmax)], axis=1)
 
 
-
 def kinematic_sampler(model, tmax, trajectory, T: float, d0=None):
     """States of the kinematic plan re-timed from its ``T_f`` to ``T`` (speeds scaled by ``T_f / T``)."""
     c = trajectory.T_f / T
@@ -218,7 +217,6 @@ def _quat_matrix(q):
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
                      [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
                      [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
 
 
 def stretched(sample, T_from, T_to):

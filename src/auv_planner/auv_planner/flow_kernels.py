@@ -169,7 +169,6 @@ def flow_nodes(mu0, cinv, h, n, integrator, R, p, mu, J):
                 mu[i + 1, k, a] = mk[a]
 
 
-
 @jit
 def conservation(g, mu, cinv):
     """``(energy_drift, casimir_drift, momentum_drift)`` of node arrays ``g (N,4,4), mu (N,6)``

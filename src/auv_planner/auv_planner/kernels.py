@@ -19,6 +19,12 @@ run the same arithmetic as scalar loops, by family:
 numba is optional (:mod:`numba_config`: without it, or with ``AUV_PLANNER_NUMBA=0``, the planner runs
 the numpy path, which the tests check equal to these kernels; where the on-disk cache lives).
 ``python -m auv_planner.kernels`` compiles and caches every kernel (:func:`warm_up`).
+
+numba checks a cached kernel against its own source file only (a documented limitation of its cache): a
+kernel keeps the cached code of the kernels of another file that it calls (:mod:`lie_kernels` in
+:mod:`flow_kernels` and :mod:`shooting_kernels`, :mod:`flow_kernels` in :mod:`shooting_kernels`).  After
+editing a family, remove the kernels' cache files (``*.nbi``, ``*.nbc`` in ``__pycache__`` beside the
+source, or in :func:`cache_dir`) before compiling them again.
 """
 
 from __future__ import annotations

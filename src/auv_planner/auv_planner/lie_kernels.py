@@ -71,7 +71,6 @@ def bracket(a0, a1, a2, a3, a4, a5, b0, b1, b2, b3, b4, b5):
             a3 * b4 - a4 * b3)
 
 
-
 @jit
 def _log(R, p, out):
     """``log([[R, p], [0, 1]])`` (se3.log_single) into ``out (6,)``."""

@@ -131,8 +131,8 @@ def _evaluate_compiled(m, joints, cinv, seg_steps, integrator, seg_h, jac=True):
     blocks = tuple(np.empty((S, K, 6, 6)) for _ in range(3))
     cost = np.empty(S)
     ms_evaluate(np.ascontiguousarray(m, dtype=float), np.ascontiguousarray(joints, dtype=float), cs,
-                        np.ascontiguousarray(seg_h, dtype=float), int(seg_steps),
-                        INTEGRATOR_IDS[integrator], r, *blocks, cost, int(jac))
+                np.ascontiguousarray(seg_h, dtype=float), int(seg_steps),
+                INTEGRATOR_IDS[integrator], r, *blocks, cost, int(jac))
     return r, blocks, cost
 
 
@@ -147,8 +147,8 @@ def _residual_compiled(m, joints, cinv, seg_steps, integrator, seg_h):
     r = np.empty((S, Kp1 - 1, 6))
     cost = np.empty(S)
     ms_evaluate(np.ascontiguousarray(m, dtype=float), np.ascontiguousarray(joints, dtype=float), cs,
-                        np.ascontiguousarray(seg_h, dtype=float), int(seg_steps),
-                        INTEGRATOR_IDS[integrator], r, _NO_BLOCKS, _NO_BLOCKS, _NO_BLOCKS, cost, 0)
+                np.ascontiguousarray(seg_h, dtype=float), int(seg_steps),
+                INTEGRATOR_IDS[integrator], r, _NO_BLOCKS, _NO_BLOCKS, _NO_BLOCKS, cost, 0)
     return r, cost
 
 

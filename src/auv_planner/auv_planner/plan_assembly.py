@@ -38,8 +38,8 @@ def assemble(g0, m, joints, cinv, s_j, n, integrator) -> Extremal:
     if kernels.AVAILABLE and kernels.ready():
         g_nodes, mu_nodes = np.empty((K * n + 1, 4, 4)), np.empty((K * n + 1, 6))
         J = assemble_nodes(np.ascontiguousarray(g0, dtype=float), np.ascontiguousarray(m, dtype=float),
-                             np.ascontiguousarray(joints, dtype=float), np.ascontiguousarray(cinv, dtype=float),
-                             h, n, INTEGRATOR_IDS[integrator], g_nodes, mu_nodes)
+                           np.ascontiguousarray(joints, dtype=float), np.ascontiguousarray(cinv, dtype=float),
+                           h, n, INTEGRATOR_IDS[integrator], g_nodes, mu_nodes)
         return Extremal(g0=g0, mu0=np.array(m, dtype=float), cinv=cinv, integrator=integrator, s=s_nodes,
                         g=g_nodes, mu=mu_nodes, cost=float(J))
     mu_j = np.einsum('kba,b->ka', se3.Ad(joints[:K]), m)

@@ -21,7 +21,7 @@ DEFAULTS = {
     'stage': 'dynamic',
 }
 STAGES = ('dynamic', 'kinematic')
-MAX_SEGMENTS = 4096
+MAX_SEGMENTS = 4096    # multiple-shooting segments at most (the ``segments`` input, the planner's own choice)
 _MAX_POSITION = 1e6    # m; beyond any vehicle's range, and keeps the shooting arithmetic finite
 
 

@@ -48,7 +48,7 @@ def _endpoint(m, cinv, steps, integrator):
     if kernels.AVAILABLE and kernels.ready():
         R, p, mu = np.empty((3, 3)), np.empty(3), np.empty(6)
         J = flow(np.ascontiguousarray(m, dtype=float), cinv, 1.0 / steps, steps,
-                         INTEGRATOR_IDS[integrator], R, p, mu)
+                 INTEGRATOR_IDS[integrator], R, p, mu)
     else:
         Rb, pb, _, Jb = propagate(np.asarray(m, dtype=float)[None], cinv, steps, integrator)
         R, p, J = Rb[0], pb[0], Jb[0]
