@@ -20,7 +20,7 @@ PYTEST_WORKERS ?= 2
 export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
 export MPLBACKEND := Agg
 
-.PHONY: mission test lint bench lock venv clean
+.PHONY: mission test lint bench lock venv clean clean-kernels
 
 # --overwrite: a second `make mission` replaces the first run whole when it completes (kept until then,
 # put back if the new run fails); without it auv-mission refuses a folder that holds a run.
@@ -57,3 +57,9 @@ lock:
 
 clean:
 	rm -rf $(VENV) build install log out
+
+# numba checks a cached kernel only against its own source file: after editing a kernel that kernels in other
+# files call (auv_planner's lie/flow kernels, auv_msgs_py.se3_kernels), drop the caches and compile afresh.
+clean-kernels:
+	find src -path '*/__pycache__/*' \( -name '*.nbi' -o -name '*.nbc' \) -delete
+	rm -f $(STAMP)

@@ -16,7 +16,7 @@ the Casimirs (invariant under coadjoint motions) are conserved to round-off for 
   Cost: the running cost ``2 H`` integrated by the same tableau at the stage points
   (``J += h (L1 + 2 L2 + 2 L3 + L4) / 6``), so ``J`` is accurate to the scheme's order.
 
-The kernels are the component-major batched ``se3.exp_cm`` / ``se3.coadjoint_cm`` /
+The kernels are the component-major batched ``se3_cm.exp_cm`` / ``se3_cm.coadjoint_cm`` /
 ``se3.bracket_cm`` / ``se3.compose_cm`` of ``auv_msgs_py.se3`` (same closed forms as ``se3.exp`` and
 ``se3.coadjoint``; tested equal to them).  Multiple shooting integrates (starts) x (segments) x 7
 trajectories at once, and numpy's batched 3x3 matmul costs ~40 ns per product, several times an

@@ -7,7 +7,7 @@ per-call overhead on 6-vectors dominated it (~60 % of a plan in the RKMK4 stages
 run the same arithmetic as scalar loops, by family:
 
 * :mod:`flow_kernels` - :func:`~flow_kernels.flow`, one extremal segment (paper's scheme or RKMK4, the
-  formulas of :mod:`integrators` and ``auv_msgs_py.se3.exp_cm`` / ``coadjoint_cm`` / ``bracket_cm``, on
+  formulas of :mod:`integrators` and ``auv_msgs_py.se3_cm.exp_cm`` / ``coadjoint_cm`` / ``bracket_cm``, on
   :mod:`lie_kernels`), end pose and cost; the node arrays and conservation of an extremal;
 * :mod:`shooting_kernels` - :func:`~shooting_kernels.ms_evaluate`, the multiple-shooting residuals
   ``r_j = log(g_{j+1}^-1 g_j h_j)`` and the Jacobian blocks of :mod:`multiple_shooting` (``dr_j/dmu_j``

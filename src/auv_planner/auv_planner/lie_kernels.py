@@ -11,7 +11,7 @@ from .numba_config import jit
 __all__ = ['exp12', 'coad12', 'bracket', 'log12', 'mul12', 'Ad_into', 'ad_into', 'inv_pose', 'mul_pose',
            'matmul6']
 
-# series threshold of the exponential (as se3.exp_cm) and the log's D coefficient series (se3._D_SERIES)
+# series threshold of the exponential (as se3_cm.exp_cm) and the log's D coefficient series (se3_series.D_SERIES)
 _EXP_POLY2 = 0.0625       # (0.25 rad)^2: below, the exponential's coefficients by their series
 _LOG_SERIES = 0.5
 _D0, _D1, _D2, _D3 = 1 / 12, 1 / 720, 1 / 30240, 1 / 1209600
@@ -20,7 +20,7 @@ _D4, _D5, _D6, _D7 = 1 / 47900160, 691 / 1307674368000, 1 / 74724249600, 3617 / 
 
 @jit
 def exp12(vx, vy, vz, wx, wy, wz):
-    """``exp(hat(v, w)) = [[E, t], [0, 1]]`` of one twist (se3.exp_cm): returns ``E`` row-major
+    """``exp(hat(v, w)) = [[E, t], [0, 1]]`` of one twist (se3_cm.exp_cm): returns ``E`` row-major
     (9 floats) then ``t`` (3 floats)."""
     th2 = wx * wx + wy * wy + wz * wz
     if th2 < _EXP_POLY2:
@@ -51,7 +51,7 @@ def exp12(vx, vy, vz, wx, wy, wz):
 @jit
 def coad12(F, m0, m1, m2, m3, m4, m5):
     """``Ad_F^T mu = (E^T mu_v, E^T (mu_w + mu_v x t))`` for ``F`` = :func:`exp12`'s 12-tuple
-    (se3.coadjoint_cm)."""
+    (se3_cm.coadjoint_cm)."""
     e00, e01, e02, e10, e11, e12, e20, e21, e22, t0, t1, t2 = F
     b0 = m3 + m1 * t2 - m2 * t1
     b1 = m4 + m2 * t0 - m0 * t2
@@ -73,7 +73,7 @@ def bracket(a0, a1, a2, a3, a4, a5, b0, b1, b2, b3, b4, b5):
 
 @jit
 def _log(R, p, out):
-    """``log([[R, p], [0, 1]])`` (se3.log_single) into ``out (6,)``."""
+    """``log([[R, p], [0, 1]])`` (se3_single.log_single) into ``out (6,)``."""
     v = log12((R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2], R[2, 0], R[2, 1], R[2, 2], p[0], p[1], p[2]))
     for i in range(6):
         out[i] = v[i]
@@ -81,7 +81,7 @@ def _log(R, p, out):
 
 @jit
 def log12(g):
-    """``log`` of a pose given as 12 floats (R row-major, p): 6 floats (se3.log_single)."""
+    """``log`` of a pose given as 12 floats (R row-major, p): 6 floats (se3_single.log_single)."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = g
     sx = 0.5 * (r21 - r12)
     sy = 0.5 * (r02 - r20)
