@@ -1,19 +1,15 @@
-"""Many vehicles at once: the REMUS 100 model, disturbances and plant along a run axis (numpy).
+"""Many vehicles at once: the REMUS 100 model, disturbances and plant along a run axis.
 
 For campaigns on one machine (``auv_bringup.fleet``): ``N`` independent runs stepped together, each
-entry of an ``(N,)`` array one vehicle.  This is a second implementation of the scalar inner loop,
-not new maths: :class:`ModelStack` evaluates ``Remus100``'s own functions (``_N0_prestero``, the fused
-``nu'`` closure of ``_make_nu_dot_fast``) on arrays of coefficients; :class:`PlantStack` is
-``Plant._advance_fast`` (RKMK4) operation for operation, with ``auv_msgs_py.se3_many``'s ``*_many`` forms of
-the single-twist kernels; :class:`DisturbanceStack` is ``Disturbances.force_tuple`` per entry (the same
-counter-based random blocks).  Each run's result is therefore the scalar plant's, bit for bit
-(``tests/test_fleet.py``).
-
-The RKMK4 step runs as one compiled loop over the runs (:func:`advance_runs`, numba: the scalar
-``_advance_fast`` transcribed, ``auv_msgs_py.se3_kernels`` for the exponential) when numba is there,
-else as numpy operations on (N,) arrays (:meth:`PlantStack._advance_numpy`); both give the scalar
-plant's bits.  The pose update ``g exp(theta)`` is the single path's ``@`` (BLAS): in the compiled loop
-where ``se3_kernels.matmul_matches_numpy()`` (checked on this machine), else numpy's stacked matmul.
+entry of an ``(N,)`` array one vehicle.  The RKMK4 step is the compiled per-run kernel of
+:mod:`auv_sim.run_kernels` (:func:`~auv_sim.run_kernels.advance_runs`), the one the scalar
+:class:`~auv_sim.plant.Plant` runs as a fleet of one; without numba, numpy operations on (N,) arrays
+(:meth:`PlantStack._advance_numpy`: :func:`auv_sim.rkmk.rkmk4_increment` on arrays).  :class:`ModelStack`
+holds the runs' coefficients (``Remus100``'s own ``_N0_prestero`` and fused ``nu'`` on arrays without
+numba); :class:`DisturbanceStack` is ``Disturbances.force_tuple`` per entry (the same counter-based random
+blocks).  Each run's result is the scalar plant's, bit for bit (``tests/test_fleet.py``).  The pose update
+``g exp(theta)`` is the single path's ``@`` (BLAS): in the compiled loop where
+``se3_kernels.matmul_matches_numpy()`` (checked on this machine), else numpy's stacked matmul.
 
 Supported: REMUS-type vehicles in Prestero's form with a decoupled ``M`` (the shipped vehicle files),
 disturbance forces (sinusoid, constant, random) with one random hold time for the batch; not the
