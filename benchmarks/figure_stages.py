@@ -18,7 +18,8 @@ os.environ.setdefault('OMP_NUM_THREADS', '1')
 import numpy as np  # noqa: E402
 
 from auv_bringup.batch import run_scenario  # noqa: E402
-from auv_bringup.scenarios import ScenarioPose, load_scenario  # noqa: E402
+from auv_bringup.scenario_fields import ScenarioPose  # noqa: E402
+from auv_bringup.scenarios import load_scenario  # noqa: E402
 
 
 def main(argv=None) -> int:

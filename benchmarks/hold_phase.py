@@ -23,7 +23,8 @@ import json
 
 import numpy as np
 
-from auv_bringup.batch import VARIANTS, make_plan, run_scenario
+from auv_bringup.batch import make_plan, run_scenario
+from auv_bringup.run_config import VARIANTS
 from auv_bringup.scenarios import load_scenario
 
 FREQ_HZ = 0.13       # the paper's sinusoid (auv_sim/config/disturbances_paper.yaml)

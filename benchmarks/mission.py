@@ -9,7 +9,7 @@ Prints one JSON object:
 
 * ``scenarios.<name>.<variant>``: the ``auv-mission --json`` keys plus manoeuvre-phase velocity
   errors and per-axis RMS velocity errors, for ``full``, ``no-observer``, ``no-pose-feedback`` and
-  ``paper-literal`` (see ``auv_bringup.batch.VARIANTS``), same plan and seed within a scenario
+  ``paper-literal`` (see ``auv_bringup.run_config.VARIANTS``), same plan and seed within a scenario
   (a variant that changes the planner replans: ``paper-literal`` with the paper's plan under the uniform
   law at the full limits, ``kinematic-plan`` / ``dynamic-plan`` with that stage);
 * ``scenarios.<name>.velocity_error_ratio_no_observer``: RMS velocity error without / with the observer;
@@ -61,8 +61,9 @@ import time
 
 import numpy as np
 
-from auv_bringup.batch import VARIANTS, make_models, make_plan, run_scenario
+from auv_bringup.batch import make_models, make_plan, run_scenario
 from auv_bringup.metrics import SUMMARY_KEYS
+from auv_bringup.run_config import VARIANTS
 from auv_bringup.scenarios import list_scenarios, load_scenario
 
 

@@ -25,7 +25,7 @@ from auv_bringup import cli as mission_cli
 from auv_bringup.campaign import CampaignError, campaign_from_dict, load_campaign, run_row
 from auv_bringup.campaign_store import ResultStore, read_table
 from auv_bringup.metrics import SUMMARY_KEYS
-from auv_bringup.scenarios import ScenarioError
+from auv_bringup.scenario_fields import ScenarioError
 
 REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent

@@ -23,7 +23,8 @@ import copy
 import numpy as np
 import pytest
 
-from auv_bringup.batch import PrecomputedTrajectory, controller_config, make_models, make_plan
+from auv_bringup.batch import PrecomputedTrajectory, make_models, make_plan
+from auv_bringup.run_config import controller_config
 from auv_bringup.scenarios import load_scenario
 from auv_controller.core import ControllerCore
 from auv_controller.settings import config_from_settings, settings_from_config

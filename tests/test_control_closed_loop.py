@@ -6,7 +6,8 @@ Runs are kept short (20-45 s of simulated time) and plans are made once per modu
 import numpy as np
 import pytest
 
-from auv_bringup.batch import VARIANTS, make_plan, run_scenario
+from auv_bringup.batch import make_plan, run_scenario
+from auv_bringup.run_config import VARIANTS
 from auv_bringup.scenarios import load_scenario
 from auv_sim.actuators import ActuatorLimits
 from auv_sim.remus100 import Remus100

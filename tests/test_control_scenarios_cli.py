@@ -10,7 +10,8 @@ import yaml
 
 from auv_bringup.cli import main
 from auv_bringup.metrics import SUMMARY_KEYS
-from auv_bringup.scenarios import ScenarioError, list_scenarios, load_scenario, scenario_dirs, scenario_from_dict
+from auv_bringup.scenario_fields import ScenarioError
+from auv_bringup.scenarios import list_scenarios, load_scenario, scenario_dirs, scenario_from_dict
 from auv_msgs_py import se3
 
 

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import yaml
 
-from auv_bringup.batch import controller_config, make_models, make_plan, run_scenario
+from auv_bringup.batch import make_models, make_plan, run_scenario
+from auv_bringup.run_config import controller_config
 from auv_bringup.scenarios import load_scenario
 from auv_controller.core import ConfigError, ControllerConfig, ControllerCore
 from auv_controller.station_keeping import StationKeeping, choose_target, smoothstep

@@ -126,8 +126,8 @@ def test_what_has_no_parameter_is_a_named_error():
 def test_scenario_settings_reach_the_node_as_typed_parameters_once(tmp_path):
     """The mission's controller parameters are the batch runner's config, and the planner's and the
     sim's start and goal parameters give the batch runner's pose matrices bit for bit."""
-    from auv_bringup.batch import controller_config
     from auv_bringup.graph import node_parameters
+    from auv_bringup.run_config import controller_config
     from auv_bringup.scenarios import list_scenarios, load_scenario, scenario_from_dict
     from auv_msgs_py import se3
 

@@ -330,7 +330,7 @@ def test_a_run_that_rests_then_moves_on_resumes_as_the_scalar_core_does():
     then moves on; run 1 never stops.  While a run rests, no state of its tracking law moves (the crab
     warm start, advanced for every run instead of the stepped ones, survived every campaign test: a
     campaign's plan never moves again after T_f); on resuming, each run is the scalar core's."""
-    from auv_bringup.batch import controller_config
+    from auv_bringup.run_config import controller_config
     from auv_bringup.scenarios import load_scenario
     from auv_controller.core import ControllerCore
     from auv_controller.fleet import ControllerStack
@@ -429,7 +429,7 @@ def test_vectorised_runs_with_different_model_seeds_get_different_models():
 
 def _stack(variants, scenario='paper', **station):
     """A ControllerStack of the scenario's cores for ``variants`` (their structures share one stack) and the cores."""
-    from auv_bringup.batch import controller_config
+    from auv_bringup.run_config import controller_config
     from auv_bringup.scenarios import load_scenario
     from auv_controller.core import ControllerCore
     from auv_controller.fleet import ControllerStack

@@ -204,7 +204,8 @@ def test_auv_plan_reports_the_answer_the_residual_and_the_solve_time():
 
 
 def test_a_scenario_names_its_stage_and_a_bad_one_is_refused_in_one_line(tmp_path):
-    from auv_bringup.scenarios import ScenarioError, load_scenario
+    from auv_bringup.scenario_fields import ScenarioError
+    from auv_bringup.scenarios import load_scenario
     base = (load_scenario('calm').source)
     text = open(base).read().replace('    limit_fraction: 0.5', '    limit_fraction: 0.5\n    stage: kinematic')
     good = tmp_path / 'good.yaml'

@@ -118,7 +118,8 @@ def test_auv_plan_takes_and_reports_the_steady_disturbance():
 
 
 def test_a_scenario_resolves_its_steady_disturbance_and_refuses_a_bad_one(tmp_path):
-    from auv_bringup.scenarios import ScenarioError, load_scenario
+    from auv_bringup.scenario_fields import ScenarioError
+    from auv_bringup.scenarios import load_scenario
     paper = load_scenario('paper')
     assert paper.planner['steady_disturbance'] == 'expected'                 # the default
     assert paper.planned_disturbance().tolist() == PAPER_D0                   # the constant parts of the paper's
@@ -181,7 +182,8 @@ def test_arriving_for_the_hold_ends_at_the_keepers_tilt_within_the_plans_share()
 def test_a_scenario_arrives_for_the_hold_by_default_and_refuses_a_bad_terminal_pitch(tmp_path):
     import yaml
 
-    from auv_bringup.scenarios import ScenarioError, load_scenario
+    from auv_bringup.scenario_fields import ScenarioError
+    from auv_bringup.scenarios import load_scenario
     d = load_scenario('paper').to_dict()
     assert d['planner']['terminal_pitch'] == 'hold'
     d['planner'] = dict(d['planner'], terminal_pitch='up')

@@ -9,7 +9,8 @@ import pytest
 from auv_bringup.batch import make_models, make_plan, run_scenario
 from auv_bringup.graph import scenario_parameters
 from auv_bringup.mission import run_mission
-from auv_bringup.scenarios import ScenarioError, load_scenario, scenario_from_dict
+from auv_bringup.scenario_fields import ScenarioError
+from auv_bringup.scenarios import load_scenario, scenario_from_dict
 
 PAPER_VEHICLE = Path(__file__).resolve().parents[1] / 'src' / 'auv_sim' / 'config' / 'remus100_paper.yaml'
 SHORT = 10.0

@@ -2,7 +2,8 @@
 
 import pytest
 
-from auv_bringup.scenarios import ScenarioError, load_scenario
+from auv_bringup.scenario_fields import ScenarioError
+from auv_bringup.scenarios import load_scenario
 from auv_controller.core import ConfigError, ControllerConfig
 from auv_msgs_py.params import ParameterError as NodeParameterError
 from auv_msgs_py.params import load_defaults

@@ -21,13 +21,7 @@ fraction 0.3 / 0.4 / 0.45 / 0.5 / 0.7 / 1.0 gives ``T_f`` = 50.8 / 44.0 / 41.5 /
 and a manoeuvre-phase max position error of 0.46 / 0.39 / 0.35 / 0.42 / 0.55 / 1.19 m; the shipped
 scenarios with the paper's disturbances use 0.45.
 
-Ablations (``variant=``): ``'full'`` (the defaults), ``'no-observer'`` (``d_hat = 0``; the guidance's
-crab compensation falls back to the measured sway/heave velocities), ``'no-pose-feedback'``
-(guidance ``'paper'``: ``V_ref = V*``, observer on, no station keeping after ``T_f`` either),
-``'paper-literal'`` (the paper read literally: ``V_ref = V*`` throughout, the observer with the
-literal zero-order hold, the uniform time law at the full limits).  Without the observer the
-station keeper has no heave estimate to decide with: it hovers, its tilt set by its position loop
-alone.
+Ablations (``variant=``): ``run_config.VARIANTS``.
 
 Timing: the control step is an integer multiple of the plant step; the command is held between
 control steps.  The same ``ControllerCore.step(t, g, nu)`` is what the ROS controller node calls.
@@ -41,30 +35,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from auv_controller.core import ControllerConfig, ControllerCore
-from auv_controller.settings import as_config_overrides
 from auv_msgs_py.inputs import excerpt
 from auv_planner.reference import PrecomputedTrajectory
 from auv_sim.vehicle import load_vehicle
 
 from .metrics import compute_metrics
-from .scenarios import Scenario, ScenarioError, load_scenario
+from .run_config import VARIANTS, controller_config
+from .scenario_fields import ScenarioError
+from .scenarios import Scenario, load_scenario
 
-__all__ = ['run_scenario', 'MissionResult', 'VARIANTS', 'make_plan', 'make_models', 'controller_config',
-           'achievable']
-
-VARIANTS = {
-    'full': {'controller': {}, 'planner': {}},
-    'no-observer': {'controller': {'observer': False}, 'planner': {}},
-    'no-pose-feedback': {'controller': {'guidance': 'paper', 'hold': 'guidance'}, 'planner': {}},
-    'paper-literal': {'controller': {'guidance': 'paper', 'observer_hold': 'zoh', 'hold': 'guidance'},
-                      'planner': {'time_law': 'uniform', 'limit_fraction': 1.0, 'stage': 'kinematic'}},
-    # the plan's second stage (auv_planner.dynamic) on or off, whatever the scenario says
-    'dynamic-plan': {'controller': {}, 'planner': {'stage': 'dynamic'}},
-    # the dynamic stage as first shipped: planned for calm water, arriving with the cheapest pitch
-    'dynamic-calm-plan': {'controller': {}, 'planner': {'stage': 'dynamic', 'steady_disturbance': 'none',
-                                                        'terminal_pitch': 'free'}},
-    'kinematic-plan': {'controller': {}, 'planner': {'stage': 'kinematic'}},
-}
+__all__ = ['run_scenario', 'MissionResult', 'make_plan', 'make_models', 'achievable']
 
 
 @dataclass
@@ -88,22 +68,6 @@ class MissionResult:
 def _stack(rows: list, shape: tuple, dtype=float) -> np.ndarray:
     """``rows`` (K arrays or sequences) stacked as one array of ``shape`` (K, ...) and ``dtype``."""
     return np.array(rows, dtype=dtype).reshape(shape)
-
-
-def controller_config(scenario: Scenario, variant: str = 'full', overrides: dict | None = None) -> ControllerConfig:
-    """The controller settings of a run: ``controller_node.yaml``'s defaults, the scenario's
-    ``controller`` entries, the variant's, ``dt = control_dt``, then ``overrides`` (either vocabulary
-    of ``auv_controller.settings.as_config_overrides``).  The batch loop runs with it; the ROS
-    mission gives it to ``controller_node`` as typed parameters (``mission.node_parameters``)."""
-    if variant not in VARIANTS:
-        raise ScenarioError(f'unknown variant {excerpt(variant)}; expected one of {", ".join(VARIANTS)}')
-    cfg = ControllerConfig.from_yaml()
-    origin = f'{scenario.source or scenario.name}: controller'
-    cfg = cfg.merged(as_config_overrides(scenario.controller, origin), origin=origin)
-    cfg = cfg.merged(dict(VARIANTS[variant]['controller'], dt=scenario.control_dt), origin=f'variant {variant}')
-    if overrides:
-        cfg = cfg.merged(as_config_overrides(overrides, 'controller overrides'), origin='controller overrides')
-    return cfg
 
 
 def make_models(scenario: Scenario):

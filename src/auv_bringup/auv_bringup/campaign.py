@@ -20,7 +20,7 @@ variants of a grid meet the same random conditions: paired comparisons)::
         model_scale: {uniform: [0.8, 1.2]}
         goal.xyz: {uniform: [[-20, 20], [-20, 20], [0, 10]]}
 
-The axes (:data:`AXES`): ``seed`` (the disturbance seed), ``variant`` (``batch.VARIANTS``),
+The axes (:data:`AXES`): ``seed`` (the disturbance seed), ``variant`` (``run_config.VARIANTS``),
 ``actuation``, ``disturbance_scale`` (every disturbance *force* amplitude times this: the sinusoid,
 the constant and the random part; currents are left as they are), ``model_scale`` and
 ``model_seed`` (the controller's model mismatch, ``scenarios.py``'s ``model``), ``goal.xyz`` and
@@ -63,7 +63,9 @@ import numpy as np
 from auv_msgs_py.inputs import excerpt
 from auv_msgs_py.yaml_files import load_yaml
 
-from .scenarios import Scenario, ScenarioError, ScenarioPose, load_scenario
+from .run_config import VARIANTS, controller_config
+from .scenario_fields import ScenarioError, ScenarioPose
+from .scenarios import Scenario, load_scenario
 
 __all__ = ['Campaign', 'CampaignError', 'load_campaign', 'campaign_from_dict', 'AXES', 'PlanFailure',
            'run_row', 'plan_for', 'STATUSES', 'scaled_disturbances', 'input_columns', 'metric_columns',
@@ -303,7 +305,6 @@ class Campaign:
 
     def __init__(self, spec: dict, base: Scenario, base_ref: str, source: str, grid: dict, sampled: dict,
                  samples: int, seed: int, duration: float, threshold: float, worst: int):
-        from .batch import VARIANTS
         self.spec = spec
         self.base = base
         self.base_ref = base_ref
@@ -416,7 +417,6 @@ class Campaign:
         """What the row's plan depends on beyond the campaign's constants (start, planner settings,
         vehicle): the goal, the actuation, the variant's planner settings and the steady disturbance the
         dynamic stage plans for (``planner.steady_disturbance: expected`` follows the row's disturbance scale)."""
-        from .batch import VARIANTS
         pl = VARIANTS[row['variant']]['planner']
         steady = None
         if pl.get('stage', self.base.planner['stage']) == 'dynamic':
@@ -464,8 +464,6 @@ class Campaign:
         """Every grid value and every sampled bound applied to the base scenario (the controller's own
         checks included): a bad value is an error now, not a failed row per run."""
         from auv_controller.settings import settings_from_config
-
-        from .batch import controller_config
         probe = self.row(0)
         for axis in itertools.chain(self.grid, self.sampled):
             where = f'{self.source}: {"grid" if axis in self.grid else "sample"}.{axis}'
@@ -511,7 +509,6 @@ def _shell_quote(s: str) -> str:
 
 def campaign_from_dict(d, source: str = 'campaign', base_dir: Path | None = None) -> Campaign:
     """Validate a campaign mapping (the content under the file's ``campaign:`` key)."""
-    from .batch import VARIANTS
     variants = tuple(VARIANTS)
     if not isinstance(d, dict):
         raise CampaignError(f'{source}: a campaign must be a mapping, got {type(d).__name__}')

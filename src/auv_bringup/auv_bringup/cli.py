@@ -33,7 +33,7 @@ __all__ = ['main', 'build_parser']
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .batch import VARIANTS
+    from .run_config import VARIANTS
     p = ArgumentParser(prog='auv-mission',
                        description="The paper's closed-loop mission (planner, controller, REMUS 100).",
                        epilog='Without --batch: the ROS 2 node suite in one process (sim time, lockstep), with the '

@@ -71,13 +71,14 @@ _MEMO = _Memo()
 
 def _setup(campaign: Campaign, row: dict, plan):
     """Everything a row's run needs: scenario, core, models, disturbances (the scalar runner's choices:
-    ``batch.controller_config``, ``batch.make_models``, ``Scenario.disturbance_config``, memoised)."""
+    ``run_config.controller_config``, ``batch.make_models``, ``Scenario.disturbance_config``, memoised)."""
     import json
 
     from auv_controller.core import ControllerCore
     from auv_sim.disturbances import Disturbances
 
-    from .batch import VARIANTS, controller_config, make_models, make_plan
+    from .batch import make_models, make_plan
+    from .run_config import VARIANTS, controller_config
     sc = campaign.scenario_of(row)
     ctl_key = ('cfg', json.dumps([sc.controller, row['variant'], sc.control_dt], sort_keys=True, default=str))
     cfg = _MEMO.get(ctl_key, lambda: controller_config(sc, row['variant']))

@@ -24,6 +24,9 @@ import importlib
 from dataclasses import dataclass
 from pathlib import Path
 
+from .run_config import controller_config
+from .scenario_fields import ScenarioError
+
 __all__ = ['MissionNode', 'NODES', 'RECORDER', 'PARAMS_FILE', 'params_file', 'fixed_parameters',
            'scenario_parameters', 'node_parameters', 'clock_start', 'check_scenario', 'PUBLISHERS']
 
@@ -102,7 +105,7 @@ def scenario_parameters(scenario, out_dir: str | Path) -> dict[str, dict]:
     Start and goal go as the scenario gives them (position and roll-pitch-yaw; the nodes build the
     same pose matrices as the batch runner), the controller's settings as
     :func:`auv_controller.settings.settings_from_config` of the run's config
-    (:func:`auv_bringup.batch.controller_config`).  A scenario whose disturbances are a mapping
+    (:func:`auv_bringup.run_config.controller_config`).  A scenario whose disturbances are a mapping
     writes them to ``<out_dir>/params/disturbances.yaml`` (the sim takes a preset or a file).
     """
     import yaml
@@ -120,7 +123,6 @@ def scenario_parameters(scenario, out_dir: str | Path) -> dict[str, dict]:
 
 
 def _scenario_values(sc, disturbances: str) -> dict[str, dict]:
-    from auv_bringup.batch import controller_config
     from auv_controller.settings import settings_from_config
 
     # null steps / integrator: the planner's own choice (node values 0 / 'auto'), as the batch runner calls it
@@ -172,7 +174,6 @@ def check_scenario(scenario) -> None:
     runs for every mode (batch, one process, processes, the launch file), so nothing the nodes would
     refuse at start is accepted by the batch loop.  Raises ``ScenarioError`` naming the scenario field,
     the value and the node's reason."""
-    from auv_bringup.scenarios import ScenarioError
     from auv_controller.core import ConfigError
     from auv_msgs_py.params import ParameterError, validate_value
 

@@ -56,7 +56,6 @@ as the ``vehicle_file`` parameter of the three nodes.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -64,50 +63,19 @@ import numpy as np
 
 from auv_controller.core import ConfigError
 from auv_controller.settings import as_config_overrides
-from auv_msgs_py import se3
 from auv_msgs_py.inputs import excerpt
 from auv_msgs_py.yaml_files import load_yaml
 
-__all__ = ['Scenario', 'ScenarioPose', 'ScenarioError', 'load_scenario', 'list_scenarios', 'scenario_from_dict',
-           'scenario_dirs']
+from .graph import check_scenario
+from .scenario_fields import ScenarioError, ScenarioPose, number_field, pose_field, vector_field, vehicle_field
 
-
-class ScenarioError(ConfigError):
-    """A scenario is missing or invalid; the message names the file, the field and the value."""
+__all__ = ['Scenario', 'load_scenario', 'list_scenarios', 'scenario_from_dict', 'scenario_dirs']
 
 
 _TOP_KEYS = {'name', 'description', 'start', 'goal', 'actuation', 'planner', 'disturbances', 'seed', 'duration',
              'plant_dt', 'control_dt', 'controller', 'model', 'vehicle'}
 _PLANNER_KEYS = {'weights', 'steps', 'integrator', 'time_law', 'limit_fraction', 'stage', 'steady_disturbance',
                  'terminal_pitch'}
-
-
-@dataclass(frozen=True)
-class ScenarioPose:
-    """A pose as the scenario file gives it: NED position ``xyz`` [m] and Fossen zyx ``rpy_deg`` [deg].
-
-    ``rpy`` [rad] and ``matrix`` (4, 4) are derived once, the way every node builds its pose from its
-    ``*_position`` / ``*_rpy`` parameters (``make_pose(rpy_to_rotmat(rpy), xyz)``), so the batch runner
-    and the nodes start from the same matrix bit for bit.
-    """
-
-    xyz: tuple[float, float, float]
-    rpy_deg: tuple[float, float, float]
-
-    @property
-    def rpy(self) -> list[float]:
-        return [float(a) for a in np.radians(np.array(self.rpy_deg))]
-
-    @property
-    def position(self) -> list[float]:
-        return [float(x) for x in self.xyz]
-
-    @property
-    def matrix(self) -> np.ndarray:
-        return se3.make_pose(se3.rpy_to_rotmat(np.array(self.rpy)), np.array(self.position))
-
-    def to_dict(self) -> dict:
-        return {'xyz': list(self.xyz), 'rpy_deg': list(self.rpy_deg)}
 
 
 @dataclass(frozen=True)
@@ -189,40 +157,6 @@ class Scenario:
                 'model': {'scale': self.model_scale, 'seed': self.model_seed}, 'vehicle': self.vehicle}
 
 
-def _number(v, where: str, *, positive=False, minimum=None, maximum=None) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ScenarioError(f'{where} must be a number, got {excerpt(v)}')
-    v = float(v)
-    if not math.isfinite(v):
-        raise ScenarioError(f'{where} must be finite, got {excerpt(v)}')
-    if positive and v <= 0:
-        raise ScenarioError(f'{where} must be > 0, got {excerpt(v)}')
-    if minimum is not None and v < minimum:
-        raise ScenarioError(f'{where} must be >= {minimum}, got {excerpt(v)}')
-    if maximum is not None and v > maximum:
-        raise ScenarioError(f'{where} must be <= {maximum}, got {excerpt(v)}')
-    return v
-
-
-def _vector(v, n: int, where: str) -> np.ndarray:
-    if not isinstance(v, (list, tuple)) or len(v) != n:
-        raise ScenarioError(f'{where} must be a list of {n} numbers, got {excerpt(v)}')
-    return np.array([_number(x, f'{where}[{i}]') for i, x in enumerate(v)])
-
-
-def _pose(d, where: str) -> ScenarioPose:
-    if d is None:
-        d = {}
-    if not isinstance(d, dict):
-        raise ScenarioError(f'{where} must be a mapping with xyz and rpy_deg, got {excerpt(d)}')
-    unknown = sorted(set(d) - {'xyz', 'rpy_deg'})
-    if unknown:
-        raise ScenarioError(f'{where}: unknown key {excerpt(unknown[0])} (expected xyz, rpy_deg)')
-    xyz = _vector(d.get('xyz', [0.0, 0.0, 0.0]), 3, f'{where}.xyz')
-    rpy = _vector(d.get('rpy_deg', [0.0, 0.0, 0.0]), 3, f'{where}.rpy_deg')
-    return ScenarioPose(tuple(float(x) for x in xyz), tuple(float(a) for a in rpy))
-
-
 def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
     """Validate a scenario mapping (the content under the file's ``scenario:`` key)."""
     if not isinstance(d, dict):
@@ -249,7 +183,7 @@ def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
             raise ScenarioError(f"{where}: planner.weights must be 6 numbers or 'energy', got {excerpt(raw_w)}")
         weights = raw_w
     else:
-        weights = _vector(raw_w, 6, f'{where}: planner.weights')
+        weights = vector_field(raw_w, 6, f'{where}: planner.weights')
         if np.any(weights <= 0):
             raise ScenarioError(f'{where}: planner.weights must all be > 0, got {weights.tolist()}')
         weights = weights.tolist()
@@ -274,9 +208,9 @@ def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
             raise ScenarioError(f"{where}: planner.steady_disturbance must be 'expected', 'none' or 6 numbers "
                                 f'[N, N m], got {excerpt(steady)}')
     else:
-        steady = _vector(steady, 6, f'{where}: planner.steady_disturbance').tolist()
+        steady = vector_field(steady, 6, f'{where}: planner.steady_disturbance').tolist()
     planner = {'weights': weights, 'steps': steps, 'integrator': integrator, 'time_law': time_law,
-               'limit_fraction': _number(pl.get('limit_fraction', 0.5), f'{where}: planner.limit_fraction',
+               'limit_fraction': number_field(pl.get('limit_fraction', 0.5), f'{where}: planner.limit_fraction',
                                          positive=True, maximum=1.0),
                'stage': stage, 'terminal_pitch': terminal_pitch, 'steady_disturbance': steady}
     dist = d.get('disturbances', 'paper')
@@ -291,9 +225,9 @@ def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
     seed = d.get('seed', 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ScenarioError(f'{where}: seed must be an integer >= 0, got {excerpt(seed)}')
-    duration = _number(d.get('duration', 100.0), f'{where}: duration', positive=True)
-    plant_dt = _number(d.get('plant_dt', 0.01), f'{where}: plant_dt', positive=True)
-    control_dt = _number(d.get('control_dt', plant_dt), f'{where}: control_dt', positive=True)
+    duration = number_field(d.get('duration', 100.0), f'{where}: duration', positive=True)
+    plant_dt = number_field(d.get('plant_dt', 0.01), f'{where}: plant_dt', positive=True)
+    control_dt = number_field(d.get('control_dt', plant_dt), f'{where}: control_dt', positive=True)
     ratio = control_dt / plant_dt
     if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
         raise ScenarioError(f'{where}: control_dt ({control_dt}) must be an integer multiple of plant_dt ({plant_dt})')
@@ -312,7 +246,7 @@ def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
     model = d.get('model') or {}
     if not isinstance(model, dict) or set(model) - {'scale', 'seed'}:
         raise ScenarioError(f'{where}: model must be a mapping with scale and seed, got {excerpt(model)}')
-    scale = _number(model.get('scale', 1.0), f'{where}: model.scale', positive=True)
+    scale = number_field(model.get('scale', 1.0), f'{where}: model.scale', positive=True)
     mseed = model.get('seed')
     if mseed is not None and (isinstance(mseed, bool) or not isinstance(mseed, int) or mseed < 0):
         raise ScenarioError(f'{where}: model.seed must be null or an integer >= 0, got {excerpt(mseed)}')
@@ -320,41 +254,14 @@ def scenario_from_dict(d: dict, origin: str = 'scenario') -> Scenario:
     if not isinstance(goal, dict) or 'xyz' not in goal:
         # no default goal: one would be the origin, and the run would silently fly back to the start
         raise ScenarioError(f'{where}: goal is required, with xyz (and rpy_deg, default 0): got {excerpt(goal)}')
-    vehicle = _vehicle_file(d.get('vehicle'), where, origin, actuation)
-    sc = Scenario(name=name, start=_pose(d.get('start'), f'{where}: start'), goal=_pose(goal, f'{where}: goal'),
+    vehicle = vehicle_field(d.get('vehicle'), where, origin, actuation)
+    sc = Scenario(name=name, start=pose_field(d.get('start'), f'{where}: start'),
+                  goal=pose_field(goal, f'{where}: goal'),
                   actuation=actuation, planner=planner, disturbances=dist, seed=seed, duration=duration,
                   plant_dt=plant_dt, control_dt=control_dt, controller=dict(ctl), model_scale=scale,
                   model_seed=mseed, vehicle=vehicle, description=str(d.get('description', '')), source=origin)
-    from auv_bringup.graph import check_scenario
     check_scenario(sc)          # the nodes' own parameter specs: the same bounds for every mode
     return sc
-
-
-def _vehicle_file(value, where: str, origin: str, actuation: str = 'underactuated') -> str:
-    """The scenario's ``vehicle`` as an absolute path ('' for the default), checked by loading it."""
-    if value is None or value == '':
-        return ''
-    if not isinstance(value, str):
-        raise ScenarioError(f'{where}: vehicle must be a vehicle file name or path, got {excerpt(value)}')
-    cands = [Path(value)]
-    if not Path(value).is_absolute():
-        base = Path(origin).parent if Path(origin).is_file() else Path.cwd()
-        cands = [base / value, Path.cwd() / value]
-        try:
-            from auv_msgs_py.paths import config_dir
-            cands.append(config_dir('auv_sim') / value)
-        except FileNotFoundError:
-            pass
-    path = next((c for c in cands if c.is_file()), None)
-    if path is None:
-        raise ScenarioError(f'{where}: vehicle {excerpt(value)} not found (looked in: '
-                            f'{", ".join(str(c.parent) for c in cands)})')
-    from auv_sim.vehicle import VehicleError, load_vehicle
-    try:
-        load_vehicle(path, actuation)
-    except VehicleError as exc:
-        raise ScenarioError(f'{where}: vehicle: {exc}') from None
-    return str(path.resolve())
 
 
 def scenario_dirs() -> list[Path]:
