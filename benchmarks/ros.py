@@ -141,12 +141,12 @@ def _memory_processes(scenario, duration, out):
     from rclpy.signals import SignalHandlerOptions
 
     from auv_bringup.graph import NODES
-    from auv_bringup.mission import _write_params_files
+    from auv_bringup.mission_outputs import write_params_files
     from auv_msgs_py import conversions, topics
     from auv_msgs_py.domain import claim_domain_id, isolation_environment
     from auv_msgs_py.nodes import make_executor
     params = _open_ended_parameters(scenario, out, duration)
-    files = _write_params_files(params, Path(out))
+    files = write_params_files(params, Path(out))
     claim = claim_domain_id(holder='benchmarks/ros.py')
     env = dict(os.environ, **isolation_environment(claim.domain_id))
     context = rclpy.Context()

@@ -149,8 +149,8 @@ def test_a_saturated_sample_shades_its_bin():
 
 
 def test_mission_figures_read_the_plan_up_to_T_f_only(tmp_path, monkeypatch):
-    """``mission._figures`` gives the figure the series' reference up to the first sample past ``T_f``: on
-    ``[0, T_f]`` it samples the same plan as the whole reference."""
+    """``mission_outputs.save_run_figures`` gives the figure the series' reference up to the first sample past
+    ``T_f``: on ``[0, T_f]`` it samples the same plan as the whole reference."""
     S = _series(2000)
     whole = SampledReference(np.round(S['t'] * 1e9).astype(np.int64), S['g_star'], S['V_star'], S['V_star_dot'])
     np.savez(tmp_path / 'series.npz', **S)
@@ -159,10 +159,10 @@ def test_mission_figures_read_the_plan_up_to_T_f_only(tmp_path, monkeypatch):
     def fake_save(result, out, limits=None, files=None):
         seen['plan'] = result.trajectory
         return []
-    from auv_bringup import mission
+    from auv_bringup import mission_outputs
     monkeypatch.setattr(figures, 'save_figures', fake_save)
-    mission._figures(SimpleNamespace(control_dt=0.05), NpzColumns(tmp_path / 'series.npz'), {'T_f': 40.0}, None,
-                     Path(tmp_path))
+    mission_outputs.save_run_figures(SimpleNamespace(control_dt=0.05), NpzColumns(tmp_path / 'series.npz'),
+                                     {'T_f': 40.0}, None, Path(tmp_path))
     plan_t = np.linspace(0.0, 40.0, 200)
     for a, b in zip(seen['plan'].sample_many(plan_t), whole.sample_many(plan_t)):
         assert np.array_equal(a, b)

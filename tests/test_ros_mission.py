@@ -24,7 +24,8 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from auv_bringup.batch import run_scenario
-from auv_bringup.mission import main_ros, node_parameters, run_mission
+from auv_bringup.graph import node_parameters
+from auv_bringup.mission import main_ros, run_mission
 from auv_bringup.scenarios import load_scenario, scenario_from_dict
 from auv_controller.node import ControllerNode
 from auv_msgs_py import conversions, se3, topics

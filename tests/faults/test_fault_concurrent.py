@@ -85,10 +85,10 @@ def test_the_one_file_writers_wait_for_the_folder_lock_then_refuse_in_one_line(t
 
 
 def test_a_ros_mission_holds_its_folder_for_the_whole_run(tmp_path):
-    from auv_bringup.mission import RUN_ENTRIES, _open_run_folder
+    from auv_bringup.mission_outputs import RUN_ENTRIES, open_run_folder
     from auv_msgs_py.atomic import OutputBusyError, OutputLock
     out = tmp_path / 'm'
-    folder = _open_run_folder(out, overwrite=False)
+    folder = open_run_folder(out, overwrite=False)
     try:
         r = run([f'{BIN}/auv-mission', '--scenario', 'calm', '--duration', '1', '--no-progress', '--overwrite',
                  '--out', str(out)], 60)

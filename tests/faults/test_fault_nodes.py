@@ -84,12 +84,12 @@ def _message(name: str, value):
 @pytest.fixture(scope='module')
 def running_nodes(tmp_path_factory):
     from auv_bringup.graph import node_parameters
-    from auv_bringup.mission import _write_params_files
+    from auv_bringup.mission_outputs import write_params_files
     from auv_bringup.scenarios import load_scenario
     tmp = tmp_path_factory.mktemp('nodes')
     params = node_parameters(load_scenario('paper').with_changes(duration=60.0), tmp)
     params['sim_node']['real_time_factor'] = 2.0
-    files = _write_params_files(params, tmp)
+    files = write_params_files(params, tmp)
     procs = {}
     for name, (module, _specs, _extra) in NODES.items():
         if name == 'recorder_node':

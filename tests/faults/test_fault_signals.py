@@ -2,8 +2,8 @@
 
 The one guard: ``auv_msgs_py.cli_support.STOP_SIGNALS`` (Ctrl-C, SIGTERM, SIGHUP) are "stop, keep what ran"
 for the mission, its nodes, a campaign and ``auv-bag play`` alike (``StopSignals``, the mission's
-``_Interrupt``, ``nodes.run_node``); a node that is stopped (SIGSTOP) and never continued is named by the
-runner, and the bag is labelled as the folder is.
+``mission_support.Interrupt``, ``nodes.run_node``); a node that is stopped (SIGSTOP) and never continued is named by
+the runner, and the bag is labelled as the folder is.
 
 * item 4: ``auv-campaign --workers 1000`` ran 1000 workers on 2 cores (nothing finished in 300 s) and ignored
   SIGTERM for 5 s: workers are bounded by the cores; SIGTERM or SIGHUP stop it within seconds, one line;

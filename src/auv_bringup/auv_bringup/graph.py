@@ -60,7 +60,8 @@ RECORDER = MissionNode('recorder_node', 'auv_msgs_py', 'recorder_node', 'auv_msg
 
 
 # Who publishes each contract topic (auv_msgs_py.topics keys) in the mission: what the recorder must have
-# matched before the sim takes its first step (auv_bringup.mission), so the bag holds the run from its start.
+# matched before the sim takes its first step (auv_bringup.mission_bag.StartGate), so the bag holds the run
+# from its start.
 PUBLISHERS: dict[str, tuple[str, ...]] = {
     'odom': ('sim_node',), 'sim_disturbance': ('sim_node',), 'clock': ('sim_node',), 'sim_end': ('sim_node',),
     'wrench': ('controller_node',), 'disturbance_estimate': ('controller_node',),
