@@ -126,7 +126,8 @@ def main() -> None:
 
 def fleet_sizes(sizes, duration, repeats) -> dict:
     """``run_fleet`` of a seeds-only batch of each size, in this process: where the vectorised time goes."""
-    from auv_bringup.campaign import campaign_from_dict, plan_for
+    from auv_bringup.campaign import campaign_from_dict
+    from auv_bringup.campaign_results import plan_for
     from auv_bringup.fleet import run_fleet
     out = {'benchmark': 'campaign.fleet_sizes', 'duration_s': duration, 'repeats': repeats, 'sizes': {},
            'load_average': os.getloadavg()}

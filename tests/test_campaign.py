@@ -22,7 +22,8 @@ import pytest
 import yaml
 
 from auv_bringup import cli as mission_cli
-from auv_bringup.campaign import CampaignError, campaign_from_dict, load_campaign, run_row
+from auv_bringup.campaign import CampaignError, campaign_from_dict, load_campaign
+from auv_bringup.campaign_results import run_row
 from auv_bringup.campaign_store import ResultStore, read_table
 from auv_bringup.metrics import SUMMARY_KEYS
 from auv_bringup.scenario_fields import ScenarioError
@@ -293,7 +294,7 @@ _PLANNED: list = []
 
 
 def _counting_plan_for(campaign, row):
-    from auv_bringup.campaign import plan_for
+    from auv_bringup.campaign_results import plan_for
     _PLANNED.append(campaign.plan_key(row))
     return plan_for(campaign, row)
 
@@ -1004,7 +1005,7 @@ def test_rows_keep_the_base_scenarios_actuation_and_controller_settings(tmp_path
     """A fully actuated base stays fully actuated; a controller axis of a guidance law joins the base's
     settings of that law (the base's look-ahead is kept beside the swept k_x); the table's goal columns are
     the row's roll, pitch and yaw."""
-    from auv_bringup.campaign import failure_record
+    from auv_bringup.campaign_results import failure_record
     c = campaign_from_dict({'name': 'f', 'scenario': 'paper-full'})
     assert c.row(0)['actuation'] == 'full' and c.scenario_of(c.row(0)).actuation == 'full'
     base = yaml.safe_load((REPO / 'src/auv_bringup/config/scenarios/paper.yaml').read_text())

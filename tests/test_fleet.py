@@ -4,7 +4,7 @@
   paths, bit for bit (small and large angles, near pi);
 * ``auv_sim.fleet.PlantStack`` = ``Plant`` per run, bit for bit, compiled and numpy (random commands,
   the paper's disturbances per seed and scale);
-* ``auv_bringup.fleet.run_fleet`` = ``campaign.run_row`` (``batch.run_scenario``) per run, for the four
+* ``auv_bringup.fleet.run_fleet`` = ``campaign_results.run_row`` (``batch.run_scenario``) per run, for the four
   variants in one stack, disturbance scales, model mismatch, gains and goals, through the hold phase
   (hover and loiter) and fully actuated: within 1e-9 m (the contract), and in fact bit for bit;
 * failures: a diverging run and a failed plan are rows, the other runs of the stack unaffected.
@@ -18,7 +18,8 @@ import time
 import numpy as np
 import pytest
 
-from auv_bringup.campaign import campaign_from_dict, plan_for, run_row
+from auv_bringup.campaign import campaign_from_dict
+from auv_bringup.campaign_results import plan_for, run_row
 from auv_bringup.fleet import run_fleet, unsupported
 from auv_msgs_py import se3
 
@@ -220,7 +221,7 @@ def test_vectorised_numpy_path_without_numba_equals_the_scalar_loop(monkeypatch)
 
 
 def test_a_diverging_run_and_a_plan_failure_in_a_stack_leave_the_others_alone():
-    from auv_bringup.campaign import PlanFailure
+    from auv_bringup.campaign_results import PlanFailure
     body = {'name': 'div', 'scenario': 'paper', 'duration': 3.0, 'grid': {'disturbance_scale': [1.0, 1e6, 0.5]}}
     c = campaign_from_dict(body)
     rows = list(c.rows())
@@ -380,7 +381,7 @@ def test_a_duration_off_the_float_grid_gets_its_rounded_number_of_control_steps(
     """2.3 s / 0.05 s is 45.99999999999999 in floating point: the run has 46 control steps (the scalar loop's
     round(duration / dt)), not 45."""
     import auv_bringup.metrics as metrics
-    from auv_bringup.campaign import metric_columns_cached
+    from auv_bringup.campaign_results import metric_columns_cached
     metric_columns_cached()                  # its own synthetic compute_metrics call, before the spy
     seen = []
     real = metrics.compute_metrics

@@ -30,7 +30,8 @@ import numpy as np
 
 from auv_msgs_py.atomic import atomic_path, atomic_write
 
-from .campaign import STATUSES, Campaign
+from .campaign import Campaign
+from .campaign_results import STATUSES
 
 __all__ = ['summarise', 'write_report', 'wilson_interval', 'disturbance_bins', 'SUCCESS_KEY']
 

@@ -7,7 +7,7 @@ the results back into it (``campaign_store.ResultStore``), as they come:
   worker that made it and goes to the runs that need it (Dask moves it, once per worker); the last
   ``plan_cache`` plans are kept, an evicted one is made again if a later row needs it (the same bits:
   the planner is deterministic);
-* runs: one task per row on the scalar path (``campaign.run_row``: ``batch.run_scenario``, the loop of
+* runs: one task per row on the scalar path (``campaign_results.run_row``: ``batch.run_scenario``, the loop of
   ``auv-mission --batch``), or batches of rows on the vectorised path (``fleet``); at most ``window``
   runs are in flight, so a killed campaign loses at most those;
 * a run that fails (no plan, divergence, a worker lost) is a row with its reason, never a crash.
@@ -25,7 +25,8 @@ from collections import OrderedDict
 
 from auv_msgs_py.cli_support import check_stop, stop_deferred
 
-from .campaign import Campaign, CampaignError, failure_record, plan_for, run_row
+from .campaign import Campaign, CampaignError
+from .campaign_results import failure_record, plan_for, run_row
 from .campaign_store import ResultStore
 
 __all__ = ['run_campaign', 'make_client', 'Progress', 'run_unit', 'usable_cores']

@@ -29,7 +29,8 @@ from pathlib import Path
 from auv_msgs_py.atomic import atomic_write, fsync_dir
 from auv_msgs_py.inputs import excerpt
 
-from .campaign import Campaign, CampaignError, input_columns, metric_columns_cached
+from .campaign import Campaign, CampaignError
+from .campaign_results import input_columns, metric_columns_cached
 
 __all__ = ['ResultStore', 'arrow_schema', 'read_table', 'RESULT_FILES']
 

@@ -28,7 +28,8 @@ import time
 
 import numpy as np
 
-from .campaign import Campaign, PlanFailure, _classify, _input_values, failure_record, metric_values
+from .campaign import Campaign
+from .campaign_results import PlanFailure, classify_failure, failure_record, input_values, metric_values
 
 __all__ = ['run_fleet', 'batch_key', 'unsupported']
 
@@ -151,7 +152,7 @@ def run_fleet(campaign: Campaign, rows: list[dict], plans: list) -> list[dict]:
             if why:
                 raise ValueError(f'not vectorisable: {why}')
         except Exception as exc:          # noqa: BLE001 - failures are rows
-            status, reason = _classify(exc)
+            status, reason = classify_failure(exc)
             records[i] = failure_record(row, status, reason, 'vectorised')
             continue
         runs.append((i, row, sc, plan, core, plant_model, ctl_model, limits, dist))
@@ -282,7 +283,7 @@ def _run_stack(group):
         metrics['realtime_factor'] = sc.duration / (wall / n) if wall > 0 else None
         if hasattr(traj, 'tau_unactuated_peak'):
             metrics['tau_unactuated_peak'] = np.asarray(traj.tau_unactuated_peak, dtype=float).tolist()
-        out = _input_values(row)
+        out = input_values(row)
         hold_mode = None if ctl.station is None or not ctl.has_station[j] else ctl.station.kind(j)
         out.update(status='ok', reason='', engine='vectorised', hold_mode=hold_mode)
         out.update(metric_values(metrics))
