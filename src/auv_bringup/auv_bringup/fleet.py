@@ -28,7 +28,8 @@ import time
 
 import numpy as np
 
-from .campaign import Campaign, PlanFailure, _classify, _input_values, failure_record, metric_values
+from .campaign import Campaign
+from .campaign_results import PlanFailure, classify_failure, failure_record, input_values, metric_values
 
 __all__ = ['run_fleet', 'batch_key', 'unsupported']
 
@@ -71,13 +72,14 @@ _MEMO = _Memo()
 
 def _setup(campaign: Campaign, row: dict, plan):
     """Everything a row's run needs: scenario, core, models, disturbances (the scalar runner's choices:
-    ``batch.controller_config``, ``batch.make_models``, ``Scenario.disturbance_config``, memoised)."""
+    ``run_config.controller_config``, ``batch.make_models``, ``Scenario.disturbance_config``, memoised)."""
     import json
 
     from auv_controller.core import ControllerCore
     from auv_sim.disturbances import Disturbances
 
-    from .batch import VARIANTS, controller_config, make_models, make_plan
+    from .batch import make_models, make_plan
+    from .run_config import VARIANTS, controller_config
     sc = campaign.scenario_of(row)
     ctl_key = ('cfg', json.dumps([sc.controller, row['variant'], sc.control_dt], sort_keys=True, default=str))
     cfg = _MEMO.get(ctl_key, lambda: controller_config(sc, row['variant']))
@@ -150,7 +152,7 @@ def run_fleet(campaign: Campaign, rows: list[dict], plans: list) -> list[dict]:
             if why:
                 raise ValueError(f'not vectorisable: {why}')
         except Exception as exc:          # noqa: BLE001 - failures are rows
-            status, reason = _classify(exc)
+            status, reason = classify_failure(exc)
             records[i] = failure_record(row, status, reason, 'vectorised')
             continue
         runs.append((i, row, sc, plan, core, plant_model, ctl_model, limits, dist))
@@ -281,7 +283,7 @@ def _run_stack(group):
         metrics['realtime_factor'] = sc.duration / (wall / n) if wall > 0 else None
         if hasattr(traj, 'tau_unactuated_peak'):
             metrics['tau_unactuated_peak'] = np.asarray(traj.tau_unactuated_peak, dtype=float).tolist()
-        out = _input_values(row)
+        out = input_values(row)
         hold_mode = None if ctl.station is None or not ctl.has_station[j] else ctl.station.kind(j)
         out.update(status='ok', reason='', engine='vectorised', hold_mode=hold_mode)
         out.update(metric_values(metrics))
