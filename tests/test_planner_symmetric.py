@@ -14,7 +14,7 @@ from auv_msgs_py import se3
 from auv_planner import kernels
 from auv_planner import multiple_shooting as MS
 from auv_planner.extremals import inverse_weights
-from auv_planner.linalg_kernels import lu_factor, lu_solve, matmul, orthonormalize
+from auv_planner.linalg_kernels import lu_factor, lu_solve, orthonormalize
 from auv_planner.planner import plan
 from auv_planner.starts import fit_momentum, flip_path, joint_times, stiffness, symmetric_starts
 from auv_planner.symmetric import orbit_seeds, rotate_about_x, solve_symmetric, symmetric_part
@@ -158,9 +158,6 @@ def test_dense_lu_kernels_match_numpy():
     Q = rng.standard_normal((40, 4))
     orthonormalize(Q)
     assert np.abs(Q.T @ Q - np.eye(4)).max() < 1e-13
-    out = np.empty((40, 3))
-    matmul(A, B, out)
-    assert np.abs(out - A @ B).max() < 1e-12
 
 
 def test_central_difference_blocks_agree_with_forward_ones_and_the_numpy_path():

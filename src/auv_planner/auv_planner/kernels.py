@@ -14,7 +14,7 @@ run the same arithmetic as scalar loops, by family:
   by forward differences of the segment flow, relative step 1e-7; the pose couplings in closed form), for
   every start; :func:`~shooting_kernels.arrow_solve`, the damped normal equations, block-tridiagonal sweep
   plus a 6x6 Schur complement (6x6 Cholesky factorisations);
-* :mod:`linalg_kernels` - dense LU, orthonormalisation and products for ``refine_valley``.
+* :mod:`linalg_kernels` - dense LU and orthonormalisation for ``refine_valley``.
 
 numba is optional (:mod:`numba_config`: without it, or with ``AUV_PLANNER_NUMBA=0``, the planner runs
 the numpy path, which the tests check equal to these kernels; where the on-disk cache lives).
@@ -34,7 +34,7 @@ import threading
 import numpy as np
 
 from .flow_kernels import assemble, conservation, flow, flow_nodes
-from .linalg_kernels import lu_factor, lu_solve, matmul, orthonormalize
+from .linalg_kernels import lu_factor, lu_solve, orthonormalize
 from .numba_config import AVAILABLE, cache_dir
 from .shooting_kernels import apply_step, arrow_solve, ms_evaluate
 
@@ -139,7 +139,6 @@ def warm_up() -> None:
     lu_solve(A, piv, X, 0)
     lu_solve(A, piv, X, 1)
     orthonormalize(X)
-    matmul(A, X, np.empty((3, 2)))
     for integ in (0, 1, 2):
         assemble(np.eye(4), m[0], joints[0], np.array([1.0, 0.0, 0.0, 0.0, 1.0, 1.0]), np.full(K, 0.5), 2, integ,
                  np.empty((2 * K + 1, 4, 4)), np.empty((2 * K + 1, 6)))

@@ -72,14 +72,6 @@ def bracket(a0, a1, a2, a3, a4, a5, b0, b1, b2, b3, b4, b5):
 
 
 @jit
-def _log(R, p, out):
-    """``log([[R, p], [0, 1]])`` (se3_single.log_single) into ``out (6,)``."""
-    v = log12((R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2], R[2, 0], R[2, 1], R[2, 2], p[0], p[1], p[2]))
-    for i in range(6):
-        out[i] = v[i]
-
-
-@jit
 def log12(g):
     """``log`` of a pose given as 12 floats (R row-major, p): 6 floats (se3_single.log_single)."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22, px, py, pz = g

@@ -1,5 +1,5 @@
 """Compiled dense linear algebra for :func:`multiple_shooting.refine_valley`: single-threaded LU (sparsity-aware),
-Gram-Schmidt orthonormalisation and small products (the BLAS behind numpy runs them multi-threaded, which on
+Gram-Schmidt orthonormalisation (the BLAS behind numpy runs them multi-threaded, which on
 a shared 2-core machine was measured far slower)."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import numpy as np
 
 from .numba_config import jit
 
-__all__ = ['lu_factor', 'lu_solve', 'orthonormalize', 'matmul']
+__all__ = ['lu_factor', 'lu_solve', 'orthonormalize']
 
 
 @jit
@@ -117,15 +117,3 @@ def orthonormalize(X):
             if nrm > 0.0:
                 for i in range(n):
                     X[i, c] /= nrm
-
-
-@jit
-def matmul(A, B, out):
-    """``out = A @ B`` for small dense operands (single-threaded)."""
-    n, m, k = A.shape[0], A.shape[1], B.shape[1]
-    for i in range(n):
-        for c in range(k):
-            acc = 0.0
-            for j in range(m):
-                acc += A[i, j] * B[j, c]
-            out[i, c] = acc

@@ -32,7 +32,7 @@ from auv_msgs_py import se3
 from . import kernels
 from .flow_kernels import INTEGRATOR_IDS
 from .integrators import propagate
-from .linalg_kernels import lu_factor, lu_solve, matmul, orthonormalize
+from .linalg_kernels import lu_factor, lu_solve, orthonormalize
 from .shooting_kernels import apply_step, arrow_solve, ms_evaluate
 
 __all__ = ['MultipleShootingResult', 'SolveInterrupted', 'solve_multiple', 'refine_chord', 'refine_valley',
@@ -443,14 +443,6 @@ def _orth(X: np.ndarray, compiled: bool) -> np.ndarray:
         orthonormalize(X)
         return X
     return np.linalg.qr(X)[0]
-
-
-def _matmul(A: np.ndarray, B: np.ndarray, compiled: bool) -> np.ndarray:
-    if compiled:
-        out = np.empty((A.shape[0], B.shape[1]))
-        matmul(np.ascontiguousarray(A), np.ascontiguousarray(B), out)
-        return out
-    return A @ B
 
 
 def _soft_subspace(Js: np.ndarray, X: np.ndarray, compiled: bool, rounds: int = 3, extra=None):

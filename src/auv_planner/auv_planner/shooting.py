@@ -109,10 +109,6 @@ def solve(mu_starts: np.ndarray, cinv: np.ndarray, D: np.ndarray, steps: int, in
                           converged=nrm <= tol, evaluations=evals)
 
 
-def _wrap(a):
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
-
-
 def _rpy(R) -> tuple[float, float, float]:
     """``se3.rotmat_to_rpy`` of one rotation in Python floats (called once per plan)."""
     return (math.atan2(R[2][1], R[2][2]), -math.asin(min(1.0, max(-1.0, R[2][0]))), math.atan2(R[1][0], R[0][0]))
