@@ -21,7 +21,7 @@ import pytest
 from auv_bringup.campaign import campaign_from_dict
 from auv_bringup.campaign_results import plan_for, run_row
 from auv_bringup.fleet import run_fleet, unsupported
-from auv_msgs_py import se3_many, se3_single
+from auv_msgs_py import se3_single
 
 
 def _plans(c, rows):
@@ -32,27 +32,6 @@ def _plans(c, rows):
             cache[k] = plan_for(c, r)
         out.append(cache[k])
     return out
-
-
-@pytest.mark.parametrize('scale', [1e-3, 0.05, 0.3, 1.0, 3.0])
-def test_se3_many_kernels_equal_the_single_paths_bit_for_bit(scale):
-    rng = np.random.default_rng(int(scale * 1000))
-    xi = rng.normal(size=(6, 400)) * scale
-    assert np.array_equal(se3_many.exp_many(xi), np.array([se3_single.exp_single(x) for x in xi.T]))
-    rot = np.array(se3_many.so3_rotate_many(xi[3:], xi[:3])).T
-    assert np.array_equal(rot, np.array([se3_single.so3_rotate_single(w, a) for w, a in zip(xi[3:].T, xi[:3].T)]))
-    T = np.array([se3_single.exp_single(x) for x in xi.T])
-    logs = np.array(se3_many.log_many([[T[:, i, j] for j in range(4)] for i in range(3)])).T
-    assert np.array_equal(logs, np.array([se3_single.log_single(t) for t in T]))
-
-
-def test_so3_log_many_near_pi_equals_the_single_path():
-    rng = np.random.default_rng(5)
-    w = rng.normal(size=(3, 300))
-    w = w / np.linalg.norm(w, axis=0) * (np.pi - rng.uniform(0.0, 1e-3, 300))
-    R = np.array([np.reshape(se3_single.so3_exp_single(x), (3, 3)) for x in w.T])
-    many = np.array(se3_many.so3_log_many([[R[:, i, j] for j in range(3)] for i in range(3)])).T
-    assert np.array_equal(many, np.array([se3_single.so3_log_single(r) for r in R]))
 
 
 @pytest.mark.parametrize('scale', [1e-3, 0.05, 0.3, 1.0, 3.0])
@@ -89,16 +68,15 @@ def test_the_compiled_pose_product_is_numpys_matmul_bit_for_bit_where_used():
     assert np.array_equal(out.view(np.int64), np.matmul(A, B).view(np.int64))
 
 
-@pytest.mark.parametrize('compiled', ['numba', 'numba-np-matmul', 'numpy'])
+@pytest.mark.parametrize('compiled', ['numba', 'numba-np-matmul'])
 def test_plant_stack_equals_the_scalar_plant_bit_for_bit(compiled, monkeypatch):
     from auv_msgs_py import se3_kernels
     from auv_sim.disturbances import DisturbanceConfig, Disturbances
     from auv_sim.fleet import DisturbanceStack, ModelStack, PlantStack
     from auv_sim.plant import Plant
     from auv_sim.vehicle import load_vehicle
-    if compiled != 'numpy' and not se3_kernels.AVAILABLE:
+    if not se3_kernels.AVAILABLE:
         pytest.skip('numba not available')
-    monkeypatch.setattr(se3_kernels, 'AVAILABLE', compiled != 'numpy')
     if compiled == 'numba-np-matmul':
         monkeypatch.setattr(se3_kernels, '_MATMUL_OK', False)
     veh = load_vehicle(None, 'underactuated')
@@ -117,7 +95,7 @@ def test_plant_stack_equals_the_scalar_plant_bit_for_bit(compiled, monkeypatch):
         tau = rng.normal(size=(n, 6)) * 6.0
         for j, p in enumerate(plants):
             p.step(tau[j].tolist())
-        stack.step([tau[:, i] for i in range(6)])
+        stack.step_array(stack.saturate_array(tau)[0])
     assert np.array_equal(stack.g, np.array([p.g for p in plants]))
     assert np.array_equal(np.array(stack.nu).T, np.array([p.nu for p in plants]))
     # the model's N0 on both paths: each run's N_single
@@ -206,18 +184,25 @@ def test_vectorised_fully_actuated_and_short_runs_equal_the_scalar_loop():
     assert all(r['realtime_factor'] == 6.0 / r['wall_time_s'] for r in vec)
 
 
-def test_vectorised_numpy_path_without_numba_equals_the_scalar_loop(monkeypatch):
-    """The numpy fallback of every compiled kernel (plant, N0, the LOS law's pose error and attitude law):
-    the four variants, 12 s (the manoeuvre's start)."""
+def test_without_numba_a_campaign_runs_its_rows_on_the_scalar_path(monkeypatch):
+    """No numpy twin of the compiled loop (issue 20): without numba the vectorised loop says why it cannot run
+    and the campaign's engine falls back to the scalar path; the plant stack refuses to be built."""
+    from auv_bringup.campaign_cli import _engine
+    from auv_bringup.fleet import unsupported
     from auv_msgs_py import se3_kernels
+    from auv_sim.fleet import ModelStack, PlantStack
+    from auv_sim.vehicle import load_vehicle
+    c = campaign_from_dict({'name': 'np', 'scenario': 'paper', 'duration': 2.0, 'samples': 2, 'seed': 5})
     monkeypatch.setattr(se3_kernels, 'AVAILABLE', False)
-    body = {'name': 'np', 'scenario': 'paper', 'duration': 12.0, 'samples': 2, 'seed': 5,
-            'grid': {'variant': ['full', 'no-observer', 'no-pose-feedback', 'paper-literal']},
-            'sample': {'disturbance_scale': {'uniform': [0.5, 1.5]}, 'model_scale': {'uniform': [0.8, 1.2]}}}
-    c = campaign_from_dict(body)
-    rows = list(c.rows())
-    plans = _plans(c, rows)
-    assert _compare(c, rows, run_fleet(c, rows, plans), [run_row(c, r, p) for r, p in zip(rows, plans)]) == 0.0
+    assert 'needs numba' in unsupported(c)
+    assert _engine(c, 'auto') == 'scalar'
+    with pytest.raises(ValueError, match='--engine vectorised: the vectorised loop needs numba'):
+        _engine(c, 'vectorised')
+    veh = load_vehicle(None, 'underactuated')
+    with pytest.raises(ValueError, match='needs numba'):
+        ModelStack([veh.model])
+    with pytest.raises(ValueError, match='needs numba'):
+        PlantStack(None, np.zeros((1, 6)), np.ones((1, 6), bool), None, 0.01, np.eye(4)[None])
 
 
 def test_a_diverging_run_and_a_plan_failure_in_a_stack_leave_the_others_alone():

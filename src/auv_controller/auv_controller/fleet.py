@@ -23,9 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from auv_msgs_py import se3_many
-
-from .fleet_laws import LOSStack, StationStack, column
+from .fleet_laws import LOSStack, StationStack, column, log_runs
 from .guidance import FullPoseFeedback, PaperLiteral, UnderactuatedLOS
 
 __all__ = ['ControllerStack', 'unsupported_core', 'structure_of', 'compatible']
@@ -177,7 +175,8 @@ class ControllerStack:
         E[:, :3, :3] = np.matmul(RsT, Rg)
         E[:, :3, 3] = np.matmul(RsT, (g[:, :3, 3] - S[:, :3, 3])[:, :, None])[:, :, 0]
         E[:, 3, 3] = 1.0
-        xi_e = np.stack(se3_many.log_many([[E[:, i, j] for j in range(4)] for i in range(3)]), axis=1)
+        xi_e = np.empty((self.n, 6))
+        log_runs(E, 0.5, xi_e)
         RT = np.swapaxes(E[:, :3, :3], 1, 2)
         w_star = V[:, 3:]
         Et = E[:, :3, 3]

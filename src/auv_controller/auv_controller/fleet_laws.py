@@ -12,12 +12,12 @@ import math
 
 import numpy as np
 
-from auv_msgs_py import se3_kernels, se3_many
+from auv_msgs_py import se3_kernels
 
 from .guidance import CRAB_STEP, JAC_EVERY, PLAN_TRIM_DEADBAND, trim_pitch_bound
 from .station_keeping import SIN_FLOOR, WARMUP_TIME, HoldState
 
-__all__ = ['LOSStack', 'StationStack', 'column', 'clip_each']
+__all__ = ['LOSStack', 'StationStack', 'column', 'clip_each', 'log_runs']
 
 STEADY, LOITER, NONE = 0, 1, -1   # the station keeper's law per run
 
@@ -192,24 +192,12 @@ class LOSStack:
         return dl
 
     def _track(self, m, G, nu, S, Vs, Vsd, d_hat, a_plan=None):
-        (a00, a01, a02, rx), (a10, a11, a12, ry), (a20, a21, a22, rz) = G
-        (b00, b01, b02, sx), (b10, b11, b12, sy), (b20, b21, b22, sz) = S
-        A = B = None
-        if se3_kernels.AVAILABLE:          # the pose error's log and x_b compiled (_los_error_runs)
-            A, B = _rows12(G), _rows12(S)
-            out = np.empty((7, self.n))
-            _los_error_runs(A, B, 0.5, out)
-            rho, x_b = out[:6], out[6]
-        else:
-            dx, dy, dz = rx - sx, ry - sy, rz - sz
-            E = [[b00 * a00 + b10 * a10 + b20 * a20, b00 * a01 + b10 * a11 + b20 * a21,
-                  b00 * a02 + b10 * a12 + b20 * a22, b00 * dx + b10 * dy + b20 * dz],
-                 [b01 * a00 + b11 * a10 + b21 * a20, b01 * a01 + b11 * a11 + b21 * a21,
-                  b01 * a02 + b11 * a12 + b21 * a22, b01 * dx + b11 * dy + b21 * dz],
-                 [b02 * a00 + b12 * a10 + b22 * a20, b02 * a01 + b12 * a11 + b22 * a21,
-                  b02 * a02 + b12 * a12 + b22 * a22, b02 * dx + b12 * dy + b22 * dz]]
-            rho = se3_many.log_many(E)
-            x_b = a00 * dx + a10 * dy + a20 * dz
+        a20, a21, a22 = G[2][:3]
+        b20, b21, b22 = S[2][:3]
+        A, B = _rows12(G), _rows12(S)
+        out = np.empty((7, self.n))
+        _los_error_runs(A, B, 0.5, out)               # the pose error's log and x_b, compiled
+        rho, x_b = out[:6], out[6]
         u_star = Vs[0]
         sigma = np.where(u_star < -self.u_min, -1.0, 1.0)
         u_ref = u_star - clip_each(self.k_x * x_b, self.du_max)
@@ -242,31 +230,9 @@ class LOSStack:
             dth = clip_each(dth_los + np.arctan(w_s / u_eff), self.theta_max)
         wx, wy, wz = Vs[3], Vs[4], Vs[5]
         k_R = self.k_R
-        if A is not None:                  # the attitude law compiled (_attitude_runs)
-            out = np.empty((2, self.n))
-            _attitude_runs(A, B, dpsi, dth, wx, wy, wz, k_R, 0.5, out)
-            return [u_ref, Vs[1], Vs[2], Vs[3], out[0], out[1]], list(Vsd)
-        cp, sp, ct, st = np.cos(dpsi), np.sin(dpsi), np.cos(dth), np.sin(dth)
-        q00, q01, q02 = cp * ct, -sp, cp * st
-        q10, q11, q12 = sp * ct, cp, sp * st
-        q20, q22 = -st, ct
-        q21 = 0.0
-        d00 = b00 * q00 + b01 * q10 + b02 * q20
-        d01 = b00 * q01 + b01 * q11 + b02 * q21
-        d02 = b00 * q02 + b01 * q12 + b02 * q22
-        d10 = b10 * q00 + b11 * q10 + b12 * q20
-        d11 = b10 * q01 + b11 * q11 + b12 * q21
-        d12 = b10 * q02 + b11 * q12 + b12 * q22
-        d20 = b20 * q00 + b21 * q10 + b22 * q20
-        d21 = b20 * q01 + b21 * q11 + b22 * q21
-        d22 = b20 * q02 + b21 * q12 + b22 * q22
-        F = [[d00 * a00 + d10 * a10 + d20 * a20, d00 * a01 + d10 * a11 + d20 * a21, d00 * a02 + d10 * a12 + d20 * a22],
-             [d01 * a00 + d11 * a10 + d21 * a20, d01 * a01 + d11 * a11 + d21 * a21, d01 * a02 + d11 * a12 + d21 * a22],
-             [d02 * a00 + d12 * a10 + d22 * a20, d02 * a01 + d12 * a11 + d22 * a21, d02 * a02 + d12 * a12 + d22 * a22]]
-        ex, ey, ez = se3_many.so3_log_many(F)
-        q_ref = F[0][1] * wx + F[1][1] * wy + F[2][1] * wz - k_R * ey
-        r_ref = F[0][2] * wx + F[1][2] * wy + F[2][2] * wz - k_R * ez
-        return [u_ref, Vs[1], Vs[2], Vs[3], q_ref, r_ref], list(Vsd)
+        out = np.empty((2, self.n))
+        _attitude_runs(A, B, dpsi, dth, wx, wy, wz, k_R, 0.5, out)    # the attitude law, compiled
+        return [u_ref, Vs[1], Vs[2], Vs[3], out[0], out[1]], list(Vsd)
 
 
 def _rows12(T) -> np.ndarray:
@@ -280,7 +246,7 @@ _jit = se3_kernels.jit
 @_jit
 def _los_error_runs(A, B, half, out):
     """``LOSStack._track``'s pose error per run: ``E = S^-1 G`` (top rows ``A[j]`` of ``G``, ``B[j]`` of
-    ``S``), ``rho = log(E)`` in ``out[:6, j]``, ``x_b`` in ``out[6, j]`` (the numpy branch's operations)."""
+    ``S``), ``rho = log(E)`` in ``out[:6, j]``, ``x_b`` in ``out[6, j]`` (the scalar law's operations)."""
     for j in range(A.shape[0]):
         a00, a01, a02, rx, a10, a11, a12 = A[j, 0], A[j, 1], A[j, 2], A[j, 3], A[j, 4], A[j, 5], A[j, 6]
         ry, a20, a21, a22, rz = A[j, 7], A[j, 8], A[j, 9], A[j, 10], A[j, 11]
@@ -302,7 +268,7 @@ def _los_error_runs(A, B, half, out):
 @_jit
 def _attitude_runs(A, B, dpsi, dth, wx, wy, wz, k_R, half, out):
     """``LOSStack._track``'s attitude law per run: the desired frame ``S Rz(dpsi) Ry(dth)``, its error
-    against ``G`` and ``(q_ref, r_ref)`` in ``out[:, j]`` (the numpy branch's operations)."""
+    against ``G`` and ``(q_ref, r_ref)`` in ``out[:, j]`` (the scalar law's operations)."""
     for j in range(A.shape[0]):
         a00, a01, a02, a10, a11, a12 = A[j, 0], A[j, 1], A[j, 2], A[j, 4], A[j, 5], A[j, 6]
         a20, a21, a22 = A[j, 8], A[j, 9], A[j, 10]
@@ -334,6 +300,16 @@ def _attitude_runs(A, B, dpsi, dth, wx, wy, wz, k_R, half, out):
         ex, ey, ez = se3_kernels.so3_log(f00, f01, f02, f10, f11, f12, f20, f21, f22, half)
         out[0, j] = f01 * wx[j] + f11 * wy[j] + f21 * wz[j] - k_R[j] * ey
         out[1, j] = f02 * wx[j] + f12 * wy[j] + f22 * wz[j] - k_R[j] * ez
+
+
+@_jit
+def log_runs(E, half, out):
+    """``se3_single.log_single`` of each run's pose ``E[j]`` (N, 4, 4) into ``out[j]`` (N, 6), compiled."""
+    for j in range(E.shape[0]):
+        xi = se3_kernels.log(E[j, 0, 0], E[j, 0, 1], E[j, 0, 2], E[j, 0, 3], E[j, 1, 0], E[j, 1, 1], E[j, 1, 2],
+                             E[j, 1, 3], E[j, 2, 0], E[j, 2, 1], E[j, 2, 2], E[j, 2, 3], half)
+        for i in range(6):
+            out[j, i] = xi[i]
 
 
 def _smoothstep(x):

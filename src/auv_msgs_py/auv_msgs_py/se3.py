@@ -17,8 +17,8 @@ leaves about 2.5e-15 near pi).  Batches are computed entry by entry (elementwise
 3x3 matmuls); a single twist, pose or rotation goes through the unbatched Python-float paths of
 :mod:`auv_msgs_py.se3_single` (same formulas; tests/test_se3.py checks batched against looped results).
 The series and thresholds live in :mod:`auv_msgs_py.se3_series`; the component-major kernels of the
-planner's integrators in :mod:`auv_msgs_py.se3_cm`, the many-vehicle arrays in :mod:`auv_msgs_py.se3_many`,
-their numba forms in :mod:`auv_msgs_py.se3_kernels`.
+planner's integrators in :mod:`auv_msgs_py.se3_cm`, the single paths' numba forms (compiled loops along a run
+axis) in :mod:`auv_msgs_py.se3_kernels`.
 
 The typed wrapper :class:`SE3` follows the spirit of ``jaxlie``: ``SE3.exp(xi)``, ``T.log()``,
 ``T1 @ T2``, ``T.inverse()``, ``T.adjoint()``.

@@ -16,8 +16,9 @@ b1, a0 b0)))``), used only when :func:`matmul_matches_numpy` has found it equal 
 bit on this machine (random, signed-zero and pose matrices; checked once per process), so another BLAS
 or CPU kernel falls back to numpy's matmul instead of changing a bit.
 
-``AVAILABLE`` is False without numba (or with ``AUV_FLEET_NUMBA=0``): the callers then keep their
-numpy paths, which are tested equal to these.
+``AVAILABLE`` is False without numba (or with ``AUV_FLEET_NUMBA=0``): the scalar plant then runs its pure-Python
+RKMK4 stages (``auv_sim.rkmk``) and the campaigns their rows one by one on the scalar path (issue 20: the
+vectorised loop has no numpy twin).
 """
 
 from __future__ import annotations

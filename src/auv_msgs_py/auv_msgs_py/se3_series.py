@@ -1,9 +1,9 @@
 """The Taylor series and branch thresholds shared by every form of the SE(3) closed forms.
 
 One home for the constants that :mod:`auv_msgs_py.se3` (batched), :mod:`auv_msgs_py.se3_single` (one twist,
-Python floats), :mod:`auv_msgs_py.se3_many` (one entry per vehicle) and :mod:`auv_msgs_py.se3_kernels`
-(numba) must agree on: the angle below which the coefficients come from their series, the angle above which
-``log`` takes its symmetric-part branch, and the coefficients of those series (``docs/MATH.md``).
+Python floats) and :mod:`auv_msgs_py.se3_kernels` (numba, along a run axis) must agree on: the angle below
+which the coefficients come from their series, the angle above which ``log`` takes its symmetric-part branch,
+and the coefficients of those series (``docs/MATH.md``).
 """
 
 from __future__ import annotations

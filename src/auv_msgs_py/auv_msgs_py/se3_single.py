@@ -4,8 +4,7 @@ The same closed forms as :mod:`auv_msgs_py.se3`'s batched ``exp`` / ``log`` / ``
 ``rotmat_to_quat`` (same series below ``SERIES_THETA``, the same one-step Newton-Schulz polish above it, the
 same ``log`` branches), for the simulator's integrator, the controller's per-step pose error and the nodes'
 per-tick pose messages; ``se3``'s functions dispatch a single twist, pose or rotation here.
-:mod:`auv_msgs_py.se3_kernels` compiles these operation for operation, :mod:`auv_msgs_py.se3_many` runs them
-on arrays of vehicles.
+:mod:`auv_msgs_py.se3_kernels` compiles these operation for operation for loops along a run axis.
 """
 
 from __future__ import annotations

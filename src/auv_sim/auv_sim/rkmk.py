@@ -2,9 +2,9 @@
 
 Munthe-Kaas's Runge-Kutta method on the classical RK4 tableau (``plant.py``'s docstring): over a step
 ``g_n exp(Theta)``, ``Theta' = dexp^-1_{-Theta}(nu) = nu + [Theta, nu]/2 + [Theta, [Theta, nu]]/12``.  Written
-once on plain arithmetic so that floats (the scalar plant without numba, with the ocean current), numpy
-arrays along a run axis (``fleet.PlantStack`` without numba) and numba (``run_kernels``: :func:`dexpinv_s`
-compiled as it stands) all run the same operations in the same order.
+once on plain arithmetic so that floats (the scalar plant without numba, and with the ocean current) and
+numba (``run_kernels``: :func:`dexpinv_s` compiled as it stands, its stages transcribed) run the same
+operations in the same order.
 """
 
 from __future__ import annotations
@@ -36,8 +36,8 @@ def dexpinv(theta, xi):
 def rkmk4_increment(acc, rotate, nu, k_row, f, h, h2, h6, two):
     """One RKMK4 step of (4) from ``nu`` (six components) with ``k_row = R^T e3``: ``(theta, nu_next)``, the
     increment ``g <- g exp(theta)``.  The components are floats (``Plant``'s pure-Python path, with
-    ``so3_rotate_single``) or arrays along a run axis (``fleet.PlantStack``, with ``so3_rotate_many``): the
-    same operations in the same order, so the same bits per run."""
+    ``so3_rotate_single``); ``run_kernels.advance_runs`` transcribes it operation for operation, so the same
+    bits."""
     k0, k1, k2 = k_row
     f0, f1, f2, f3, f4, f5 = f
     u, v, w, p, q, r = nu
