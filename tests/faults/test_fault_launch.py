@@ -85,10 +85,33 @@ def _ctrl_c_twice(proc: subprocess.Popen) -> None:
     os.killpg(proc.pid, signal.SIGINT)          # and launch's (the test's killpg reaches the nodes again)
 
 
+# DDS discovery between the recorder and a node that came up after it (the start order varies) takes a
+# fraction of a second: a SIGINT within it loses that node's last messages, whatever the code does
+DISCOVERY_S = 0.5
+
+
+def _logged_at(out: Path, name: str, needle: str) -> float | None:
+    """The wall time stamp of the first log line of ``name`` containing ``needle`` (``[INFO] [sec.ns] ...``)."""
+    for line in _log(out, name).splitlines():
+        if needle in line and line.count('[') >= 2:
+            try:
+                return float(line.split('[', 2)[2].split(']', 1)[0])
+            except ValueError:
+                return None
+    return None
+
+
+def _planning(out: Path) -> bool:
+    """The planner is planning, the sim and the recorder are up and have had time to discover each other."""
+    if 'planning goal' not in _log(out, 'planner_node') or 'plan 1:' in _log(out, 'planner_node'):
+        return False
+    up = [_logged_at(out, 'sim_node', 'started:'), _logged_at(out, 'recorder_node', 'recording')]
+    return None not in up and time.time() >= max(up) + DISCOVERY_S
+
+
 # when: a condition on the run's folder after which the group gets the two SIGINTs
 MOMENTS = {
-    'planning': lambda out: 'planning goal' in _log(out, 'planner_node') and 'started:' in _log(out, 'sim_node')
-    and 'recording' in _log(out, 'recorder_node') and 'plan 1:' not in _log(out, 'planner_node'),
+    'planning': _planning,
     'running': lambda out: 'new reference' in _log(out, 'controller_node')
     and (out / 'bag').is_dir() and _bag_seconds(out) >= 1.0,
     'ended': lambda out: 'reached the end of the run' in _log(out, 'sim_node'),

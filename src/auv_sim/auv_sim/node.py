@@ -172,6 +172,7 @@ class SimNode(HistoryNode):
         disturbances = Disturbances(dist_cfg, seed=p['seed'], dt=self.dt)
         g0 = se3.make_pose(se3.rpy_to_rotmat(np.array(p['initial_rpy'])), np.array(p['initial_position']))
         self.plant = Plant(model, self.limits, disturbances, dt=self.dt, g0=g0, nu0=np.array(p['initial_nu']))
+        self.plant.load_kernels()      # numba's start-up cost here, before the node answers anyone
 
         self.world_frame, self.body_frame = p['world_frame'], p['body_frame']
         self._t0_ns = int(round(p['clock_start'] * 1e9))

@@ -25,9 +25,8 @@ from operator import add as _add
 
 import numpy as np
 
-from auv_msgs_py import se3, se3_kernels, se3_single
+from auv_msgs_py import se3, se3_single
 
-from . import run_kernels
 from .actuators import ActuatorLimits, SaturationMonitor
 from .disturbances import Disturbances
 from .remus100 import Remus100
@@ -166,6 +165,7 @@ class Plant:
         self._has_current = disturbances is not None and disturbances.has_current
         self._kernel_model = None        # the model whose coefficients _kernel_rows holds (run_kernels)
         self._kernel_rows = None
+        self._kernels = None
 
     # -- state ---------------------------------------------------------------------------------------
     @property
@@ -199,6 +199,23 @@ class Plant:
 
     def saturation_report(self) -> str:
         return self.saturation.report()
+
+    def load_kernels(self) -> bool:
+        """Import numba and load the compiled step from its on-disk cache now (~0.7 s, once per process) rather
+        than in the first :meth:`step`: a node calls it while starting up, before it answers anyone.  True when
+        the compiled step is in use (numba there and its pose product numpy's bit for bit)."""
+        if self._kernels is None:
+            from auv_msgs_py import se3_kernels
+
+            from . import run_kernels
+            ok = run_kernels.AVAILABLE and se3_kernels.matmul_matches_numpy()
+            if ok:
+                P, Mi = run_kernels.model_rows(self.model)
+                nu = np.zeros((1, 6))
+                run_kernels.advance_runs(nu, np.eye(4)[None], np.zeros((1, 6)), P[None], Mi[None], self.dt, 0.5,
+                                         np.empty((1, 6)), np.empty((1, 4, 4)), np.empty((1, 4, 4)), True)
+            self._kernels = run_kernels if ok else False
+        return bool(self._kernels)
 
     # -- one step --------------------------------------------------------------------------------------
     def disturbance_at(self, t: float) -> list[float]:
@@ -285,7 +302,10 @@ class Plant:
         on floats with ``acc``, the model's fused ``nu'`` (``Remus100._nu_dot_fast``)."""
         h = self.dt
         g = self.g
-        if run_kernels.AVAILABLE and se3_kernels.matmul_matches_numpy():
+        if self._kernels is None:
+            self.load_kernels()
+        run_kernels = self._kernels
+        if run_kernels:
             if self._kernel_model is not self.model:
                 P, Mi = run_kernels.model_rows(self.model)
                 self._kernel_rows = (P[None], Mi[None], np.empty((1, 6)), np.empty((1, 6)), np.empty((1, 4, 4)),
