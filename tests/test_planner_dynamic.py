@@ -219,3 +219,20 @@ def test_a_scenario_names_its_stage_and_a_bad_one_is_refused_in_one_line(tmp_pat
     bad.write_text(text.replace('stage: kinematic', 'stage: warp'))
     with pytest.raises(ScenarioError, match=r"planner.stage must be 'kinematic' or 'dynamic', got 'warp'"):
         load_scenario(str(bad))
+
+
+def test_a_cancel_stops_ipopt_mid_solve_and_no_further_attempt_starts(dive_plan):
+    """A node that is stopping (or a newer goal) must not be left inside IPOPT: the iteration callback reads the
+    cancel too (a launched planner_node stopped while planning aborted in its worker thread without it)."""
+    import threading
+    import time
+    kin = plan(gd=_goal([-11.0, -8.0, 15.0]), stage='kinematic')      # dive_plan: its NLP is built already
+    model, limits = default_model(), default_limits('underactuated')
+    ev = threading.Event()
+    threading.Timer(0.3, ev.set).start()
+    t0 = time.perf_counter()
+    with pytest.raises(dynamic.DynamicStageError) as err:
+        dynamic.solve_dynamic(np.eye(4), _goal([-11.0, -8.0, 15.0]), model, limits, 1.0, kinematic=kin.trajectory,
+                              cancel=ev.is_set)
+    assert time.perf_counter() - t0 < 0.3 + 1.0                  # one IPOPT iteration after the cancel, not a solve
+    assert 'cancelled' in err.value.tried and err.value.tried.count(':') == 1      # the one attempt, stopped

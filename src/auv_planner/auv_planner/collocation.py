@@ -74,13 +74,15 @@ def _ca():
 
 def _deadline_callback(nx: int, ng: int):
     """An IPOPT iteration callback that stops the solve (``User_Requested_Stop``) once ``perf_counter()``
-    passes its ``deadline`` attribute (None: never): the planner's ``max_time`` holds inside an attempt."""
+    passes its ``deadline`` attribute (None: never) or its ``cancel`` (None or a callable) says so: the planner's
+    ``max_time`` holds inside an attempt, and a node that is stopping is not left inside IPOPT."""
     ca = _ca()
 
     class DeadlineStop(ca.Callback):
         def __init__(self):
             ca.Callback.__init__(self)
             self.deadline = None
+            self.cancel = None
             self.construct('deadline_stop', {})
 
         def get_n_in(self):
@@ -106,7 +108,8 @@ def _deadline_callback(nx: int, ng: int):
             return ca.Sparsity(0, 0)
 
         def eval(self, arg):
-            return [1 if self.deadline is not None and time.perf_counter() > self.deadline else 0]
+            late = self.deadline is not None and time.perf_counter() > self.deadline
+            return [1 if late or (self.cancel is not None and self.cancel()) else 0]
 
     return DeadlineStop()
 

@@ -115,15 +115,17 @@ def _flyable(traj, model, limits, margin) -> bool:
 
 def solve_dynamic(g0, gd, model, limits, margin: float, kinematic=None, terminal: Terminal | None = None,
                   options: dict | None = None, deadline: float | None = None,
-                  steady_disturbance=None) -> DynamicResult:
+                  steady_disturbance=None, cancel=None) -> DynamicResult:
     """The dynamic plan from ``g0`` (at rest) to ``gd`` (module docstring).
 
     ``kinematic``: the kinematic plan's trajectory (``time_law.Trajectory``), the first guess and the
     first horizon; ``terminal``: :class:`Terminal`; ``options``: over :data:`DEFAULTS`; ``deadline``: a
     ``time.perf_counter()`` value after which no further attempt starts and IPOPT stops the one in
     progress (an iteration callback; fatrop finishes its attempt); ``steady_disturbance``: ``d0`` (6,) in the
-    body frame [N, N m] (module docstring), None for calm water.  Raises :class:`DynamicStageError`
-    naming the goal and what each attempt reached.
+    body frame [N, N m] (module docstring), None for calm water; ``cancel``: None or a callable, True once the
+    caller wants the stage to stop (a newer goal, the node shutting down): IPOPT stops at its next iteration
+    and no further attempt starts.  Raises :class:`DynamicStageError` naming the goal and what each attempt
+    reached.
     """
     opts = dict(DEFAULTS, **(options or {}))
     terminal = terminal or Terminal()
@@ -165,7 +167,7 @@ def solve_dynamic(g0, gd, model, limits, margin: float, kinematic=None, terminal
     for name, make, T0 in guesses:
         T = T0
         for _ in range(int(opts['retries']) + 1):
-            if deadline is not None and time.perf_counter() > deadline:
+            if (deadline is not None and time.perf_counter() > deadline) or (cancel is not None and cancel()):
                 break
             if T > float(opts['max_horizon_s']):
                 why = f"beyond max_horizon_s={float(opts['max_horizon_s']):g} s"
@@ -180,12 +182,14 @@ def solve_dynamic(g0, gd, model, limits, margin: float, kinematic=None, terminal
             with nlp.lock:
                 if nlp.stop is not None:
                     nlp.stop.deadline = deadline
+                    nlp.stop.cancel = cancel
                 sol = nlp.solver(**call)
                 stats = nlp.solver.stats()
             ok = bool(stats.get('success'))
             status = str(stats.get('return_status'))
             attempts.append({'guess': name, 'T': T, 'intervals': n, 'success': ok,
-                             'status': 'stopped at the deadline' if status == 'User_Requested_Stop' else status,
+                             'status': (('cancelled' if cancel is not None and cancel() else 'stopped at the deadline')
+                                        if status == 'User_Requested_Stop' else status),
                              'iterations': int(stats.get('iter_count', -1)), 'effort': float(sol['f'])})
             if ok:
                 nodes, coll, _ = nlp.unpack(sol['x'])

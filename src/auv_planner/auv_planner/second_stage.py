@@ -85,7 +85,7 @@ def run_dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitc
         try:
             dyn = dynamic.solve_dynamic(g0, gd, model, limits, margin, kinematic=result.trajectory, terminal=terminal,
                                         options=dict(options or {}, max_guesses=1), deadline=d0_deadline,
-                                        steady_disturbance=steady_disturbance)
+                                        steady_disturbance=steady_disturbance, cancel=budget.cancel)
         except dynamic.DynamicStageError as e:
             changes.append(f'steady disturbance: none of {np.round(steady_disturbance, 4).tolist()} N, N m (no '
                            f'feasible plan for it: {e.tried}); planned for calm water')
@@ -102,7 +102,8 @@ def run_dynamic_stage(result: Plan, g0, gd, model, limits, margin, terminal_pitc
                 break
             try:
                 dyn = dynamic.solve_dynamic(g0, gd, model, limits, margin, kinematic=result.trajectory, terminal=term,
-                                            options=options, deadline=budget.deadline)
+                                            options=options, deadline=budget.deadline,
+                                            cancel=budget.cancel)
             except dynamic.DynamicStageError as e:
                 error = e
                 continue

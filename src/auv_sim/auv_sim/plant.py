@@ -112,6 +112,21 @@ def _check_pose(g) -> np.ndarray:
     return g
 
 
+_KERNELS: list = []      # [run_kernels or None], resolved once per process
+
+
+def _run_kernels():
+    """:mod:`auv_sim.run_kernels` when the compiled step is usable here (numba, and its pose product numpy's bit
+    for bit), else None; imported on first use (numba's import costs ~0.3 s of a node's start-up)."""
+    if not _KERNELS:
+        from auv_msgs_py import se3_kernels
+
+        from . import run_kernels
+        _KERNELS.append(run_kernels if se3_kernels.matmul_matches_numpy() else None)
+    run_kernels = _KERNELS[0]
+    return run_kernels if run_kernels is not None and run_kernels.AVAILABLE else None
+
+
 class Plant:
     """REMUS 100 plant stepped at a fixed ``dt`` (s).
 
@@ -205,17 +220,15 @@ class Plant:
         than in the first :meth:`step`: a node calls it while starting up, before it answers anyone.  True when
         the compiled step is in use (numba there and its pose product numpy's bit for bit)."""
         if self._kernels is None:
-            from auv_msgs_py import se3_kernels
-
-            from . import run_kernels
-            ok = run_kernels.AVAILABLE and se3_kernels.matmul_matches_numpy()
+            run_kernels = _run_kernels()
+            ok = run_kernels is not None
             if ok:
                 P, Mi = run_kernels.model_rows(self.model)
                 nu = np.zeros((1, 6))
                 run_kernels.advance_runs(nu, np.eye(4)[None], np.zeros((1, 6)), P[None], Mi[None], self.dt, 0.5,
                                          np.empty((1, 6)), np.empty((1, 4, 4)), np.empty((1, 4, 4)), True)
-            self._kernels = run_kernels if ok else False
-        return bool(self._kernels)
+            self._kernels = ok             # a flag, not the module: a plant stays deep-copyable
+        return self._kernels
 
     # -- one step --------------------------------------------------------------------------------------
     def disturbance_at(self, t: float) -> list[float]:
@@ -304,8 +317,8 @@ class Plant:
         g = self.g
         if self._kernels is None:
             self.load_kernels()
-        run_kernels = self._kernels
-        if run_kernels:
+        if self._kernels:
+            run_kernels = _run_kernels()
             if self._kernel_model is not self.model:
                 P, Mi = run_kernels.model_rows(self.model)
                 self._kernel_rows = (P[None], Mi[None], np.empty((1, 6)), np.empty((1, 6)), np.empty((1, 4, 4)),
