@@ -173,10 +173,13 @@ def test_play_keeps_recorded_timing(tmp_path, rate):
     want = (np.array(times) - times[0]) * 1e-9 / rate
     # Spacing as recorded (a 1 s span at rate 1, 0.5 s at rate 2): the span within 10 %, the
     # typical message within 10 ms of its slot, none off by more than 100 ms (a loaded machine).
-    # (aligned on the median offset: the first sample over a new connection may come late)
+    # (aligned on the median offset; the first fifth left out of the span and the worst error: the first
+    # samples over a new connection may come late, and a listener stalled by a loaded machine at the start
+    # receives them late, 0.13 s once in a full suite, while the player keeps its own schedule)
     err = (arrival - want) - np.median(arrival - want)
-    assert abs((arrival[-1] - arrival[1]) - (want[-1] - want[1])) < 0.1 * want[-1], err
-    assert np.median(np.abs(err)) < 0.01 and np.max(np.abs(err)) < 0.1, err
+    k = max(1, len(want) // 5)
+    assert abs((arrival[-1] - arrival[k]) - (want[-1] - want[k])) < 0.1 * want[-1], err
+    assert np.median(np.abs(err)) < 0.01 and np.max(np.abs(err[k:])) < 0.1, err
 
 
 def test_play_as_fast_as_possible_with_clock(tmp_path):
