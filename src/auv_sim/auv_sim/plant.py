@@ -222,13 +222,21 @@ class Plant:
         if self._kernels is None:
             run_kernels = _run_kernels()
             ok = run_kernels is not None
-            if ok:
-                P, Mi = run_kernels.model_rows(self.model)
-                nu = np.zeros((1, 6))
-                run_kernels.advance_runs(nu, np.eye(4)[None], np.zeros((1, 6)), P[None], Mi[None], self.dt, 0.5,
-                                         np.empty((1, 6)), np.empty((1, 4, 4)), np.empty((1, 4, 4)), True)
+            if ok:                         # one step from rest into the buffers: the kernel loaded, no state changed
+                P, Mi, nu0, force, E, nu = self._kernel_buffers(run_kernels)
+                run_kernels.advance_runs(nu0, np.eye(4)[None], force, P, Mi, self.dt, 0.5, nu, E,
+                                         np.empty((1, 4, 4)), True)
             self._kernels = ok             # a flag, not the module: a plant stays deep-copyable
         return self._kernels
+
+    def _kernel_buffers(self, run_kernels) -> tuple:
+        """The compiled step's inputs and outputs for this plant's model (rebuilt when the model changes)."""
+        if self._kernel_model is not self.model:
+            P, Mi = run_kernels.model_rows(self.model)
+            self._kernel_rows = (P[None], Mi[None], np.zeros((1, 6)), np.zeros((1, 6)), np.empty((1, 4, 4)),
+                                 np.empty((1, 6)))
+            self._kernel_model = self.model
+        return self._kernel_rows
 
     # -- one step --------------------------------------------------------------------------------------
     def disturbance_at(self, t: float) -> list[float]:
@@ -319,12 +327,7 @@ class Plant:
             self.load_kernels()
         if self._kernels:
             run_kernels = _run_kernels()
-            if self._kernel_model is not self.model:
-                P, Mi = run_kernels.model_rows(self.model)
-                self._kernel_rows = (P[None], Mi[None], np.empty((1, 6)), np.empty((1, 6)), np.empty((1, 4, 4)),
-                                     np.empty((1, 6)))
-                self._kernel_model = self.model
-            P, Mi, nu0, force, E, nu = self._kernel_rows
+            P, Mi, nu0, force, E, nu = self._kernel_buffers(run_kernels)
             nu0[0] = self._nu
             force[0] = f
             g_new = np.empty((1, 4, 4))
